@@ -1,0 +1,327 @@
+"""The block contract: a declaration (ports, states, feedthrough, parameters) plus pure functions.
+
+A block type is a subclass of :class:`Block` registered by name::
+
+    @register("gain")
+    class Gain(Block):
+        '''y = k u'''
+
+        class Params(BlockParams):
+            k: float = param(1.0, "-", "gain")
+
+        inputs = (Port("u"),)
+        outputs = (Port("y"),)
+
+        def output(self, t, x, u, p):
+            return (p.k * u[0],)
+
+Signals and shapes
+------------------
+Every function receives ``t`` (float, s), ``x`` (tuple of state values: the continuous states in
+declaration order, then the discrete ones), ``u`` (tuple of input values in port order) and ``p``
+(the prepared parameter namespace), and returns a tuple. A scalar signal has the *batch shape*:
+``()`` when a single scenario runs on the scalar fast path (values are Python floats) or ``(B,)``
+for a batch of ``B`` variants. A port of width ``N`` adds a trailing axis: ``batch + (N,)``.
+Block code is written to broadcast over the leading axes, so the same code runs one scenario or a
+thousand: use arithmetic operators and :mod:`runner.ops` (``sqrt``, ``sign``, ``clip`` ...),
+which pick ``math`` for floats and ``numpy`` for arrays. Parameters that vary across a batch
+arrive as arrays of shape ``(B,)``; the others as Python floats.
+
+Feedthrough
+-----------
+``feedthrough`` maps each output to the inputs it reads *directly* (in ``output``). ``None``
+(the default) means every output reads every input. Outputs missing from a dict read no input.
+The runner orders blocks from these declarations, so a loop through an output that reads only
+the state (a plant's position) is no algebraic loop.
+
+Random blocks
+-------------
+A block that declares ``noise = ("w",)`` receives, as a last argument ``w`` of ``output`` and
+``update``, one standard-normal draw per name per step, drawn by the runner from the block's own
+seeded stream (never once per solver stage).
+"""
+
+from __future__ import annotations
+
+import difflib
+import inspect
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any, ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = [
+    "Block",
+    "BlockParams",
+    "Port",
+    "param",
+    "register",
+    "registry",
+    "get_block_class",
+    "UnknownBlockType",
+]
+
+
+@dataclass(frozen=True)
+class Port:
+    """A named input or output: ``unit`` (SI, ``None`` = any), ``width`` (1 = scalar)."""
+
+    name: str
+    unit: str | None = None
+    width: int = 1
+    description: str = ""
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return () if self.width == 1 else (self.width,)
+
+
+class BlockParams(BaseModel):
+    """Base of every block's parameter model: unknown keys are errors, values are validated."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+def param(default: Any = ..., unit: str = "-", description: str = "", **constraints: Any) -> Any:
+    """A pydantic field with a unit: ``Ks: float = param(17765.0, "N/m", "spring stiffness", gt=0)``."""
+    return Field(default, description=description, json_schema_extra={"unit": unit}, **constraints)
+
+
+class Block:
+    """Base class of all blocks. Subclasses declare; instances are immutable during a run."""
+
+    type_name: ClassVar[str] = ""
+
+    class Params(BlockParams):
+        pass
+
+    inputs: tuple[Port, ...] = ()
+    outputs: tuple[Port, ...] = ()
+    states: tuple[str, ...] = ()
+    discrete_states: tuple[str, ...] = ()
+    noise: tuple[str, ...] = ()
+    feedthrough: dict[str, tuple[str, ...]] | None = None
+    sample_time: float | None = None
+    # Units of the states, for the state layout listing (optional).
+    state_units: tuple[str, ...] = ()
+
+    def __init__(self, name: str, params: BlockParams | None = None):
+        self.name = name
+        self.params = params if params is not None else self.Params()
+        self.configure(self.params)
+        self._check_declaration()
+
+    # -- declaration hooks ----------------------------------------------------------------
+    def configure(self, params: BlockParams) -> None:
+        """Set instance-level ports, states or sample time that depend on parameters."""
+
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
+        """The values ``p`` holds in the loop: by default the parameters, numbers as floats.
+
+        Override to precompute constants (a discretised filter, a derived gain). Runs once per
+        variant before the loop, never per step.
+        """
+        return {k: _plain(v) for k, v in params.model_dump().items()}
+
+    def initial_state(self, p: SimpleNamespace) -> tuple:
+        """Initial continuous states (one float each)."""
+        return (0.0,) * len(self.states)
+
+    def initial_discrete_state(self, p: SimpleNamespace) -> tuple:
+        """Initial discrete states (a float, or an array for a vector or matrix state)."""
+        return (0.0,) * len(self.discrete_states)
+
+    # -- behaviour ------------------------------------------------------------------------
+    def output(self, t, x, u, p):  # pragma: no cover - every block overrides
+        raise NotImplementedError
+
+    def derivatives(self, t, x, u, p):
+        raise NotImplementedError(f"{type(self).__name__} declares states but no derivatives")
+
+    def update(self, t, x, u, p):
+        raise NotImplementedError(f"{type(self).__name__} declares discrete states but no update")
+
+    # -- helpers used by the runner -------------------------------------------------------
+    def input_names(self) -> tuple[str, ...]:
+        return tuple(q.name for q in self.inputs)
+
+    def output_names(self) -> tuple[str, ...]:
+        return tuple(q.name for q in self.outputs)
+
+    def port(self, name: str) -> Port | None:
+        for q in self.inputs + self.outputs:
+            if q.name == name:
+                return q
+        return None
+
+    def feedthrough_of(self, output: str) -> frozenset[str]:
+        """The inputs that ``output`` reads directly."""
+        if self.feedthrough is None:
+            return frozenset(self.input_names())
+        return frozenset(self.feedthrough.get(output, ()))
+
+    @property
+    def is_discrete(self) -> bool:
+        return bool(self.discrete_states)
+
+    @property
+    def time_only(self) -> bool:
+        """Stateless, inputless, noiseless: the outputs are a function of t alone."""
+        return not (self.inputs or self.states or self.discrete_states or self.noise)
+
+    def _check_declaration(self) -> None:
+        names = self.input_names()
+        if self.feedthrough is not None:
+            outs = set(self.output_names())
+            for o, ins in self.feedthrough.items():
+                if o not in outs:
+                    raise TypeError(f"{type(self).__name__}: feedthrough names unknown output {o!r}")
+                for i in ins:
+                    if i not in names:
+                        raise TypeError(f"{type(self).__name__}: feedthrough names unknown input {i!r}")
+        if self.discrete_states and self.sample_time is None:
+            raise TypeError(f"{type(self).__name__}: discrete states need a sample_time")
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.name!r}>"
+
+    @classmethod
+    def describe(cls) -> dict[str, Any]:
+        """Ports, states and parameter schema of the type (default parameters), for the CLI."""
+        try:
+            inst = cls("_", cls.Params())
+        except Exception:  # a type whose defaults do not construct: describe the class only
+            inst = None
+        src = inst if inst is not None else cls
+        params = []
+        for fname, f in cls.Params.model_fields.items():
+            extra = f.json_schema_extra if isinstance(f.json_schema_extra, dict) else {}
+            cons = {}
+            for m in f.metadata:
+                for attr in ("gt", "ge", "lt", "le"):
+                    v = getattr(m, attr, None)
+                    if v is not None:
+                        cons[attr] = v
+            default = None if f.is_required() else _plain(f.get_default(call_default_factory=True))
+            params.append(
+                {
+                    "name": fname,
+                    "type": _type_name(f.annotation),
+                    "default": default,
+                    "required": f.is_required(),
+                    "unit": extra.get("unit", "-"),
+                    "description": f.description or "",
+                    **({"constraints": cons} if cons else {}),
+                }
+            )
+        doc = inspect.getdoc(cls) or ""
+        return {
+            "type": cls.type_name,
+            "summary": doc.splitlines()[0] if doc else "",
+            "inputs": [_port_dict(q) for q in src.inputs],
+            "outputs": [_port_dict(q) for q in src.outputs],
+            "states": list(src.states),
+            "discrete_states": list(src.discrete_states),
+            "noise": list(src.noise),
+            "feedthrough": (
+                None if src.feedthrough is None else {k: list(v) for k, v in src.feedthrough.items()}
+            ),
+            "params": params,
+        }
+
+
+def _port_dict(q: Port) -> dict[str, Any]:
+    return {"name": q.name, "unit": q.unit, "width": q.width}
+
+
+def _type_name(ann: Any) -> str:
+    return getattr(ann, "__name__", None) or str(ann).replace("typing.", "")
+
+
+def _plain(v: Any) -> Any:
+    """Numbers to float (bools and ints stay), lists of numbers to float arrays."""
+    if isinstance(v, bool) or v is None or isinstance(v, str):
+        return v
+    if isinstance(v, (int, float, np.floating, np.integer)):
+        return float(v) if not isinstance(v, (int, np.integer)) else v
+    if isinstance(v, (list, tuple)):
+        try:
+            arr = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            return [_plain(e) for e in v]
+        return arr
+    if isinstance(v, dict):
+        return {k: _plain(e) for k, e in v.items()}
+    return v
+
+
+# -- registry -------------------------------------------------------------------------------
+_REGISTRY: dict[str, type[Block]] = {}
+
+
+class UnknownBlockType(KeyError):
+    def __init__(self, name: str, suggestion: str | None):
+        self.name, self.suggestion = name, suggestion
+        super().__init__(name)
+
+    def __str__(self) -> str:
+        hint = f"; did you mean '{self.suggestion}'?" if self.suggestion else ""
+        return f"unknown block type '{self.name}'{hint} (`blockrun blocks` lists them)"
+
+
+def register(name: str):
+    """Class decorator: register a block type under ``name`` (the YAML ``type:``)."""
+
+    def deco(cls: type[Block]) -> type[Block]:
+        if not (isinstance(cls, type) and issubclass(cls, Block)):
+            raise TypeError("@register decorates Block subclasses")
+        old = _REGISTRY.get(name)
+        if old is not None and old.__qualname__ != cls.__qualname__:
+            raise ValueError(f"block type {name!r} is already registered by {old.__module__}.{old.__qualname__}")
+        cls.type_name = name
+        _REGISTRY[name] = cls
+        return cls
+
+    return deco
+
+
+def registry() -> dict[str, type[Block]]:
+    """All registered block types (the built-in ones are loaded on first use)."""
+    _ensure_builtin()
+    return dict(sorted(_REGISTRY.items()))
+
+
+def get_block_class(name: str) -> type[Block]:
+    _ensure_builtin()
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        close = difflib.get_close_matches(name, list(_REGISTRY), n=1, cutoff=0.5)
+        if not close:  # abbreviations: 'eso' -> 'extended_state_observer'
+            initials = {"".join(w[0] for w in k.split("_")): k for k in _REGISTRY}
+            close = [initials[name]] if name in initials else []
+        raise UnknownBlockType(name, close[0] if close else None) from None
+
+
+_builtin_loaded = False
+
+
+def _ensure_builtin() -> None:
+    global _builtin_loaded
+    if not _builtin_loaded:
+        _builtin_loaded = True
+        import blocks  # noqa: F401  (registers the built-in types)
+
+
+def load_plugins(modules: list[str] | tuple[str, ...] = ()) -> None:
+    """Import user block modules (``--blocks mypkg.myblocks``) and ``blockrun.blocks`` entry points."""
+    import importlib
+    from importlib.metadata import entry_points
+
+    _ensure_builtin()
+    for ep in entry_points(group="blockrun.blocks"):
+        ep.load()
+    for m in modules:
+        importlib.import_module(m)

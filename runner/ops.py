@@ -1,0 +1,105 @@
+"""Elementwise math that works on Python floats (the scalar fast path) and numpy arrays alike.
+
+Block code uses these instead of ``np.sqrt`` and friends so that one scenario runs on plain
+floats (no numpy overhead per operation) and a batch runs on arrays, through the same code.
+Floats follow numpy's conventions: ``sqrt`` of a negative number is NaN (never an exception or a
+complex number), ``sign(0) == 0``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["sqrt", "abs", "sign", "clip", "minimum", "maximum", "where", "sin", "cos", "exp",
+           "tanh", "power", "isfinite", "PI"]
+
+PI = math.pi
+_nan = float("nan")
+_abs = abs
+
+
+def _is_float(x) -> bool:
+    return type(x) is float
+
+
+def sqrt(x):
+    if type(x) is float:
+        return math.sqrt(x) if x >= 0.0 else _nan
+    return np.sqrt(x)
+
+
+def abs(x):  # noqa: A001 - deliberate: the elementwise absolute value
+    if type(x) is float:
+        return _abs(x)
+    return np.abs(x)
+
+
+def sign(x):
+    if type(x) is float:
+        return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else (0.0 if x == 0.0 else _nan))
+    return np.sign(x)
+
+
+def clip(x, lo, hi):
+    if type(x) is float and type(lo) is float and type(hi) is float:
+        return lo if x < lo else (hi if x > hi else x)
+    return np.clip(x, lo, hi)
+
+
+def minimum(a, b):
+    if type(a) is float and type(b) is float:
+        return a if a < b else b
+    return np.minimum(a, b)
+
+
+def maximum(a, b):
+    if type(a) is float and type(b) is float:
+        return a if a > b else b
+    return np.maximum(a, b)
+
+
+def where(cond, a, b):
+    if isinstance(cond, (bool, np.bool_)) and type(a) is float and type(b) is float:
+        return a if cond else b
+    return np.where(cond, a, b)
+
+
+def sin(x):
+    return math.sin(x) if type(x) is float else np.sin(x)
+
+
+def cos(x):
+    return math.cos(x) if type(x) is float else np.cos(x)
+
+
+def exp(x):
+    if type(x) is float:
+        try:
+            return math.exp(x)
+        except OverflowError:
+            return math.inf
+    return np.exp(x)
+
+
+def tanh(x):
+    return math.tanh(x) if type(x) is float else np.tanh(x)
+
+
+def power(x, a):
+    """``x ** a`` for ``x >= 0`` (NaN for negative ``x`` with a fractional ``a``, as numpy)."""
+    if type(x) is float and type(a) is float:
+        if x < 0.0 and a != int(a):
+            return _nan
+        try:
+            return x**a
+        except (OverflowError, ZeroDivisionError):
+            return math.inf
+    return np.power(x, a)
+
+
+def isfinite(x) -> bool:
+    if type(x) is float:
+        return math.isfinite(x)
+    return bool(np.all(np.isfinite(x)))
