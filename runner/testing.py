@@ -1,0 +1,59 @@
+"""Helpers for testing blocks on their own, outside a diagram.
+
+>>> from runner.testing import make, out
+>>> g = make("gain", k=2.0)
+>>> out(g, 0.0, (), (3.0,))
+(6.0,)
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from .block import Block, get_block_class
+
+
+def make(type_name: str, name: str = "blk", **params: Any) -> Block:
+    """An instance of a registered block type with validated parameters."""
+    cls = get_block_class(type_name)
+    return cls(name, cls.Params(**params))
+
+
+def namespace(b: Block, dt: float = 1e-3) -> SimpleNamespace:
+    """The prepared parameter namespace ``p`` the runner would pass (one variant)."""
+    return SimpleNamespace(**b.prepare(b.params, dt))
+
+
+def x0(b: Block, dt: float = 1e-3) -> tuple:
+    """Initial state tuple: continuous states then discrete ones."""
+    p = namespace(b, dt)
+    return tuple(b.initial_state(p)) + tuple(b.initial_discrete_state(p))
+
+
+def _call(fn, b: Block, t, x, u, w, dt):
+    p = namespace(b, dt)
+    if b.noise:
+        if w is None:
+            w = (0.0,) * len(b.noise)
+        return fn(t, tuple(x), tuple(u), p, tuple(w))
+    return fn(t, tuple(x), tuple(u), p)
+
+
+def out(b: Block, t, x, u, w=None, dt: float = 1e-3) -> tuple:
+    return _call(b.output, b, t, x, u, w, dt)
+
+
+def der(b: Block, t, x, u, dt: float = 1e-3) -> tuple:
+    return tuple(b.derivatives(t, tuple(x), tuple(u), namespace(b, dt)))
+
+
+def upd(b: Block, t, x, u, w=None, dt: float = 1e-3) -> tuple:
+    return _call(b.update, b, t, x, u, w, dt)
+
+
+def as_batch(values, B: int) -> tuple:
+    """Repeat float signals into batch arrays of shape (B,) (vectors to (B, N))."""
+    return tuple(np.broadcast_to(np.asarray(v, dtype=float), (B,) + np.shape(v)).copy() for v in values)
