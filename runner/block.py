@@ -52,7 +52,11 @@ from typing import Any, ClassVar
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+EVERY_STEP = 0.0
+"""``sample_time`` of a discrete block updated at every runner step (period ``dt``)."""
+
 __all__ = [
+    "EVERY_STEP",
     "Block",
     "BlockParams",
     "Port",
