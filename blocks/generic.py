@@ -1,0 +1,316 @@
+"""Generic blocks: sources, static maths, integrator, saturation, mux/demux, linear systems.
+
+These carry no units (``unit=None`` ports accept any signal), like Simulink's library blocks.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from pydantic import field_validator, model_validator
+from scipy import signal as _sig
+
+from runner import ops
+from runner.block import Block, BlockParams, Port, param, register
+
+_Y = (Port("y"),)
+_U = (Port("u"),)
+
+
+@register("constant")
+class Constant(Block):
+    """y = value."""
+
+    class Params(BlockParams):
+        value: float = param(0.0, "-", "the output value")
+
+    outputs = _Y
+
+    def output(self, t, x, u, p):
+        return (p.value,)
+
+
+@register("step")
+class Step(Block):
+    """y = before for t < t0, after for t >= t0."""
+
+    class Params(BlockParams):
+        t0: float = param(0.0, "s", "switching time", ge=0)
+        before: float = param(0.0, "-", "value before t0")
+        after: float = param(1.0, "-", "value from t0 on")
+
+    outputs = _Y
+
+    def output(self, t, x, u, p):
+        return (p.after if t >= p.t0 else p.before,)
+
+
+@register("sine")
+class Sine(Block):
+    """y = offset + amplitude sin(2 pi frequency_hz t + phase)."""
+
+    class Params(BlockParams):
+        amplitude: float = param(1.0, "-", "amplitude")
+        frequency_hz: float = param(1.0, "Hz", "frequency", ge=0)
+        phase: float = param(0.0, "rad", "phase at t = 0")
+        offset: float = param(0.0, "-", "offset")
+
+    outputs = _Y
+
+    def prepare(self, params, dt):
+        d = super().prepare(params, dt)
+        d["w"] = 2.0 * np.pi * params.frequency_hz
+        return d
+
+    def output(self, t, x, u, p):
+        return (p.offset + p.amplitude * ops.sin(p.w * t + p.phase),)
+
+
+@register("clock")
+class Clock(Block):
+    """t: the simulation time."""
+
+    outputs = (Port("t", unit="s"),)
+
+    def output(self, t, x, u, p):
+        return (t,)
+
+
+@register("gain")
+class Gain(Block):
+    """y = k u."""
+
+    class Params(BlockParams):
+        k: float = param(1.0, "-", "gain")
+
+    inputs = _U
+    outputs = _Y
+
+    def output(self, t, x, u, p):
+        return (p.k * u[0],)
+
+
+@register("sum")
+class Sum(Block):
+    """y = s1 u1 + s2 u2 + ... with signs from ``signs`` (e.g. "+-+": u1 - u2 + u3)."""
+
+    class Params(BlockParams):
+        signs: str = param("++", "-", "one '+' or '-' per input; the number of inputs", min_length=1)
+
+        @field_validator("signs")
+        @classmethod
+        def _signs(cls, v: str) -> str:
+            if set(v) - {"+", "-"}:
+                raise ValueError("signs must contain only '+' and '-'")
+            return v
+
+    outputs = _Y
+
+    def configure(self, params):
+        self.inputs = tuple(Port(f"u{i + 1}") for i in range(len(params.signs)))
+
+    def prepare(self, params, dt):
+        return {"c": tuple(1.0 if s == "+" else -1.0 for s in params.signs),
+                "plus": tuple(s == "+" for s in params.signs)}
+
+    def output(self, t, x, u, p):
+        y = u[0] if p.plus[0] else -u[0]
+        for ui, plus in zip(u[1:], p.plus[1:]):
+            y = y + ui if plus else y - ui
+        return (y,)
+
+
+@register("product")
+class Product(Block):
+    """y = u1 u2."""
+
+    inputs = (Port("u1"), Port("u2"))
+    outputs = _Y
+
+    def output(self, t, x, u, p):
+        return (u[0] * u[1],)
+
+
+@register("integrator")
+class Integrator(Block):
+    """y = x, x' = u, x(0) = x0."""
+
+    class Params(BlockParams):
+        x0: float = param(0.0, "-", "initial value")
+
+    inputs = _U
+    outputs = _Y
+    states = ("x",)
+    feedthrough = {}
+
+    def initial_state(self, p):
+        return (p.x0,)
+
+    def derivatives(self, t, x, u, p):
+        return (u[0],)
+
+    def output(self, t, x, u, p):
+        return (x[0],)
+
+
+@register("saturation")
+class Saturation(Block):
+    """y = min(max(u, lower), upper)."""
+
+    class Params(BlockParams):
+        lower: float = param(0.0, "-", "lower limit")
+        upper: float = param(1.0, "-", "upper limit")
+
+        @model_validator(mode="after")
+        def _order(self):
+            if self.lower > self.upper:
+                raise ValueError(f"lower ({self.lower}) must not exceed upper ({self.upper})")
+            return self
+
+    inputs = _U
+    outputs = _Y
+
+    def output(self, t, x, u, p):
+        return (ops.clip(u[0], p.lower, p.upper),)
+
+
+@register("mux")
+class Mux(Block):
+    """y = (u1, ..., uN): N scalars into one signal of width N."""
+
+    class Params(BlockParams):
+        n: int = param(2, "-", "number of inputs", ge=1)
+
+    def configure(self, params):
+        self.inputs = tuple(Port(f"u{i + 1}") for i in range(params.n))
+        self.outputs = (Port("y", width=params.n),)
+
+    def output(self, t, x, u, p):
+        return (np.stack(np.broadcast_arrays(*u), axis=-1),)
+
+
+@register("demux")
+class Demux(Block):
+    """(y1, ..., yN) = u: one signal of width N into N scalars."""
+
+    class Params(BlockParams):
+        n: int = param(2, "-", "width of the input", ge=1)
+
+    def configure(self, params):
+        self.inputs = (Port("u", width=params.n),)
+        self.outputs = tuple(Port(f"y{i + 1}") for i in range(params.n))
+
+    def output(self, t, x, u, p):
+        v = u[0]
+        if v.ndim == 1:  # scalar fast path: plain floats out
+            return tuple(float(e) for e in v)
+        return tuple(v[..., i] for i in range(v.shape[-1]))
+
+
+def _matrix(v: Any, name: str) -> np.ndarray:
+    a = np.atleast_2d(np.asarray(v, dtype=float))
+    if a.ndim != 2:
+        raise ValueError(f"{name} must be a matrix (a list of rows)")
+    return a
+
+
+class _Linear(Block):
+    """Shared by state_space and transfer_function: x' = A x + B u, y = C x + D u (SISO ports)."""
+
+    inputs = _U
+    outputs = _Y
+
+    def _abcd(self, params) -> tuple[np.ndarray, ...]:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def configure(self, params):
+        A, B, C, D = self._abcd(params)
+        self.states = tuple(f"x{i + 1}" for i in range(A.shape[0]))
+        self.feedthrough = {"y": ("u",)} if np.any(D != 0) else {}
+
+    def prepare(self, params, dt):
+        A, B, C, D = self._abcd(params)
+        return {"A": A.tolist(), "B": B[:, 0].tolist(), "C": C[0].tolist(), "D": float(D[0, 0])}
+
+    def derivatives(self, t, x, u, p):
+        ui = u[0]
+        out = []
+        for row, b in zip(p.A, p.B):
+            acc = b * ui
+            for a, xi in zip(row, x):
+                if a != 0.0:
+                    acc = acc + a * xi
+            out.append(acc)
+        return tuple(out)
+
+    def output(self, t, x, u, p):
+        y = p.D * u[0] if p.D != 0.0 else 0.0 * u[0]
+        for c, xi in zip(p.C, x):
+            if c != 0.0:
+                y = y + c * xi
+        return (y,)
+
+
+@register("state_space")
+class StateSpace(_Linear):
+    """x' = A x + B u, y = C x + D u (SISO); y reads u directly only where D is non-zero.
+
+    Multi-output systems: use one ``state_space`` per output row, or the plant blocks.
+    """
+
+    class Params(BlockParams):
+        A: list[list[float]] = param(..., "-", "state matrix (n x n)")
+        B: list[list[float]] = param(..., "-", "input matrix (n x 1)")
+        C: list[list[float]] = param(..., "-", "output matrix (1 x n)")
+        D: list[list[float]] = param([[0.0]], "-", "feedthrough matrix (1 x 1)")
+        x0: list[float] | None = param(None, "-", "initial state (default zeros)")
+
+        @model_validator(mode="after")
+        def _dims(self):
+            A, B, C, D = (_matrix(m, k) for m, k in ((self.A, "A"), (self.B, "B"), (self.C, "C"), (self.D, "D")))
+            n = A.shape[0]
+            if A.shape != (n, n):
+                raise ValueError(f"A must be square, got {A.shape[0]}x{A.shape[1]}")
+            if B.shape != (n, 1):
+                raise ValueError(f"B must be {n}x1 (one input), got {B.shape[0]}x{B.shape[1]}")
+            if C.shape != (1, n):
+                raise ValueError(f"C must be 1x{n} (one output), got {C.shape[0]}x{C.shape[1]}")
+            if D.shape != (1, 1):
+                raise ValueError(f"D must be 1x1, got {D.shape[0]}x{D.shape[1]}")
+            if self.x0 is not None and len(self.x0) != n:
+                raise ValueError(f"x0 must have {n} entries")
+            return self
+
+    def _abcd(self, params):
+        return tuple(_matrix(m, k) for m, k in ((params.A, "A"), (params.B, "B"), (params.C, "C"), (params.D, "D")))
+
+    def initial_state(self, p):
+        return tuple(p.x0) if p.x0 is not None else (0.0,) * len(self.states)
+
+
+@register("transfer_function")
+class TransferFunction(_Linear):
+    """Y(s)/U(s) = num(s) / den(s) (SISO, proper), realised in controllable canonical form."""
+
+    class Params(BlockParams):
+        num: list[float] = param(..., "-", "numerator coefficients, highest power first", min_length=1)
+        den: list[float] = param(..., "-", "denominator coefficients, highest power first", min_length=1)
+
+        @model_validator(mode="after")
+        def _proper(self):
+            den = np.trim_zeros(np.asarray(self.den, float), "f")
+            num = np.trim_zeros(np.asarray(self.num, float), "f")
+            if den.size == 0:
+                raise ValueError("den must not be all zeros")
+            if num.size > den.size:
+                raise ValueError("the transfer function must be proper (len(num) <= len(den))")
+            return self
+
+    def _abcd(self, params):
+        den = np.trim_zeros(np.asarray(params.den, float), "f")
+        num = np.trim_zeros(np.asarray(params.num, float), "f")
+        if den.size == 1:  # a pure gain
+            return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[0] / den[0] if num.size else 0.0]])
+        A, B, C, D = _sig.tf2ss(num if num.size else [0.0], den)
+        return A, B, C, D

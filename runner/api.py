@@ -1,0 +1,35 @@
+"""The Python entry points: load a diagram, compile it, run it.
+
+>>> from runner.api import simulate
+>>> res = simulate({"name": "decay", "sim": {"t_end": 1.0, "dt": 0.01},
+...                 "blocks": {"i": {"type": "integrator", "params": {"x0": 1.0}},
+...                            "g": {"type": "gain", "params": {"k": -1.0}}},
+...                 "connections": [{"from": "i.y", "to": "g.u"}, {"from": "g.y", "to": "i.u"}]})
+>>> round(float(res["i.y"][-1, 0]), 6)
+0.367879
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from .diagram import System, load
+from .engine import compile_system, run
+from .results import Results
+
+__all__ = ["load", "simulate", "System", "Results"]
+
+
+def simulate(diagram: str | Path | dict | System, *, sets: dict[str, Any] | None = None,
+             t_end: float | None = None, dt: float | None = None, seed: int | None = None,
+             scalar: bool | None = None, log: list[str] | None = None, recorder=None,
+             progress=None) -> Results:
+    """Run a diagram (path, YAML text, dict or loaded System) and return its :class:`Results`.
+
+    ``scalar=None`` picks the float fast path for a single scenario; ``False`` forces arrays of
+    shape (1,). The run never raises on divergence: check ``res.status`` / ``res.message``.
+    """
+    system = diagram if isinstance(diagram, System) else load(diagram, sets=sets, t_end=t_end, dt=dt, seed=seed)
+    comp = compile_system(system, scalar=scalar, log=log)
+    return run(comp, recorder=recorder, progress=progress)

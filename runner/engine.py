@@ -1,0 +1,576 @@
+"""Compile a :class:`~runner.diagram.System` into one generated Python loop and run it.
+
+Everything that can be decided once is decided here, before the loop: the evaluation order
+(:func:`runner.graph.schedule`), which outputs each solver stage needs, the parameter namespaces,
+the noise streams, the recording buffers. The loop itself is generated source with one local
+variable per state and per signal, calling each block's pure functions directly: no graph, dict
+or pydantic work per step. Print it with ``blockrun graph --code``.
+
+One scenario runs on Python floats (batch shape ``()``, the fast path); a batch of ``B`` variants
+runs the same block code on arrays of shape ``(B,)``. Results always carry the batch axis.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import math
+import signal as _signal
+import time
+import zlib
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any, Callable
+
+import numpy as np
+
+from .block import EVERY_STEP, Block
+from .diagram import System
+from .errors import SimulationError
+from .graph import Unit, schedule
+from .results import Results
+from .solvers import get_solver
+
+__all__ = ["compile_system", "Compiled", "run"]
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.shape(a) == np.shape(b) and bool(np.array_equal(a, b))
+    try:
+        return bool(a == b)
+    except Exception:
+        return a is b
+
+
+def _merge_params(block: Block, prepared: list[dict[str, Any]], scalar: bool) -> SimpleNamespace:
+    """One namespace: values equal across variants stay as they are, others stack to (B, ...)."""
+    if scalar or len(prepared) == 1:
+        return SimpleNamespace(**prepared[0])
+    merged = {}
+    for key in prepared[0]:
+        vals = [p[key] for p in prepared]
+        if all(_same(vals[0], v) for v in vals[1:]):
+            merged[key] = vals[0]
+        else:
+            try:
+                merged[key] = np.asarray(vals, dtype=float)
+            except (TypeError, ValueError):
+                raise SimulationError(
+                    f"block {block.name}: parameter {key!r} differs across the batch but is not numeric; "
+                    "run those variants separately") from None
+    return SimpleNamespace(**merged)
+
+
+def _as_state(values: list[Any], scalar: bool) -> Any:
+    if scalar:
+        v = values[0]
+        return float(v) if np.ndim(v) == 0 else np.array(v, dtype=float)
+    return np.array([np.asarray(v, dtype=float) for v in values])
+
+
+def stream_seed(run_seed: int, block_path: str, own_seed: int | None) -> np.random.SeedSequence:
+    """A block's noise stream: its own seed if it has one, else the run seed keyed by its path.
+
+    Keyed by the block's path, so adding a block never changes another block's noise.
+    """
+    if own_seed is not None:
+        return np.random.SeedSequence(int(own_seed))
+    return np.random.SeedSequence(int(run_seed), spawn_key=(zlib.crc32(block_path.encode()),))
+
+
+@dataclass
+class _Rec:
+    name: str  # block.port
+    var: str  # local variable in the generated code
+    shape: tuple[int, ...]
+    block: str
+    port: str
+
+
+@dataclass
+class Compiled:
+    system: System
+    source: str
+    chunk_fn: Callable
+    final_fn: Callable
+    state_init: list[Any]
+    state_names: list[str]  # names of the leading entries of the state list (x.., d..)
+    n_cont: int
+    records: list[_Rec]
+    scalar: bool
+    B: int
+    N: int
+    L: int
+    noise_blocks: list[tuple[str, int, list[tuple[np.random.Generator, list[int]]]]]
+    units: list[Unit]
+    layout: list[tuple[str, str, str]] = field(default_factory=list)  # (block, state, kind)
+
+
+def compile_system(system: System, *, scalar: bool | None = None, log: list[str] | None = None) -> Compiled:
+    """Generate and compile the step loop of ``system``."""
+    sim = system.sim
+    tab = get_solver(sim.solver)
+    B = system.batch
+    if scalar is None:
+        scalar = B == 1
+    if scalar and B != 1:
+        raise ValueError("the scalar fast path runs one scenario only")
+    h = sim.dt
+    N = int(round(sim.t_end / h))
+    L = sim.log_every
+    blocks = system.blocks
+    names = list(blocks)
+    bidx = {n: i for i, n in enumerate(names)}
+
+    # --- locals: states, signals ---------------------------------------------------------
+    g: dict[str, Any] = {"math": math, "np": np}
+    state_vars: list[str] = []
+    state_init: list[Any] = []
+    layout: list[tuple[str, str, str]] = []
+    xvars: dict[str, list[str]] = {}  # block -> continuous state locals
+    dvars: dict[str, list[str]] = {}
+    nx_ = nd_ = 0
+    namespaces: dict[str, SimpleNamespace] = {}
+    for n in names:
+        b = blocks[n]
+        per_variant = [b.prepare(pv, h) for pv in system.block_params[n]]
+        namespaces[n] = _merge_params(b, per_variant, scalar)
+        vns = [SimpleNamespace(**p) for p in per_variant]
+        xi = [b.initial_state(v) for v in vns]
+        di = [b.initial_discrete_state(v) for v in vns]
+        if any(len(v) != len(b.states) for v in xi):
+            raise SimulationError(f"block {n}: initial_state gives {len(xi[0])} values for "
+                                  f"{len(b.states)} states")
+        if any(len(v) != len(b.discrete_states) for v in di):
+            raise SimulationError(f"block {n}: initial_discrete_state gives {len(di[0])} values for "
+                                  f"{len(b.discrete_states)} discrete states")
+        xvars[n], dvars[n] = [], []
+        for j, sname in enumerate(b.states):
+            v = f"x{nx_}"
+            nx_ += 1
+            xvars[n].append(v)
+            state_vars.append(v)
+            state_init.append(_as_state([x[j] for x in xi], scalar))
+            layout.append((n, sname, "continuous"))
+    n_cont = nx_
+    for n in names:
+        b = blocks[n]
+        vns = [SimpleNamespace(**b.prepare(pv, h)) for pv in system.block_params[n]]
+        di = [b.initial_discrete_state(v) for v in vns]
+        for j, sname in enumerate(b.discrete_states):
+            v = f"d{nd_}"
+            nd_ += 1
+            dvars[n].append(v)
+            state_vars.append(v)
+            state_init.append(_as_state([d[j] for d in di], scalar))
+            layout.append((n, sname, "discrete"))
+
+    batch_shape: tuple[int, ...] = () if scalar else (B,)
+    sig: dict[tuple[str, str], str] = {}
+    sig_init: list[Any] = []
+    sig_vars: list[str] = []
+    for n in names:
+        for q in blocks[n].outputs:
+            v = f"s{len(sig_vars)}"
+            sig[(n, q.name)] = v
+            sig_vars.append(v)
+            shape = batch_shape + q.shape
+            sig_init.append(0.0 if shape == () else np.zeros(shape))
+    driver = system.driver_of()
+
+    def utuple(n: str) -> str:
+        ins = [sig[driver[(n, q.name)]] for q in blocks[n].inputs]
+        return "(" + "".join(f"{v}, " for v in ins) + ")" if ins else "_E"
+
+    def xtuple(n: str, stage: int) -> str:
+        xs = [v if stage == 0 else "y" + v[1:] for v in xvars[n]] + dvars[n]
+        return "(" + "".join(f"{v}, " for v in xs) + ")" if xs else "_E"
+
+    for n in names:
+        i = bidx[n]
+        b = blocks[n]
+        g[f"F{i}"] = b.output
+        g[f"P{i}"] = namespaces[n]
+        if b.states:
+            g[f"D{i}"] = b.derivatives
+        if b.discrete_states:
+            g[f"U{i}"] = b.update
+    g["_E"] = ()
+
+    # --- noise -------------------------------------------------------------------------
+    noise_blocks = []
+    nvar: dict[str, list[str]] = {}
+    nn = 0
+    for n in names:
+        b = blocks[n]
+        if not b.noise:
+            continue
+        groups: dict[tuple, list[int]] = {}
+        for vi, pv in enumerate(system.block_params[n]):
+            own = getattr(pv, "seed", None)
+            key = (own, None if own is not None else system.variant_seeds[vi])
+            groups.setdefault(key, []).append(vi)
+        gens = [(np.random.Generator(np.random.PCG64(stream_seed(k[1] or 0, n, k[0]))), cols)
+                for k, cols in groups.items()]
+        noise_blocks.append((n, len(b.noise), gens))
+        nvar[n] = [f"N{nn + j}" for j in range(len(b.noise))]
+        nn += len(b.noise)
+
+    # --- units, stages -----------------------------------------------------------------
+    units = schedule(system)
+    producer = {(u.block, o): u for u in units for o in u.outputs}
+    cont_blocks = [n for n in names if blocks[n].states]
+    needed: set[Unit] = set()
+    todo = [producer[driver[(n, q.name)]] for n in cont_blocks for q in blocks[n].inputs]
+    while todo:
+        u = todo.pop()
+        if u in needed:
+            continue
+        needed.add(u)
+        todo.extend(producer[driver[(u.block, i)]] for i in u.feedthrough)
+
+    def held(u: Unit) -> bool:  # discrete-only block, output from the held state
+        b = blocks[u.block]
+        return bool(b.discrete_states) and not b.states and not u.feedthrough
+
+    def call_unit(u: Unit, stage: int, tvar: str) -> str:
+        b = blocks[u.block]
+        i = bidx[u.block]
+        tgt = [sig[(u.block, o)] if o in u.outputs else "_" for o in b.output_names()]
+        lhs = ", ".join(tgt) + ","
+        extra = f", w{i}" if b.noise else ""
+        return f"{lhs} = F{i}({tvar}, {xtuple(u.block, stage)}, {utuple(u.block)}, P{i}{extra})"
+
+    recs: list[_Rec] = []
+    patterns = log if log is not None else system.log
+    for n in names:
+        for q in blocks[n].outputs:
+            full = f"{n}.{q.name}"
+            if patterns is None or any(fnmatch.fnmatchcase(full, p) for p in patterns) or any(
+                    fnmatch.fnmatchcase(a, p) for a, t in system.aliases.items() if t == full
+                    for p in patterns):
+                recs.append(_Rec(full, sig[(n, q.name)], q.shape, n, q.name))
+
+    lines: list[str] = []
+    emit = lines.append
+
+    def stage0(ind: str, tvar: str, with_noise_index: bool) -> None:
+        for n in names:
+            if blocks[n].noise:
+                idx = "i" if with_noise_index else "-1"
+                emit(f"{ind}w{bidx[n]} = (" + "".join(f"{v}[{idx}], " for v in nvar[n]) + ")")
+        for u in units:
+            emit(ind + call_unit(u, 0, tvar))
+
+    def log_rows(ind: str, row: str) -> None:
+        for r_i, r in enumerate(recs):
+            emit(f"{ind}R{r_i}[{row}] = {r.var}")
+
+    unpack = ", ".join(state_vars + sig_vars)
+    # the chunk function
+    emit("def _chunk(k0, k1, S, NZ, R):")
+    if state_vars or sig_vars:
+        emit(f"    {unpack}, = S")
+    if nn:
+        emit("    " + ", ".join(f"N{j}" for j in range(nn)) + ", = NZ")
+    if recs:
+        emit("    " + ", ".join(f"R{j}" for j in range(len(recs))) + ", = R")
+    for key in sorted(g):
+        if key[0] in "FDUP" and key[1:].isdigit():
+            emit(f"    {key} = _G_{key}")
+    emit("    k = k0")
+    emit("    try:")
+    emit("        for k in range(k0, k1):")
+    ind = " " * 12
+    emit(f"{ind}t = k * {h!r}")
+    if nn:
+        emit(f"{ind}i = k - k0")
+    stage0(ind, "t", True)
+    # logging
+    if recs:
+        if L == 1:
+            log_rows(ind, "k")
+        else:
+            emit(f"{ind}if not k % {L}:")
+            emit(f"{ind}    j = k // {L}")
+            log_rows(ind + "    ", "j")
+    # discrete updates (stage-0 inputs; committed after the continuous step)
+    for n in names:
+        b = blocks[n]
+        if not b.discrete_states:
+            continue
+        i = bidx[n]
+        period = 1 if b.sample_time == EVERY_STEP else int(round(b.sample_time / h))
+        extra = f", w{i}" if b.noise else ""
+        tmp = ", ".join("e" + v[1:] for v in dvars[n]) + ","
+        call = f"{tmp} = U{i}(t, {xtuple(n, 0)}, {utuple(n)}, P{i}{extra})"
+        if period == 1:
+            emit(ind + call)
+        else:
+            emit(f"{ind}if not k % {period}:")
+            emit(f"{ind}    {call}")
+    # continuous stages
+    s_count = tab.stages
+    kv = lambda s, v: f"k{s}_{v[1:]}"  # noqa: E731
+    if cont_blocks:
+        for n in cont_blocks:
+            i = bidx[n]
+            lhs = ", ".join(kv(0, v) for v in xvars[n]) + ","
+            emit(f"{ind}{lhs} = D{i}(t, {xtuple(n, 0)}, {utuple(n)}, P{i})")
+        last_c: dict[Unit, float] = {u: 0.0 for u in units}
+        for s in range(1, s_count):
+            cs = tab.c[s]
+            tvar = f"t{s}"
+            emit(f"{ind}{tvar} = t + {cs * h!r}")
+            for n in cont_blocks:
+                for v in xvars[n]:
+                    terms = [f"{tab.a[s][j] * h!r} * {kv(j, v)}" for j in range(s) if tab.a[s][j] != 0.0]
+                    emit(f"{ind}y{v[1:]} = {v}" + "".join(f" + {tm}" for tm in terms))
+            for u in units:
+                if u not in needed or held(u):
+                    continue
+                if blocks[u.block].time_only and last_c[u] == cs:
+                    continue
+                last_c[u] = cs
+                emit(ind + call_unit(u, s, tvar))
+            for n in cont_blocks:
+                i = bidx[n]
+                lhs = ", ".join(kv(s, v) for v in xvars[n]) + ","
+                emit(f"{ind}{lhs} = D{i}({tvar}, {xtuple(n, s)}, {utuple(n)}, P{i})")
+        for n in cont_blocks:
+            for v in xvars[n]:
+                terms = [f"{tab.b[j] * h!r} * {kv(j, v)}" for j in range(s_count) if tab.b[j] != 0.0]
+                emit(f"{ind}{v} = {v}" + "".join(f" + {tm}" for tm in terms))
+    for n in names:
+        for v in dvars[n]:
+            emit(f"{ind}{v} = e{v[1:]}")
+    emit("        k = k1")
+    emit("    except BaseException as exc:")
+    emit(f"        S[:] = ({unpack},)" if (state_vars or sig_vars) else "        pass")
+    emit("        return k, exc")
+    emit(f"    S[:] = ({unpack},)" if (state_vars or sig_vars) else "    pass")
+    emit("    return k, None")
+    # the final output evaluation at t_end (no step after it)
+    emit("")
+    emit("def _final(k, S, NZ, R):")
+    if state_vars or sig_vars:
+        emit(f"    {unpack}, = S")
+    if nn:
+        emit("    " + ", ".join(f"N{j}" for j in range(nn)) + ", = NZ")
+    if recs:
+        emit("    " + ", ".join(f"R{j}" for j in range(len(recs))) + ", = R")
+    for key in sorted(g):
+        if key[0] in "FDUP" and key[1:].isdigit():
+            emit(f"    {key} = _G_{key}")
+    emit(f"    t = k * {h!r}")
+    emit("    i = 0")
+    stage0("    ", "t", True)
+    if recs:
+        emit(f"    if not k % {L}:")
+        log_rows("        ", f"k // {L}")
+    emit(f"    S[:] = ({unpack},)" if (state_vars or sig_vars) else "    pass")
+
+    src = "\n".join(lines) + "\n"
+    glb = {("_G_" + k if (k[0] in "FDUP" and k[1:].isdigit()) else k): v for k, v in g.items()}
+    code = compile(src, f"<blockrun:{system.name}>", "exec")
+    exec(code, glb)  # noqa: S102 - our own generated source, never text from a diagram
+    for n in names:  # the noise tuple locals must exist in _final even without noise
+        pass
+    comp = Compiled(system=system, source=src, chunk_fn=glb["_chunk"], final_fn=glb["_final"],
+                    state_init=state_init + sig_init, state_names=state_vars, n_cont=n_cont,
+                    records=recs, scalar=scalar, B=B, N=N, L=L, noise_blocks=noise_blocks,
+                    units=units, layout=layout)
+    _dry_run(comp, namespaces, xvars, dvars, sig, driver, batch_shape)
+    return comp
+
+
+def _dry_run(comp: Compiled, namespaces, xvars, dvars, sig, driver, batch_shape) -> None:
+    """Call every function once at t = 0 and check what it returns (lengths, shapes)."""
+    system = comp.system
+    values = dict(zip(comp.state_names, comp.state_init[: len(comp.state_names)]))
+    sigval = {k: comp.state_init[len(comp.state_names) + i] for i, k in enumerate(sig)}
+    for u in comp.units:
+        b = system.blocks[u.block]
+        x = tuple(values[v] for v in xvars[u.block] + dvars[u.block])
+        uu = tuple(sigval[driver[(u.block, q.name)]] for q in b.inputs)
+        args = (0.0, x, uu, namespaces[u.block])
+        if b.noise:
+            args += ((0.0,) * len(b.noise) if not batch_shape else tuple(np.zeros(batch_shape) for _ in b.noise),)
+        try:
+            y = b.output(*args)
+        except Exception as e:  # a broken block: say which
+            raise SimulationError(f"block {u.block} ({b.type_name}): output failed at t = 0: "
+                                  f"{type(e).__name__}: {e}") from e
+        if not isinstance(y, (tuple, list)) or len(y) != len(b.outputs):
+            raise SimulationError(f"block {u.block} ({b.type_name}): output must return a tuple of "
+                                  f"{len(b.outputs)} values ({', '.join(b.output_names())}), got "
+                                  f"{type(y).__name__} of length {len(y) if hasattr(y, '__len__') else '?'}")
+        for q, v in zip(b.outputs, y):
+            want = batch_shape + q.shape
+            if np.shape(v) != want and not (want == () and np.ndim(v) == 0):
+                if np.broadcast_shapes(np.shape(v), want) != want:
+                    raise SimulationError(f"block {u.block}: output {q.name} has shape {np.shape(v)}, "
+                                          f"expected {want}")
+            if (u.block, q.name) in sig and q.name in u.outputs:
+                sigval[(u.block, q.name)] = v
+        if b.states:
+            try:
+                d = b.derivatives(*args[:4])
+            except Exception as e:
+                raise SimulationError(f"block {u.block} ({b.type_name}): derivatives failed at t = 0: "
+                                      f"{type(e).__name__}: {e}") from e
+            if len(d) != len(b.states):
+                raise SimulationError(f"block {u.block}: derivatives returned {len(d)} values for "
+                                      f"{len(b.states)} states")
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def _draw(comp: Compiled, n_steps: int) -> tuple:
+    """Standard normals for the next ``n_steps`` steps: one array (or list) per noise channel."""
+    out = []
+    for _n, nch, gens in comp.noise_blocks:
+        if comp.scalar:
+            rng, _ = gens[0]
+            z = rng.standard_normal((n_steps, nch))
+            out.extend(z[:, c].tolist() for c in range(nch))
+        else:
+            z = np.empty((n_steps, nch, comp.B))
+            for rng, cols in gens:
+                z[:, :, cols] = rng.standard_normal((n_steps, nch))[:, :, None]
+            out.extend(z[:, c, :] for c in range(nch))
+    return tuple(out)
+
+
+def _block_of_exception(exc: BaseException) -> str | None:
+    tb = exc.__traceback__
+    found = None
+    while tb is not None:
+        obj = tb.tb_frame.f_locals.get("self")
+        if isinstance(obj, Block):
+            found = obj.name
+        tb = tb.tb_next
+    return found
+
+
+def run(comp: Compiled, *, recorder=None, progress: Callable[[int, int], None] | None = None,
+        chunk: int | None = None) -> Results:
+    """Run a compiled system; never raises on divergence or Ctrl-C (see ``Results.status``)."""
+    system = comp.system
+    N, L, B = comp.N, comp.L, comp.B
+    T = N // L + 1
+    rec_shape = (lambda r: (T,) + (() if comp.scalar else (B,)) + r.shape)
+    R = [np.full(rec_shape(r), np.nan) for r in comp.records]
+    S = list(comp.state_init)
+    S = [v.copy() if isinstance(v, np.ndarray) else v for v in S]
+    n_noise = sum(nch for _, nch, _ in comp.noise_blocks)
+    if chunk is None:
+        chunk = 4096 if not n_noise else int(max(64, min(4096, 4e6 // max(1, n_noise * B))))
+    status, message, stop_t, stop_b, stop_p = "ok", "", None, None, None
+    rows_kept = T
+    t_wall = time.perf_counter()
+    if recorder is not None:
+        recorder.begin(comp, R)
+    k = 0
+    rows_sent = 0
+    old = np.seterr(all="ignore")
+    try:
+        while k < N:
+            k1 = min(N, k + chunk)
+            NZ = _draw(comp, k1 - k)
+            k_stop, exc = comp.chunk_fn(k, k1, S, NZ, R)
+            if exc is not None:
+                rows_kept = (k_stop - 1) // L + 1 if k_stop > 0 else 0
+                t_stop = k_stop * system.sim.dt
+                if isinstance(exc, KeyboardInterrupt):
+                    status = "interrupted"
+                    message = f"interrupted at t = {t_stop:.6g} s (step {k_stop})"
+                else:
+                    status = "failed" if not isinstance(exc, ArithmeticError | ValueError) else "diverged"
+                    stop_b = _block_of_exception(exc)
+                    message = (f"stopped at t = {t_stop:.6g} s in block {stop_b or '?'}: "
+                               f"{type(exc).__name__}: {exc}")
+                stop_t = t_stop
+                break
+            bad = _first_bad(comp, R, S, k // L, (k1 - 1) // L + 1)
+            if bad is not None:
+                row, name, blk, port, variant = bad
+                rows_kept = row
+                status = "diverged"
+                stop_t, stop_b, stop_p = row * L * system.sim.dt, blk, port
+                var = f" (variant {variant})" if B > 1 else ""
+                message = (f"diverged at t = {stop_t:.6g} s: {name} became non-finite in block {blk}"
+                           f"{var}; results kept up to the last finite sample")
+                if row == -1:  # only a state went bad, between records
+                    rows_kept = (k1 - 1) // L + 1
+                    stop_t = k1 * system.sim.dt
+                    message = (f"diverged by t = {stop_t:.6g} s: state {name} of block {blk} became "
+                               f"non-finite{var}")
+                k = k1
+                break
+            if recorder is not None:
+                hi = (k1 - 1) // L + 1
+                recorder.write(rows_sent, hi)
+                rows_sent = hi
+            k = k1
+            if progress is not None:
+                progress(k, N)
+        else:
+            comp.final_fn(N, S, _draw(comp, 1), R)
+            bad = _first_bad(comp, R, S, (N - 1) // L + 1, T)
+            if bad is not None and bad[0] >= 0:
+                rows_kept = bad[0]
+                status = "diverged"
+                stop_t, stop_b, stop_p = bad[0] * L * system.sim.dt, bad[2], bad[3]
+                message = f"diverged at t = {stop_t:.6g} s: {bad[1]} became non-finite in block {bad[2]}"
+    except KeyboardInterrupt:
+        status = "interrupted"
+        rows_kept = min(T, k // L + 1) if k else 0
+        stop_t = k * system.sim.dt
+        message = f"interrupted at t = {stop_t:.6g} s (step {k})"
+    finally:
+        np.seterr(**old)
+    wall = time.perf_counter() - t_wall
+    steps = np.arange(rows_kept) * L
+    t = steps * system.sim.dt
+    signals = {}
+    for r, arr in zip(comp.records, R):
+        a = arr[:rows_kept]
+        if comp.scalar:
+            a = a.reshape((rows_kept, 1) + r.shape)
+        signals[r.name] = a
+    res = Results(name=system.name, t=t, signals=signals, variants=system.variants,
+                  seeds=system.variant_seeds, dt=system.sim.dt, steps=steps, status=status,
+                  message=message, stop_time=stop_t, stop_block=stop_b, stop_port=stop_p,
+                  wall_time=wall, n_steps=k if status != "ok" else N,
+                  aliases={a: t_ for a, t_ in system.aliases.items()})
+    if recorder is not None:
+        recorder.end(res, rows_sent)
+    return res
+
+
+def _first_bad(comp: Compiled, R, S, lo: int, hi: int):
+    """First non-finite recorded row in [lo, hi): (row, signal, block, port, variant) or None."""
+    best = None
+    for r, arr in zip(comp.records, R):
+        seg = arr[lo:hi]
+        fin = np.isfinite(seg.reshape(seg.shape[0], -1))
+        ok_rows = fin.all(axis=1)
+        if not ok_rows.all():
+            row = lo + int(np.argmin(ok_rows))
+            if best is None or row < best[0]:
+                cols = fin[row - lo]
+                variant = int(np.argmin(cols)) if not comp.scalar else 0
+                best = (row, r.name, r.block, r.port, variant)
+    if best is not None:
+        return best
+    for (blk, sname, _kind), v in zip(comp.layout, S[: len(comp.state_names)]):
+        if not np.all(np.isfinite(v)):
+            return (-1, f"{blk}.{sname}", blk, sname, 0)
+    return None
+
+
+def install_sigint() -> None:
+    """Make Ctrl-C raise KeyboardInterrupt (the default), even under runners that change it."""
+    _signal.signal(_signal.SIGINT, _signal.default_int_handler)

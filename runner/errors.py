@@ -1,0 +1,41 @@
+"""Errors users see: one line each, naming the file, the YAML path and what to do."""
+
+from __future__ import annotations
+
+
+class BlockrunError(Exception):
+    """Base class; ``exit_code`` is what the CLI returns."""
+
+    exit_code = 1
+
+
+class DiagramError(BlockrunError):
+    """A malformed diagram (exit code 2): ``file:line: yaml.path: problem; suggestion``."""
+
+    exit_code = 2
+
+    def __init__(self, message: str, *, file: str | None = None, path: str = "",
+                 suggestion: str = "", line: int | None = None):
+        self.message, self.file, self.path = message, file, path
+        self.suggestion, self.line = suggestion, line
+        super().__init__(self.__str__())
+
+    def located(self, file: str | None = None, line: int | None = None, prefix: str = "") -> "DiagramError":
+        """A copy with the file/line filled in and the YAML path prefixed (for subsystems)."""
+        path = f"{prefix}.{self.path}" if prefix and self.path else (prefix or self.path)
+        return DiagramError(self.message, file=self.file or file, path=path,
+                            suggestion=self.suggestion, line=self.line if self.line is not None else line)
+
+    def __str__(self) -> str:
+        where = self.file or "<diagram>"
+        if self.line is not None:
+            where += f":{self.line}"
+        path = f" {self.path}:" if self.path else ""
+        hint = f"; {self.suggestion}" if self.suggestion else ""
+        return " ".join(f"{where}:{path} {self.message}{hint}".split())
+
+
+class SimulationError(BlockrunError):
+    """A run that stopped early (divergence, exception in a block, Ctrl-C): exit code 1."""
+
+    exit_code = 1

@@ -1,0 +1,92 @@
+"""The diagram as a networkx graph: algebraic-loop detection and the evaluation order.
+
+Ports are the nodes: an edge runs from an output to each input it drives, and inside a block
+from an input to each output that reads it directly (its declared feedthrough). A cycle in this
+graph is an algebraic loop; feedback through an output that reads only the state is not.
+
+The runner evaluates *units*: a block's outputs grouped by their feedthrough set. A plant whose
+accelerations read ``u`` but whose positions do not is two units, so a controller can sit between
+its positions and its input. The order is computed once (topological generations), never per step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import networkx as nx
+
+from .errors import DiagramError
+
+
+def port_graph(system) -> nx.DiGraph:
+    g = nx.DiGraph()
+    for name, b in system.blocks.items():
+        for q in b.inputs:
+            g.add_node((name, q.name, "in"))
+        for o in b.outputs:
+            g.add_node((name, o.name, "out"))
+            for i in sorted(b.feedthrough_of(o.name)):
+                g.add_edge((name, i, "in"), (name, o.name, "out"))
+    for c in system.connections:
+        g.add_edge((c.src_block, c.src_port, "out"), (c.dst_block, c.dst_port, "in"))
+    return g
+
+
+def describe_cycle(cycle) -> str:
+    """Drake-style walk: 'a.y is connected to b.u, which is direct-feedthrough to b.y, ...'."""
+    nodes = [e[0] for e in cycle]
+    start = next((i for i, n in enumerate(nodes) if n[2] == "out"), 0)
+    nodes = nodes[start:] + nodes[:start] + [nodes[start]]
+    parts = [f"{nodes[0][0]}.{nodes[0][1]}"]
+    for a, b in zip(nodes, nodes[1:]):
+        verb = "is connected to" if a[2] == "out" else "which is direct-feedthrough to"
+        parts.append(f"{verb} {b[0]}.{b[1]}")
+    return ", ".join(parts[:1] + [p if p.startswith("which") else p for p in parts[1:]])
+
+
+def check_loops(system) -> None:
+    g = port_graph(system)
+    try:
+        cycle = nx.find_cycle(g)
+    except nx.NetworkXNoCycle:
+        return
+    ports = sorted({f"{n[0]}.{n[1]}" for e in cycle for n in e[:2]})
+    raise DiagramError(f"algebraic loop: {describe_cycle(cycle)} (ports on the cycle: {', '.join(ports)})",
+                       file=system.file, path="connections",
+                       suggestion="break it with a block that has state (an integrator, a low_pass, a delay) "
+                       "or a discrete block")
+
+
+@dataclass(frozen=True)
+class Unit:
+    """Outputs of one block that share a feedthrough set: evaluated by one call of ``output``."""
+
+    block: str
+    outputs: tuple[str, ...]
+    feedthrough: frozenset[str]
+
+
+def schedule(system) -> list[Unit]:
+    """All units in an order where every unit comes after the units its direct inputs need."""
+    units: list[Unit] = []
+    producer: dict[tuple[str, str], Unit] = {}
+    for name, b in system.blocks.items():
+        groups: dict[frozenset, list[str]] = {}
+        for o in b.output_names():
+            groups.setdefault(b.feedthrough_of(o), []).append(o)
+        for ft, outs in sorted(groups.items(), key=lambda kv: len(kv[0])):
+            u = Unit(name, tuple(outs), ft)
+            units.append(u)
+            for o in outs:
+                producer[(name, o)] = u
+    driver = system.driver_of()
+    g = nx.DiGraph()
+    g.add_nodes_from(units)
+    for u in units:
+        for i in u.feedthrough:
+            g.add_edge(producer[driver[(u.block, i)]], u)
+    index = {u: k for k, u in enumerate(units)}
+    order: list[Unit] = []
+    for gen in nx.topological_generations(g):
+        order.extend(sorted(gen, key=index.__getitem__))
+    return order
