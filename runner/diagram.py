@@ -96,6 +96,7 @@ class DiagramSpec(_Model):
     log: list[str] | None = None
     views: list[ViewSpec] | None = None
     metrics: dict[str, Any] | None = None
+    recording: dict[str, Any] | None = None  # validated by runner.recording
 
     @field_validator("blocks")
     @classmethod
@@ -145,6 +146,7 @@ class System:
     log: list[str] | None = None
     views: list[ViewSpec] | None = None
     metrics: dict[str, Any] | None = None
+    recording: dict[str, Any] | None = None
     source: str = ""  # the diagram's YAML text
     sources: dict[str, str] = field(default_factory=dict)  # every file read (subsystems too)
     spec: DiagramSpec | None = None
@@ -539,12 +541,26 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None,
     system = System(name=spec.name, file=lbl, sim=sim, blocks=blocks, connections=connections,
                     variants=variants, block_params=block_params, variant_seeds=variant_seeds,
                     aliases=aliases, log=spec.log, views=spec.views, metrics=spec.metrics,
-                    source=text, sources=flat.sources, spec=spec)
+                    recording=spec.recording, source=text, sources=flat.sources, spec=spec)
     from .graph import check_loops  # noqa: PLC0415
 
     check_loops(system)
     _check_log_patterns(system, lines)
+    for hook in _LOAD_HOOKS:  # sections validated by their own modules (recording:, metrics:)
+        hook(system, lines)
     return system
+
+
+_LOAD_HOOKS: list = []
+
+
+def add_load_hook(fn) -> None:
+    """Register ``fn(system, lines)`` to validate a section at load; raise DiagramError on problems.
+
+    ``lines.line(("recording", "rate_hz"))`` gives the line number of a YAML path.
+    """
+    if fn not in _LOAD_HOOKS:
+        _LOAD_HOOKS.append(fn)
 
 
 def _line_in(flat: _Flat, fb: _FlatBlock, loc) -> int | None:

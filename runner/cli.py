@@ -1,0 +1,300 @@
+"""The ``blockrun`` command.
+
+    blockrun DIAGRAM.yaml [--out DIR] [--set block.param=value ...] [--t-end T] [--dt H] [--seed S]
+    blockrun validate DIAGRAM.yaml
+    blockrun blocks [--json]
+    blockrun graph DIAGRAM.yaml [--code]
+    blockrun solvers
+
+Exit codes: 0 ok, 1 simulation failure (divergence, interruption), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from . import __version__
+from .errors import BlockrunError, DiagramError
+
+SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers")
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--blocks", action="append", default=[], metavar="MODULE",
+                   help="import block types from this Python module (repeatable)")
+
+
+def _diagram_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("diagram", help="the diagram YAML file")
+    p.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
+                   help="override a parameter (dotted into subsystems: ctrl.eso.b0=0.03)")
+    p.add_argument("--t-end", type=float, help="end time [s]")
+    p.add_argument("--dt", type=float, help="step [s]")
+    p.add_argument("--seed", type=int, help="seed of the random blocks")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="blockrun", description="Run block diagrams written in YAML.")
+    ap.add_argument("--version", action="version", version=f"blockrun {__version__}")
+    sub = ap.add_subparsers(dest="cmd")
+    r = sub.add_parser("run", help="run a diagram (the default command)")
+    _diagram_args(r)
+    _common(r)
+    r.add_argument("--out", help="output folder (default out/<name>/)")
+    g = r.add_mutually_exclusive_group()
+    g.add_argument("--no-rerun", action="store_true", help="do not write a rerun recording")
+    g.add_argument("--spawn", action="store_true", help="also open the native rerun viewer")
+    g.add_argument("--serve", action="store_true", help="also serve the web viewer on 127.0.0.1")
+    r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    r.add_argument("--quiet", "-q", action="store_true", help="print only errors")
+    v = sub.add_parser("validate", help="load and check a diagram without running it")
+    _diagram_args(v)
+    _common(v)
+    b = sub.add_parser("blocks", help="list every block type with ports, units and parameters")
+    b.add_argument("--json", action="store_true", help="machine-readable output")
+    _common(b)
+    gr = sub.add_parser("graph", help="print the execution order and the state layout")
+    _diagram_args(gr)
+    _common(gr)
+    gr.add_argument("--code", action="store_true", help="also print the generated step loop")
+    sub.add_parser("solvers", help="list the integrators")
+    return ap
+
+
+def _parse_sets(items: list[str]) -> dict[str, Any]:
+    from .diagram import parse_value
+
+    out = {}
+    for it in items:
+        key, eq, val = it.partition("=")
+        if not eq or not key.strip():
+            raise DiagramError(f"--set {it!r} is not of the form block.param=value",
+                               file="<command line>", suggestion="e.g. --set eso.b0=0.03")
+        out[key.strip()] = parse_value(val)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] not in SUBCOMMANDS and not argv[0].startswith("-"):
+        argv.insert(0, "run")
+    elif argv and argv[0].startswith("-") and argv[0] not in ("-h", "--help", "--version"):
+        argv.insert(0, "run")
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    if args.cmd is None:
+        ap.print_help()
+        return 2
+    try:
+        from .block import load_plugins
+
+        try:
+            load_plugins(getattr(args, "blocks", []) or [])
+        except ImportError as e:
+            raise DiagramError(f"cannot import block module: {e}", file="<command line>",
+                               suggestion="check --blocks and that the module is on PYTHONPATH") from None
+        return {"run": cmd_run, "validate": cmd_validate, "blocks": cmd_blocks, "graph": cmd_graph,
+                "solvers": cmd_solvers}[args.cmd](args)
+    except DiagramError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except BlockrunError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 1
+
+
+def _load(args):
+    from .diagram import load
+
+    return load(Path(args.diagram), sets=_parse_sets(args.set), t_end=args.t_end, dt=args.dt,
+                seed=args.seed, label=args.diagram)
+
+
+def cmd_validate(args) -> int:
+    system = _load(args)
+    n_states = sum(len(b.states) + len(b.discrete_states) for b in system.blocks.values())
+    print(f"{args.diagram}: ok ({len(system.blocks)} blocks, {len(system.connections)} connections, "
+          f"{n_states} states, batch {system.batch})")
+    return 0
+
+
+def cmd_solvers(args) -> int:
+    from .solvers import solvers
+
+    for name, tab in solvers().items():
+        print(f"{name:8s} order {tab.order}, {tab.stages} stage(s): {tab.description}")
+    return 0
+
+
+def cmd_blocks(args) -> int:
+    from .block import registry
+
+    desc = [cls.describe() for cls in registry().values()]
+    if args.json:
+        print(json.dumps(desc, indent=2, default=str))
+        return 0
+    for d in desc:
+        print(f"{d['type']}: {d['summary']}")
+        fmt = lambda ps: ", ".join(  # noqa: E731
+            f"{p['name']}" + (f"[{p['unit']}]" if p["unit"] else "") + (f"x{p['width']}" if p["width"] > 1 else "")
+            for p in ps) or "-"
+        print(f"    in:  {fmt(d['inputs'])}")
+        print(f"    out: {fmt(d['outputs'])}")
+        if d["states"] or d["discrete_states"]:
+            print(f"    states: {', '.join(d['states'] + d['discrete_states'])}")
+        for p in d["params"]:
+            dflt = "required" if p["required"] else f"= {p['default']!r}"
+            unit = f" [{p['unit']}]" if p["unit"] and p["unit"] != "-" else ""
+            desc_ = f"  {p['description']}" if p["description"] else ""
+            print(f"    {p['name']}{unit} {dflt}{desc_}")
+    return 0
+
+
+def cmd_graph(args) -> int:
+    from .engine import compile_system
+
+    system = _load(args)
+    comp = compile_system(system)
+    print(f"{system.name}: execution order (one line per evaluation unit; [ft: ...] = direct inputs)")
+    for i, u in enumerate(comp.units):
+        ft = f"  [ft: {', '.join(sorted(u.feedthrough))}]" if u.feedthrough else ""
+        print(f"  {i:3d}  {u.block}.{{{', '.join(u.outputs)}}}{ft}")
+    print("state layout:")
+    if not comp.layout:
+        print("  (no states)")
+    for i, (blk, s, kind) in enumerate(comp.layout):
+        print(f"  {i:3d}  {blk}.{s}  ({kind})")
+    if args.code:
+        print(comp.source)
+    return 0
+
+
+class _Progress:
+    """A one-line progress bar on stderr for runs longer than a couple of seconds."""
+
+    def __init__(self, enabled: bool):
+        self.enabled, self.t0, self.shown = enabled, time.perf_counter(), False
+
+    def __call__(self, k: int, n: int) -> None:
+        if not self.enabled:
+            return
+        el = time.perf_counter() - self.t0
+        if el < 2.0 and not self.shown:
+            return
+        self.shown = True
+        frac = k / max(n, 1)
+        eta = el / frac - el if frac > 0 else 0.0
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r  [{bar:<30s}] {100 * frac:5.1f}%  {el:5.1f} s, {eta:5.1f} s left")
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.shown:
+            sys.stderr.write("\n")
+
+
+def cmd_run(args) -> int:
+    from .engine import compile_system, install_sigint, run
+
+    system = _load(args)
+    out = Path(args.out) if args.out else Path("out") / system.name
+    comp = compile_system(system)
+    recorder = None
+    rec_error = None
+    if not args.no_rerun:
+        try:
+            from .recording import make_recorder
+
+            mode = "spawn" if args.spawn else ("serve" if args.serve else "file")
+            recorder = make_recorder(system, out, mode=mode)
+        except Exception as e:  # a recording that cannot be set up costs nothing else
+            rec_error = f"{type(e).__name__}: {e}"
+            recorder = None
+    install_sigint()
+    prog = _Progress(enabled=sys.stderr.isatty() and not args.quiet)
+    res = run(comp, recorder=recorder, progress=prog)
+    prog.done()
+    res.meta["diagram_file"] = args.diagram
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        npz = res.save(out)
+    except OSError as e:
+        print(f"error: cannot save results to {out}: {e.strerror}", file=sys.stderr)
+        return 1
+    extras: list[str] = []
+    metrics_table = ""
+    try:
+        from .report import after_run  # metrics and plots, when the diagram asks for them
+
+        metrics_table, extras = after_run(system, res, out, plots=not args.no_plots)
+    except ImportError:
+        pass
+    if recorder is not None:
+        rec_error = rec_error or getattr(recorder, "error", None)
+        if getattr(recorder, "path", None) and not rec_error:
+            extras.insert(0, f"recording: {recorder.path}")
+        if getattr(recorder, "address", None):
+            extras.append(f"web viewer: {recorder.address}")
+    if rec_error:
+        extras.append(f"recording not written: {rec_error}")
+    if not args.quiet:
+        print(summary(system, comp, res, npz, extras, metrics_table))
+    if recorder is not None and hasattr(recorder, "wait"):
+        recorder.wait()
+    if res.status != "ok":
+        print(f"error: {res.message}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def summary(system, comp, res, npz, extras, metrics_table: str) -> str:
+    import numpy as np
+
+    lines = []
+    steps = max(res.n_steps, 1)
+    us = 1e6 * res.wall_time / steps
+    lines.append(f"{system.name}: {res.status}  t_end {system.sim.t_end:g} s, dt {system.sim.dt:g} s, "
+                 f"{system.sim.solver}, {comp.N} steps, batch {res.batch}, seed {system.sim.seed}")
+    lines.append(f"  wall {res.wall_time:.3f} s ({us:.2f} us/step), {len(res.signals)} signals recorded")
+    if res.status != "ok":
+        lines.append(f"  {res.message}")
+    if res.batch > 1 and system.variants and system.variants[0]:
+        keys = list(system.variants[0])
+        lines.append("  variants: " + ", ".join(keys))
+        for i, v in enumerate(system.variants[:20]):
+            lines.append(f"    {i:3d}  " + "  ".join(f"{k.rsplit('.', 1)[-1]}={v[k]!r}" for k in keys))
+        if len(system.variants) > 20:
+            lines.append(f"    ... {len(system.variants) - 20} more")
+    if metrics_table:
+        lines.append(metrics_table)
+    else:
+        lines.append(f"  {'signal':32s} {'min':>11s} {'max':>11s} {'rms':>11s}")
+        shown = 0
+        for name, arr in res.signals.items():
+            if shown >= 12:
+                lines.append(f"  ... {len(res.signals) - shown} more in {npz}")
+                break
+            a = arr[:, 0] if arr.ndim >= 2 else arr
+            if a.size == 0:
+                continue
+            fin = a[np.isfinite(a)]
+            if fin.size == 0:
+                continue
+            lines.append(f"  {name:32s} {fin.min():11.4g} {fin.max():11.4g} {np.sqrt(np.mean(fin**2)):11.4g}")
+            shown += 1
+    lines.append(f"  results: {npz}")
+    lines.extend(f"  {e}" for e in extras)
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
