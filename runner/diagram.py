@@ -546,12 +546,24 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None,
 
     check_loops(system)
     _check_log_patterns(system, lines)
+    _import_section_modules()
     for hook in _LOAD_HOOKS:  # sections validated by their own modules (recording:, metrics:)
         hook(system, lines)
     return system
 
 
 _LOAD_HOOKS: list = []
+
+
+def _import_section_modules() -> None:
+    import importlib
+
+    for m in ("runner.recording", "runner.report"):
+        try:
+            importlib.import_module(m)
+        except ModuleNotFoundError as e:
+            if e.name != m:
+                raise
 
 
 def add_load_hook(fn) -> None:
