@@ -231,7 +231,9 @@ class _Linear(Block):
 
     def prepare(self, params, dt):
         A, B, C, D = self._abcd(params)
-        return {"A": A.tolist(), "B": B[:, 0].tolist(), "C": C[0].tolist(), "D": float(D[0, 0])}
+        x0 = getattr(params, "x0", None)
+        return {"A": A.tolist(), "B": B[:, 0].tolist(), "C": C[0].tolist(), "D": float(D[0, 0]),
+                "x0": None if x0 is None else [float(v) for v in x0]}
 
     def derivatives(self, t, x, u, p):
         ui = u[0]
@@ -314,3 +316,46 @@ class TransferFunction(_Linear):
             return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[0] / den[0] if num.size else 0.0]])
         A, B, C, D = _sig.tf2ss(num if num.size else [0.0], den)
         return A, B, C, D
+
+
+@register("zero_order_hold")
+class ZeroOrderHold(Block):
+    """y(t) = u(t_k) for t_k <= t < t_k + Ts: samples its input at each hit and holds it."""
+
+    class Params(BlockParams):
+        sample_time: float = param(0.01, "s", "sampling period Ts (a multiple of dt)", gt=0)
+
+    inputs = _U
+    outputs = _Y
+
+    def configure(self, params):
+        self.sample_time = params.sample_time
+
+    def output(self, t, x, u, p):
+        return (u[0],)
+
+
+@register("unit_delay")
+class UnitDelay(Block):
+    """y[k] = u[k-1]: one sample of delay (x[k+1] = u[k], y[k] = x[k]); breaks algebraic loops."""
+
+    class Params(BlockParams):
+        sample_time: float = param(0.01, "s", "sampling period Ts (a multiple of dt)", gt=0)
+        x0: float = param(0.0, "-", "output before the first sample")
+
+    inputs = _U
+    outputs = _Y
+    discrete_states = ("x",)
+    feedthrough = {}
+
+    def configure(self, params):
+        self.sample_time = params.sample_time
+
+    def initial_discrete_state(self, p):
+        return (p.x0,)
+
+    def output(self, t, x, u, p):
+        return (x[0],)
+
+    def update(self, t, x, u, p):
+        return (u[0],)

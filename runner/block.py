@@ -107,6 +107,9 @@ class Block:
     discrete_states: tuple[str, ...] = ()
     noise: tuple[str, ...] = ()
     feedthrough: dict[str, tuple[str, ...]] | None = None
+    # None: continuous. A period [s] (or EVERY_STEP): a discrete block, whose outputs are computed
+    # only at its sample hits (at the start of the step) and held in between; its update runs at
+    # each hit after the outputs, from the same inputs (Simulink's output-then-update order).
     sample_time: float | None = None
     # Units of the states, for the state layout listing (optional).
     state_units: tuple[str, ...] = ()
@@ -187,6 +190,9 @@ class Block:
                         raise TypeError(f"{type(self).__name__}: feedthrough names unknown input {i!r}")
         if self.discrete_states and self.sample_time is None:
             raise TypeError(f"{type(self).__name__}: discrete states need a sample_time")
+        if self.states and self.sample_time is not None:
+            raise TypeError(f"{type(self).__name__}: a discrete block (sample_time set) cannot have "
+                            "continuous states; split it into two blocks")
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.name!r}>"

@@ -229,9 +229,12 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
         needed.add(u)
         todo.extend(producer[driver[(u.block, i)]] for i in u.feedthrough)
 
-    def held(u: Unit) -> bool:  # discrete-only block, output from the held state
-        b = blocks[u.block]
-        return bool(b.discrete_states) and not b.states and not u.feedthrough
+    def period_of(n: str) -> int:
+        st = blocks[n].sample_time
+        return 1 if st == EVERY_STEP else int(round(st / h))
+
+    def held(u: Unit) -> bool:  # a discrete block: its outputs change only at its sample hits
+        return blocks[u.block].sample_time is not None
 
     def call_unit(u: Unit, stage: int, tvar: str) -> str:
         b = blocks[u.block]
@@ -260,7 +263,11 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
                 idx = "i" if with_noise_index else "-1"
                 emit(f"{ind}w{bidx[n]} = (" + "".join(f"{v}[{idx}], " for v in nvar[n]) + ")")
         for u in units:
-            emit(ind + call_unit(u, 0, tvar))
+            if held(u) and period_of(u.block) > 1:
+                emit(f"{ind}if not k % {period_of(u.block)}:")
+                emit(ind + "    " + call_unit(u, 0, tvar))
+            else:
+                emit(ind + call_unit(u, 0, tvar))
 
     def log_rows(ind: str, row: str) -> None:
         for r_i, r in enumerate(recs):
@@ -300,7 +307,7 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
         if not b.discrete_states:
             continue
         i = bidx[n]
-        period = 1 if b.sample_time == EVERY_STEP else int(round(b.sample_time / h))
+        period = period_of(n)
         extra = f", w{i}" if b.noise else ""
         tmp = ", ".join("e" + v[1:] for v in dvars[n]) + ","
         call = f"{tmp} = U{i}(t, {xtuple(n, 0)}, {utuple(n)}, P{i}{extra})"
