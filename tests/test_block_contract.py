@@ -1,0 +1,124 @@
+"""Every registered block honours the contract: declared feedthrough is true, floats and batches agree,
+parameters are validated. Runs over the whole registry, so a new block is checked without a new test."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from runner.block import registry
+from runner.testing import namespace
+
+# Types whose parameters have no defaults get an example here.
+EXAMPLES = {
+    "state_space": {"A": [[0, 1], [-2, -3]], "B": [[0], [1]], "C": [[1, 0]], "D": [[0.5]]},
+    "transfer_function": {"num": [1.0, 2.0], "den": [1.0, 3.0, 2.0]},
+}
+PUBLIC = sorted(k for k in registry() if not k.startswith("_"))
+
+
+def instance(type_name):
+    cls = registry()[type_name]
+    return cls("blk", cls.Params(**EXAMPLES.get(type_name, {})))
+
+
+def sample_inputs(b, rng, batch=None):
+    shape = () if batch is None else (batch,)
+    vals = []
+    for q in b.inputs:
+        s = shape + q.shape
+        v = rng.normal(size=s) * 0.3 if s else float(rng.normal() * 0.3)
+        vals.append(v)
+    return vals
+
+
+def sample_state(b, p, rng, batch=None):
+    xs = [float(rng.normal() * 0.1) for _ in b.states]
+    ds = list(b.initial_discrete_state(p))
+    if batch is not None:
+        xs = [np.full(batch, v) + rng.normal(size=batch) * 0.01 for v in xs]
+        ds = [np.broadcast_to(np.asarray(d, float), (batch,) + np.shape(d)).copy() for d in ds]
+    return tuple(xs) + tuple(ds)
+
+
+def call(fn, b, t, x, u, p, w):
+    return fn(t, x, tuple(u), p, w) if b.noise else fn(t, x, tuple(u), p)
+
+
+@pytest.mark.parametrize("type_name", PUBLIC)
+def test_declared_feedthrough_is_true(type_name):
+    """Changing an input that an output does not declare as direct leaves that output unchanged."""
+    b = instance(type_name)
+    p = namespace(b, 1e-3)
+    rng = np.random.default_rng(1)
+    w = tuple(0.3 for _ in b.noise)
+    for trial in range(5):
+        x = sample_state(b, p, rng)
+        u = sample_inputs(b, rng)
+        y0 = call(b.output, b, 0.37, x, u, p, w)
+        assert len(y0) == len(b.outputs)
+        for j, q in enumerate(b.inputs):
+            u2 = list(u)
+            u2[j] = u[j] + (1.0 + rng.random()) * (np.ones(q.shape) if q.shape else 1.0)
+            y1 = call(b.output, b, 0.37, x, u2, p, w)
+            for o, a, c in zip(b.output_names(), y0, y1):
+                if q.name not in b.feedthrough_of(o):
+                    np.testing.assert_array_equal(a, c, err_msg=f"{type_name}.{o} reads {q.name} "
+                                                  "directly but does not declare it")
+
+
+@pytest.mark.parametrize("type_name", PUBLIC)
+def test_floats_and_batches_agree(type_name):
+    """The scalar fast path (floats) and a batch of arrays give the same numbers, element by element."""
+    b = instance(type_name)
+    p = namespace(b, 1e-3)
+    rng = np.random.default_rng(2)
+    B = 3
+    xb = sample_state(b, p, rng, batch=B)
+    ub = sample_inputs(b, rng, batch=B)
+    wb = tuple(rng.normal(size=B) for _ in b.noise)
+    yb = call(b.output, b, 0.21, xb, ub, p, wb)
+    db = b.derivatives(0.21, xb, tuple(ub), p) if b.states else ()
+    ob = call(b.update, b, 0.21, xb, ub, p, wb) if b.discrete_states else ()
+    for i in range(B):
+        xi = tuple(float(v[i]) if np.ndim(v) == 1 and not b.discrete_states else v[i] for v in xb)
+        xi = tuple(float(v) if np.ndim(v) == 0 else v for v in xi)
+        ui = [float(v[i]) if np.ndim(v) == 1 else v[i] for v in ub]
+        wi = tuple(float(v[i]) for v in wb)
+        yi = call(b.output, b, 0.21, xi, ui, p, wi)
+        for o, a, c in zip(b.output_names(), yb, yi):
+            a_i = np.asarray(a)[i] if np.ndim(a) >= 1 and np.shape(a)[0] == B else a
+            np.testing.assert_allclose(a_i, c, rtol=1e-12, atol=1e-300,
+                                       err_msg=f"{type_name}.{o}: batch and float differ")
+        if b.states:
+            di = b.derivatives(0.21, xi, tuple(ui), p)
+            for a, c in zip(db, di):
+                a_i = np.asarray(a)[i] if np.ndim(a) >= 1 else a
+                np.testing.assert_allclose(a_i, c, rtol=1e-12, atol=1e-300)
+        if b.discrete_states:
+            oi = call(b.update, b, 0.21, xi, ui, p, wi)
+            for a, c in zip(ob, oi):
+                np.testing.assert_allclose(np.asarray(a)[i], c, rtol=1e-12, atol=1e-300)
+
+
+@pytest.mark.parametrize("type_name", PUBLIC)
+def test_unknown_parameters_are_rejected_and_described(type_name):
+    cls = registry()[type_name]
+    with pytest.raises(ValidationError):
+        cls.Params(**EXAMPLES.get(type_name, {}), no_such_parameter=1.0)
+    d = cls.describe()
+    assert d["type"] == type_name and d["summary"], f"{type_name} needs a docstring"
+    for prm in d["params"]:
+        assert prm["unit"] is not None
+
+
+def test_every_figure_block_type_is_registered():
+    want = {"constant", "step", "sine", "clock", "gain", "sum", "product", "integrator", "saturation",
+            "mux", "demux", "transfer_function", "state_space",
+            "iso8608_road", "bump_road", "quarter_car", "hydraulic_quarter_car", "hydraulic_force_loop",
+            "accelerometer", "potentiometer", "kalman_filter", "tracking_differentiator",
+            "extended_state_observer", "nlsef", "disturbance_rejection", "tradeoff_output", "low_pass",
+            "butterworth", "mit_rule", "envelope"}
+    missing = want - set(registry())
+    assert not missing, missing
