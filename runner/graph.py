@@ -67,24 +67,55 @@ class Unit:
 
 
 def schedule(system) -> list[Unit]:
-    """All units in an order where every unit comes after the units its direct inputs need."""
-    units: list[Unit] = []
-    producer: dict[tuple[str, str], Unit] = {}
-    for name, b in system.blocks.items():
-        groups: dict[frozenset, list[str]] = {}
-        for o in b.output_names():
-            groups.setdefault(b.feedthrough_of(o), []).append(o)
-        for ft, outs in sorted(groups.items(), key=lambda kv: len(kv[0])):
-            u = Unit(name, tuple(outs), ft)
-            units.append(u)
-            for o in outs:
-                producer[(name, o)] = u
+    """All units in an order where every unit comes after the units its direct inputs need.
+
+    A block's outputs are grouped by feedthrough set, then the groups are merged back as far as
+    the graph allows (all in one call when no loop passes through the block; else the state-only
+    outputs in one call and the rest in another), so a block is called as few times as possible.
+    """
     driver = system.driver_of()
-    g = nx.DiGraph()
-    g.add_nodes_from(units)
-    for u in units:
-        for i in u.feedthrough:
-            g.add_edge(producer[driver[(u.block, i)]], u)
+    names = list(system.blocks)
+    groups: dict[str, list[tuple[frozenset, list[str]]]] = {}
+    for name in names:
+        b = system.blocks[name]
+        by_ft: dict[frozenset, list[str]] = {}
+        for o in b.output_names():
+            by_ft.setdefault(b.feedthrough_of(o), []).append(o)
+        groups[name] = sorted(by_ft.items(), key=lambda kv: (len(kv[0]), sorted(kv[0])))
+
+    def build(parts: dict[str, list[tuple[frozenset, list[str]]]]):
+        units = [Unit(n, tuple(outs), ft) for n in names for ft, outs in parts[n]]
+        producer = {(u.block, o): u for u in units for o in u.outputs}
+        g = nx.DiGraph()
+        g.add_nodes_from(units)
+        for u in units:
+            for i in u.feedthrough:
+                g.add_edge(producer[driver[(u.block, i)]], u)
+        return units, g
+
+    def merged(gs, keep_stateless_apart: bool):
+        if keep_stateless_apart and gs and not gs[0][0]:
+            head, rest = [gs[0]], gs[1:]
+        else:
+            head, rest = [], gs
+        if len(rest) <= 1:
+            return head + rest
+        ft = frozenset().union(*(f for f, _ in rest))
+        outs = [o for _, os_ in rest for o in os_]
+        return head + [(ft, outs)]
+
+    parts = {n: list(gs) for n, gs in groups.items()}
+    for name in names:
+        if len(groups[name]) < 2:
+            continue
+        for keep_apart in (False, True):
+            trial = dict(parts)
+            trial[name] = merged(groups[name], keep_apart)
+            _, g = build(trial)
+            if nx.is_directed_acyclic_graph(g):
+                parts = trial
+                break
+    units, g = build(parts)
     index = {u: k for k, u in enumerate(units)}
     order: list[Unit] = []
     for gen in nx.topological_generations(g):

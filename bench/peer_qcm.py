@@ -1,0 +1,139 @@
+"""Benchmark: the passive quarter car under PD feedback, against a hand-written RK4 loop.
+
+    python bench/peer_qcm.py [--repeat 3] [--batch 1000]
+
+Model (the same one peer frameworks are timed on): quarter car ms 285, mus 41, Ks 17765, Cs 535,
+Kus 190125; u = -1000 zs - 500 zs' from separate gain and sum blocks; road 0.05 sin(2 pi 1.5 t);
+RK4, dt 1 ms, 20 s, every signal recorded. Prints us per step at batch 1, per-scenario us per step
+at batch 1000 (recording only ``car.zs``: a large batch records what its ``log:`` names), the
+hand-written plain-Python loop of the same equations in the same process, and peak memory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import sys
+import time
+import tracemalloc
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+from runner.diagram import load  # noqa: E402
+from runner.engine import compile_system, run  # noqa: E402
+
+MS, MUS, KS, CS, KUS = 285.0, 41.0, 17765.0, 535.0, 190125.0
+T_END, DT = 20.0, 1e-3
+
+
+def diagram(batch: int = 1) -> dict:
+    d = {
+        "name": "peer_qcm",
+        "sim": {"t_end": T_END, "dt": DT, "solver": "rk4"},
+        "blocks": {
+            "road": {"type": "sine", "params": {"amplitude": 0.05, "frequency_hz": 1.5}},
+            "car": {"type": "quarter_car", "params": {"ms": MS, "mus": MUS, "Ks": KS, "Cs": CS, "Kus": KUS}},
+            "kp": {"type": "gain", "params": {"k": -1000.0}},
+            "kd": {"type": "gain", "params": {"k": -500.0}},
+            "sum": {"type": "sum", "params": {"signs": "++"}},
+        },
+        "connections": [
+            {"from": "road.y", "to": "car.zr"}, {"from": "car.zs", "to": "kp.u"},
+            {"from": "car.zs_dot", "to": "kd.u"}, {"from": "kp.y", "to": "sum.u1"},
+            {"from": "kd.y", "to": "sum.u2"}, {"from": "sum.y", "to": "car.u"},
+        ],
+    }
+    if batch > 1:
+        d["sweep"] = {"params": {"kp.k": {"start": -1000.0, "stop": -500.0, "num": batch}}}
+        d["log"] = ["car.zs"]
+    return d
+
+
+def hand_loop(record: bool = True):
+    """Plain-Python RK4 of the same closed loop, recording the same 13 signals into arrays."""
+    n = int(round(T_END / DT))
+    h = DT
+    w = 2 * math.pi * 1.5
+    rec = [np.empty(n + 1) for _ in range(13)] if record else None
+
+    def f(t, zs, vs, zus, vus):
+        zr = 0.05 * math.sin(w * t)
+        u = -1000.0 * zs - 500.0 * vs
+        fs = KS * (zs - zus) + CS * (vs - vus)
+        return vs, (-fs + u) / MS, vus, (fs - KUS * (zus - zr) - u) / MUS, zr, u
+
+    zs = vs = zus = vus = 0.0
+    for k in range(n + 1):
+        t = k * h
+        a1, b1, c1, d1, zr, u = f(t, zs, vs, zus, vus)
+        if record:
+            r = (zr, zs, vs, zus, vus, b1, d1, zs - zus, vs - vus, KUS * (zus - zr), -1000.0 * zs, -500.0 * vs, u)
+            for arr, v in zip(rec, r):
+                arr[k] = v
+        if k == n:
+            break
+        a2, b2, c2, d2, _, _ = f(t + h / 2, zs + h / 2 * a1, vs + h / 2 * b1, zus + h / 2 * c1, vus + h / 2 * d1)
+        a3, b3, c3, d3, _, _ = f(t + h / 2, zs + h / 2 * a2, vs + h / 2 * b2, zus + h / 2 * c2, vus + h / 2 * d2)
+        a4, b4, c4, d4, _, _ = f(t + h, zs + h * a3, vs + h * b3, zus + h * c3, vus + h * d3)
+        zs += h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        vs += h / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
+        zus += h / 6 * (c1 + 2 * c2 + 2 * c3 + c4)
+        vus += h / 6 * (d1 + 2 * d2 + 2 * d3 + d4)
+    return rec
+
+
+def best(fn, repeat):
+    times, out = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--batch", type=int, default=1000)
+    args = ap.parse_args()
+    n = int(round(T_END / DT))
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+          f"numpy {np.__version__}")
+
+    comp = compile_system(load(diagram()))
+    t1, res = best(lambda: run(comp), args.repeat)
+    assert res.ok, res.message
+    th, rec = best(hand_loop, args.repeat)
+    th_norec, _ = best(lambda: hand_loop(record=False), args.repeat)
+    diff = np.max(np.abs(res["car.zs"][:, 0] - rec[1]))
+    print(f"batch 1: {1e6 * t1 / n:7.2f} us/step  ({t1:.3f} s for {n} steps, "
+          f"{len(res.signals)} signals recorded)")
+    print(f"hand-written plain-Python RK4: {1e6 * th / n:7.2f} us/step recording the same signals, "
+          f"{1e6 * th_norec / n:.2f} without recording")
+    print(f"  ratio framework / hand loop (both recording): {t1 / th:.2f}x;  max |zs difference| = {diff:.2e} m")
+
+    compb = compile_system(load(diagram(args.batch)))
+    tb, resb = best(lambda: run(compb), max(1, args.repeat - 1))
+    assert resb.ok, resb.message
+    per = 1e6 * tb / n / args.batch
+    print(f"batch {args.batch}: {1e6 * tb / n:8.2f} us/step for the batch = {per:.3f} us/step per scenario "
+          f"({'below' if per < 1e6 * th / n else 'ABOVE'} the hand loop's {1e6 * th / n:.2f})")
+    # the batch's variant 0 is the batch-1 model (kp = -1000)
+    assert np.max(np.abs(resb["car.zs"][:, 0] - res["car.zs"][:, 0])) < 1e-12
+
+    for label, c in (("batch 1", comp), (f"batch {args.batch}", compb)):
+        tracemalloc.start()
+        r = run(c)
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        recorded = sum(a.nbytes for a in r.signals.values())
+        print(f"peak memory {label}: {peak / 1e6:7.1f} MB traced; recorded arrays {recorded / 1e6:7.1f} MB; "
+              f"other {(peak - recorded) / 1e6:6.1f} MB")
+
+
+if __name__ == "__main__":
+    main()
