@@ -1,0 +1,294 @@
+"""The adaptation chain that steers the comfort/handling parameter alpha (the paper, section 4).
+
+y = zs - alpha zus is the output the ADRC regulates. The ESO's disturbance estimate f (and its
+derivative) pass through the low-pass filter T_{K,w}; the MIT rule turns T(f), T(f') into
+alpha_dot; an envelope (a Butterworth low-pass minus a threshold, then a saturation to [0, 1])
+turns alpha_dot into alpha. See paper-notes items 7-8 for why the printed rule and the literal
+"integrate alpha_dot" envelope were replaced.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Literal
+
+import numpy as np
+from scipy import signal
+
+from runner import ops
+from runner.block import Block, BlockParams, Port, param, register
+
+__all__ = [
+    "butterworth_realisation",
+    "TradeoffOutput",
+    "LowPass",
+    "Butterworth",
+    "MITRule",
+    "Envelope",
+]
+
+
+@lru_cache(maxsize=None)
+def butterworth_realisation(order: int) -> tuple[tuple[tuple[tuple[int, float], ...], ...], tuple[float, ...], tuple[float, ...]]:
+    """Controllable canonical realisation of the order-``order`` Butterworth low-pass at 1 rad/s.
+
+    Returns ``(rows, b, c)`` with the sparse rows of A (``(j, a_ij)`` pairs of the non-zero
+    entries), B and C as plain floats: x' = A x + B u, y = C x, H(0) = 1. With ``s / wc`` for
+    ``s`` the filter at cut-off ``wc`` is x' = wc (A x + B u), y = C x: every state then has the
+    scale of the output whatever ``wc`` is.
+    """
+    num, den = signal.butter(order, 1.0, btype="low", analog=True)
+    A, B, C, D = signal.tf2ss(num, den)
+    if np.any(np.abs(D) > 1e-12):  # pragma: no cover - an analog Butterworth is strictly proper
+        raise ValueError("Butterworth realisation with a direct term")
+    rows = tuple(tuple((j, float(a)) for j, a in enumerate(row) if a != 0.0) for row in A)
+    return rows, tuple(float(v) for v in B[:, 0]), tuple(float(v) for v in C[0])
+
+
+def _lti_derivatives(x, u, wc, rows, b):
+    return tuple(wc * (sum(a * x[j] for j, a in row) + bi * u) for row, bi in zip(rows, b))
+
+
+def _lti_output(x, c):
+    return sum(ci * xi for ci, xi in zip(c, x) if ci != 0.0)
+
+
+@register("tradeoff_output")
+class TradeoffOutput(Block):
+    """Controlled output y = zs - alpha zus (section 4, Fig. 2).
+
+    alpha = 0 regulates the body position (comfort); alpha = 1 regulates the suspension
+    deflection (handling).
+
+    Ports: in ``zs`` (m), ``zus`` (m), ``alpha`` (-); out ``y`` (m), reading all three. No
+    parameters, no states.
+
+    Example
+    -------
+    .. code-block:: yaml
+
+        y: {type: tradeoff_output}
+        # connections: {from: kf.zs, to: y.zs}, {from: kf.zus, to: y.zus}, {from: alpha.y, to: y.alpha}
+    """
+
+    class Params(BlockParams):
+        pass
+
+    inputs = (Port("zs", unit="m"), Port("zus", unit="m"), Port("alpha", unit="-"))
+    outputs = (Port("y", unit="m"),)
+    feedthrough = None
+
+    def output(self, t, x, u, p):
+        zs, zus, alpha = u
+        return (zs - alpha * zus,)
+
+
+@register("low_pass")
+class LowPass(Block):
+    """First-order low-pass T_{K,w}(s) = K / (tau s + 1) (section 4; the paper's 0.1 / (0.1 s + 1)).
+
+    ::
+
+        y' = (K u - y) / tau,   y_dot = y'
+
+    ``y_dot`` is the exact derivative of the output; since the filter is linear it equals the
+    filter applied to u' (paper-notes 7), so one filter on f gives both T(f) and T(f').
+
+    Parameters
+    ----------
+    K : float, -
+        DC gain (paper 0.1).
+    tau : float, s
+        Time constant (paper 0.1 s; cut-off 1/tau rad/s).
+
+    Ports: in ``u``; out ``y`` (state only), ``y_dot`` (reads ``u`` directly).
+    States: ``y`` (initially 0).
+
+    Example
+    -------
+    .. code-block:: yaml
+
+        lpf: {type: low_pass, params: {K: 0.1, tau: 0.1}}
+        # connections: {from: eso.z3, to: lpf.u}, {from: lpf.y, to: mit.Tf}, {from: lpf.y_dot, to: mit.Tf_dot}
+    """
+
+    class Params(BlockParams):
+        K: float = param(0.1, "-", "DC gain (paper: 0.1)")
+        tau: float = param(0.1, "s", "time constant (paper: 0.1 s)", gt=0)
+
+    inputs = (Port("u"),)
+    outputs = (Port("y"), Port("y_dot"))
+    states = ("y",)
+    feedthrough = {"y_dot": ("u",)}
+
+    def derivatives(self, t, x, u, p):
+        return ((p.K * u[0] - x[0]) / p.tau,)
+
+    def output(self, t, x, u, p):
+        return (x[0], (p.K * u[0] - x[0]) / p.tau)
+
+
+@register("butterworth")
+class Butterworth(Block):
+    """Butterworth low-pass of order n, cut-off wc, unit DC gain.
+
+    ::
+
+        H(s) = 1 / B_n(s / wc),    B_2(s) = s^2 + sqrt(2) s + 1, ...
+
+    realised as x' = wc (A x + B u), y = C x with (A, B, C) the controllable canonical form of
+    the 1 rad/s prototype from ``scipy.signal.butter(n, 1, analog=True)`` (states scaled like the
+    output for any wc). Used as the paper's envelope detector (section 5, paper-notes 8).
+
+    Parameters
+    ----------
+    order : int, -
+        Filter order n (1-8; default 2).
+    wc : float, rad/s
+        Cut-off (-3 dB) frequency (tuned 4 rad/s; not given in the paper).
+
+    Ports: in ``u``; out ``y`` (state only, no feedthrough).
+    States: ``x1 .. xn`` (initially 0).
+
+    Example
+    -------
+    .. code-block:: yaml
+
+        env: {type: butterworth, params: {order: 2, wc: 4.0}}
+    """
+
+    class Params(BlockParams):
+        order: int = param(2, "-", "filter order n", ge=1, le=8)
+        wc: float = param(4.0, "rad/s", "cut-off frequency", gt=0)
+
+    inputs = (Port("u"),)
+    outputs = (Port("y"),)
+    feedthrough = {}
+
+    def configure(self, params):
+        self.states = tuple(f"x{i + 1}" for i in range(params.order))
+        self._rows, self._b, self._c = butterworth_realisation(params.order)
+
+    def derivatives(self, t, x, u, p):
+        return _lti_derivatives(x, u[0], p.wc, self._rows, self._b)
+
+    def output(self, t, x, u, p):
+        return (_lti_output(x, self._c),)
+
+
+@register("mit_rule")
+class MITRule(Block):
+    """Adaptation law of alpha from the filtered disturbance (section 4, MIT rule).
+
+    Default ``form: abs`` (paper-notes 7: the printed product changes sign, while the paper
+    states alpha_dot >= 0)::
+
+        alpha_dot = rho sqrt(|T(f) T(f')|)
+
+    Other readings of the printed rule: ``signed``: alpha_dot = rho T(f) T(f') (the gradient
+    itself, half of d/dt T(f)^2); ``clipped``: alpha_dot = rho sqrt(max(T(f) T(f'), 0)).
+
+    Parameters
+    ----------
+    rho : float, s^(1/2)/(m/s^2) for ``abs``/``clipped`` (units of the product otherwise)
+        Adaptation gain (paper 200; tuned 2, paper-notes 8).
+    form : "abs" | "signed" | "clipped"
+
+    Ports: in ``Tf`` (T(f)), ``Tf_dot`` (T(f')); out ``alpha_dot`` (1/s), reading both. No states.
+
+    Example
+    -------
+    .. code-block:: yaml
+
+        mit: {type: mit_rule, params: {rho: 2.0}}
+        # connections: {from: lpf.y, to: mit.Tf}, {from: lpf.y_dot, to: mit.Tf_dot}
+    """
+
+    class Params(BlockParams):
+        rho: float = param(2.0, "-", "adaptation gain (paper: 200; tuned 2)", gt=0)
+        form: Literal["abs", "signed", "clipped"] = param(
+            "abs", "-", "abs: rho sqrt|Tf Tf'|; signed: rho Tf Tf'; clipped: rho sqrt(max(Tf Tf', 0))"
+        )
+
+    inputs = (Port("Tf", description="T(f)"), Port("Tf_dot", description="T(f')"))
+    outputs = (Port("alpha_dot", unit="1/s"),)
+    feedthrough = None
+
+    def configure(self, params):
+        self._form = params.form
+
+    def output(self, t, x, u, p):
+        prod = u[0] * u[1]
+        if self._form == "abs":
+            return (p.rho * ops.sqrt(ops.abs(prod)),)
+        if self._form == "signed":
+            return (p.rho * prod,)
+        return (p.rho * ops.sqrt(ops.maximum(prod, 0.0)),)
+
+
+@register("envelope")
+class Envelope(Block):
+    """Envelope of alpha_dot, giving alpha before its saturation to [0, 1] (section 4-5, paper-notes 8).
+
+    Default ``form: butterworth`` (the paper: "a Butterworth low-pass filter to get the signal
+    envelope")::
+
+        y = Butterworth_n(u; wc) - threshold         alpha = sat(y, 0, 1) downstream
+
+    ``form: integrate`` is the literal reading "alpha is the integral of alpha_dot"::
+
+        y = integral(u dt) - threshold
+
+    which, with alpha_dot >= 0, only grows: alpha latches at 1 and never decays.
+
+    Parameters
+    ----------
+    wc : float, rad/s
+        Cut-off of the Butterworth (not in the paper; tuned 4 rad/s).
+    order : int, -
+        Butterworth order (2).
+    threshold : float, -
+        Subtracted from the filtered value (the paper's optional threshold; paper preset 0,
+        tuned 1.7).
+    form : "butterworth" | "integrate"
+
+    Ports: in ``u`` (alpha_dot, 1/s); out ``y`` (alpha before saturation), state only.
+    States: ``x1 .. xn`` (butterworth) or ``x1`` (integrate), initially 0.
+
+    Example
+    -------
+    .. code-block:: yaml
+
+        env:   {type: envelope, params: {wc: 4.0, threshold: 1.7}}
+        alpha: {type: saturation, params: {lower: 0.0, upper: 1.0}}
+        # connections: {from: mit.alpha_dot, to: env.u}, {from: env.y, to: alpha.u}
+    """
+
+    class Params(BlockParams):
+        wc: float = param(4.0, "rad/s", "Butterworth cut-off (tuned 4 rad/s; not in the paper)", gt=0)
+        order: int = param(2, "-", "Butterworth order", ge=1, le=8)
+        threshold: float = param(1.7, "-", "subtracted from the envelope (paper: none, i.e. 0; tuned 1.7)")
+        form: Literal["butterworth", "integrate"] = param(
+            "butterworth", "-", "butterworth: low-pass envelope; integrate: the literal integral (latches)"
+        )
+
+    inputs = (Port("u", unit="1/s", description="alpha_dot"),)
+    outputs = (Port("y", unit="-", description="alpha before saturation"),)
+    feedthrough = {}
+
+    def configure(self, params):
+        self._integrate = params.form == "integrate"
+        if self._integrate:
+            self.states = ("x1",)
+            self._rows, self._b, self._c = ((),), (1.0,), (1.0,)  # x' = u, y = x
+        else:
+            self.states = tuple(f"x{i + 1}" for i in range(params.order))
+            self._rows, self._b, self._c = butterworth_realisation(params.order)
+
+    def derivatives(self, t, x, u, p):
+        if self._integrate:
+            return (u[0],)
+        return _lti_derivatives(x, u[0], p.wc, self._rows, self._b)
+
+    def output(self, t, x, u, p):
+        return (_lti_output(x, self._c) - p.threshold,)

@@ -1,0 +1,62 @@
+"""mit_rule: alpha_dot = rho sqrt(|T(f) T(f')|) and the paper's other readings."""
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from runner.testing import make, namespace, out
+
+
+def ad(b, tf, tfd):
+    return out(b, 0.0, (), (tf, tfd))[0]
+
+
+def test_hand_computed_points():
+    # Tf Tf' = 0.04 and -0.036, rho = 2 (the tuned gain)
+    b = make("mit_rule")
+    assert ad(b, 0.5, 0.08) == pytest.approx(0.4)  # 2 sqrt(0.04)
+    assert ad(b, 0.3, -0.12) == pytest.approx(0.37947331922020555)  # 2 sqrt(0.036)
+    assert ad(b, 0.0, 5.0) == 0.0
+    s = make("mit_rule", form="signed")
+    assert ad(s, 0.5, 0.08) == pytest.approx(0.08)
+    assert ad(s, 0.3, -0.12) == pytest.approx(-0.072)
+    c = make("mit_rule", form="clipped")
+    assert ad(c, 0.5, 0.08) == pytest.approx(0.4)
+    assert ad(c, 0.3, -0.12) == 0.0
+    p = make("mit_rule", rho=200.0)  # the paper's gain
+    assert ad(p, -0.01, -0.04) == pytest.approx(4.0)  # 200 sqrt(4e-4)
+
+
+def test_abs_form_is_never_negative():
+    b = make("mit_rule")
+    rng = np.random.default_rng(6)
+    tf, tfd = rng.normal(size=(2, 200))
+    y = ad(b, tf, tfd)
+    assert np.all(y >= 0) and np.all(np.isfinite(y))
+    assert np.allclose(y ** 2, 4.0 * np.abs(tf * tfd))
+
+
+def test_feedthrough_both_inputs():
+    b = make("mit_rule")
+    assert b.feedthrough_of("alpha_dot") == frozenset({"Tf", "Tf_dot"})
+    assert ad(b, 0.5, 0.08) != ad(b, 0.6, 0.08) and ad(b, 0.5, 0.08) != ad(b, 0.5, 0.09)
+
+
+@pytest.mark.parametrize("form", ["abs", "signed", "clipped"])
+def test_floats_and_batch_agree(form):
+    b = make("mit_rule", form=form)
+    tf, tfd = np.array([0.5, 0.3, -0.2, 0.0]), np.array([0.08, -0.12, -0.5, 1.0])
+    yb = ad(b, tf, tfd)
+    assert yb.shape == (4,)
+    for i in range(4):
+        yf = ad(b, float(tf[i]), float(tfd[i]))
+        assert type(yf) is float and yb[i] == pytest.approx(yf, rel=1e-15, abs=0)
+    p = namespace(b)
+    (y,) = b.output(0.0, (), (0.5, 0.08), type(p)(rho=np.array([1.0, 2.0])))
+    assert np.allclose(y, np.array([1.0, 2.0]) * ad(b, 0.5, 0.08) / 2.0)
+
+
+@pytest.mark.parametrize("bad", [{"rho": 0.0}, {"rho": -2.0}, {"form": "sqrt"}, {"gamma": 4.0}])
+def test_bad_parameters_rejected(bad):
+    with pytest.raises(ValidationError):
+        make("mit_rule", **bad)
