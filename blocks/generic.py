@@ -216,76 +216,99 @@ def _matrix(v: Any, name: str) -> np.ndarray:
 
 
 class _Linear(Block):
-    """Shared by state_space and transfer_function: x' = A x + B u, y = C x + D u (SISO ports)."""
+    """Shared by state_space and transfer_function: x' = A x + B u, y = C x + D u.
 
-    inputs = _U
-    outputs = _Y
+    ``u`` has width m (the columns of B), ``y`` width p (the rows of C). With p > 1 the block also
+    has scalar outputs ``y1..yp``, each reading ``u`` directly only if its row of D is non-zero.
+    """
 
     def _abcd(self, params) -> tuple[np.ndarray, ...]:  # pragma: no cover - overridden
         raise NotImplementedError
 
     def configure(self, params):
         A, B, C, D = self._abcd(params)
+        m, q = B.shape[1], C.shape[0]
         self.states = tuple(f"x{i + 1}" for i in range(A.shape[0]))
-        self.feedthrough = {"y": ("u",)} if np.any(D != 0) else {}
+        self.inputs = (Port("u", width=m),)
+        self.outputs = (Port("y", width=q),) + (tuple(Port(f"y{i + 1}") for i in range(q)) if q > 1 else ())
+        ft = {"y": ("u",)} if np.any(D != 0) else {}
+        if q > 1:
+            ft.update({f"y{i + 1}": ("u",) for i in range(q) if np.any(D[i] != 0)})
+        self.feedthrough = ft
 
     def prepare(self, params, dt):
         A, B, C, D = self._abcd(params)
         x0 = getattr(params, "x0", None)
-        return {"A": A.tolist(), "B": B[:, 0].tolist(), "C": C[0].tolist(), "D": float(D[0, 0]),
-                "x0": None if x0 is None else [float(v) for v in x0]}
+        return {"A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "D": D.tolist(),
+                "m": B.shape[1], "q": C.shape[0], "x0": None if x0 is None else [float(v) for v in x0]}
+
+    @staticmethod
+    def _inputs(u, p):
+        return [u[0]] if p.m == 1 else [u[0][..., j] for j in range(p.m)]
+
+    @staticmethod
+    def _row(coef_x, x, coef_u, us, like):
+        acc = 0.0 * like
+        for c, xi in zip(coef_x, x):
+            if c != 0.0:
+                acc = acc + c * xi
+        for d, ui in zip(coef_u, us):
+            if d != 0.0:
+                acc = acc + d * ui
+        return acc
 
     def derivatives(self, t, x, u, p):
-        ui = u[0]
-        out = []
-        for row, b in zip(p.A, p.B):
-            acc = b * ui
-            for a, xi in zip(row, x):
-                if a != 0.0:
-                    acc = acc + a * xi
-            out.append(acc)
-        return tuple(out)
+        us = self._inputs(u, p)
+        return tuple(self._row(row, x, b, us, us[0]) for row, b in zip(p.A, p.B))
 
     def output(self, t, x, u, p):
-        y = p.D * u[0] if p.D != 0.0 else 0.0 * u[0]
-        for c, xi in zip(p.C, x):
-            if c != 0.0:
-                y = y + c * xi
-        return (y,)
+        us = self._inputs(u, p)
+        ys = [self._row(c, x, d, us, us[0]) for c, d in zip(p.C, p.D)]
+        if p.q == 1:
+            return (ys[0],)
+        return (np.stack(np.broadcast_arrays(*ys), axis=-1), *ys)
 
 
 @register("state_space")
 class StateSpace(_Linear):
-    """x' = A x + B u, y = C x + D u (SISO); y reads u directly only where D is non-zero.
+    """x' = A x + B u, y = C x + D u; each output reads u directly only where its row of D is non-zero.
 
-    Multi-output systems: use one ``state_space`` per output row, or the plant blocks.
+    ``u`` has width m and ``y`` width p (scalar when 1); with p > 1 the rows are also the scalar
+    outputs ``y1..yp``, so a loop may close through a row whose D is zero.
+
+    .. code-block:: yaml
+
+        car: {type: state_space, params: {A: [[0, 1], [-4, -0.4]], B: [[0], [1]], C: [[1, 0]]}}
     """
 
     class Params(BlockParams):
         A: list[list[float]] = param(..., "-", "state matrix (n x n)")
-        B: list[list[float]] = param(..., "-", "input matrix (n x 1)")
-        C: list[list[float]] = param(..., "-", "output matrix (1 x n)")
-        D: list[list[float]] = param([[0.0]], "-", "feedthrough matrix (1 x 1)")
+        B: list[list[float]] = param(..., "-", "input matrix (n x m)")
+        C: list[list[float]] = param(..., "-", "output matrix (p x n)")
+        D: list[list[float]] | None = param(None, "-", "feedthrough matrix (p x m; default zeros)")
         x0: list[float] | None = param(None, "-", "initial state (default zeros)")
 
         @model_validator(mode="after")
         def _dims(self):
-            A, B, C, D = (_matrix(m, k) for m, k in ((self.A, "A"), (self.B, "B"), (self.C, "C"), (self.D, "D")))
+            A, B, C = (_matrix(m, k) for m, k in ((self.A, "A"), (self.B, "B"), (self.C, "C")))
             n = A.shape[0]
             if A.shape != (n, n):
                 raise ValueError(f"A must be square, got {A.shape[0]}x{A.shape[1]}")
-            if B.shape != (n, 1):
-                raise ValueError(f"B must be {n}x1 (one input), got {B.shape[0]}x{B.shape[1]}")
-            if C.shape != (1, n):
-                raise ValueError(f"C must be 1x{n} (one output), got {C.shape[0]}x{C.shape[1]}")
-            if D.shape != (1, 1):
-                raise ValueError(f"D must be 1x1, got {D.shape[0]}x{D.shape[1]}")
+            if B.shape[0] != n:
+                raise ValueError(f"B must have {n} rows (one per state), got {B.shape[0]}")
+            if C.shape[1] != n:
+                raise ValueError(f"C must have {n} columns (one per state), got {C.shape[1]}")
+            if self.D is not None and _matrix(self.D, "D").shape != (C.shape[0], B.shape[1]):
+                D = _matrix(self.D, "D")
+                raise ValueError(f"D must be {C.shape[0]}x{B.shape[1]}, got {D.shape[0]}x{D.shape[1]}")
             if self.x0 is not None and len(self.x0) != n:
                 raise ValueError(f"x0 must have {n} entries")
             return self
 
     def _abcd(self, params):
-        return tuple(_matrix(m, k) for m, k in ((params.A, "A"), (params.B, "B"), (params.C, "C"), (params.D, "D")))
+        A, B, C = (_matrix(m, k) for m, k in ((params.A, "A"), (params.B, "B"), (params.C, "C")))
+        D = _matrix(params.D, "D") if params.D is not None else np.zeros((C.shape[0], B.shape[1]))
+        return A, B, C, D
 
     def initial_state(self, p):
         return tuple(p.x0) if p.x0 is not None else (0.0,) * len(self.states)

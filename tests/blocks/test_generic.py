@@ -71,3 +71,29 @@ def test_integrator_and_linear_blocks():
 def test_bad_parameters_rejected(type_name, params):
     with pytest.raises(ValidationError):
         make(type_name, **params)
+
+
+def test_mimo_state_space_per_row_feedthrough_and_lsim():
+    """Two outputs: y1 = x1 (no D), y2 = x2 + u: y1 reads the state only, y2 reads u directly."""
+    from scipy import signal
+
+    from runner.api import simulate
+
+    A, B, C, D = [[0, 1], [-4, -0.4]], [[0], [1]], [[1, 0], [0, 1]], [[0], [1]]
+    ss = make("state_space", A=A, B=B, C=C, D=D)
+    assert ss.feedthrough_of("y1") == frozenset() and ss.feedthrough_of("y2") == frozenset({"u"})
+    assert ss.outputs[0].width == 2
+    # feedback through y1 (no D) is no loop; y = C x + D u checked against lsim
+    d = {"name": "mimo", "sim": {"t_end": 3.0, "dt": 1e-3},
+         "blocks": {"r": {"type": "sine", "params": {"frequency_hz": 0.5}},
+                    "e": {"type": "sum", "params": {"signs": "+-"}},
+                    "p": {"type": "state_space", "params": {"A": A, "B": B, "C": C, "D": D}}},
+         "connections": [{"from": "r.y", "to": "e.u1"}, {"from": "p.y1", "to": "e.u2"},
+                         {"from": "e.y", "to": "p.u"}]}
+    res = simulate(d)
+    # closed loop: u = r - x1  ->  x' = (A - B C1) x + B r, outputs x1 and x2 + (r - x1)
+    Acl = np.array(A, float) - np.array(B, float) @ np.array([[1.0, 0.0]])
+    Ccl = np.array([[1.0, 0.0], [-1.0, 1.0]])
+    _, y, _ = signal.lsim(signal.StateSpace(Acl, B, Ccl, [[0.0], [1.0]]), res["r.y"][:, 0], res.t)
+    np.testing.assert_allclose(res["p.y"][:, 0, :], y, atol=1e-6)
+    np.testing.assert_array_equal(res["p.y1"][:, 0], res["p.y"][:, 0, 0])
