@@ -348,9 +348,15 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
             for v in xvars[n]:
                 terms = [f"{tab.b[j] * h!r} * {kv(j, v)}" for j in range(s_count) if tab.b[j] != 0.0]
                 emit(f"{ind}{v} = {v}" + "".join(f" + {tm}" for tm in terms))
-    for n in names:
-        for v in dvars[n]:
-            emit(f"{ind}{v} = e{v[1:]}")
+    for n in names:  # commit the discrete updates, at the blocks' own sample hits
+        if not dvars[n]:
+            continue
+        commit = "; ".join(f"{v} = e{v[1:]}" for v in dvars[n])
+        if period_of(n) == 1:
+            emit(f"{ind}{commit}")
+        else:
+            emit(f"{ind}if not k % {period_of(n)}:")
+            emit(f"{ind}    {commit}")
     emit("        k = k1")
     emit("    except BaseException as exc:")
     emit(f"        S[:] = ({unpack},)" if (state_vars or sig_vars) else "        pass")

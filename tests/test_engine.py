@@ -328,3 +328,19 @@ def test_interrupt_keeps_rows(monkeypatch):
     assert "t = 0.49 s" in res.message
     assert len(res.t) == 49
     np.testing.assert_allclose(res["s.y"][:, 0], res.t)
+
+
+def test_multirate_update_across_chunk_boundaries():
+    """A unit delay at 5 steps per sample, run in chunks that do not divide by 5: same as one chunk."""
+    d = {"name": "chunks", "sim": {"t_end": 1.0, "dt": 0.001},
+         "blocks": {"s": {"type": "sine", "params": {"frequency_hz": 3.0}},
+                    "z": {"type": "unit_delay", "params": {"sample_time": 0.005}}},
+         "connections": [{"from": "s.y", "to": "z.u"}]}
+    comp = compile_system(load(d))
+    a, b = run(comp, chunk=37), run(comp, chunk=5000)
+    assert a.ok and b.ok, (a.message, b.message)
+    np.testing.assert_array_equal(a["z.y"], b["z.y"])
+    k = np.arange(len(a.t))
+    hit = (k // 5) * 5  # the output is the input sampled one period before the last hit
+    expect = np.where(hit >= 5, np.sin(2 * np.pi * 3.0 * (hit - 5) * 1e-3), 0.0)
+    np.testing.assert_allclose(a["z.y"][:, 0], expect, atol=1e-15)
