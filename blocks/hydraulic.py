@@ -152,20 +152,21 @@ class HydraulicForceLoop(Block):
         r   = Kf e + N / (gamma_h Kv v*)                                 (V)
         u   = (tau s + 1) / (tau_c s + 1) r                              (valve-lag compensation)
 
-    Derivation. The pressure equation gives F' = Ap (-beta_h dP - alpha_h Ap (zs' - zus')
-    + gamma_h x_sp v). A spool position x* = N / (gamma_h v) cancels the leakage and the flow the
-    moving piston displaces (the load-flow feed-forward); adding Kv Kf e leaves
-    F' = k (F_ref - F), a first-order force loop of rate k = Ap gamma_h v Kv Kf (about 666 1/s at
-    rest with the defaults and Ps = 10.3425 MPa). The spool follows Kv u through the valve lag
-    1 / (tau s + 1); uncompensated (tau_c = tau) that lag puts a 27 rad/s mode with damping 0.02
-    into the loop and delays the feed-forward, so the force rings and errs by kilonewtons on a
-    bump. The lead (tau s + 1) / (tau_c s + 1) cancels the lag (exactly, for the nominal valve)
-    and leaves x_sp = Kv r / (tau_c s + 1): the force loop is then tau_c s^2 + s + k (damping
-    about 0.56 with the defaults), and the linearised car with F_ref = 0 keeps the passive car's
-    modes (7.5 rad/s and 65 rad/s, damping 0.10 and 0.09). ``tau_c = tau`` with ``Kf = 3e-5`` is the plain
-    law of paper-notes (proportional plus load-flow feed-forward). The plant constants must
-    match the car's. v* uses the sign of the wanted flow N (the sign the spool will take) and a
-    floor ``v_floor Ps`` under the root so the feed-forward stays finite near |dP| = Ps.
+    Derivation. The pressure equation gives
+    F' = Ap (-beta_h dP - alpha_h Ap (zs' - zus') + gamma_h x_sp v). A spool position
+    x* = N / (gamma_h v) supplies the leakage and the flow the moving piston displaces (the
+    load-flow feed-forward); adding Kv Kf e to it leaves F' = k (F_ref - F), a first-order force
+    loop of rate k = Ap gamma_h v Kv Kf (666 1/s at rest with the defaults). But the spool follows
+    Kv u only through the valve lag 1 / (tau s + 1), 30 rad/s: fed r directly (tau_c = tau, the
+    plain law of paper-notes when Kf = 3e-5) the loop has a 27-33 rad/s mode with damping 0.02
+    and the feed-forward arrives late, so the force rings and is off by kilonewtons on a bump.
+    The lead (tau s + 1) / (tau_c s + 1) cancels the lag (exactly, for the nominal valve) and
+    leaves x_sp = Kv r / (tau_c s + 1): the force loop becomes tau_c s^2 + s + k, damping
+    1 / (2 sqrt(tau_c k)) = 0.61 (0.56 with the car attached), and with F_ref = 0 the linearised
+    closed loop keeps modes near the passive car's (7.5 and 65 rad/s against 7.6 and 71,
+    damping 0.10 and 0.09). v* takes the sign of the wanted flow N (the sign the spool will
+    take) and a floor v_floor Ps under the root, so the feed-forward stays finite near
+    |dP| = Ps. The plant constants here must match the car's.
 
     Parameters
     ----------
@@ -186,7 +187,9 @@ class HydraulicForceLoop(Block):
     -----
     inputs: ``F_ref`` (N) force command, ``dP`` (Pa) measured load pressure, ``zs_dot`` and
     ``zus_dot`` (m/s) body and wheel velocities (measured or estimated).
-    outputs: ``u`` (V) valve voltage, ``error`` (N) = F_ref - Ap dP. Both read every input.
+    outputs: ``u`` (V) valve voltage (reads every input; only F_ref and dP without the
+    feed-forward), ``error`` (N) = F_ref - Ap dP (reads
+    ``F_ref`` and ``dP``).
 
     States
     ------
@@ -236,6 +239,8 @@ class HydraulicForceLoop(Block):
 
     def configure(self, params):
         self._saturate = params.u_max is not None
+        reads = ("F_ref", "dP", "zs_dot", "zus_dot") if params.feedforward else ("F_ref", "dP")
+        self.feedthrough = {"u": reads, "error": ("F_ref", "dP")}
 
     def _r(self, u, p):
         F_ref, dP, zs_dot, zus_dot = u
