@@ -1,0 +1,107 @@
+"""potentiometer: true signal + bias + std w, one standard normal per runner step (paper-notes,
+sensors item: 0.5 mm).
+
+References: the normal law itself (mean within 5 standard errors, variance within the
+chi-square quantiles at 1e-6), and the hand form m = d + bias + std w.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+from scipy import stats
+
+from runner.api import simulate
+from runner.testing import as_batch, make, out
+
+TYPE, IN, STD = "potentiometer", "d", 0.5e-3
+
+
+def check_normal(e, mean, std):
+    """e ~ N(mean, std^2) iid: the sample mean and variance within bounds derived here."""
+    n = len(e)
+    assert abs(e.mean() - mean) < 5 * std / math.sqrt(n)
+    s2 = e.var(ddof=1)
+    lo, hi = stats.chi2.ppf([1e-6, 1 - 1e-6], n - 1) / (n - 1)
+    assert lo * std**2 < s2 < hi * std**2
+
+
+def test_default_noise_is_the_paper_notes_value():
+    s = make(TYPE)
+    assert s.params.std == STD and s.params.bias == 0.0 and s.params.seed is None
+    assert s.noise == ("w",) and s.states == () and s.sample_time is None
+
+
+def test_output_is_true_plus_bias_plus_std_w():
+    s = make(TYPE, std=2 * STD, bias=0.3 * STD)
+    for a, w in [(0.0, 0.0), (1.7, 0.0), (-0.4, 1.0), (0.02, -3.2)]:
+        (m,) = out(s, 0.0, (), (a,), w=(w,))
+        assert m == pytest.approx(a + 0.3 * STD + 2 * STD * w, rel=1e-14, abs=1e-300)
+
+
+def test_noise_statistics_match_the_parameters():
+    std, bias, n = 1.5 * STD, -0.7 * STD, 200_000
+    s = make(TYPE, std=std, bias=bias)
+    rng = np.random.default_rng(77)
+    a = np.sin(np.linspace(0, 50, n))  # any true signal
+    (m,) = out(s, 0.0, (), (a,), w=(rng.standard_normal(n),))  # the batch path, n at once
+    check_normal(m - a, bias, std)
+
+
+def test_declared_feedthrough_and_exact_pass_through():
+    s = make(TYPE)
+    assert s.feedthrough_of("m") == frozenset([IN])
+    (m0,) = out(s, 0.0, (), (0.25,), w=(0.8,))
+    (m1,) = out(s, 0.0, (), (0.25 + 0.125,), w=(0.8,))
+    assert m1 - m0 == pytest.approx(0.125, rel=1e-12)
+
+
+def test_floats_and_batch_arrays_agree():
+    s = make(TYPE, bias=0.1)
+    rng = np.random.default_rng(1)
+    a, w = rng.normal(size=6), rng.normal(size=6)
+    (mb,) = out(s, 0.0, (), (a,), w=(w,))
+    for k in range(6):
+        (mf,) = out(s, 0.0, (), (float(a[k]),), w=(float(w[k]),))
+        assert type(mf) is float and mb[k] == pytest.approx(mf, rel=1e-15, abs=0)
+    (mr,) = out(s, 0.0, (), as_batch((0.5,), 3), w=as_batch((1.0,), 3))
+    assert np.all(mr == out(s, 0.0, (), (0.5,), w=(1.0,))[0])
+
+
+@pytest.mark.parametrize("bad", [dict(std=-1e-3), dict(std="loud"), dict(seed=-2), dict(bias="x"),
+                                 dict(sigma=0.1)])
+def test_bad_parameters_rejected(bad):
+    with pytest.raises(ValidationError):
+        make(TYPE, **bad)
+
+
+def sensed(params, t_end=20.0, dt=1e-3, seed=0, second=None):
+    blocks = {"sig": {"type": "sine", "params": {"amplitude": 3 * STD, "frequency_hz": 2.0}},
+              "s": {"type": TYPE, "params": params}}
+    conns = [{"from": "sig.y", "to": f"s.d"}]
+    if second is not None:
+        blocks["s2"] = {"type": TYPE, "params": second}
+        conns.append({"from": "sig.y", "to": f"s2.d"})
+    return simulate({"name": "sensor", "sim": {"t_end": t_end, "dt": dt, "seed": seed},
+                     "blocks": blocks, "connections": conns})
+
+
+def test_through_the_runner_one_fresh_draw_per_step_and_seeds():
+    res = sensed({"seed": 4, "bias": 2 * STD}, second={"seed": 5})
+    assert res.status == "ok"
+    e = res["s.m"][:, 0] - res["sig.y"][:, 0]
+    check_normal(e, 2 * STD, STD)
+    n = len(e)
+    c = e - e.mean()
+    assert abs(np.dot(c[1:], c[:-1]) / np.dot(c, c)) < 5 / math.sqrt(n)  # white: no lag-1 correlation
+    e2 = res["s2.m"][:, 0] - res["sig.y"][:, 0]
+    assert abs(np.corrcoef(e, e2)[0, 1]) < 5 / math.sqrt(n)  # own streams, independent
+    # same own seed: same noise, whatever the run seed; another seed: other noise
+    again = sensed({"seed": 4, "bias": 2 * STD}, seed=123)
+    assert np.array_equal(again["s.m"], res["s.m"])
+    other = sensed({"seed": 6, "bias": 2 * STD})
+    assert not np.allclose(other["s.m"], res["s.m"])
+    # the per-sample std does not depend on the step
+    coarse = sensed({"seed": 4}, dt=1e-2, t_end=200.0)
+    check_normal(coarse["s.m"][:, 0] - coarse["sig.y"][:, 0], 0.0, STD)
