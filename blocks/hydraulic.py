@@ -45,20 +45,26 @@ _HYD_OUTPUTS = MECH_OUTPUTS + (
 
 @register("hydraulic_quarter_car")
 class HydraulicQuarterCar(Block):
-    """Quarter car driven by an electro-hydraulic actuator (paper, section 5.1, with the corrected
-    pressure equation of paper-notes, hydraulic item).
+    """Quarter car driven by an electro-hydraulic actuator (paper, section 5.1).
 
-    X1 = zs, X2 = zs', X3 = zus, X4 = zus', X5 = dP, X6 = x_sp
-    X2' = (-Ks (X1 - X3) - Cs (X2 - X4) + Ap X5) / ms
-    X4' = ( Ks (X1 - X3) + Cs (X2 - X4) - Kus (X3 - zr) - Cus (X4 - zr') - Ap X5) / mus
-    X5' = -beta_h X5 - alpha_h Ap (X2 - X4) + gamma_h X6 v
-    X6' = (-X6 + Kv u) / tau
-    v   = sign(Ps - sign(X6) X5) sqrt(|Ps - sign(X6) X5|)
+    The model, with the pressure equation corrected as in paper-notes (hydraulic item)::
+
+        X1 = zs, X2 = zs', X3 = zus, X4 = zus', X5 = dP, X6 = x_sp
+        X2' = (-Ks (X1 - X3) - Cs (X2 - X4) + Ap X5) / ms
+        X4' = ( Ks (X1 - X3) + Cs (X2 - X4) - Kus (X3 - zr) - Cus (X4 - zr') - Ap X5) / mus
+        X5' = -beta_h X5 - alpha_h Ap (X2 - X4) + gamma_h X6 v
+        X6' = (-X6 + Kv u) / tau
+        v   = sign(Ps - sign(X6) X5) sqrt(|Ps - sign(X6) X5|)
 
     The paper prints X5' with the valve flow inside the alpha_h Ap bracket (dimensionally wrong);
     the form above is the flow balance it derives from. The actuator force Fa = Ap X5 acts on the
     body (+) and the wheel (-), as u does in the linear car. The signed root keeps v real for any
     sign of Ps - sign(X6) X5. ``u`` reaches no output directly (it moves the spool, a state).
+
+    Step size: where |Ps - sign(X6) X5| is small (the valve held open, the pressure saturating at
+    Ps) the root's slope is unbounded and the equation is stiff. With a constant 1 V on the valve,
+    RK4 at dt = 1 ms settles on a spurious fixed point 21 % below Ps, at 0.2 ms 1 % below, at
+    0.05 ms 0.1 %: check convergence in dt for runs that saturate (paper-notes, step-size item).
 
     Parameters
     ----------
@@ -141,8 +147,10 @@ class HydraulicQuarterCar(Block):
 
 @register("hydraulic_force_loop")
 class HydraulicForceLoop(Block):
-    """Inner force loop: drives the valve voltage so the hydraulic force Ap dP tracks F_ref
-    (paper-notes, hydraulic input item: the ADRC outputs a force, this loop drives the valve).
+    """Inner force loop: the valve voltage that makes the hydraulic force Ap dP track F_ref.
+
+    Paper-notes, hydraulic input item: the ADRC outputs a force command and this loop drives
+    the valve (feeding the ADRC output straight to the valve is unstable).
 
     Law::
 

@@ -5,14 +5,18 @@ References: the normal law itself (mean within 5 standard errors, variance withi
 chi-square quantiles at 1e-6), and the hand form m = a + bias + std w.
 """
 
+import inspect
 import math
+import textwrap
 
 import numpy as np
 import pytest
+import yaml
 from pydantic import ValidationError
 from scipy import stats
 
 from runner.api import simulate
+from runner.block import get_block_class
 from runner.testing import as_batch, make, out
 
 TYPE, IN, STD = "accelerometer", "a", 0.05
@@ -105,3 +109,11 @@ def test_through_the_runner_one_fresh_draw_per_step_and_seeds():
     # the per-sample std does not depend on the step
     coarse = sensed({"seed": 4}, dt=1e-2, t_end=200.0)
     check_normal(coarse["s.m"][:, 0] - coarse["sig.y"][:, 0], 0.0, STD)
+
+
+def test_docstring_yaml_example_builds_the_block():
+    doc = inspect.getdoc(get_block_class(TYPE))
+    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
+    entries = yaml.safe_load(textwrap.dedent(snippet))
+    (spec,) = [e for e in entries.values() if e["type"] == TYPE]
+    make(TYPE, **spec.get("params", {}))

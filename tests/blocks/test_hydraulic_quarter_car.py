@@ -6,15 +6,19 @@ analytic linearisation derived here from the equations (checked against a finite
 Jacobian of the block), and a dense grid of signs and magnitudes for the root term.
 """
 
+import inspect
 import math
+import textwrap
 
 import numpy as np
 import pytest
+import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from runner.api import simulate
+from runner.block import get_block_class
 from runner.testing import as_batch, der, make, namespace, out
 
 MS, MUS, KS, CS, KUS = 285.0, 41.0, 17765.0, 535.0, 190125.0
@@ -170,8 +174,9 @@ def dense_grid():
 def test_root_term_never_nan_on_a_dense_grid_of_signs():
     car = make("hydraulic_quarter_car")
     g = dense_grid()
-    x = (np.full(len(g), 0.01), np.full(len(g), 0.1), np.zeros(len(g)), np.full(len(g), -0.2), g[:, 0], g[:, 1])
-    db = der(car, 0.0, x, (np.zeros(len(g)), np.ones(len(g))))
+    n = len(g)
+    x = (np.full(n, 0.01), np.full(n, 0.1), np.zeros(n), np.full(n, -0.2), g[:, 0], g[:, 1])
+    db = der(car, 0.0, x, (np.zeros(n), np.ones(n)))
     assert all(np.all(np.isfinite(v)) for v in db)
     # the floats path at the same points agrees (and raises nothing)
     for k in range(0, len(g), 37):
@@ -244,3 +249,11 @@ def test_floats_and_batch_arrays_agree():
         np.testing.assert_allclose([a[k] for a in db], df, rtol=1e-14, atol=0)
     yr = out(car, 0.0, as_batch((0.0,) * 4 + (1e6, 0.0), 3), as_batch((0.0, 0.0), 3))
     assert np.all(np.array(yr)[:, 0] == out(car, 0.0, (0.0,) * 4 + (1e6, 0.0), (0.0, 0.0)))
+
+
+def test_docstring_yaml_example_builds_the_block():
+    doc = inspect.getdoc(get_block_class("hydraulic_quarter_car"))
+    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
+    entries = yaml.safe_load(textwrap.dedent(snippet))
+    (spec,) = [e for e in entries.values() if e["type"] == "hydraulic_quarter_car"]
+    make("hydraulic_quarter_car", **spec.get("params", {}))
