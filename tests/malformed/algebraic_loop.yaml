@@ -11,6 +11,7 @@
 # absent: src.y
 # absent: s.u1
 # absent: out.u
+# absent: , is connected
 name: algebraic_loop
 sim: {t_end: 0.1, dt: 0.01}
 blocks:
