@@ -29,7 +29,7 @@ __all__ = [
 
 
 @lru_cache(maxsize=None)
-def butterworth_realisation(order: int) -> tuple[tuple[tuple[tuple[int, float], ...], ...], tuple[float, ...], tuple[float, ...]]:
+def butterworth_realisation(order: int) -> tuple[tuple, tuple[float, ...], tuple[float, ...]]:
     """Controllable canonical realisation of the order-``order`` Butterworth low-pass at 1 rad/s.
 
     Returns ``(rows, b, c)`` with the sparse rows of A (``(j, a_ij)`` pairs of the non-zero

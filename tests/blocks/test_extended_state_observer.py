@@ -1,12 +1,18 @@
 """extended_state_observer: hand-computed derivatives, closed-loop estimation of f, the printed sign."""
 
+import inspect
 import math
+import textwrap
 
 import numpy as np
 import pytest
+import yaml
 from pydantic import ValidationError
 
+from runner.api import simulate
+from runner.block import get_block_class
 from runner.testing import as_batch, der, make, namespace, out
+
 
 B0 = 0.0279
 
@@ -166,3 +172,62 @@ def test_floats_and_batch_agree(form):
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("extended_state_observer", **bad)
+
+
+def adrc_diagram(eso_params, t_end, f_offset=1.0, f_amp=1.0, w_c=5.0, b0=B0):
+    """The full ADRC chain in a diagram around y'' = b0 u + f, f = f_offset + f_amp sin t.
+
+    Plant from generic blocks (gain, sum, two integrators); controller td -> nlsef (gamma = 1, a PD
+    law) -> disturbance_rejection, with the ESO closing the loop.
+    """
+    return {
+        "name": "adrc_double_integrator", "sim": {"t_end": t_end, "dt": 1e-3, "solver": "rk4"},
+        "blocks": {
+            "f": {"type": "sine", "params": {"amplitude": f_amp, "frequency_hz": 1 / (2 * math.pi),
+                                             "offset": f_offset}},
+            "bu": {"type": "gain", "params": {"k": b0}},
+            "acc": {"type": "sum", "params": {"signs": "++"}},
+            "vel": {"type": "integrator"},
+            "y": {"type": "integrator"},
+            "ref": {"type": "constant", "params": {"value": 0.0}},
+            "td": {"type": "tracking_differentiator"},
+            "eso": {"type": "extended_state_observer", "params": eso_params},
+            "nlsef": {"type": "nlsef", "params": {"kp": w_c**2, "kd": 2 * w_c, "gamma1": 1.0, "gamma2": 1.0}},
+            "drs": {"type": "disturbance_rejection", "params": {"b0": b0}},
+        },
+        "connections": [
+            {"from": "drs.u", "to": "bu.u"}, {"from": "bu.y", "to": "acc.u1"}, {"from": "f.y", "to": "acc.u2"},
+            {"from": "acc.y", "to": "vel.u"}, {"from": "vel.y", "to": "y.u"},
+            {"from": "ref.y", "to": "td.v0"}, {"from": "td.v1", "to": "nlsef.v1"}, {"from": "td.v2", "to": "nlsef.v2"},
+            {"from": "y.y", "to": "eso.y"}, {"from": "drs.u", "to": "eso.u"},
+            {"from": "eso.z1", "to": "nlsef.z1"}, {"from": "eso.z2", "to": "nlsef.z2"},
+            {"from": "nlsef.u0", "to": "drs.u0"}, {"from": "eso.z3", "to": "drs.z3"},
+        ],
+    }
+
+
+def test_in_a_diagram_linear_lag_and_printed_sign():
+    wo = 20.0
+    res = simulate(adrc_diagram({"form": "linear", "w": wo, "b0": B0}, t_end=2.0 + 2 * math.pi))
+    assert res.ok, res.message
+    t, z3, f = res.t, res["eso.z3"][:, 0], res["f.y"][:, 0]
+    m = t >= 2.0
+    H = (wo / (1j + wo)) ** 3
+    assert np.max(np.abs(z3[m] - f[m])) == pytest.approx(abs(1 - H), rel=0.10)
+    # z3_dot is f' through the same filter: cos t -> amplitude |H| after the transient
+    assert np.max(np.abs(res["eso.z3_dot"][m, 0])) == pytest.approx(abs(H), rel=0.01)
+    # the nonlinear (default) observer holds a constant disturbance
+    res = simulate(adrc_diagram({}, t_end=8.0, f_amp=0.0))
+    assert res.ok and np.max(np.abs(res["eso.z3"][res.t >= 6.0, 0] - 1.0)) < 1e-3
+    # and the paper's printed sign makes the run diverge
+    res = simulate(adrc_diagram({"sign": "printed"}, t_end=2.0))
+    z1 = res["eso.z1"][:, 0]
+    assert not res.ok or not np.all(np.abs(z1[np.isfinite(z1)]) < 1e6)
+
+
+def test_docstring_yaml_example_builds_the_block():
+    doc = inspect.getdoc(get_block_class("extended_state_observer"))
+    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
+    (spec,) = [e for e in yaml.safe_load(textwrap.dedent(snippet)).values()
+               if e["type"] == "extended_state_observer"]
+    make("extended_state_observer", **spec.get("params", {}))
