@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 import yaml
 from pydantic import ValidationError
+from scipy.integrate import quad
 
+from runner.api import simulate
 from runner.block import get_block_class
 from runner.testing import make, namespace, out
 
@@ -72,3 +74,32 @@ def test_docstring_yaml_example_builds_the_block():
     snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
     (spec,) = [e for e in yaml.safe_load(textwrap.dedent(snippet)).values() if e["type"] == "mit_rule"]
     make("mit_rule", **spec.get("params", {}))
+
+
+def test_adaptation_chain_in_a_diagram_gives_the_analytic_mean():
+    # f = A sin(w t) -> T(f) = 0.1 / (0.1 s + 1) -> alpha_dot = rho sqrt|T(f) T(f)'| -> envelope.
+    # In steady state T(f) T(f)' = |T|^2 A^2 w sin(2 theta) / 2, so the mean of alpha_dot is
+    # rho |T| A sqrt(w / 2) E[sqrt|sin|], E[sqrt|sin|] = (1/pi) int_0^pi sqrt(sin x) dx; the
+    # Butterworth has unit DC gain, so the envelope's mean over a ripple period is that minus the
+    # threshold.
+    A, w, rho, thr = 5.0, 10.0, 1.0, 0.2
+    T = abs(0.1 / (0.1 * 1j * w + 1))
+    mean_sqrt_sin = quad(lambda x: np.sqrt(np.sin(x)), 0, np.pi)[0] / np.pi
+    want = rho * T * A * np.sqrt(w / 2) * mean_sqrt_sin - thr
+    res = simulate({
+        "name": "adaptation_chain", "sim": {"t_end": 8.0, "dt": 1e-3},
+        "blocks": {"f": {"type": "sine", "params": {"amplitude": A, "frequency_hz": w / (2 * np.pi)}},
+                   "lpf": {"type": "low_pass", "params": {"K": 0.1, "tau": 0.1}},
+                   "mit": {"type": "mit_rule", "params": {"rho": rho}},
+                   "env": {"type": "envelope", "params": {"wc": 4.0, "threshold": thr}},
+                   "sat": {"type": "saturation", "params": {"lower": 0.0, "upper": 1.0}}},
+        "connections": [{"from": "f.y", "to": "lpf.u"}, {"from": "lpf.y", "to": "mit.Tf"},
+                        {"from": "lpf.y_dot", "to": "mit.Tf_dot"}, {"from": "mit.alpha_dot", "to": "env.u"},
+                        {"from": "env.y", "to": "sat.u"}],
+    })
+    assert res.ok, res.message
+    m = (res.t >= 6.0) & (res.t < 6.0 + 4 * np.pi / w)  # four ripple periods (pi / w each)
+    assert np.mean(res["env.y"][m, 0]) == pytest.approx(want, rel=0.01)
+    assert np.all(res["mit.alpha_dot"][:, 0] >= 0)
+    sat = res["sat.y"][:, 0]
+    assert np.all((sat >= 0) & (sat <= 1)) and sat[0] == 0.0  # alpha starts at 0 (below threshold)
