@@ -47,7 +47,7 @@ class Expectation:
     @classmethod
     def read(cls, file: Path) -> "Expectation":
         e = cls(file=file, names=str(file))
-        for raw in file.read_text().splitlines():
+        for raw in file.read_bytes().decode("utf-8", "replace").splitlines():
             if not raw.startswith("#"):
                 break
             key, sep, value = raw[1:].strip().partition(":")

@@ -1,0 +1,5 @@
+name: binary
+blocks:
+  g: {type: gain, params: {k: ÿş}}
+inputs: {u: g.u}
+outputs: {y: g.y}
