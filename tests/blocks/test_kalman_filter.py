@@ -214,9 +214,9 @@ def diagram(t_end, dt, **kf):
 
 
 def test_in_a_diagram_held_between_hits_and_batch_matches_scalar():
-    # runner step 0.2 ms, filter 1 ms: outputs change only every 5th step (kept under 4096 steps:
-    # the engine's chunked loop loses a multi-rate discrete state across chunk boundaries)
-    res = simulate(diagram(0.8, 2e-4, sample_time=1e-3))
+    # runner step 0.2 ms, filter 1 ms: outputs change only every 5th step (10000 steps: the run
+    # crosses the engine's chunk boundaries)
+    res = simulate(diagram(2.0, 2e-4, sample_time=1e-3))
     assert res.ok, res.message
     zs = res["kf.zs"][:, 0]
     changes = np.nonzero(np.diff(zs))[0] + 1
