@@ -9,6 +9,7 @@ import pytest
 import yaml
 from pydantic import ValidationError
 
+from runner.api import simulate
 from runner.block import EVERY_STEP, get_block_class
 from runner.testing import as_batch, der, make, namespace, out, upd, x0
 
@@ -139,3 +140,21 @@ def test_docstring_yaml_example_builds_the_block():
     snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
     (spec,) = [e for e in yaml.safe_load(textwrap.dedent(snippet)).values() if e["type"] == "tracking_differentiator"]
     make("tracking_differentiator", **spec.get("params", {}))
+
+
+def test_in_a_diagram_with_its_own_step():
+    # h = 1 ms inside a 0.2 ms run: v1 changes only at the TD's hits and follows the step in the
+    # time-optimal 2 sqrt(step / r)
+    res = simulate({
+        "name": "td_step", "sim": {"t_end": 1.0, "dt": 2e-4},
+        "blocks": {"ref": {"type": "step", "params": {"t0": 0.1, "before": 0.0, "after": 0.5}},
+                   "td": {"type": "tracking_differentiator", "params": {"r": 50.0, "h": 1e-3}}},
+        "connections": [{"from": "ref.y", "to": "td.v0"}],
+    })
+    assert res.ok, res.message
+    v1 = res["td.v1"][:, 0]
+    assert np.all((np.nonzero(np.diff(v1))[0] + 1) % 5 == 0)
+    t_opt = 2 * math.sqrt(0.5 / 50.0)
+    done = res.t >= 0.1 + t_opt + 4e-3  # + 3 h0 + one hold period
+    assert np.all(np.abs(v1[done] - 0.5) < 1e-9) and np.abs(v1[res.t < 0.1 + t_opt - 2e-3] - 0.5).min() > 1e-6
+    assert np.max(v1) <= 0.5 + 50.0 * 1e-6  # overshoot within one step's travel r h^2
