@@ -519,7 +519,6 @@ class RerunRecorder:
         self._rec = rec
         rec.send_recording_name(system.name)
         self._log_static(rr)
-        rec.flush()
         self._last_send = time.perf_counter()
 
     def _selected(self, name: str) -> bool:
@@ -547,7 +546,8 @@ class RerunRecorder:
             a = self._R[s.rec_index]
             vals = a[rows] if comp.scalar else a[rows, s.column]
             rec.send_columns(s.entity, indexes=idx, columns=rr.Scalars.columns(scalars=vals))
-        rec.flush()
+        # no flush here: rerun's batcher and file writer run on their own threads, beside the
+        # simulation; a write error surfaces at the next call or at the flush in end()
         self.rows_recorded += len(rows)
         self._last_send = time.perf_counter()
 
