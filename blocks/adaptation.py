@@ -55,7 +55,7 @@ def _lti_output(x, c):
 
 @register("tradeoff_output")
 class TradeoffOutput(Block):
-    """Controlled output y = zs - alpha zus (section 4, Fig. 2).
+    """Controlled output y = zs - alpha zus (section 2, Fig. 2).
 
     alpha = 0 regulates the body position (comfort); alpha = 1 regulates the suspension
     deflection (handling).
