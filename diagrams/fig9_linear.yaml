@@ -1,0 +1,43 @@
+# Fig. 9's road (random road plus 0.1 m bumps at 7, 9, 11 s, 20 s) on the LINEAR quarter car,
+# so the adaptation can be compared with fig9.yaml without the hydraulic actuator.
+# Passive car (blue) and adaptive ADRC car (red, force u applied directly). Tuned preset.
+#
+#   blockrun diagrams/fig9_linear.yaml
+name: fig9_linear
+description: random road + bumps at 7, 9, 11 s, 20 s; passive vs adaptive ADRC on the linear plant (tuned)
+sim: {t_end: 20.0, dt: 0.0002, solver: rk4, seed: 1}
+
+blocks:
+  iso:     {type: iso8608_road, params: {Gq: 5.12e-4, n0: 0.1, v: 15.0, intensity: 0.5}}
+  bumps:   {type: bump_road, params: {bumps: [7.0, 9.0, 11.0], h: 0.1, length: 5.0, v: 15.0}}
+  road:    {type: sum, params: {signs: "++"}}
+  car:     {type: quarter_car}
+  passive: {type: quarter_car}
+  u0:      {type: constant, params: {value: 0.0}}
+  ctrl:    {type: subsystem, file: subsystems/adaptive_adrc.yaml}
+
+connections:
+  - {from: iso.zr, to: road.u1}
+  - {from: bumps.zr, to: road.u2}
+  - {from: road.y, to: car.zr}
+  - {from: road.y, to: passive.zr}
+  - {from: u0.y, to: passive.u}
+  - {from: ctrl.u, to: car.u}
+  - {from: car.zs_ddot, to: ctrl.zs_ddot}
+  - {from: car.zus_ddot, to: ctrl.zus_ddot}
+  - {from: car.deflection, to: ctrl.deflection}
+
+metrics:
+  baseline: passive
+  cars: [car]
+  alpha: ctrl.alpha
+  windows:
+    plain: [0.0, 7.0]
+    bumps: [7.0, 11.3333]
+    after: [13.0, 20.0]
+
+views:
+  - {name: body acceleration (m/s^2), signals: [passive.zs_ddot, car.zs_ddot]}
+  - {name: suspension deflection (m), signals: [passive.deflection, car.deflection]}
+  - {name: alpha, signals: [ctrl.sat.y]}
+  - {name: road (m), signals: [road.y]}

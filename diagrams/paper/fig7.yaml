@@ -1,0 +1,39 @@
+# diagrams/fig7.yaml (the tuned preset, where the figure is described) with the paper's numbers.
+# The printed numbers (b0 = 0.15, w = 0.5 rad/s, rho = 200, no envelope threshold,
+# road noise of unit intensity) with only the fixes the equations need to be well defined (the
+# corrected ESO sign and fal zone, the abs-MIT rule, the Butterworth envelope: the block defaults).
+# Parameters the paper does not print keep the tuned values. See docs/reproduction.md.
+#
+#   blockrun diagrams/paper/fig7.yaml
+name: fig7_paper
+description: ISO 8608 random road, 54 km/h, 10 s; passive vs adaptive ADRC (linear plant, paper preset)
+sim: {t_end: 10.0, dt: 0.0002, solver: rk4, seed: 1}   # RK4 at 0.2 ms, Kalman filter at 1 ms
+
+blocks:
+  road:    {type: iso8608_road, params: {Gq: 5.12e-4, n0: 0.1, v: 15.0, intensity: 1.0}}
+  car:     {type: quarter_car}                      # adaptive ADRC (red)
+  passive: {type: quarter_car}                      # spring + damper only (blue)
+  u0:      {type: constant, params: {value: 0.0}}
+  ctrl:    {type: subsystem, file: ../subsystems/adaptive_adrc.yaml,
+            params: {eso.b0: 0.15, drs.b0: 0.15, eso.w: 0.5, nlsef.w: 0.5,   # printed ADRC numbers
+                     mit.rho: 200.0, env.threshold: 0.0}}                   # rho = 200, no threshold
+
+connections:
+  - {from: road.zr, to: car.zr}
+  - {from: road.zr, to: passive.zr}
+  - {from: u0.y, to: passive.u}
+  - {from: ctrl.u, to: car.u}
+  - {from: car.zs_ddot, to: ctrl.zs_ddot}
+  - {from: car.zus_ddot, to: ctrl.zus_ddot}
+  - {from: car.deflection, to: ctrl.deflection}
+
+metrics:
+  baseline: passive
+  cars: [car]
+  alpha: ctrl.alpha
+
+views:
+  - {name: body acceleration (m/s^2), signals: [passive.zs_ddot, car.zs_ddot]}
+  - {name: suspension deflection (m), signals: [passive.deflection, car.deflection]}
+  - {name: alpha, signals: [ctrl.sat.y]}
+  - {name: road (m), signals: [road.zr]}
