@@ -74,9 +74,9 @@ AUTO_RATE_HZ = 500.0
 """The automatic recording rate [Hz] before the size budget (``max_values``) applies."""
 
 META_ROOT = "blockrun"
-PALETTE = (  # tab10: distinct on the viewer's dark background and from its blue accent
-    (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
-    (227, 119, 194), (188, 189, 34), (23, 190, 207), (31, 119, 180), (127, 127, 127),
+PALETTE = (  # matplotlib's tab10, in its order: the same colours as blockrun's PNG plots
+    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+    (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
 )
 
 
@@ -558,13 +558,12 @@ class RerunRecorder:
         if system.views:
             panels = []
             for view in system.views:
-                names = set()
+                members: list[_Series] = []  # in the order of the view's patterns
                 for pat in view.signals:
                     for s in self.series:
                         alias_of = [a for a, t in system.aliases.items() if t == s.name]
-                        if any(fnmatch.fnmatchcase(n, pat) for n in [s.name, *alias_of]):
-                            names.add(s.name)
-                members = [s for s in self.series if s.name in names]
+                        if s not in members and any(fnmatch.fnmatchcase(n, pat) for n in [s.name, *alias_of]):
+                            members.append(s)
                 if not members:
                     self._warn(f"view {view.name!r} shows no recorded signal (check log: and recording.signals)")
                 panels.append((view.name, members))

@@ -241,7 +241,7 @@ DIAGRAM = {
         {"from": "src.y", "to": "s.u1"}, {"from": "g.y", "to": "s.u2"}, {"from": "s.y", "to": "v.u"},
         {"from": "v.y", "to": "x.u"}, {"from": "x.y", "to": "g.u"},
     ],
-    # one panel with two series: colours PALETTE[0] (orange) and PALETTE[1] (green)
+    # one panel with two series: colours PALETTE[0] (blue) and PALETTE[1] (orange)
     "views": [{"name": "oscillator", "signals": ["x.y", "src.y"]}],
     "log": ["x.y", "src.y"],
 }
@@ -284,7 +284,7 @@ def test_web_viewer_renders_the_recording(tmp_path, quiet_home):
             shutil.copy(shot, Path(keep) / shot.name)
         assert img is not None and not_blank(img), f"blank page; see {shot}"
         # the two series are drawn: lines across the panel, far more than a legend dot
-        assert drawn(img), (f"series not rendered (orange {near(img, PALETTE[0])}, green "
+        assert drawn(img), (f"series not rendered (blue {near(img, PALETTE[0])}, orange "
                             f"{near(img, PALETTE[1])}: pixels, column fraction); see {shot}")
         # control: the same viewer without the recording (its welcome screen) must not pass
         page("Page.navigate", url=recorder.address.split("?", 1)[0])

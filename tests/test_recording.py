@@ -370,6 +370,12 @@ def test_views_become_the_blueprint(tmp_path):
     assert sorted(ts["position"]) == ["/v/y", "/x/y"]
     assert sorted(ts["forcing"]) == ["/g/y", "/src/y"]
     assert "Vertical" in kind_names(kinds)  # stacked rows, like a figure
+    # colours follow the order of each view's patterns (matplotlib's tab10, as in the PNG plots)
+    _, static, _ = read_back(recorder.path)
+    rgba = lambda c: ((c >> 24) & 255, (c >> 16) & 255, (c >> 8) & 255)  # noqa: E731
+    tab10 = [(31, 119, 180), (255, 127, 14)]
+    assert [rgba(static[e]["SeriesLines:colors"][-1][0]) for e in ("/x/y", "/v/y")] == tab10
+    assert [rgba(static[e]["SeriesLines:colors"][-1][0]) for e in ("/src/y", "/g/y")] == tab10
 
 
 def test_series_styling_names_units_colors(tmp_path):
