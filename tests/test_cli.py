@@ -611,3 +611,22 @@ def test_summary_keeps_stderr_clean_on_huge_values(here, capsys):
     assert err == ""
     row = next(ln for ln in out.splitlines() if ln.strip().startswith("c.y"))
     assert row.split()[1:] == ["1e+300", "1e+300", "1e+300"]  # min, max, rms
+
+
+def test_recording_too_large_is_rejected_before_allocating(here, capsys):
+    """--t-end 1e9 at dt 0.01 asks for 1e11 rows x 3 signals (2.4 TB): a clear exit-2 message
+    suggesting log_every, found at load (so `validate` says it too), not a MemoryError traceback."""
+    from tests.test_fuzz_loader import memory_ceiling
+
+    f = write(here, "ramp.yaml", RAMP)
+    for argv in (("validate", f, "--t-end", "1e9"),
+                 (f, "--t-end", "1e9", "--no-rerun", "--no-plots", "--out", here / "o")):
+        with memory_ceiling(1 << 30):
+            rc, out, err = run_cli(capsys, *argv)
+        assert rc == 2, (argv, out, err)
+        lines = err.splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: "), err
+        assert "log_every" in lines[0]
+    # the same run, recorded every 1e7 steps, is fine to load (1e4 rows)
+    rc, out, err = run_cli(capsys, "validate", f, "--t-end", "1e9", "--set", "sim.log_every=10000000")
+    assert rc == 0, err

@@ -433,3 +433,15 @@ def test_dict_with_unrepresentable_value_is_rejected():
     loads_or_rejects({"name": "x", "blocks": {"g": {"type": "gain", "params": {"k": object()}}}})
     with pytest.raises(DiagramError):
         load({"name": "x", "blocks": {"g": {"type": "gain", "params": {"k": object()}}}})
+
+
+@pytest.mark.parametrize("block, params", [
+    ("mux", {"n": 10**9}),
+    ("demux", {"n": 10**20}),
+    ("mux", {"n": 1e12}),  # an integral float is accepted as an int by pydantic
+])
+def test_absurd_widths_are_rejected_not_built(block, params):
+    """A typo like `n: 1000000000` must be a DiagramError, not a billion ports (or an OOM kill)."""
+    with memory_ceiling(256 << 20), pytest.raises(DiagramError) as info:
+        load({"name": "x", "blocks": {"m": {"type": block, "params": params}}})
+    assert info.value.path == "blocks.m.params.n"

@@ -1,7 +1,7 @@
 # problem: the subsystem override `nosuch.k` names no block of sub/ctrl.yaml; the path points at the parent's key
 # path: blocks.ctrl.params.nosuch.k
 # expect: nosuch
-# expect: did you mean 'g'?
+# expect: sub/ctrl.yaml
 name: sub_bad_override
 sim: {t_end: 0.1, dt: 0.01}
 blocks:
