@@ -589,7 +589,8 @@ def after_run(system: System, res, out_dir: str | Path, plots: bool = True) -> t
     table = ""
     metrics = None
     try:
-        metrics = compute_metrics(system, res)
+        with np.errstate(all="ignore"):  # a diverged run holds huge values: no warnings for them
+            metrics = compute_metrics(system, res)
         table = format_table(metrics)
     except Exception as e:  # noqa: BLE001 - a report must never end the run
         extra.append(f"metrics not computed: {type(e).__name__}: {e}")
