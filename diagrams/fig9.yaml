@@ -15,8 +15,8 @@ blocks:
   iso:     {type: iso8608_road, params: {Gq: 5.12e-4, n0: 0.1, v: 15.0, intensity: 0.5}}
   bumps:   {type: bump_road, params: {bumps: [7.0, 9.0, 11.0], h: 0.1, length: 5.0, v: 15.0}}
   road:    {type: sum, params: {signs: "++"}}
-  car:     {type: hydraulic_quarter_car, params: {Ps: 10.3425e6}}
-  loop:    {type: hydraulic_force_loop, params: {Ps: 10.3425e6}}
+  car:     {type: hydraulic_quarter_car, params: {Ps: 1.03425e+7}}
+  loop:    {type: hydraulic_force_loop, params: {Ps: 1.03425e+7}}
   passive: {type: quarter_car}
   u0:      {type: constant, params: {value: 0.0}}
   ctrl:    {type: subsystem, file: subsystems/adaptive_adrc.yaml}

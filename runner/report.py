@@ -199,13 +199,12 @@ def _check_section(system: System, lines) -> None:
         check_signal(spec.alpha, "metrics.alpha")
     for name, st in spec.stats.items():
         check_signal(st.signal, f"metrics.stats.{name}.signal")
-    t_end = system.sim.t_end
+    # a window beyond t_end is no error (a --t-end override shortens runs): it gives a note
     wins = [("metrics.window", spec.window)] + [(f"metrics.windows.{k}", w) for k, w in spec.windows.items()]
     wins += [(f"metrics.stats.{k}.window", s.window) for k, s in spec.stats.items()]
     for path, w in wins:
-        if w is not None and (w[0] < 0 or w[0] >= t_end):
-            raise err(f"window {list(w)} starts outside the run [0, {t_end:g}] s", path,
-                      "start it between 0 and sim.t_end")
+        if w is not None and w[0] < 0:
+            raise err(f"window {list(w)} starts before t = 0", path, "give times in s from the start of the run")
     if spec.windows and spec.alpha is None and resolve(system)[3] is None:
         raise err("metrics.windows averages alpha, but the diagram has no alpha signal", "metrics.windows",
                   "name it with metrics.alpha")
@@ -356,6 +355,8 @@ def compute_metrics(system: System, res) -> dict[str, Any]:
                 continue
             sm = _mask(t, st.window if st.window is not None else win)
             v["stats"][name] = float(_stat(a[sm, vi], st.stat)) if sm.any() else None
+            if not sm.any() and vi == 0:
+                notes.append(f"stat {name}: its window holds no samples")
         out["variants"].append(v)
 
     if spec.fit is not None and B >= 2:

@@ -156,7 +156,7 @@ def test_fit_of_a_sweep_is_computed_and_tabled():
     ({"baseline": "road"}, "metrics.baseline", "not a quarter car"),
     ({"cars": ["car", "sky"]}, "metrics.cars[1]", "not a quarter car"),
     ({"window": [5.0, 1.0]}, "metrics.window", "below its end"),
-    ({"windows": {"late": [30.0, 40.0]}, "alpha": "road.y"}, "metrics.windows.late", "outside the run"),
+    ({"windows": {"early": [-1.0, 2.0]}, "alpha": "road.y"}, "metrics.windows.early", "before t = 0"),
     ({"stats": {"s": {"signal": "car.zs", "stat": "median"}}}, "metrics.stats.s.stat", "rms"),
     ({"stats": {"s": {"signal": "car.zz"}}}, "metrics.stats.s.signal", "no output"),
     ({"stats": {}, "fit": {"x": "road.amplitude", "y": ["nope"]}}, "metrics", "not under stats"),
@@ -219,6 +219,16 @@ def test_a_diverged_run_is_reported_not_raised(tmp_path):
     assert m["status"] == "diverged" and any("diverged" in n for n in m["notes"])
     assert "diverged" in table
     assert any(s.startswith("plot:") for s in lines)
+
+
+def test_windows_beyond_a_shortened_run_give_notes(tmp_path):
+    d = two_cars(t_end=2.0, metrics={"window": [5.0, 6.0], "alpha": "road.y", "windows": {"late": [8.0, 9.0]},
+                                     "stats": {"s": {"signal": "car.zs", "window": [3.0, 4.0]}}})
+    system = load(d)
+    table, _ = report.after_run(system, simulate(system), tmp_path)
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert any("no samples" in n for n in m["notes"]) and "note:" in table
+    assert m["variants"][0]["cars"]["car"] == {}
 
 
 def test_a_broken_results_object_never_raises(tmp_path):

@@ -13,7 +13,7 @@ blocks:
   iso:     {type: iso8608_road, params: {Gq: 5.12e-4, n0: 0.1, v: 15.0, intensity: 1.0}}
   bumps:   {type: bump_road, params: {bumps: [7.0, 9.0, 11.0], h: 0.1, length: 5.0, v: 15.0}}
   road:    {type: sum, params: {signs: "++"}}
-  car:     {type: hydraulic_quarter_car, params: {Ps: 1.0e6}}     # Ps = 10 bar, as printed
+  car:     {type: hydraulic_quarter_car, params: {Ps: 1.0e+6}}     # Ps = 10 bar, as printed
   valve:   {type: gain, params: {k: 1.0}}   # Fig. 5 literally: the ADRC output is the valve voltage
   passive: {type: quarter_car}
   u0:      {type: constant, params: {value: 0.0}}

@@ -1,0 +1,152 @@
+"""Every file in diagrams/ loads, validates and runs a few steps; the figure diagrams have the
+structure the paper's figures need; a diverging paper-preset run ends cleanly."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from runner.api import load, simulate
+from runner.cli import main
+from runner.results import Results
+
+DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
+SUBSYSTEM = DIAGRAMS / "subsystems" / "adaptive_adrc.yaml"
+RUNNABLE = sorted(p for p in DIAGRAMS.rglob("*.yaml") if "subsystems" not in p.parts)
+FIGURES = ("fig7", "fig8", "fig9", "fig9_linear")
+PAPER_CTRL = {"eso.b0": 0.15, "drs.b0": 0.15, "eso.w": 0.5, "nlsef.w": 0.5, "mit.rho": 200.0,
+              "env.threshold": 0.0}
+
+
+def rel(p: Path) -> str:
+    return str(p.relative_to(DIAGRAMS))
+
+
+def test_the_expected_files_exist():
+    names = {rel(p) for p in RUNNABLE}
+    for fig in ("fig4",) + FIGURES:
+        assert f"{fig}.yaml" in names and f"paper/{fig}.yaml" in names
+    assert SUBSYSTEM.exists()
+
+
+@pytest.mark.parametrize("path", RUNNABLE, ids=rel)
+def test_validates_on_the_command_line(path, capsys):
+    assert main(["validate", str(path)]) == 0
+    assert ": ok (" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("path", RUNNABLE, ids=rel)
+def test_runs_a_few_steps_on_floats_and_on_arrays_alike(path):
+    system = load(path)
+    steps = 25
+    t_end = steps * system.sim.dt
+    fast = simulate(path, t_end=t_end)  # float fast path (or a batch for sweeps)
+    arr = simulate(load(path, t_end=t_end), scalar=False)  # arrays of shape (B,)
+    assert fast.ok and arr.ok, (fast.message, arr.message)
+    assert len(fast.t) == steps + 1 and fast.t[-1] == pytest.approx(t_end)
+    assert set(fast.signals) == set(arr.signals)
+    for name, a in fast.signals.items():
+        assert a.shape[:2] == (steps + 1, system.batch)
+        assert np.all(np.isfinite(a)), name
+        np.testing.assert_allclose(arr.signals[name], a, rtol=1e-12, atol=1e-12, err_msg=name)
+
+
+def test_the_subsystem_runs_on_its_own_in_a_harness():
+    """The controller file alone, fed constant 'measurements': it loads and its outputs are finite."""
+    d = {"name": "harness", "sim": {"t_end": 0.01, "dt": 2e-4},
+         "blocks": {"a": {"type": "constant", "params": {"value": 0.5}},
+                    "d": {"type": "constant", "params": {"value": 0.01}},
+                    "ctrl": {"type": "subsystem", "file": str(SUBSYSTEM)}},
+         "connections": [{"from": "a.y", "to": "ctrl.zs_ddot"}, {"from": "a.y", "to": "ctrl.zus_ddot"},
+                         {"from": "d.y", "to": "ctrl.deflection"}]}
+    res = simulate(d)
+    assert res.ok
+    for port in ("u", "alpha", "f", "y", "zs_hat"):
+        assert np.all(np.isfinite(res[f"ctrl.{port}"]))
+    assert 0.0 <= res["ctrl.alpha"].min() and res["ctrl.alpha"].max() <= 1.0
+
+
+@pytest.mark.parametrize("fig", FIGURES)
+@pytest.mark.parametrize("preset", ["", "paper/"])
+def test_figures_hold_the_passive_car_on_the_same_road(fig, preset):
+    system = load(DIAGRAMS / f"{preset}{fig}.yaml")
+    drv = system.driver_of()
+    assert drv[("passive", "zr")] == drv[("car", "zr")]  # one road for both lines
+    src = drv[("passive", "u")]
+    assert system.blocks[src[0]].type_name == "constant" and system.block_params[src[0]][0].value == 0.0
+    assert system.blocks["passive"].type_name == "quarter_car"  # spring + damper baseline (both plants)
+    plant = "hydraulic_quarter_car" if fig == "fig9" else "quarter_car"
+    assert system.blocks["car"].type_name == plant
+    # the controller is the subsystem, never a copy of its blocks
+    raw = yaml.safe_load((DIAGRAMS / f"{preset}{fig}.yaml").read_text())
+    assert raw["blocks"]["ctrl"]["type"] == "subsystem"
+    assert Path(raw["blocks"]["ctrl"]["file"]).name == "adaptive_adrc.yaml"
+    assert not any(b["type"] in ("extended_state_observer", "kalman_filter", "mit_rule")
+                   for b in raw["blocks"].values())
+    # views mirror the paper's rows: acceleration, deflection, alpha
+    names = [v.name for v in system.views]
+    assert any("acceleration" in n for n in names) and any("deflection" in n for n in names)
+    assert any(n == "alpha" for n in names)
+
+
+@pytest.mark.parametrize("fig", ("fig4",) + FIGURES)
+def test_paper_preset_differs_from_tuned_only_by_the_printed_numbers(fig):
+    tuned = yaml.safe_load((DIAGRAMS / f"{fig}.yaml").read_text())
+    paper = yaml.safe_load((DIAGRAMS / "paper" / f"{fig}.yaml").read_text())
+    over = dict(paper["blocks"]["ctrl"].get("params", {}))
+    base = dict(tuned["blocks"]["ctrl"].get("params", {}))
+    assert {k: v for k, v in over.items() if k not in base} == PAPER_CTRL
+    assert {k: over[k] for k in base} == base  # fig4's alpha = 0 kept
+    assert paper["sim"] == tuned["sim"]
+    for name, b in tuned["blocks"].items():
+        if name in ("ctrl", "loop"):
+            continue
+        pb = paper["blocks"][name]
+        assert pb["type"] == b["type"]
+        diff = {k for k in set(b.get("params", {})) | set(pb.get("params", {}))
+                if b.get("params", {}).get(k) != pb.get("params", {}).get(k)}
+        allowed = {"intensity"} if "road" in b["type"] else ({"Ps"} if b["type"] == "hydraulic_quarter_car" else set())
+        assert diff <= allowed, (name, diff)
+        if "intensity" in diff:
+            assert (b["params"]["intensity"], pb["params"]["intensity"]) == (0.5, 1.0)
+        if "Ps" in diff:
+            assert (b["params"]["Ps"], pb["params"]["Ps"]) == (10.3425e6, 1.0e6)
+    if fig == "fig9":  # the literal wiring: the ADRC output is the valve voltage
+        sysp = load(DIAGRAMS / "paper" / "fig9.yaml")
+        src = sysp.driver_of()[("car", "u")]
+        assert src == ("valve", "y") and sysp.driver_of()[("valve", "u")] == ("ctrl.drs", "u")
+        assert sysp.block_params["valve"][0].k == 1.0
+        syst = load(DIAGRAMS / "fig9.yaml")
+        assert syst.driver_of()[("car", "u")] == ("loop", "u")
+        assert syst.driver_of()[("loop", "F_ref")] == ("ctrl.drs", "u")
+
+
+def test_subsystem_defaults_are_the_tuned_preset():
+    system = load(DIAGRAMS / "fig7.yaml")
+    p = {k: system.block_params[k][0] for k in system.blocks}
+    assert p["ctrl.eso"].b0 == p["ctrl.drs"].b0 == pytest.approx(1 / 285 + 1 / 41, rel=2e-3)
+    assert (p["ctrl.eso"].w, p["ctrl.nlsef"].w) == (2.0, 2.0)
+    assert (p["ctrl.mit"].rho, p["ctrl.env"].wc, p["ctrl.env"].threshold) == (2.0, 4.0, 1.7)
+    assert (p["ctrl.lpf"].K, p["ctrl.lpf"].tau) == (0.1, 0.1)  # T_{K,w} = 0.1 / (0.1 s + 1), as printed
+    assert p["ctrl.kf"].sample_time == 1e-3 and system.sim.dt == 2e-4 and system.sim.solver == "rk4"
+
+
+def test_diverging_paper_fig9_ends_cleanly(tmp_path, capsys):
+    """The paper's printed numbers on the hydraulic plant (10 bar, valve fed by the ADRC) diverge:
+    the run stops with exit code 1, says when, where and which port, and keeps its data."""
+    out = tmp_path / "out"
+    rc = main([str(DIAGRAMS / "paper" / "fig9.yaml"), "--out", str(out), "--no-rerun"])
+    cap = capsys.readouterr()
+    assert rc == 1
+    assert "diverged at t = " in cap.err and "in block car" in cap.err
+    res = Results.load(out / "results.npz")
+    assert res.status == "diverged"
+    assert res.stop_block == "car" and res.stop_port
+    assert 0.5 < res.stop_time < 20.0
+    assert len(res.t) > 1000 and res.t[-1] <= res.stop_time
+    assert np.all(np.isfinite(res["car.zs"])) and np.all(np.isfinite(res["passive.zs"]))
+    assert (out / "metrics.json").exists() and (out / "fig9_paper.png").exists()
+    assert "metrics over" in cap.out and "diverged" in cap.out
