@@ -445,3 +445,19 @@ def test_absurd_widths_are_rejected_not_built(block, params):
     with memory_ceiling(256 << 20), pytest.raises(DiagramError) as info:
         load({"name": "x", "blocks": {"m": {"type": block, "params": params}}})
     assert info.value.path == "blocks.m.params.n"
+
+
+def test_unknown_type_hint_survives_odd_registered_names(monkeypatch):
+    """A registered name with a leading or doubled underscore (tests register `_test_noise`)
+    must not break the did-you-mean of every later unknown type (it raised IndexError)."""
+    from runner import block as rb
+
+    rb.registry()  # built-ins loaded
+    monkeypatch.setitem(rb._REGISTRY, "_private__odd_", rb.get_block_class("gain"))
+    base = {"name": "x", "blocks": {"s": {"type": "constant"}, "g": {"type": "gian"}},
+            "connections": [{"from": "s.y", "to": "g.u"}]}
+    with pytest.raises(DiagramError, match="did you mean 'gain'"):
+        load(base)
+    base["blocks"]["g"]["type"] = "eso"
+    with pytest.raises(DiagramError, match="did you mean 'extended_state_observer'"):
+        load(base)
