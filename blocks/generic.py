@@ -180,7 +180,7 @@ class Mux(Block):
     """y = (u1, ..., uN): N scalars into one signal of width N."""
 
     class Params(BlockParams):
-        n: int = param(2, "-", "number of inputs", ge=1)
+        n: int = param(2, "-", "number of inputs", ge=1, le=1024)
 
     def configure(self, params):
         self.inputs = tuple(Port(f"u{i + 1}") for i in range(params.n))
@@ -195,7 +195,7 @@ class Demux(Block):
     """(y1, ..., yN) = u: one signal of width N into N scalars."""
 
     class Params(BlockParams):
-        n: int = param(2, "-", "width of the input", ge=1)
+        n: int = param(2, "-", "width of the input", ge=1, le=1024)
 
     def configure(self, params):
         self.inputs = (Port("u", width=params.n),)

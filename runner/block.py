@@ -310,7 +310,7 @@ def get_block_class(name: str) -> type[Block]:
     except KeyError:
         close = difflib.get_close_matches(name, list(_REGISTRY), n=1, cutoff=0.5)
         if not close:  # abbreviations: 'eso' -> 'extended_state_observer'
-            initials = {"".join(w[0] for w in k.split("_")): k for k in _REGISTRY}
+            initials = {"".join(w[0] for w in k.split("_") if w): k for k in _REGISTRY}
             close = [initials[name]] if name in initials else []
         raise UnknownBlockType(name, close[0] if close else None) from None
 

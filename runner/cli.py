@@ -289,7 +289,10 @@ def summary(system, comp, res, npz, extras, metrics_table: str) -> str:
             fin = a[np.isfinite(a)]
             if fin.size == 0:
                 continue
-            lines.append(f"  {name:32s} {fin.min():11.4g} {fin.max():11.4g} {np.sqrt(np.mean(fin**2)):11.4g}")
+            with np.errstate(all="ignore"):
+                rms = float(np.sqrt(np.mean(np.square(fin / max(1.0, float(np.max(np.abs(fin))))))))
+                rms *= max(1.0, float(np.max(np.abs(fin))))
+            lines.append(f"  {name:32s} {fin.min():11.4g} {fin.max():11.4g} {rms:11.4g}")
             shown += 1
     lines.append(f"  results: {npz}")
     lines.extend(f"  {e}" for e in extras)

@@ -33,6 +33,8 @@ class _Model(BaseModel):
 class SimConfig(_Model):
     """``sim:``: the fixed-step run."""
 
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
     t_end: float = Field(10.0, gt=0, description="end time [s]")
     dt: float = Field(1e-3, gt=0, description="step [s]")
     solver: str = Field("rk4", description="integrator name (`blockrun solvers`)")
@@ -52,10 +54,14 @@ class ConnectionSpec(_Model):
     dst: str = Field(alias="to")
 
 
+MAX_VARIANTS = 100_000
+
+
 class RangeSpec(_Model):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     start: float
     stop: float
-    num: int = Field(ge=1)
+    num: int = Field(ge=1, le=MAX_VARIANTS)
 
 
 class SweepSpec(_Model):
@@ -224,13 +230,25 @@ _SUGGEST = {
 }
 
 
-def _read(path: Path, label: str) -> tuple[DiagramSpec, str, _Lines]:
+def _read_text(path: Path, label: str, *, at: dict | None = None) -> str:
+    """The file's text; problems reported at ``at`` (the parent's ``file:`` key) when given."""
+    where = at or {"file": label}
     try:
-        text = path.read_text()
+        raw = path.read_bytes()
     except OSError as e:
-        raise DiagramError(f"cannot read the file ({e.strerror})", file=label,
-                           suggestion="check the path") from None
-    return _parse(text, label)
+        what = f"subsystem file {label}" if at else "the file"
+        raise DiagramError(f"cannot read {what} ({e.strerror})", suggestion="check the path",
+                           **where) from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        what = f"subsystem file {label}" if at else "the file"
+        raise DiagramError(f"{what} is not UTF-8 text (byte {e.start})",
+                           suggestion="save it as UTF-8 YAML", **where) from None
+
+
+def _read(path: Path, label: str, at: dict | None = None) -> tuple[DiagramSpec, str, _Lines]:
+    return _parse(_read_text(path, label, at=at), label)
 
 
 def _parse(text: str, label: str) -> tuple[DiagramSpec, str, _Lines]:
@@ -242,6 +260,13 @@ def _parse(text: str, label: str) -> tuple[DiagramSpec, str, _Lines]:
         raise DiagramError(f"invalid YAML: {problem}", file=label,
                            line=mark.line + 1 if mark else None,
                            suggestion="fix the YAML syntax") from None
+    except RecursionError:
+        raise DiagramError("the YAML is nested too deeply", file=label,
+                           suggestion="a diagram needs only a few levels of nesting") from None
+    return _validate(data, text, label)
+
+
+def _validate(data: Any, text: str, label: str) -> tuple[DiagramSpec, str, _Lines]:
     lines = _Lines(text)
     if not isinstance(data, dict):
         raise DiagramError("a diagram must be a mapping with `name`, `blocks` and `connections`",
@@ -250,13 +275,26 @@ def _parse(text: str, label: str) -> tuple[DiagramSpec, str, _Lines]:
         spec = DiagramSpec.model_validate(data)
     except ValidationError as e:
         raise _from_validation(e, label, lines, ()) from None
+    except RecursionError:
+        raise DiagramError("the diagram is nested too deeply", file=label,
+                           suggestion="a diagram needs only a few levels of nesting") from None
     return spec, text, lines
 
 
 def _from_validation(e: ValidationError, label: str, lines: _Lines, prefix: tuple) -> DiagramError:
-    err = e.errors()[0]
-    loc = tuple(prefix) + tuple(p for p in err["loc"] if p not in ("list[any]", "RangeSpec"))
-    # pydantic unions add the member name to loc; drop anything that is not in the document
+    errs = e.errors()
+    # a union (list or range) reports one error per member: the deepest one is the informative one
+    err = max(errs, key=lambda x: (len(x["loc"]), -errs.index(x)))
+    raw = list(err["loc"])
+    loc_l: list = []
+    for i, p in enumerate(raw):
+        if p in ("list[any]", "RangeSpec", "str", "list[str]", "[key]") or (
+                isinstance(p, str) and p.startswith(("list[", "dict["))):
+            continue  # pydantic's union members and key markers are not in the document
+        if isinstance(p, int) and i + 1 < len(raw) and raw[i + 1] == "[key]":
+            p = str(p)  # a mapping key that YAML read as a number
+        loc_l.append(p)
+    loc = tuple(prefix) + tuple(loc_l)
     msg = err["msg"]
     if err["type"] == "extra_forbidden":
         key = loc[-1]
@@ -285,6 +323,8 @@ class _FlatBlock:
     file: str
     yaml_path: str
     line: int | None
+    # where a parameter value was set when not in this block's own file: {param: location}
+    origins: dict[str, dict] = field(default_factory=dict)
 
 
 @dataclass
@@ -297,38 +337,35 @@ class _Flat:
     sources: dict[str, str] = field(default_factory=dict)
 
 
-def _set_dotted(params_by_block: dict[str, dict], key: str, value: Any, err) -> None:
-    blk, _, name = key.rpartition(".")
-    if not blk or blk not in params_by_block:
-        raise err(key, blk)
-    params_by_block[blk][name] = value
-
-
 def _flatten(spec: DiagramSpec, file: Path, label: str, lines: _Lines, prefix: str, flat: _Flat,
-             overrides: dict[str, Any], stack: tuple[str, ...]) -> None:
-    """Add ``spec``'s blocks (as ``prefix + name``) and connections to ``flat``."""
-    # overrides addressed into this file: "block.param" or "sub.block.param"
+             overrides: dict[str, tuple[Any, dict]], stack: tuple[str, ...]) -> None:
+    """Add ``spec``'s blocks (as ``prefix + name``) and connections to ``flat``.
+
+    ``overrides`` maps ``"block.param"`` or ``"sub.block.param"`` (relative to this file) to
+    ``(value, location)``, the location being where the parent set it, for messages.
+    """
     local: dict[str, dict[str, Any]] = {n: dict(b.params) for n, b in spec.blocks.items()}
-    nested: dict[str, dict[str, Any]] = {}
-    for key, value in overrides.items():
+    origins: dict[str, dict[str, dict]] = {n: {} for n in spec.blocks}
+    nested: dict[str, dict[str, tuple[Any, dict]]] = {}
+    for key, (value, where) in overrides.items():
         head, _, rest = key.partition(".")
         if head not in spec.blocks or not rest:
             close = difflib.get_close_matches(head, list(spec.blocks), n=1)
             raise DiagramError(f"parameter override {key!r} names no block {head!r} in {label}",
-                               file=label, path="blocks",
                                suggestion=f"did you mean '{close[0]}'?" if close else
-                               "use block.param with a block of that file")
+                               f"use block.param with a block of {label}", **where)
         if spec.blocks[head].type == "subsystem":
             if "." in rest:
-                nested.setdefault(head, {})[rest] = value
+                nested.setdefault(head, {})[rest] = (value, where)
             else:
                 raise DiagramError(f"override {key!r} must name a block inside subsystem {head!r}",
-                                   file=label, path=f"blocks.{head}", suggestion="use sub.block.param")
+                                   suggestion="use sub.block.param", **where)
         else:
             if "." in rest:
                 raise DiagramError(f"override {key!r}: {head!r} is a block, not a subsystem",
-                                   file=label, path=f"blocks.{head}", suggestion="use block.param")
+                                   suggestion="use block.param", **where)
             local[head][rest] = value
+            origins[head][rest] = where
 
     for name, b in spec.blocks.items():
         fpath = f"{prefix}{name}"
@@ -338,15 +375,17 @@ def _flatten(spec: DiagramSpec, file: Path, label: str, lines: _Lines, prefix: s
                 raise DiagramError("a subsystem needs `file:`", file=label, path=ypath,
                                    line=lines.line(("blocks", name)),
                                    suggestion="give the path of its YAML file, relative to this one")
+            at_file = {"file": label, "path": f"{ypath}.file", "line": lines.line(("blocks", name, "file"))}
             sub_file = (file.parent / b.file).resolve()
             if str(sub_file) in stack:
-                raise DiagramError(f"subsystem {b.file!r} includes itself", file=label,
-                                   path=f"{ypath}.file", line=lines.line(("blocks", name, "file")),
-                                   suggestion="break the recursion")
+                raise DiagramError(f"subsystem {b.file!r} includes itself", suggestion="break the recursion",
+                                   **at_file)
             sub_label = str(Path(label).parent / b.file) if label else b.file
-            sub_spec, text, sub_lines = _read(sub_file, sub_label)
+            sub_spec, text, sub_lines = _read(sub_file, sub_label, at=at_file)
             flat.sources[sub_label] = text
-            sub_over = dict(b.params)
+            sub_over = {k: (v, {"file": label, "path": f"{ypath}.params.{k}",
+                                "line": lines.line(("blocks", name, "params", k))})
+                        for k, v in b.params.items()}
             sub_over.update(nested.get(name, {}))
             _flatten(sub_spec, sub_file, sub_label, sub_lines, f"{fpath}.", flat, sub_over,
                      stack + (str(sub_file),))
@@ -362,7 +401,7 @@ def _flatten(spec: DiagramSpec, file: Path, label: str, lines: _Lines, prefix: s
                                line=lines.line(("blocks", name, "file")),
                                suggestion="remove it or set `type: subsystem`")
         flat.blocks[fpath] = _FlatBlock(fpath, b.type, local[name], label, ypath,
-                                        lines.line(("blocks", name)))
+                                        lines.line(("blocks", name)), origins[name])
     for i, c in enumerate(spec.connections):
         flat.connections.append((f"{prefix}{c.src}", f"{prefix}{c.dst}", label, f"connections[{i}]",
                                  lines.line(("connections", i))))
@@ -407,21 +446,23 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None,
         For any problem, with the file, YAML path and a suggestion.
     """
     if isinstance(source, dict):
-        text = yaml.safe_dump(source, sort_keys=False)
         file, lbl = Path.cwd() / "<dict>", label or "<diagram>"
+        try:
+            text = yaml.safe_dump(_plain_data(source), sort_keys=False)
+        except (yaml.YAMLError, RecursionError, ValueError) as e:
+            raise DiagramError(f"the diagram holds a value YAML cannot represent ({type(e).__name__})",
+                               file=lbl, suggestion="use numbers, strings, lists and mappings") from None
+        spec, text, lines = _parse(text, lbl)
     elif isinstance(source, Path) or (isinstance(source, str) and "\n" not in source
                                       and source.endswith((".yaml", ".yml"))):
         file = Path(source)
         lbl = label or str(source)
-        try:
-            text = file.read_text()
-        except OSError as e:
-            raise DiagramError(f"cannot read the diagram ({e.strerror})", file=lbl,
-                               suggestion="check the path") from None
+        text = _read_text(file, lbl)
         file = file.resolve()
+        spec, text, lines = _parse(text, lbl)
     else:
         text, file, lbl = str(source), Path.cwd() / "<text>", label or "<diagram>"
-    spec, text, lines = _parse(text, lbl)
+        spec, text, lines = _parse(text, lbl)
     sets = dict(sets or {})
 
     # sim overrides
@@ -452,6 +493,7 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None,
     _flatten(spec, file, lbl, lines, "", flat, {}, (str(file),))
 
     # --set overrides on flat names
+    from_cli: set[tuple[str, str]] = set()
     for key, value in sets.items():
         blk, _, pname = key.rpartition(".")
         if blk not in flat.blocks:
@@ -460,10 +502,21 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None,
                                suggestion=f"did you mean '{close[0]}.{pname}'?" if close else
                                "use --set block.param=value (`blockrun graph` lists the blocks)")
         flat.blocks[blk].params[pname] = value
+        from_cli.add((blk, pname))
 
     # sweep -> variants
     variants = _variants(spec, lbl, lines, flat)
-    variant_seeds = [int(v.pop("sim.seed", sim.seed)) for v in variants]
+    variant_seeds = []
+    for v in variants:
+        sd = v.pop("sim.seed", sim.seed)
+        if isinstance(sd, bool) or not isinstance(sd, int) or sd < 0:
+            raise DiagramError(f"sweep values of sim.seed must be non-negative integers (got {sd!r})",
+                               file=lbl, path="sweep.params.sim.seed",
+                               line=lines.line(("sweep", "params", "sim.seed")),
+                               suggestion="e.g. sim.seed: [1, 2, 3]")
+        variant_seeds.append(sd)
+    n_steps = sim.t_end / sim.dt
+    rows = n_steps / sim.log_every + 1
 
     # instantiate and validate parameters (per variant)
     blocks: dict[str, Block] = {}
@@ -501,11 +554,22 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None,
                     if not isinstance(err.get("input"), (dict, list)):
                         msg += f" (got {err.get('input')!r})"
                     sugg = "`blockrun blocks` shows the allowed values"
-                if len(variants) > 1:
-                    msg += f" in sweep variant {vi}"
-                yp = f"{fb.yaml_path}.params." + ".".join(floc)
-                raise DiagramError(msg, file=fb.file, path=yp, suggestion=sugg,
-                                   line=_line_in(flat, fb, loc_prefix + ["params", *floc]) or fb.line) from None
+                key = floc[0] if floc else None
+                swept = f"{fpath}.{key}" if key is not None else None
+                if swept in var:  # the bad value came from the sweep
+                    where = {"file": lbl, "path": f"sweep.params.{swept}",
+                             "line": lines.line(("sweep", "params", swept))}
+                    if len(variants) > 1:
+                        msg += f" in sweep variant {vi}"
+                elif (fpath, key) in from_cli:
+                    msg += f" (from --set {fpath}.{key})"
+                    where = {"file": fb.file, "path": f"{fb.yaml_path}.params.{key}", "line": fb.line}
+                elif key in fb.origins:  # from a parent's override
+                    where = fb.origins[key]
+                else:
+                    where = {"file": fb.file, "path": f"{fb.yaml_path}.params" + "".join(f".{f}" for f in floc),
+                             "line": _line_in(flat, fb, loc_prefix + ["params", *floc]) or fb.line}
+                raise DiagramError(msg, suggestion=sugg, **where) from None
             per_variant.append(params)
             if vi == 0:
                 try:
@@ -537,6 +601,13 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None,
                     suggestion=f"use a multiple of dt (e.g. {max(1, round(ratio)) * sim.dt:g}) or change sim.dt")
 
     connections, aliases = _connect(flat, blocks, lbl)
+    n_rec = sum(max(1, q.width) for b in blocks.values() for q in b.outputs)
+    if rows * n_rec * len(variants) * 8 > RECORD_LIMIT_BYTES and spec.log is None:
+        raise DiagramError(
+            f"recording every signal would take {rows * n_rec * len(variants) * 8 / 1e9:.3g} GB "
+            f"({rows:.3g} rows x {n_rec} signals x {len(variants)} variants)", file=lbl, path="sim",
+            line=lines.line(("sim",)),
+            suggestion="record less: raise sim.log_every, or name the signals to keep in log:")
 
     system = System(name=spec.name, file=lbl, sim=sim, blocks=blocks, connections=connections,
                     variants=variants, block_params=block_params, variant_seeds=variant_seeds,
@@ -553,6 +624,26 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None,
 
 
 _LOAD_HOOKS: list = []
+
+RECORD_LIMIT_BYTES = 8e9
+"""A diagram whose recording would exceed this is rejected at load (set log: or log_every)."""
+
+
+def _plain_data(v: Any, depth: int = 0) -> Any:
+    """numpy scalars and arrays in a dict diagram to plain Python (what YAML can hold)."""
+    if depth > 200:
+        raise RecursionError
+    if isinstance(v, dict):
+        return {(_plain_data(k, depth + 1)): _plain_data(e, depth + 1) for k, e in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain_data(e, depth + 1) for e in v]
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, Path):
+        return str(v)
+    return v
 
 
 def _import_section_modules() -> None:
@@ -604,6 +695,13 @@ def _variants(spec: DiagramSpec, lbl: str, lines: _Lines, flat: _Flat) -> list[d
                                suggestion="give every list the same length, or use mode: grid")
         combos = list(zip(*values))
     else:
+        total = 1
+        for v in values:
+            total *= len(v)
+        if total > MAX_VARIANTS:
+            raise DiagramError(f"the sweep grid has {total} variants, more than {MAX_VARIANTS}",
+                               file=lbl, path="sweep.params", line=lines.line(("sweep", "params")),
+                               suggestion="sweep fewer values, or use mode: zip")
         combos = list(itertools.product(*values))
     return [dict(zip(names, c)) for c in combos]
 

@@ -33,15 +33,15 @@ def port_graph(system) -> nx.DiGraph:
 
 
 def describe_cycle(cycle) -> str:
-    """Drake-style walk: 'a.y is connected to b.u, which is direct-feedthrough to b.y, ...'."""
+    """Drake-style walk: 'a.y is connected to b.u, which is direct-feedthrough to b.y, which ...'."""
     nodes = [e[0] for e in cycle]
     start = next((i for i, n in enumerate(nodes) if n[2] == "out"), 0)
     nodes = nodes[start:] + nodes[:start] + [nodes[start]]
-    parts = [f"{nodes[0][0]}.{nodes[0][1]}"]
-    for a, b in zip(nodes, nodes[1:]):
-        verb = "is connected to" if a[2] == "out" else "which is direct-feedthrough to"
-        parts.append(f"{verb} {b[0]}.{b[1]}")
-    return ", ".join(parts[:1] + [p if p.startswith("which") else p for p in parts[1:]])
+    text = f"{nodes[0][0]}.{nodes[0][1]}"
+    for i, (a, b) in enumerate(zip(nodes, nodes[1:])):
+        verb = "is connected to" if a[2] == "out" else "is direct-feedthrough to"
+        text += (" " if i == 0 else ", which ") + f"{verb} {b[0]}.{b[1]}"
+    return text
 
 
 def check_loops(system) -> None:

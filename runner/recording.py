@@ -38,6 +38,7 @@ import json
 import math
 import os
 import posixpath
+import re
 import shutil
 import socket
 import subprocess
@@ -331,7 +332,9 @@ class _Proc:
         except (OSError, ValueError):
             return ""
         lines = [ln for ln in text.splitlines() if ln.strip()]
-        return lines[-1][-300:] if lines else ""
+        if not lines:
+            return ""
+        return re.sub(r" at \S+\.rs:\d+:?", "", lines[-1])[-300:]  # drop Rust source locations
 
 
 class RerunRecorder:

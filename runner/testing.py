@@ -33,8 +33,8 @@ def x0(b: Block, dt: float = 1e-3) -> tuple:
     return tuple(b.initial_state(p)) + tuple(b.initial_discrete_state(p))
 
 
-def _call(fn, b: Block, t, x, u, w, dt):
-    p = namespace(b, dt)
+def _call(fn, b: Block, t, x, u, w, dt, p=None):
+    p = namespace(b, dt) if p is None else p
     if b.noise:
         if w is None:
             w = (0.0,) * len(b.noise)
@@ -42,16 +42,17 @@ def _call(fn, b: Block, t, x, u, w, dt):
     return fn(t, tuple(x), tuple(u), p)
 
 
-def out(b: Block, t, x, u, w=None, dt: float = 1e-3) -> tuple:
-    return _call(b.output, b, t, x, u, w, dt)
+def out(b: Block, t, x, u, w=None, dt: float = 1e-3, p=None) -> tuple:
+    """``b.output`` at one point; pass ``p=namespace(b)`` to skip ``prepare`` in a loop."""
+    return _call(b.output, b, t, x, u, w, dt, p)
 
 
-def der(b: Block, t, x, u, dt: float = 1e-3) -> tuple:
-    return tuple(b.derivatives(t, tuple(x), tuple(u), namespace(b, dt)))
+def der(b: Block, t, x, u, dt: float = 1e-3, p=None) -> tuple:
+    return tuple(b.derivatives(t, tuple(x), tuple(u), namespace(b, dt) if p is None else p))
 
 
-def upd(b: Block, t, x, u, w=None, dt: float = 1e-3) -> tuple:
-    return _call(b.update, b, t, x, u, w, dt)
+def upd(b: Block, t, x, u, w=None, dt: float = 1e-3, p=None) -> tuple:
+    return _call(b.update, b, t, x, u, w, dt, p)
 
 
 def as_batch(values, B: int) -> tuple:
