@@ -34,8 +34,11 @@ SUB_BAD = str(HERE / "sub" / "bad_exposed.yaml")
 SUB_LOOP = str(HERE / "sub" / "loop_a.yaml")
 
 _N = int(os.environ.get("BLOCKRUN_FUZZ_EXAMPLES", "0"))
-FUZZ = settings(max_examples=_N or 150, deadline=None, derandomize=not _N, database=None,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+
+def fuzz(n: int):
+    return settings(max_examples=_N or n, deadline=None, derandomize=not _N, database=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 # ---------------------------------------------------------------------------------------------
 # What the registry offers (read once; the strategies draw real names most of the time)
@@ -197,16 +200,22 @@ def _at(doc, path):
     return doc
 
 
+RENAMES = ["sim.seed", "g.k", "src.after", "ctrl.g.k", "i.x0", "kk", "type", "file", "from", "to",
+           "params", "num", "mode", "g", "src", "ctrl", "log_every", "solver"]
+
+
 @st.composite
 def mutated_dict(draw):
-    """A valid diagram with 0-3 edits: a value replaced, a key dropped, a key added."""
+    """A valid diagram with 0-3 edits: a value replaced, a key dropped, added or renamed."""
     doc = copy.deepcopy(draw(st.sampled_from(BASE_DICTS)))
     for _ in range(draw(st.integers(0, 3))):
         path, key = draw(st.sampled_from(list(_paths(doc))))
         parent = _at(doc, path)
-        op = draw(st.sampled_from(["replace", "replace", "delete", "add"]))
+        op = draw(st.sampled_from(["replace", "replace", "delete", "add", "rename"]))
         new = draw(st.one_of(values, endpoint(), block_spec(), st.sampled_from(TYPES)))
-        if op == "replace":
+        if op == "rename" and isinstance(parent, dict):
+            parent[draw(st.sampled_from(RENAMES))] = parent.pop(key)
+        elif op == "replace" or op == "rename":
             parent[key] = new
         elif op == "delete":
             del parent[key]
@@ -258,13 +267,13 @@ def loads_or_rejects(source) -> None:
         assert all("." not in b or b.split(".")[0] in system.spec.blocks for b in system.blocks)
 
 
-@FUZZ
+@fuzz(150)
 @given(diagram_dict())
 def test_generated_dicts(d):
     loads_or_rejects(d)
 
 
-@FUZZ
+@fuzz(150)
 @given(mutated_dict())
 def test_mutated_dicts(d):
     loads_or_rejects(d)
@@ -341,13 +350,13 @@ def test_bases_are_valid():
         assert isinstance(load(text), System)
 
 
-@FUZZ
+@fuzz(400)
 @given(st.sampled_from(range(len(BASES))), st.lists(mutation, min_size=1, max_size=4))
 def test_mutated_yaml(base, ops):
     loads_or_rejects(_mutate(BASES[base], ops))
 
 
-@FUZZ
+@fuzz(200)
 @given(st.text(max_size=200))
 def test_arbitrary_text(text):
     loads_or_rejects(text + "\n")  # the newline keeps `load` from reading it as a file name
@@ -442,7 +451,7 @@ def test_dict_with_unrepresentable_value_is_rejected():
 ])
 def test_absurd_widths_are_rejected_not_built(block, params):
     """A typo like `n: 1000000000` must be a DiagramError, not a billion ports (or an OOM kill)."""
-    with memory_ceiling(256 << 20), pytest.raises(DiagramError) as info:
+    with memory_ceiling(128 << 20), pytest.raises(DiagramError) as info:
         load({"name": "x", "blocks": {"m": {"type": block, "params": params}}})
     assert info.value.path == "blocks.m.params.n"
 
