@@ -118,6 +118,18 @@ def recording_config(system: System) -> RecordingConfig:
     return RecordingConfig.model_validate(system.recording or {})
 
 
+def _names_of(system: System) -> dict[str, list[str]]:
+    """signal block.port -> it and every exposed subsystem name that resolves to it."""
+    out: dict[str, list[str]] = {}
+    for alias in system.aliases:
+        target, seen = alias, set()
+        while target in system.aliases and target not in seen:  # aliases can chain
+            seen.add(target)
+            target = system.aliases[target]
+        out.setdefault(target, []).append(alias)
+    return out
+
+
 def _signal_names(system: System) -> list[str]:
     names = [f"{b}.{q.name}" for b, blk in system.blocks.items() for q in blk.outputs]
     return names + list(system.aliases)
@@ -483,6 +495,7 @@ class RerunRecorder:
 
         system, cfg = self.system, self.config
         self._comp, self._R = comp, R
+        self._aliases = _names_of(system)
         B = comp.B
         batch = system.batch > 1
         self.variants = pick_variants(system.batch, cfg)
@@ -528,8 +541,8 @@ class RerunRecorder:
         pats = self.config.signals
         if pats is None:
             return True
-        alias_of = [a for a, t in self.system.aliases.items() if t == name]
-        return any(fnmatch.fnmatchcase(n, p) for p in pats for n in [name, *alias_of])
+        names = [name, *self._aliases.get(name, [])]
+        return any(fnmatch.fnmatchcase(n, p) for p in pats for n in names)
 
     def _send(self, hi: int) -> None:
         import rerun as rr  # noqa: PLC0415
@@ -564,8 +577,8 @@ class RerunRecorder:
                 members: list[_Series] = []  # in the order of the view's patterns
                 for pat in view.signals:
                     for s in self.series:
-                        alias_of = [a for a, t in system.aliases.items() if t == s.name]
-                        if s not in members and any(fnmatch.fnmatchcase(n, pat) for n in [s.name, *alias_of]):
+                        names = [s.name, *self._aliases.get(s.name, [])]
+                        if s not in members and any(fnmatch.fnmatchcase(n, pat) for n in names):
                             members.append(s)
                 if not members:
                     self._warn(f"view {view.name!r} shows no recorded signal (check log: and recording.signals)")

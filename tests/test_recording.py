@@ -25,6 +25,7 @@ import yaml
 
 import runner
 from runner.api import load
+from runner.block import Block, BlockParams, Port, param, register
 from runner.cli import main
 from runner.engine import compile_system, run
 from runner.errors import DiagramError
@@ -329,6 +330,63 @@ def test_diverged_run_records_the_valid_rows_only(tmp_path):
     run_doc = json.loads(static["/blockrun/run"]["TextDocument:text"][-1][-1])
     assert run_doc["status"] == "diverged" and run_doc["rows"] == len(res.t)
     assert rrd_verify(recorder.path).returncode == 0
+
+
+@register("_test_interrupt_after")
+class _InterruptAfter(Block):
+    """y = t; raises KeyboardInterrupt (a Ctrl-C) from t >= t_stop on."""
+
+    class Params(BlockParams):
+        t_stop: float = param(0.5, "s", "when to interrupt")
+
+    outputs = (Port("y"),)
+
+    def output(self, t, x, u, p):
+        if t >= p.t_stop:
+            raise KeyboardInterrupt
+        return (t,)
+
+
+def test_interrupted_run_records_what_was_kept(tmp_path):
+    d = oscillator(t_end=20.0, recording={"rate_hz": "full", "chunk_rows": 1000})
+    d["blocks"]["stop"] = {"type": "_test_interrupt_after", "params": {"t_stop": 7.3}}
+    system, comp, recorder, res = record(d, tmp_path)
+    assert res.status == "interrupted" and recorder.error is None
+    assert 0 < len(res.t) < comp.N
+    series, static, _ = read_back(recorder.path)
+    for name, arr in res.signals.items():
+        steps, _, vals = series[expected_entity(name)]
+        np.testing.assert_array_equal(steps, np.arange(len(res.t)))
+        assert np.array_equal(bits(vals), bits(arr[:, 0].reshape(len(res.t), -1))), name
+    assert json.loads(static["/blockrun/run"]["TextDocument:text"][-1][-1])["status"] == "interrupted"
+    assert rrd_verify(recorder.path).returncode == 0
+
+
+def test_log_every_and_rate_together(tmp_path):
+    # results keep every 4th step (2 ms rows); 200 Hz asks for one row in 5 ms: every 3rd row (6 ms)
+    d = oscillator(t_end=1.0, dt=5e-4, recording={"rate_hz": 200})
+    d["sim"]["log_every"] = 4
+    system, comp, recorder, res = record(d, tmp_path)
+    assert recorder.stride == 3
+    series, _, _ = read_back(recorder.path)
+    rows = np.arange(0, len(res.t), 3)
+    steps, ns, vals = series["/x/y"]
+    np.testing.assert_array_equal(steps, rows * 4)
+    np.testing.assert_array_equal(ns, np.rint(res.t[rows] * 1e9).astype(np.int64))
+    assert np.array_equal(bits(vals[:, 0]), bits(res["x.y"][rows, 0]))
+
+
+def test_selection_and_views_by_subsystem_port_names(tmp_path):
+    main_file = write_nested(tmp_path / "src")
+    text = main_file.read_text().replace("recording: {rate_hz: full}",
+                                         "recording: {signals: [ctrl.u, x.*]}\n"
+                                         "views:\n  - {name: force, signals: [ctrl.u]}")
+    main_file.write_text(text)
+    system, comp, recorder, res = record(main_file, tmp_path / "out")
+    series, _, _ = read_back(recorder.path)
+    assert set(series) == {"/ctrl/inner/g/y", "/x/y"}  # ctrl.u is the exposed name of ctrl.inner.g.y
+    views, _ = blueprint_of(recorder.path)
+    assert views["force"][1] == ["/ctrl/inner/g/y"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -726,3 +784,43 @@ def test_serve_binds_loopback_only(tmp_path):
         proc = recorder._proc.popen if recorder._proc else None
         recorder.close()
     assert proc is None or proc.poll() is not None
+
+
+@pytest.fixture()
+def xvfb():
+    """A virtual X display (Debian's xvfb; the native viewer renders with mesa's llvmpipe)."""
+    exe = shutil.which("Xvfb")
+    if exe is None:
+        pytest.skip("no Xvfb here (apt-get install xvfb mesa-vulkan-drivers) for the native viewer")
+    proc = subprocess.Popen([exe, "-displayfd", "1", "-screen", "0", "1280x800x24", "-nolisten", "tcp"],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        display = proc.stdout.readline().strip()
+        if not display:
+            pytest.skip("Xvfb did not start")
+        yield f":{display}"
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def test_spawn_streams_to_a_native_viewer(tmp_path, monkeypatch, xvfb):
+    monkeypatch.setenv("DISPLAY", xvfb)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    system, comp, recorder, res = record(oscillator(), tmp_path, mode="spawn")
+    viewer = recorder._proc.popen if recorder._proc else None
+    try:
+        assert recorder.error is None and recorder.warnings == [], recorder.warnings
+        assert viewer is not None and viewer.poll() is None  # it outlives the run
+        port = recorder._proc.ports[0]
+        if Path("/proc/net/tcp").exists():
+            assert _listening(port) == ["0100007F"]  # 127.0.0.1 only
+        assert recorder.address is None
+        recorder.wait()  # returns at once: the viewer is the user's window
+        recorder.close()
+        assert viewer.poll() is None
+        assert rrd_verify(recorder.path).returncode == 0
+    finally:
+        if viewer is not None and viewer.poll() is None:
+            viewer.terminate()
+            viewer.wait(timeout=10)
