@@ -413,7 +413,8 @@ def test_python_tags_are_rejected_and_nothing_runs(here, capsys):
         "!!python/module:os",
     ]
     for tag in tags:
-        f = write(here, "evil.yaml", f"name: evil\nsim: {{t_end: 1.0}}\nblocks:\n  g: {{type: gain, params: {{k: {tag}}}}}\n")
+        text = f"name: evil\nsim: {{t_end: 1.0}}\nblocks:\n  g: {{type: gain, params: {{k: {tag}}}}}\n"
+        f = write(here, "evil.yaml", text)
         for argv in (("validate", f), (f, "--no-rerun", "--out", here / "o")):
             rc, out, err = run_cli(capsys, *argv)
             assert rc == 2 and "invalid YAML" in err and len(err.splitlines()) == 1, (tag, err)
