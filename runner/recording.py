@@ -335,7 +335,6 @@ class _Proc:
     log: Any
     kind: str
     ports: tuple[int, ...] = ()
-    url: str = ""
 
     def tail(self) -> str:
         try:
@@ -384,10 +383,9 @@ class RerunRecorder:
         self._R: list[np.ndarray] | None = None
         self._comp = None
         self._next = 0  # first result row not yet sent (a multiple of the stride)
-        self._hi = 0  # rows known final
         self._last_send = 0.0
         self._created = False
-        self._closed = False
+        self._aliases: dict[str, list[str]] = {}
 
     # -- the engine's interface -------------------------------------------------------------
     def begin(self, comp, R) -> None:
@@ -400,7 +398,6 @@ class RerunRecorder:
         if self._rec is None:
             return
         try:
-            self._hi = max(self._hi, hi)
             pending = (hi - self._next + self.stride - 1) // self.stride
             live = self._proc is not None and time.perf_counter() - self._last_send > 1.0
             if pending >= self.config.chunk_rows or (live and pending > 0):
@@ -452,7 +449,6 @@ class RerunRecorder:
             except subprocess.TimeoutExpired:
                 p.popen.kill()
                 p.popen.wait(timeout=5)
-        self._closed = True
 
     # -- internals ----------------------------------------------------------------------------
     def _warn(self, msg: str) -> None:
@@ -471,6 +467,9 @@ class RerunRecorder:
                 rec.disconnect()
             except Exception:  # noqa: BLE001
                 pass
+        if self._proc is not None and self._proc.kind == "serve":  # nothing left to serve
+            self.close()
+            self.address = None
         # a truncated file is worse than none (rerun cannot load it whole)
         try:
             if self._created and self.path is not None and self.path.is_file() and not self.path.is_symlink():

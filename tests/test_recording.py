@@ -30,7 +30,7 @@ from runner.cli import main
 from runner.engine import compile_system, run
 from runner.errors import DiagramError
 from runner.recording import (
-    NullRecorder, RecordingConfig, RerunRecorder, load_recorded, make_recorder, pick_variants,
+    NullRecorder, RecordingConfig, load_recorded, make_recorder, pick_variants,
     read_recording, rerun_binary, row_stride,
 )
 
@@ -729,11 +729,14 @@ def test_off_imports_no_rerun():
 # ---------------------------------------------------------------------------------------------
 
 
-def test_cli_default_saves_a_file(tmp_path, capsys):
+def test_cli_default_saves_a_file(tmp_path, capsys, monkeypatch):
     out = tmp_path / "out"
+    started = []
+    monkeypatch.setattr(subprocess, "Popen", lambda *a, **k: started.append(a))
     rc = main([str(write_osc(tmp_path)), "--out", str(out), "--no-plots"])
+    monkeypatch.undo()
     text = capsys.readouterr().out
-    assert rc == 0
+    assert rc == 0 and started == []  # no viewer, no server: nothing started, nothing listens
     assert (out / "osc.rrd").is_file() and f"recording: {out / 'osc.rrd'}" in text
     assert "web viewer" not in text
     assert rrd_verify(out / "osc.rrd").returncode == 0
@@ -824,3 +827,15 @@ def test_spawn_streams_to_a_native_viewer(tmp_path, monkeypatch, xvfb):
         if viewer is not None and viewer.poll() is None:
             viewer.terminate()
             viewer.wait(timeout=10)
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full (Linux) to fake a full disk")
+def test_serve_with_an_unwritable_file_stops_its_server(tmp_path, monkeypatch):
+    started = []
+    real_popen = subprocess.Popen
+    monkeypatch.setattr(subprocess, "Popen", lambda *a, **k: started.append(real_popen(*a, **k)) or started[-1])
+    os.symlink("/dev/full", tmp_path / "osc.rrd")  # the server starts, then the file fails
+    system, comp, recorder, res = record(oscillator(), tmp_path, mode="serve")
+    assert res.status == "ok" and "No space left on device" in recorder.error
+    assert len(started) == 1 and started[0].poll() is not None  # no empty viewer left running
+    assert recorder.address is None and recorder._proc is None
