@@ -330,6 +330,10 @@ class TransferFunction(_Linear):
                 raise ValueError("den must not be all zeros")
             if num.size > den.size:
                 raise ValueError("the transfer function must be proper (len(num) <= len(den))")
+            with np.errstate(all="ignore"):
+                ok = np.all(np.isfinite(num / den[0])) and np.all(np.isfinite(den / den[0]))
+            if not ok:
+                raise ValueError("the coefficients divided by den[0] must be finite")
             return self
 
     def _abcd(self, params):

@@ -64,6 +64,7 @@ def test_integrator_and_linear_blocks():
     ("state_space", {"A": [[0]], "B": [[1], [2]], "C": [[1]]}),
     ("transfer_function", {"num": [1, 2, 3], "den": [1, 2]}),
     ("transfer_function", {"num": [1], "den": [0, 0]}),
+    ("transfer_function", {"num": [1e308], "den": [1e-308, 1]}),
     ("sine", {"frequency_hz": -1.0}),
     ("zero_order_hold", {"sample_time": 0.0}),
     ("gain", {"k": "big"}),
