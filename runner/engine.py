@@ -246,12 +246,18 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
 
     recs: list[_Rec] = []
     patterns = log if log is not None else system.log
+    names_of: dict[str, list[str]] = {}  # internal port -> the exposed names that reach it
+    for alias in system.aliases:
+        target, seen = alias, set()
+        while target in system.aliases and target not in seen:
+            seen.add(target)
+            target = system.aliases[target]
+        names_of.setdefault(target, []).append(alias)
     for n in names:
         for q in blocks[n].outputs:
             full = f"{n}.{q.name}"
-            if patterns is None or any(fnmatch.fnmatchcase(full, p) for p in patterns) or any(
-                    fnmatch.fnmatchcase(a, p) for a, t in system.aliases.items() if t == full
-                    for p in patterns):
+            if patterns is None or any(fnmatch.fnmatchcase(nm, p) for nm in [full, *names_of.get(full, ())]
+                                       for p in patterns):
                 recs.append(_Rec(full, sig[(n, q.name)], q.shape, n, q.name))
 
     lines: list[str] = []
@@ -482,9 +488,9 @@ def run(comp: Compiled, *, recorder=None, progress: Callable[[int, int], None] |
         chunk = 4096 if not n_noise else int(max(64, min(4096, 4e6 // max(1, n_noise * B))))
     status, message, stop_t, stop_b, stop_p = "ok", "", None, None, None
     rows_kept = T
-    t_wall = time.perf_counter()
     if recorder is not None:
         recorder.begin(comp, R)
+    t_wall = time.perf_counter()
     k = 0
     rows_sent = 0
     old = np.seterr(all="ignore")
@@ -568,6 +574,8 @@ def _first_bad(comp: Compiled, R, S, lo: int, hi: int):
     best = None
     for r, arr in zip(comp.records, R):
         seg = arr[lo:hi]
+        if seg.shape[0] == 0:
+            continue
         fin = np.isfinite(seg.reshape(seg.shape[0], -1))
         ok_rows = fin.all(axis=1)
         if not ok_rows.all():

@@ -35,8 +35,15 @@ class Results:
     aliases: dict[str, str] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
 
+    def _resolve(self, key: str) -> str:
+        seen = set()
+        while key in self.aliases and key not in seen:
+            seen.add(key)
+            key = self.aliases[key]
+        return key
+
     def __getitem__(self, key: str) -> np.ndarray:
-        key = self.aliases.get(key, key)
+        key = self._resolve(key)
         try:
             return self.signals[key]
         except KeyError:
@@ -47,7 +54,7 @@ class Results:
             raise KeyError(f"no recorded signal {key!r}{hint}") from None
 
     def __contains__(self, key: str) -> bool:
-        return self.aliases.get(key, key) in self.signals
+        return self._resolve(key) in self.signals
 
     @property
     def ok(self) -> bool:

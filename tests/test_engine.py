@@ -344,3 +344,14 @@ def test_multirate_update_across_chunk_boundaries():
     hit = (k // 5) * 5  # the output is the input sampled one period before the last hit
     expect = np.where(hit >= 5, np.sin(2 * np.pi * 3.0 * (hit - 5) * 1e-3), 0.0)
     np.testing.assert_allclose(a["z.y"][:, 0], expect, atol=1e-15)
+
+
+def test_log_every_not_dividing_the_steps_with_a_vector_signal():
+    d = {"name": "lv", "sim": {"t_end": 1.0, "dt": 5e-4, "log_every": 3},
+         "blocks": {"a": {"type": "sine"}, "b": {"type": "clock"}, "m": {"type": "mux", "params": {"n": 2}}},
+         "connections": [{"from": "a.y", "to": "m.u1"}, {"from": "b.t", "to": "m.u2"}]}
+    res = simulate(d)
+    assert res.ok, res.message
+    n = 2000 // 3 + 1
+    assert res["m.y"].shape == (n, 1, 2)
+    np.testing.assert_allclose(res["m.y"][:, 0, 1], np.arange(n) * 3 * 5e-4, atol=1e-15)

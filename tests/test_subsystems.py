@@ -54,3 +54,10 @@ def test_cli_set_into_subsystem(tmp_path, capsys):
     z = np.load(tmp_path / "results.npz")
     np.testing.assert_allclose(z["x.y"][:, 0], damped(z["t"], 9.0, 2.0), atol=1e-9)
     assert z["t"][-1] == pytest.approx(1.0)
+
+
+def test_log_selection_by_exposed_name_follows_nested_aliases():
+    # ctrl.u -> ctrl.inner.y -> ctrl.inner.g.y: selecting the outermost name records the port
+    res = simulate(DATA / "pd_mass.yaml", log=["ctrl.u"], t_end=0.1)
+    assert set(res.signals) == {"ctrl.inner.g.y"}
+    assert res["ctrl.u"] is res["ctrl.inner.g.y"]
