@@ -280,17 +280,22 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
             emit(f"{ind}R{r_i}[{row}] = {r.var}")
 
     unpack = ", ".join(state_vars + sig_vars)
+
+    def preamble(signature: str) -> None:
+        """Unpack states, signals, noise and record buffers into locals; bind the functions."""
+        emit(f"def {signature}:")
+        if state_vars or sig_vars:
+            emit(f"    {unpack}, = S")
+        if nn:
+            emit("    " + ", ".join(f"N{j}" for j in range(nn)) + ", = NZ")
+        if recs:
+            emit("    " + ", ".join(f"R{j}" for j in range(len(recs))) + ", = R")
+        for key in sorted(g):
+            if key[0] in "FDUP" and key[1:].isdigit():
+                emit(f"    {key} = _G_{key}")
+
     # the chunk function
-    emit("def _chunk(k0, k1, S, NZ, R):")
-    if state_vars or sig_vars:
-        emit(f"    {unpack}, = S")
-    if nn:
-        emit("    " + ", ".join(f"N{j}" for j in range(nn)) + ", = NZ")
-    if recs:
-        emit("    " + ", ".join(f"R{j}" for j in range(len(recs))) + ", = R")
-    for key in sorted(g):
-        if key[0] in "FDUP" and key[1:].isdigit():
-            emit(f"    {key} = _G_{key}")
+    preamble("_chunk(k0, k1, S, NZ, R)")
     emit("    k = k0")
     emit("    try:")
     emit("        for k in range(k0, k1):")
@@ -371,16 +376,7 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
     emit("    return k, None")
     # the final output evaluation at t_end (no step after it)
     emit("")
-    emit("def _final(k, S, NZ, R):")
-    if state_vars or sig_vars:
-        emit(f"    {unpack}, = S")
-    if nn:
-        emit("    " + ", ".join(f"N{j}" for j in range(nn)) + ", = NZ")
-    if recs:
-        emit("    " + ", ".join(f"R{j}" for j in range(len(recs))) + ", = R")
-    for key in sorted(g):
-        if key[0] in "FDUP" and key[1:].isdigit():
-            emit(f"    {key} = _G_{key}")
+    preamble("_final(k, S, NZ, R)")
     emit(f"    t = k * {h!r}")
     emit("    i = 0")
     stage0("    ", "t", True)
@@ -393,8 +389,6 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
     glb = {("_G_" + k if (k[0] in "FDUP" and k[1:].isdigit()) else k): v for k, v in g.items()}
     code = compile(src, f"<blockrun:{system.name}>", "exec")
     exec(code, glb)  # noqa: S102 - our own generated source, never text from a diagram
-    for n in names:  # the noise tuple locals must exist in _final even without noise
-        pass
     comp = Compiled(system=system, source=src, chunk_fn=glb["_chunk"], final_fn=glb["_final"],
                     state_init=state_init + sig_init, state_names=state_vars, n_cont=n_cont,
                     records=recs, scalar=scalar, B=B, N=N, L=L, noise_blocks=noise_blocks,
