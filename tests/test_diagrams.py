@@ -128,8 +128,9 @@ def test_subsystem_defaults_are_the_tuned_preset():
     system = load(DIAGRAMS / "fig7.yaml")
     p = {k: system.block_params[k][0] for k in system.blocks}
     assert p["ctrl.eso"].b0 == p["ctrl.drs"].b0 == pytest.approx(1 / 285 + 1 / 41, rel=2e-3)
-    assert (p["ctrl.eso"].w, p["ctrl.nlsef"].w) == (2.0, 2.0)
-    assert (p["ctrl.mit"].rho, p["ctrl.env"].wc, p["ctrl.env"].threshold) == (2.0, 4.0, 1.7)
+    assert (p["ctrl.eso"].w, p["ctrl.nlsef"].w) == (3.0, 2.0)
+    assert (p["ctrl.mit"].rho, p["ctrl.env"].wc, p["ctrl.env"].threshold) == (2.0, 4.0, 2.3)
+    assert p["ctrl.kf"].sigma_pseudo == 0.01
     assert (p["ctrl.lpf"].K, p["ctrl.lpf"].tau) == (0.1, 0.1)  # T_{K,w} = 0.1 / (0.1 s + 1), as printed
     assert p["ctrl.kf"].sample_time == 1e-3 and system.sim.dt == 2e-4 and system.sim.solver == "rk4"
 

@@ -10,10 +10,11 @@
 #
 #   ctrl: {type: subsystem, file: subsystems/adaptive_adrc.yaml, params: {eso.b0: 0.15}}
 #
-# The defaults below are the tuned preset: b0 = 1/ms + 1/mus, w = 2 rad/s, rho = 2, envelope
-# cut-off 4 rad/s, threshold 1.7 (paper-notes), and a Kalman pseudo-measurement std of 0.01 m
-# instead of 0.1 m (docs/reproduction.md explains why). The paper's printed numbers are
-# substituted in diagrams/paper/; parameters the paper does not print keep these values there.
+# The defaults below are the tuned preset (docs/reproduction.md gives the search): b0 = 1/ms +
+# 1/mus, NLSEF w = 2 rad/s, rho = 2, envelope cut-off 4 rad/s as in paper-notes, and three changes
+# from that set: ESO w = 3 rad/s (was 2), envelope threshold 2.3 (was 1.7) and a Kalman
+# pseudo-measurement std of 0.01 m (was 0.1 m). The paper's printed numbers are substituted in
+# diagrams/paper/; parameters the paper does not print keep these values there.
 name: adaptive_adrc
 description: Sensors, Kalman filter, trade-off output, TD, ESO, NLSEF, DRS, LPF, MIT rule, envelope, saturation (Fig. 5)
 
@@ -42,12 +43,12 @@ blocks:
   y:      {type: tradeoff_output}
   ref:    {type: constant, params: {value: 0.0}}     # v0 = 0: the TD only keeps the ADRC form
   td:     {type: tracking_differentiator, params: {r: 100.0}}
-  eso:    {type: extended_state_observer, params: {w: 2.0, b0: 0.0279, delta: 0.01}}
+  eso:    {type: extended_state_observer, params: {w: 3.0, b0: 0.0279, delta: 0.01}}
   nlsef:  {type: nlsef, params: {w: 2.0, gamma1: 0.75, gamma2: 1.5, eta: 0.01}}
   drs:    {type: disturbance_rejection, params: {b0: 0.0279}}
   lpf:    {type: low_pass, params: {K: 0.1, tau: 0.1}}   # T_{K,w}; y_dot = T(f)' = T(f')
   mit:    {type: mit_rule, params: {rho: 2.0}}
-  env:    {type: envelope, params: {wc: 4.0, order: 2, threshold: 1.7}}
+  env:    {type: envelope, params: {wc: 4.0, order: 2, threshold: 2.3}}
   sat:    {type: saturation, params: {lower: 0.0, upper: 1.0}}
 
 connections:

@@ -1,0 +1,298 @@
+"""Benchmark: the tuned Fig. 9 diagram end to end, against a hand-written loop of the same equations.
+
+    python bench/fig9.py [--repeat 3] [--no-hand]
+
+The diagram (diagrams/fig9.yaml: ISO road + bumps, hydraulic car with force loop, passive car,
+three noisy sensors, Kalman filter at 1 ms, ADRC and the alpha adaptation; RK4, dt = 0.2 ms, 20 s,
+100 000 steps, every signal recorded) is loaded, compiled and run with a rerun recording written
+to a temporary folder, then reported (metrics, plot). The hand-written loop integrates the same
+equations with plain Python floats (numpy only for the 4x4 Kalman filter), draws the same noise
+streams, records the same 52 signals into one preallocated array, and is checked against the
+diagram's results (max difference printed). Both run in this process, best of ``--repeat``.
+Prints wall times, us per step and the ratio of the diagram run (engine + recording) to the hand
+loop (target: within 1.5x).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+from runner.diagram import load  # noqa: E402
+from runner.engine import compile_system, run, stream_seed  # noqa: E402
+
+DIAGRAM = Path(__file__).resolve().parents[1] / "diagrams" / "fig9.yaml"
+
+
+def blockrun_once(out_dir: Path, record: bool = True):
+    """load + compile + run (with the rerun recording) + report: (results, system, times)."""
+    t0 = time.perf_counter()
+    system = load(DIAGRAM)
+    comp = compile_system(system)
+    t1 = time.perf_counter()
+    recorder = None
+    if record:
+        from runner.recording import make_recorder
+
+        recorder = make_recorder(system, out_dir, mode="file")
+    res = run(comp, recorder=recorder)
+    if recorder is not None and hasattr(recorder, "close"):
+        recorder.close()
+    t2 = time.perf_counter()
+    from runner.report import after_run
+
+    after_run(system, res, out_dir, plots=True)
+    t3 = time.perf_counter()
+    rec_path = getattr(recorder, "path", None)
+    return res, system, {"load+compile": t1 - t0, "run": t2 - t1, "report": t3 - t2, "total": t3 - t0,
+                         "engine_wall": res.wall_time, "rrd": rec_path,
+                         "rrd_error": getattr(recorder, "error", None)}
+
+
+# ---------------------------------------------------------------------------------------------
+# The hand-written loop
+# ---------------------------------------------------------------------------------------------
+
+
+def hand_loop(system):
+    """Fig. 9 written out by hand. Returns (t, rows) with rows[k] = the 52 recorded signals."""
+    P = {n: system.block_params[n][0] for n in system.blocks}
+    sim = system.sim
+    h, N = sim.dt, int(round(sim.t_end / sim.dt))
+    # road: exact OU step
+    iso = P["iso"]
+    a_ou = 2 * math.pi * iso.n00 * iso.v
+    b_ou = 2 * math.pi * iso.n0 * math.sqrt(iso.Gq * iso.v * iso.intensity)
+    phi = math.exp(-a_ou * h)
+    sig_ou = b_ou * math.sqrt(-math.expm1(-2 * a_ou * h) / (2 * a_ou))
+    bp = P["bumps"]
+    bumps = []
+    for b in bp.bumps:
+        dur = (b.length or bp.length) / bp.v
+        bumps.append((b.t1, b.t1 + dur, b.h if b.h is not None else bp.h, 2 * math.pi / dur))
+    # cars
+    c, pc = P["car"], P["passive"]
+    ms, mus, Ks, Cs, Kus = c.ms, c.mus, c.Ks, c.Cs, c.Kus
+    Ap, Ps, ah, bh, gh, tau, Kv = c.Ap, c.Ps, c.alpha_h, c.beta_h, c.gamma_h, c.tau, c.Kv
+    pms, pmus, pKs, pCs, pKus = pc.ms, pc.mus, pc.Ks, pc.Cs, pc.Kus
+    lp = P["loop"]
+    Kf, lead, ff, vfl = lp.Kf, lp.tau / lp.tau_c, 1.0 if lp.feedforward else 0.0, lp.v_floor * lp.Ps
+    tau_c, lPs = lp.tau_c, lp.Ps
+    # sensors
+    s1, s2, s3 = P["ctrl.acc_s"], P["ctrl.acc_us"], P["ctrl.pot"]
+    # Kalman filter
+    kf = P["ctrl.kf"]
+    Ts = kf.sample_time
+    per = int(round(Ts / h))
+    F = np.array([[1, Ts, 0, 0], [0, 1, 0, 0], [0, 0, 1, Ts], [0, 0, 0, 1.0]])
+    Gm = np.array([[Ts * Ts / 2, 0], [Ts, 0], [0, Ts * Ts / 2], [0, Ts]])
+    H = np.array([[1.0, 0, -1, 0], [0, 0, 1, 0]])
+    Q = Gm @ np.diag([kf.sigma_acc_s ** 2, kf.sigma_acc_us ** 2]) @ Gm.T
+    R = np.diag([kf.sigma_defl ** 2, kf.sigma_pseudo ** 2])
+    I4 = np.eye(4)
+    xh, Pk = np.zeros(4), kf.p0 * np.eye(4)
+    # ADRC
+    td, eso, nl, drs = P["ctrl.td"], P["ctrl.eso"], P["ctrl.nlsef"], P["ctrl.drs"]
+    r_td, h_td = td.r, (td.h or h)
+    h0 = td.h0 or h_td
+    w = eso.w
+    be1, be2, be3 = eso.beta1 or 30 * w, eso.beta2 or 15 * w * w, eso.beta3 or 85 * w ** 3
+    b0e, dl = eso.b0, eso.delta
+    k2, k3 = dl ** -0.5, dl ** -0.75
+    kp, kd = nl.kp or nl.w ** 2, nl.kd or 2 * nl.w
+    g1, g2, eta = nl.gamma1, nl.gamma2, nl.eta
+    n1, n2 = eta ** (g1 - 1), eta ** (g2 - 1)
+    b0d = drs.b0
+    lpf, mit, env, sat = P["ctrl.lpf"], P["ctrl.mit"], P["ctrl.env"], P["ctrl.sat"]
+    K_l, tau_l, rho, wc, thr = lpf.K, lpf.tau, mit.rho, env.wc, env.threshold
+    lo, hi = sat.lower, sat.upper
+    sq2 = math.sqrt(2.0)
+    v0 = P["ctrl.ref"].value
+
+    def sign(x):
+        return (x > 0) - (x < 0)
+
+    def fal(e, a, d, s):
+        ae = abs(e)
+        return e * s if ae <= d else ae ** a * sign(e)
+
+    def fhan(x1, x2):
+        d = r_td * h0 * h0
+        a0 = h0 * x2
+        y = x1 + a0
+        a1 = math.sqrt(d * (d + 8.0 * abs(y)))
+        a2 = a0 + sign(y) * (a1 - d) / 2.0
+        sy = (sign(y + d) - sign(y - d)) / 2.0
+        a = (a0 + y - a2) * sy + a2
+        sa = (sign(a + d) - sign(a - d)) / 2.0
+        return -r_td * (a / d - sign(a)) * sa - r_td * sign(a)
+
+    def bump(t):
+        z = zd = 0.0
+        for t1, t2, hb, wb in bumps:
+            if t1 <= t <= t2:
+                z += 0.5 * hb * (1 - math.cos(wb * (t - t1)))
+                zd += 0.5 * hb * wb * math.sin(wb * (t - t1))
+        return z, zd
+
+    # the same noise streams as the runner (per block, keyed by path or own seed)
+    def stream(path, own):
+        rng = np.random.Generator(np.random.PCG64(stream_seed(sim.seed, path, own)))
+        return rng.standard_normal(N + 1).tolist()
+
+    Nq, N1, N2, N3 = stream("iso", iso.seed), stream("ctrl.acc_s", s1.seed), stream("ctrl.acc_us", s2.seed), \
+        stream("ctrl.pot", s3.seed)
+
+    def cont(X, zr, kfo, v1, v2):
+        """Outputs needed by the derivatives, and the derivatives, at one stage."""
+        zs, vs, zus, vus, dP, xsp, zl, pzs, pvs, pzus, pvus, z1, z2, z3, ly, e1, e2 = X
+        alpha = min(max(e2 - thr, lo), hi)  # envelope output (C = [0, 1]) then saturation
+        y = kfo[0] - alpha * kfo[2]
+        e = z1 - y
+        u0 = kp * fal(v1 - z1, g1, eta, n1) + kd * fal(v2 - z2, g2, eta, n2)
+        u = (u0 - z3) / b0d
+        ly_dot = (K_l * z3 - ly) / tau_l
+        adot = rho * math.sqrt(abs(ly * ly_dot))
+        # force loop
+        N_ = ah * Ap * (vs - vus) + bh * dP
+        vst = math.sqrt(max(abs(lPs - sign(N_) * dP), vfl))
+        r = Kf * (u - Ap * dP) + ff * N_ / (gh * Kv * vst)
+        uv = lead * r + (1 - lead) * zl
+        # hydraulic car
+        force = Ap * dP
+        fs = Ks * (zs - zus) + Cs * (vs - vus)
+        ft = Kus * (zus - zr)
+        rr = Ps - sign(xsp) * dP
+        vv = sign(rr) * math.sqrt(abs(rr))
+        # passive car
+        pfs = pKs * (pzs - pzus) + pCs * (pvs - pvus)
+        dX = (vs, (-fs + force) / ms, vus, (fs - ft - force) / mus,
+              -bh * dP - ah * Ap * (vs - vus) + gh * xsp * vv, (-xsp + Kv * uv) / tau,
+              (r - zl) / tau_c,
+              pvs, -pfs / pms, pvus, (pfs - pKus * (pzus - zr)) / pmus,
+              z2 - be1 * e, z3 - be2 * fal(e, 0.5, dl, k2) + b0e * u, -be3 * fal(e, 0.25, dl, k3),
+              ly_dot, wc * (-sq2 * e1 - e2 + adot), wc * e1)
+        return dX, (alpha, y, e, u0, u, ly_dot, adot, uv, r, force, fs, ft, pfs)
+
+    X = [0.0] * 17
+    q = 0.0
+    v1 = v2 = 0.0
+    kfo = (0.0, 0.0, 0.0, 0.0, math.sqrt(kf.p0), math.sqrt(kf.p0))
+    rows = np.empty((N + 1, 52))
+    for k in range(N + 1):
+        t = k * h
+        bz, bzd = bump(t)
+        zr = q + bz
+        if k % per == 0:  # the filter's outputs change at its hits only
+            kfo = (float(xh[0]), float(xh[1]), float(xh[2]), float(xh[3]), math.sqrt(Pk[0, 0]), math.sqrt(Pk[2, 2]))
+        dX1, o = cont(X, zr, kfo, v1, v2)
+        alpha, y, e, u0, u, ly_dot, adot, uv, r, force, fs, ft, pfs = o
+        zs, vs, zus, vus, dP, xsp, zl, pzs, pvs, pzus, pvus, z1, z2, z3, ly, e1, e2 = X
+        zs_dd, zus_dd = dX1[1], dX1[3]
+        m1 = zs_dd + s1.bias + s1.std * N1[k]
+        m2 = zus_dd + s2.bias + s2.std * N2[k]
+        m3 = (zs - zus) + s3.bias + s3.std * N3[k]
+        rows[k] = (q, bz, bzd, zr,
+                   zs, vs, zus, vus, zs_dd, zus_dd, zs - zus, vs - vus, ft, dP, xsp, force,
+                   uv, u - force,
+                   pzs, pvs, pzus, pvus, dX1[8], dX1[10], pzs - pzus, pvs - pvus, pKus * (pzus - zr),
+                   0.0, m1, m2, m3, *kfo, y, v0, v1, v2, z1, z2, z3, -be3 * fal(e, 0.25, dl, k3),
+                   u0, u, ly, ly_dot, adot, e2 - thr, alpha)
+        if k == N:
+            break
+        # discrete updates at t (stage-0 inputs), committed after the continuous step
+        q_n = phi * q + sig_ou * Nq[k]
+        v1_n, v2_n = v1 + h_td * v2, v2 + h_td * fhan(v1 - v0, v2)
+        if k % per == 0:
+            K = Pk @ H.T @ np.linalg.inv(H @ Pk @ H.T + R)
+            xc = xh + K @ (np.array([m3, 0.0]) - H @ xh)
+            IKH = I4 - K @ H
+            Pc = IKH @ Pk @ IKH.T + K @ R @ K.T
+            xh_n = F @ xc + Gm @ np.array([m1, m2])
+            Pk_n = F @ Pc @ F.T + Q
+            Pk_n = 0.5 * (Pk_n + Pk_n.T)
+        # RK4 on the 17 continuous states (road, filter, TD held during the step)
+        zr2 = q + bump(t + h / 2)[0]
+        zr4 = q + bump(t + h)[0]
+        Y = [x + h / 2 * d for x, d in zip(X, dX1)]
+        dX2, _ = cont(Y, zr2, kfo, v1, v2)
+        Y = [x + h / 2 * d for x, d in zip(X, dX2)]
+        dX3, _ = cont(Y, zr2, kfo, v1, v2)
+        Y = [x + h * d for x, d in zip(X, dX3)]
+        dX4, _ = cont(Y, zr4, kfo, v1, v2)
+        X = [x + h / 6 * (a + 2 * b + 2 * cc + d) for x, a, b, cc, d in zip(X, dX1, dX2, dX3, dX4)]
+        q, v1, v2 = q_n, v1_n, v2_n
+        if k % per == 0:
+            xh, Pk = xh_n, Pk_n
+    return np.arange(N + 1) * h, rows
+
+
+HAND_NAMES = ["iso.zr", "bumps.zr", "bumps.zr_dot", "road.y",
+              "car.zs", "car.zs_dot", "car.zus", "car.zus_dot", "car.zs_ddot", "car.zus_ddot", "car.deflection",
+              "car.deflection_rate", "car.tire_force", "car.dP", "car.x_sp", "car.force", "loop.u", "loop.error",
+              "passive.zs", "passive.zs_dot", "passive.zus", "passive.zus_dot", "passive.zs_ddot",
+              "passive.zus_ddot", "passive.deflection", "passive.deflection_rate", "passive.tire_force", "u0.y",
+              "ctrl.acc_s.m", "ctrl.acc_us.m", "ctrl.pot.m", "ctrl.kf.zs", "ctrl.kf.zs_dot", "ctrl.kf.zus",
+              "ctrl.kf.zus_dot", "ctrl.kf.zs_std", "ctrl.kf.zus_std", "ctrl.y.y", "ctrl.ref.y", "ctrl.td.v1",
+              "ctrl.td.v2", "ctrl.eso.z1", "ctrl.eso.z2", "ctrl.eso.z3", "ctrl.eso.z3_dot", "ctrl.nlsef.u0",
+              "ctrl.drs.u", "ctrl.lpf.y", "ctrl.lpf.y_dot", "ctrl.mit.alpha_dot", "ctrl.env.y", "ctrl.sat.y"]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--no-hand", action="store_true", help="skip the hand-written loop")
+    args = ap.parse_args(argv)
+    print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
+          f"{os.cpu_count()} cpu(s); diagram {DIAGRAM.name}")
+    best = None
+    best_norec = None
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(args.repeat):
+            res, system, times = blockrun_once(Path(tmp) / f"r{i}", record=True)
+            if best is None or times["run"] < best[2]["run"]:
+                best = (res, system, times)
+            _, _, t_nr = blockrun_once(Path(tmp) / f"n{i}", record=False)
+            if best_norec is None or t_nr["run"] < best_norec["run"]:
+                best_norec = t_nr
+        res, system, times = best
+        n = res.n_steps
+        rrd = times["rrd"]
+        size = Path(rrd).stat().st_size / 1e6 if rrd and Path(rrd).exists() else float("nan")
+        print(f"blockrun fig9 ({res.status}): {n} steps, {len(res.signals)} signals recorded")
+        print(f"  load + compile        {times['load+compile']:8.3f} s")
+        print(f"  run + rerun recording {times['run']:8.3f} s   {1e6 * times['run'] / n:7.2f} us/step"
+              f"   (recording {size:.1f} MB{'; ' + str(times['rrd_error']) if times['rrd_error'] else ''})")
+        print(f"  run, no recording     {best_norec['run']:8.3f} s   {1e6 * best_norec['run'] / n:7.2f} us/step")
+        print(f"  metrics + plot        {times['report']:8.3f} s")
+        print(f"  end to end            {times['total']:8.3f} s")
+    if args.no_hand:
+        return 0
+    hand_best = math.inf
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        t_h, rows = hand_loop(system)
+        hand_best = min(hand_best, time.perf_counter() - t0)
+    worst = max(float(np.max(np.abs(rows[:, j] - res[name][:, 0]) / (np.max(np.abs(res[name][:, 0])) or 1.0)))
+                for j, name in enumerate(HAND_NAMES))
+    print(f"hand-written loop (floats + numpy KF, same noise, 52 signals recorded): {hand_best:8.3f} s   "
+          f"{1e6 * hand_best / n:7.2f} us/step")
+    print(f"  agreement with the diagram: max |difference| / max |signal| over 52 signals = {worst:.2e}")
+    ratio = times["run"] / hand_best
+    print(f"ratio blockrun (run + recording) / hand loop = {ratio:.2f}x   "
+          f"(without recording {best_norec['run'] / hand_best:.2f}x; target <= 1.5x)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
