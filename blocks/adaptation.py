@@ -46,11 +46,21 @@ def butterworth_realisation(order: int) -> tuple[tuple, tuple[float, ...], tuple
 
 
 def _lti_derivatives(x, u, wc, rows, b):
-    return tuple(wc * (sum(a * x[j] for j, a in row) + bi * u) for row, bi in zip(rows, b))
+    out = []
+    for row, bi in zip(rows, b):
+        acc = bi * u
+        for j, a in row:
+            acc = acc + a * x[j]
+        out.append(wc * acc)
+    return tuple(out)
 
 
 def _lti_output(x, c):
-    return sum(ci * xi for ci, xi in zip(c, x) if ci != 0.0)
+    acc = 0.0
+    for ci, xi in zip(c, x):
+        if ci != 0.0:
+            acc = acc + ci * xi
+    return acc
 
 
 @register("tradeoff_output")
@@ -120,6 +130,7 @@ class LowPass(Block):
     outputs = (Port("y"), Port("y_dot"))
     states = ("y",)
     feedthrough = {"y_dot": ("u",)}
+    state_outputs = {"y": "y"}
 
     def derivatives(self, t, x, u, p):
         return ((p.K * u[0] - x[0]) / p.tau,)

@@ -47,6 +47,12 @@ def fal(e, a, delta, slope):
     ``slope`` is :func:`fal_slope` ``(delta, a)`` (precomputed once per run) so that the two
     pieces meet at ``|e| = delta``. Passing another slope gives the paper's discontinuous form.
     """
+    if type(e) is float and type(a) is float and type(delta) is float:  # the scalar fast path
+        ae = e if e >= 0.0 else -e
+        if ae <= delta:
+            return e * slope
+        r = ae**a
+        return r if e > 0.0 else -r
     ae = ops.abs(e)
     return ops.where(ae <= delta, e * slope, ops.power(ae, a) * ops.sign(e))
 
@@ -219,6 +225,7 @@ class ExtendedStateObserver(Block):
     states = ("z1", "z2", "z3")
     state_units = ("m", "m/s", "m/s^2")
     feedthrough = {"z3_dot": ("y",)}
+    state_outputs = {"z1": "z1", "z2": "z2", "z3": "z3"}
 
     def configure(self, params):
         self._linear = params.form == "linear"

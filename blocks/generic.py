@@ -143,6 +143,7 @@ class Integrator(Block):
     outputs = _Y
     states = ("x",)
     feedthrough = {}
+    state_outputs = {"y": "x"}
 
     def initial_state(self, p):
         return (p.x0,)

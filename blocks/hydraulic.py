@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from runner import ops
 from runner.block import Block, BlockParams, Port, param, register
 
@@ -19,6 +21,9 @@ def valve_root(Ps, dP, x_sp):
 
     Well defined for every sign (no NaN): beyond the supply pressure the flow reverses.
     """
+    if type(x_sp) is float and type(dP) is float and type(Ps) is float:  # scalar fast path
+        r = Ps - dP if x_sp > 0.0 else (Ps + dP if x_sp < 0.0 else Ps)
+        return math.sqrt(r) if r >= 0.0 else -math.sqrt(-r)
     r = Ps - ops.sign(x_sp) * dP
     return ops.sign(r) * ops.sqrt(ops.abs(r))
 
@@ -109,6 +114,7 @@ class HydraulicQuarterCar(Block):
     outputs = _HYD_OUTPUTS
     states = ("zs", "zs_dot", "zus", "zus_dot", "dP", "x_sp")
     state_units = ("m", "m/s", "m", "m/s", "Pa", "m")
+    state_outputs = {s: s for s in states}
 
     def configure(self, params):
         self.inputs = car_ports(params, (Port("u", unit="V", description="valve voltage"),))
@@ -254,6 +260,10 @@ class HydraulicForceLoop(Block):
         F_ref, dP, zs_dot, zus_dot = u
         e = F_ref - p.Ap * dP
         N = p.alpha_h * p.Ap * (zs_dot - zus_dot) + p.beta_h * dP  # load flow x gamma_h v
+        if type(N) is float and type(dP) is float and type(p.Ps) is float:  # scalar fast path
+            r = p.Ps - dP if N > 0.0 else (p.Ps + dP if N < 0.0 else p.Ps)
+            v = math.sqrt(max(r if r >= 0.0 else -r, p.v_floor * p.Ps))
+            return p.Kf * e + p.ff * N / (p.gamma_h * p.Kv * v), e
         v = ops.sqrt(ops.maximum(ops.abs(p.Ps - ops.sign(N) * dP), p.v_floor * p.Ps))
         return p.Kf * e + p.ff * N / (p.gamma_h * p.Kv * v), e
 

@@ -115,6 +115,7 @@ class QuarterCar(Block):
     outputs = MECH_OUTPUTS
     states = ("zs", "zs_dot", "zus", "zus_dot")
     state_units = ("m", "m/s", "m", "m/s")
+    state_outputs = {s: s for s in states}
 
     def configure(self, params):
         self.inputs = car_ports(params, (Port("u", unit="N", description="actuator force"),))

@@ -226,11 +226,21 @@ class BumpRoad(Block):
             p[f"t2_{i}"] = float(b.t1) + dur
             p[f"h_{i}"] = float(b.h if b.h is not None else params.h)
             p[f"wb_{i}"] = 2.0 * math.pi / dur
+        # the same bumps as one tuple of (t1, t2, h, wb), for the path where they are plain floats
+        p["bumps"] = tuple((p[f"t1_{i}"], p[f"t2_{i}"], p[f"h_{i}"], p[f"wb_{i}"])
+                           for i in range(self.n_bumps))
         return p
 
     def output(self, t, x, u, p):
         zr = 0.0
         zr_dot = 0.0
+        if type(p.bumps) is tuple:  # bumps equal across the batch: only the active ones cost
+            for t1, t2, h, wb in p.bumps:
+                if t1 <= t <= t2:
+                    ph = wb * (t - t1)
+                    zr += 0.5 * h * (1.0 - math.cos(ph))  # paper, section 5.2
+                    zr_dot += 0.5 * h * wb * math.sin(ph)
+            return (zr, zr_dot)
         for i in range(self.n_bumps):
             t1, t2 = getattr(p, f"t1_{i}"), getattr(p, f"t2_{i}")
             h, wb = getattr(p, f"h_{i}"), getattr(p, f"wb_{i}")

@@ -113,6 +113,10 @@ class Block:
     sample_time: float | None = None
     # Units of the states, for the state layout listing (optional).
     state_units: tuple[str, ...] = ()
+    # Outputs that are continuous states unchanged ({"zs": "zs"}): within a solver stage the
+    # runner reads them from the stage state instead of calling ``output`` (a declaration that
+    # tests/test_block_contract.py checks for every block).
+    state_outputs: dict[str, str] = {}
 
     def __init__(self, name: str, params: BlockParams | None = None):
         self.name = name
@@ -188,6 +192,12 @@ class Block:
                 for i in ins:
                     if i not in names:
                         raise TypeError(f"{type(self).__name__}: feedthrough names unknown input {i!r}")
+        for o, st in self.state_outputs.items():
+            if o not in self.output_names() or st not in self.states:
+                raise TypeError(f"{type(self).__name__}: state_outputs maps {o!r} to {st!r}, "
+                                "which must be an output and a continuous state")
+            if self.feedthrough_of(o):
+                raise TypeError(f"{type(self).__name__}: state output {o!r} cannot read an input")
         if self.discrete_states and self.sample_time is None:
             raise TypeError(f"{type(self).__name__}: discrete states need a sample_time")
         if self.states and self.sample_time is not None:

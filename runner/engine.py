@@ -220,14 +220,32 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
     units = schedule(system)
     producer = {(u.block, o): u for u in units for o in u.outputs}
     cont_blocks = [n for n in names if blocks[n].states]
+
+    def passthrough(port: tuple[str, str]) -> str | None:
+        """The continuous-state local that an output equals (declared ``state_outputs``)."""
+        b = blocks[port[0]]
+        st = b.state_outputs.get(port[1])
+        return xvars[port[0]][b.states.index(st)] if st is not None else None
+
+    # what the later solver stages need: the ports read by the derivatives, and recursively the
+    # ports their units read directly; a port that is a state is copied from the stage state
     needed: set[Unit] = set()
-    todo = [producer[driver[(n, q.name)]] for n in cont_blocks for q in blocks[n].inputs]
+    needed_pt: dict[str, str] = {}  # signal local -> state local
+    todo = [driver[(n, q.name)] for n in cont_blocks for q in blocks[n].inputs]
+    seen: set[tuple[str, str]] = set()
     while todo:
-        u = todo.pop()
-        if u in needed:
+        port = todo.pop()
+        if port in seen:
             continue
-        needed.add(u)
-        todo.extend(producer[driver[(u.block, i)]] for i in u.feedthrough)
+        seen.add(port)
+        xv = passthrough(port)
+        if xv is not None:
+            needed_pt[sig[port]] = xv
+            continue
+        u = producer[port]
+        if u not in needed:
+            needed.add(u)
+            todo.extend(driver[(u.block, i)] for i in u.feedthrough)
 
     def period_of(n: str) -> int:
         st = blocks[n].sample_time
@@ -344,6 +362,8 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
                 for v in xvars[n]:
                     terms = [f"{tab.a[s][j] * h!r} * {kv(j, v)}" for j in range(s) if tab.a[s][j] != 0.0]
                     emit(f"{ind}y{v[1:]} = {v}" + "".join(f" + {tm}" for tm in terms))
+            for sv, xv in needed_pt.items():
+                emit(f"{ind}{sv} = y{xv[1:]}")
             for u in units:
                 if u not in needed or held(u):
                     continue

@@ -122,3 +122,16 @@ def test_every_figure_block_type_is_registered():
             "butterworth", "mit_rule", "envelope"}
     missing = want - set(registry())
     assert not missing, missing
+
+
+@pytest.mark.parametrize("type_name", [t for t in PUBLIC if instance(t).state_outputs])
+def test_declared_state_outputs_equal_their_states(type_name):
+    """The runner reads a declared state output from the stage state without calling output()."""
+    b = instance(type_name)
+    p = namespace(b, 1e-3)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        x = sample_state(b, p, rng)
+        y = call(b.output, b, 0.1, x, sample_inputs(b, rng), p, tuple(0.1 for _ in b.noise))
+        for o, st in b.state_outputs.items():
+            assert y[b.output_names().index(o)] == x[b.states.index(st)], (type_name, o)
