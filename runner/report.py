@@ -384,7 +384,11 @@ def _fmt(v: float | None, width: int = 10) -> str:
 
 
 def _pct(v: float | None) -> str:
-    return f"{'':>9s}" if v is None else f"{100 * v:+8.1f}%"
+    if v is None or not math.isfinite(v):
+        return f"{'':>9s}"
+    if abs(v) >= 10:  # a run-away: the digits mean nothing
+        return f"{'>+999%' if v > 0 else '<-999%':>9s}"
+    return f"{100 * v:+8.1f}%"
 
 
 def format_table(metrics: dict[str, Any]) -> str:
@@ -465,6 +469,36 @@ def format_table(metrics: dict[str, Any]) -> str:
 # ---------------------------------------------------------------------------------------------
 
 
+def _pct_short(v: float | None) -> str:
+    if v is None or not math.isfinite(v):
+        return "-"
+    return f"{100 * v:+.1f} %" if abs(v) < 10 else (">+1000 %" if v > 0 else "<-1000 %")
+
+
+def _clip_runaway(ax, res, base, cars, port, vi) -> None:
+    """A run that blew up would squash every line flat: keep the y-range at 3x the baseline's
+    (or the controlled car's early range) and mark where the car leaves it."""
+    t = np.asarray(res.t)
+    ref = None
+    if base and f"{base}.{port}" in res:
+        ref = float(np.nanmax(np.abs(res[f"{base}.{port}"][:, vi]))) if t.size else None
+    if not ref:
+        return
+    lim = 3.0 * ref
+    for car in cars:
+        key = f"{car}.{port}"
+        if key not in res:
+            continue
+        a = np.abs(np.asarray(res[key][:, vi], dtype=float))
+        out = ~(a <= lim)
+        if out.any():
+            t_out = float(t[int(np.argmax(out))])
+            ax.set_ylim(-lim, lim)
+            ax.axvline(t_out, color="k", ls="--", lw=0.8)
+            ax.text(t_out, -0.92 * lim, f" {car} leaves 3x the passive range at t = {t_out:.2f} s",
+                    fontsize=8, va="bottom")
+
+
 def _plot_kind(system: System, metrics: dict[str, Any]) -> str:
     spec = MetricsSpec.model_validate(system.metrics or {})
     if spec.plot != "auto":
@@ -508,6 +542,7 @@ def write_plots(system: System, res, metrics: dict[str, Any], out_dir: str | Pat
                             lw=0.8, label="adaptive ADRC" if car == "car" else f"adaptive ADRC ({car})")
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
+            _clip_runaway(ax, res, base, cars, port, vi)
         axes[0].legend(loc="upper right", fontsize=8, ncol=2)
         if n_rows > len(rows):
             ax = axes[-1]
@@ -519,7 +554,7 @@ def write_plots(system: System, res, metrics: dict[str, Any], out_dir: str | Pat
         v0 = metrics["variants"][0] if metrics["variants"] else None
         if v0 and base and cars and v0["change"].get(cars[0]):
             ch = v0["change"][cars[0]]
-            fmt = lambda k: f"{100 * ch[k]:+.1f} %" if ch.get(k) is not None else "-"  # noqa: E731
+            fmt = lambda k: _pct_short(ch.get(k))  # noqa: E731
             title += f"   RMS acc {fmt('acc_rms')}, RMS defl {fmt('defl_rms')} vs passive"
         if res.batch > 1:
             title += f"   (variant 0 of {res.batch})"
