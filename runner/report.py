@@ -76,6 +76,13 @@ class StatSpec(_Model):
     stat: Literal["rms", "peak", "mean", "max", "min", "std"] = "rms"
     window: Window | None = None
 
+    @field_validator("window")
+    @classmethod
+    def _ordered(cls, v):
+        if v is not None and not v[0] < v[1]:
+            raise ValueError(f"window start {v[0]} must be below its end {v[1]}")
+        return v
+
 
 class FitSpec(_Model):
     x: str = Field(description="the swept parameter (block.param)")
@@ -167,7 +174,7 @@ def _check_section(system: System, lines) -> None:
         spec = MetricsSpec.model_validate(system.metrics)
     except ValidationError as e:
         first = e.errors()[0]
-        loc = [str(p) for p in first["loc"] if p not in ("function-after[_ordered(), nullable[tuple[float, float]]]",)]
+        loc = [str(p) for p in first["loc"]]
         path = ".".join(["metrics", *loc])
         if first["type"] == "extra_forbidden":
             known = ", ".join(MetricsSpec.model_fields) if len(loc) == 1 else ""

@@ -158,6 +158,8 @@ def test_fit_of_a_sweep_is_computed_and_tabled():
     ({"window": [5.0, 1.0]}, "metrics.window", "below its end"),
     ({"windows": {"early": [-1.0, 2.0]}, "alpha": "road.y"}, "metrics.windows.early", "before t = 0"),
     ({"stats": {"s": {"signal": "car.zs", "stat": "median"}}}, "metrics.stats.s.stat", "rms"),
+    ({"stats": {"s": {"signal": "car.zs", "window": [2.0, 1.0]}}}, "metrics.stats.s.window", "below its end"),
+    ({"plot": "pie"}, "metrics.plot", "paper"),
     ({"stats": {"s": {"signal": "car.zz"}}}, "metrics.stats.s.signal", "no output"),
     ({"stats": {}, "fit": {"x": "road.amplitude", "y": ["nope"]}}, "metrics", "not under stats"),
     ({"stats": {"s": {"signal": "car.zs"}}, "fit": {"x": "road.amplitude", "y": ["s"]}}, "metrics.fit.x",
