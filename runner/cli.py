@@ -256,6 +256,11 @@ def cmd_run(args) -> int:
     return 0
 
 
+def _short(v) -> str:
+    """A sweep value for the variants table: floats to 6 significant digits."""
+    return f"{v:.6g}" if isinstance(v, float) else repr(v)
+
+
 def summary(system, comp, res, npz, extras, metrics_table: str) -> str:
     import numpy as np
 
@@ -271,7 +276,7 @@ def summary(system, comp, res, npz, extras, metrics_table: str) -> str:
         keys = list(system.variants[0])
         lines.append("  variants: " + ", ".join(keys))
         for i, v in enumerate(system.variants[:20]):
-            lines.append(f"    {i:3d}  " + "  ".join(f"{k.rsplit('.', 1)[-1]}={v[k]!r}" for k in keys))
+            lines.append(f"    {i:3d}  " + "  ".join(f"{k}={_short(v[k])}" for k in keys))
         if len(system.variants) > 20:
             lines.append(f"    ... {len(system.variants) - 20} more")
     if metrics_table:

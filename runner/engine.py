@@ -104,6 +104,7 @@ class Compiled:
     noise_blocks: list[tuple[str, int, list[tuple[np.random.Generator, list[int]]]]]
     units: list[Unit]
     layout: list[tuple[str, str, str]] = field(default_factory=list)  # (block, state, kind)
+    var_port: dict[str, str] = field(default_factory=dict)  # signal local -> its port name
 
 
 def compile_system(system: System, *, scalar: bool | None = None, log: list[str] | None = None) -> Compiled:
@@ -412,7 +413,8 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
     comp = Compiled(system=system, source=src, chunk_fn=glb["_chunk"], final_fn=glb["_final"],
                     state_init=state_init + sig_init, state_names=state_vars, n_cont=n_cont,
                     records=recs, scalar=scalar, B=B, N=N, L=L, noise_blocks=noise_blocks,
-                    units=units, layout=layout)
+                    units=units, layout=layout,
+                    var_port={v: o for (_b, o), v in sig.items()})
     _dry_run(comp, namespaces, xvars, dvars, sig, driver, batch_shape)
     return comp
 
@@ -476,15 +478,33 @@ def _draw(comp: Compiled, n_steps: int) -> tuple:
     return tuple(out)
 
 
-def _block_of_exception(exc: BaseException) -> str | None:
-    tb = exc.__traceback__
-    found = None
+def _where_raised(comp: Compiled, exc: BaseException) -> tuple[str | None, str | None, str]:
+    """(block, port, what) of an exception raised in the loop, read off the generated line.
+
+    The traceback's frame in the generated source gives the exact call: an output unit (its
+    ports), a block's derivatives or its update.
+    """
+    lines = comp.source.splitlines()
+    tb, call = exc.__traceback__, None
     while tb is not None:
-        obj = tb.tb_frame.f_locals.get("self")
-        if isinstance(obj, Block):
-            found = obj.name
+        if tb.tb_frame.f_code.co_filename.startswith("<blockrun:"):
+            call = lines[tb.tb_lineno - 1].strip()
         tb = tb.tb_next
-    return found
+    if call is None:
+        return None, None, "the runner"
+    if call.startswith("if "):
+        call = call.split(":", 1)[1].strip()
+    lhs, _, rhs = call.partition(" = ")
+    fn = rhs.split("(", 1)[0].strip()
+    names = list(comp.system.blocks)
+    try:
+        block = names[int(fn[1:])]
+    except (ValueError, IndexError):
+        return None, None, "the runner"
+    if fn[0] == "F":
+        ports = [comp.var_port[v] for v in (x.strip() for x in lhs.split(",")) if v in comp.var_port]
+        return block, ports[0] if ports else None, f"its output ({', '.join(ports)})"
+    return block, None, "its derivatives" if fn[0] == "D" else "its discrete update"
 
 
 def run(comp: Compiled, *, recorder=None, progress: Callable[[int, int], None] | None = None,
@@ -520,10 +540,13 @@ def run(comp: Compiled, *, recorder=None, progress: Callable[[int, int], None] |
                     status = "interrupted"
                     message = f"interrupted at t = {t_stop:.6g} s (step {k_stop})"
                 else:
-                    status = "failed" if not isinstance(exc, ArithmeticError | ValueError) else "diverged"
-                    stop_b = _block_of_exception(exc)
-                    message = (f"stopped at t = {t_stop:.6g} s in block {stop_b or '?'}: "
-                               f"{type(exc).__name__}: {exc}")
+                    diverged = isinstance(exc, ArithmeticError | ValueError)
+                    status = "diverged" if diverged else "failed"
+                    stop_b, stop_p, what = _where_raised(comp, exc)
+                    port = f", port {stop_p}" if stop_p else ""
+                    message = (f"{'diverged' if diverged else 'failed'} at t = {t_stop:.6g} s in block "
+                               f"{stop_b or '?'}{port} ({type(exc).__name__} in {what}: {exc}); "
+                               "results kept up to the previous step")
                 stop_t = t_stop
                 break
             bad = _first_bad(comp, R, S, k // L, (k1 - 1) // L + 1)

@@ -169,9 +169,6 @@ def test_diverging_paper_fig9_ends_cleanly(tmp_path_factory):
     assert "metrics over" in out_text and "diverged" in out_text
 
 
-@pytest.mark.xfail(strict=True, reason="engine gap, reported to the lead: a divergence that surfaces as "
-                   "an exception inside a block (OverflowError in nlsef's power law) leaves "
-                   "Results.stop_port None; the non-finite check names the port")
 def test_diverging_paper_fig9_names_the_port(tmp_path_factory):
     _rc, _out, _err, out = _paper_fig9(tmp_path_factory)
     res = Results.load(out / "results.npz")

@@ -355,3 +355,33 @@ def test_log_every_not_dividing_the_steps_with_a_vector_signal():
     n = 2000 // 3 + 1
     assert res["m.y"].shape == (n, 1, 2)
     np.testing.assert_allclose(res["m.y"][:, 0, 1], np.arange(n) * 3 * 5e-4, atol=1e-15)
+
+
+def test_exception_in_a_block_names_block_port_and_time():
+    """An arithmetic error inside a block's output (a float overflow on the scalar path) ends the
+    run as a divergence naming the block, the port being computed and the time."""
+    from runner.block import Block, Port, register
+
+    @register("_test_overflow")
+    class _Overflow(Block):
+        """y = exp(u)^2 computed with floats: raises OverflowError once u is large."""
+
+        inputs = (Port("u"),)
+        outputs = (Port("y"),)
+
+        def output(self, t, x, u, p):
+            import math
+
+            return (math.exp(u[0]) ** 2,)
+
+    d = {"name": "ovf", "sim": {"t_end": 2.0, "dt": 0.01},
+         "blocks": {"c": {"type": "clock"}, "g": {"type": "gain", "params": {"k": 400.0}},
+                    "o": {"type": "_test_overflow"}},
+         "connections": [{"from": "c.t", "to": "g.u"}, {"from": "g.y", "to": "o.u"}]}
+    res = simulate(d)
+    # exp(400 t)^2 overflows when 800 t > ln(max float) = 709.78: first at t = 0.89
+    assert res.status == "diverged"
+    assert (res.stop_block, res.stop_port) == ("o", "y")
+    assert res.stop_time == pytest.approx(0.89)
+    assert "t = 0.89 s in block o, port y" in res.message and "OverflowError" in res.message
+    assert len(res.t) == 89 and np.all(np.isfinite(res["o.y"]))
