@@ -132,13 +132,14 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
     dvars: dict[str, list[str]] = {}
     nx_ = nd_ = 0
     namespaces: dict[str, SimpleNamespace] = {}
+    initial_discrete: dict[str, list[tuple]] = {}
     for n in names:
         b = blocks[n]
         per_variant = [b.prepare(pv, h) for pv in system.block_params[n]]
         namespaces[n] = _merge_params(b, per_variant, scalar)
         vns = [SimpleNamespace(**p) for p in per_variant]
         xi = [b.initial_state(v) for v in vns]
-        di = [b.initial_discrete_state(v) for v in vns]
+        di = initial_discrete[n] = [b.initial_discrete_state(v) for v in vns]
         if any(len(v) != len(b.states) for v in xi):
             raise SimulationError(f"block {n}: initial_state gives {len(xi[0])} values for "
                                   f"{len(b.states)} states")
@@ -154,10 +155,9 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
             state_init.append(_as_state([x[j] for x in xi], scalar))
             layout.append((n, sname, "continuous"))
     n_cont = nx_
-    for n in names:
+    for n in names:  # discrete states after all continuous ones
         b = blocks[n]
-        vns = [SimpleNamespace(**b.prepare(pv, h)) for pv in system.block_params[n]]
-        di = [b.initial_discrete_state(v) for v in vns]
+        di = initial_discrete[n]
         for j, sname in enumerate(b.discrete_states):
             v = f"d{nd_}"
             nd_ += 1

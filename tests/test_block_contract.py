@@ -135,3 +135,30 @@ def test_declared_state_outputs_equal_their_states(type_name):
         y = call(b.output, b, 0.1, x, sample_inputs(b, rng), p, tuple(0.1 for _ in b.noise))
         for o, st in b.state_outputs.items():
             assert y[b.output_names().index(o)] == x[b.states.index(st)], (type_name, o)
+
+
+PAPER_TYPES = ("iso8608_road", "bump_road", "quarter_car", "hydraulic_quarter_car", "hydraulic_force_loop",
+               "accelerometer", "potentiometer", "kalman_filter", "tracking_differentiator",
+               "extended_state_observer", "nlsef", "disturbance_rejection", "tradeoff_output", "low_pass",
+               "butterworth", "mit_rule", "envelope")
+
+
+@pytest.mark.parametrize("type_name", PUBLIC)
+def test_docstring_yaml_example_builds_the_block(type_name):
+    """The YAML in a block's docstring is valid and builds the block (required for the paper's)."""
+    import inspect
+    import textwrap
+
+    import yaml
+
+    doc = inspect.getdoc(registry()[type_name]) or ""
+    if ".. code-block:: yaml" not in doc:
+        assert type_name not in PAPER_TYPES, f"{type_name}: the docstring needs a YAML example"
+        return
+    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
+    entries = yaml.safe_load(textwrap.dedent(snippet))
+    specs = [e for e in entries.values() if e["type"] == type_name]
+    assert specs, f"{type_name}: the YAML example does not use the block"
+    for spec in specs:
+        cls = registry()[type_name]
+        cls("example", cls.Params(**spec.get("params", {})))

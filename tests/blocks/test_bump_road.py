@@ -4,18 +4,14 @@ Reference: zr = 0.5 h (1 - cos(wb (t - t1))) on [t1, t2], wb = 2 pi / (t2 - t1),
 with numpy, and its slope by finite differences.
 """
 
-import inspect
 import math
-import textwrap
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import yaml
 from pydantic import ValidationError
 
 from runner.api import simulate
-from runner.block import get_block_class
 from runner.testing import make, namespace, out
 
 
@@ -122,11 +118,3 @@ def test_through_the_runner_with_a_speed_sweep():
         np.testing.assert_allclose(res["road.zr"][:, j],
                                    reference(res.t, [(1.0, 1.0 + d, 0.1), (2.0, 2.0 + d, 0.1)]),
                                    rtol=0, atol=1e-14)
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("bump_road"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    entries = yaml.safe_load(textwrap.dedent(snippet))
-    (spec,) = [e for e in entries.values() if e["type"] == "bump_road"]
-    make("bump_road", **spec.get("params", {}))

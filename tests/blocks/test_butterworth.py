@@ -1,16 +1,12 @@
 """butterworth: order-n low-pass at wc with unit DC gain, x' = wc (A x + B u), y = C x."""
 
-import inspect
-import textwrap
 
 import numpy as np
 import pytest
-import yaml
 from pydantic import ValidationError
 from scipy import signal
 
 from runner.api import simulate
-from runner.block import get_block_class
 from runner.testing import der, make, namespace, out, x0
 from tests.blocks.test_low_pass import sine_response
 
@@ -91,10 +87,3 @@ def test_floats_and_batch_agree(order):
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("butterworth", **bad)
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("butterworth"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    (spec,) = [e for e in yaml.safe_load(textwrap.dedent(snippet)).values() if e["type"] == "butterworth"]
-    make("butterworth", **spec.get("params", {}))

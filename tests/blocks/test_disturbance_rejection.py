@@ -1,14 +1,10 @@
 """disturbance_rejection: u = (u0 - z3) / b0."""
 
-import inspect
-import textwrap
 
 import numpy as np
 import pytest
-import yaml
 from pydantic import ValidationError
 
-from runner.block import get_block_class
 from runner.testing import make, namespace, out
 
 
@@ -50,10 +46,3 @@ def test_floats_and_batch_agree():
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("disturbance_rejection", **bad)
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("disturbance_rejection"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    (spec,) = [e for e in yaml.safe_load(textwrap.dedent(snippet)).values() if e["type"] == "disturbance_rejection"]
-    make("disturbance_rejection", **spec.get("params", {}))

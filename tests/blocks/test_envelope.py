@@ -1,16 +1,12 @@
 """envelope: Butterworth of alpha_dot minus a threshold, or the literal integral."""
 
-import inspect
-import textwrap
 
 import numpy as np
 import pytest
-import yaml
 from pydantic import ValidationError
 from scipy import signal
 
 from runner.api import simulate
-from runner.block import get_block_class
 from runner.testing import der, make, namespace, out, x0
 from tests.blocks.test_low_pass import sine_response
 
@@ -99,10 +95,3 @@ def test_floats_and_batch_agree(form):
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("envelope", **bad)
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("envelope"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    (spec,) = [e for e in yaml.safe_load(textwrap.dedent(snippet)).values() if e["type"] == "envelope"]
-    make("envelope", **spec.get("params", {}))

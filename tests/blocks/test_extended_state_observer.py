@@ -1,16 +1,12 @@
 """extended_state_observer: hand-computed derivatives, closed-loop estimation of f, the printed sign."""
 
-import inspect
 import math
-import textwrap
 
 import numpy as np
 import pytest
-import yaml
 from pydantic import ValidationError
 
 from runner.api import simulate
-from runner.block import get_block_class
 from runner.testing import as_batch, der, make, namespace, out
 
 
@@ -223,11 +219,3 @@ def test_in_a_diagram_linear_lag_and_printed_sign():
     res = simulate(adrc_diagram({"sign": "printed"}, t_end=2.0))
     z1 = res["eso.z1"][:, 0]
     assert not res.ok or not np.all(np.abs(z1[np.isfinite(z1)]) < 1e6)
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("extended_state_observer"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    (spec,) = [e for e in yaml.safe_load(textwrap.dedent(snippet)).values()
-               if e["type"] == "extended_state_observer"]
-    make("extended_state_observer", **spec.get("params", {}))

@@ -6,17 +6,13 @@ null dP' when the force is on target); the lead's step response solved by hand; 
 car's modes from its hand-written matrix; and closed-loop runs through the runner.
 """
 
-import inspect
 import math
-import textwrap
 
 import numpy as np
 import pytest
-import yaml
 from pydantic import ValidationError
 
 from runner.api import simulate
-from runner.block import get_block_class
 from runner.testing import as_batch, der, make, namespace, out
 
 MS, MUS, KS, CS, KUS = 285.0, 41.0, 17765.0, 535.0, 190125.0
@@ -242,11 +238,3 @@ def test_floats_and_batch_arrays_agree():
         np.testing.assert_allclose([a[k] for a in db], df, rtol=1e-14, atol=0)
     yr = out(loop, 0.0, as_batch((0.1,), 2), as_batch((100.0, 1e6, 0.1, 0.0), 2))
     assert np.all(np.array(yr)[:, 0] == out(loop, 0.0, (0.1,), (100.0, 1e6, 0.1, 0.0)))
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("hydraulic_force_loop"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    entries = yaml.safe_load(textwrap.dedent(snippet))
-    (spec,) = [e for e in entries.values() if e["type"] == "hydraulic_force_loop"]
-    make("hydraulic_force_loop", **spec.get("params", {}))

@@ -6,19 +6,15 @@ analytic linearisation derived here from the equations (checked against a finite
 Jacobian of the block), and a dense grid of signs and magnitudes for the root term.
 """
 
-import inspect
 import math
-import textwrap
 
 import numpy as np
 import pytest
-import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from runner.api import simulate
-from runner.block import get_block_class
 from runner.testing import as_batch, der, make, namespace, out
 
 MS, MUS, KS, CS, KUS = 285.0, 41.0, 17765.0, 535.0, 190125.0
@@ -249,11 +245,3 @@ def test_floats_and_batch_arrays_agree():
         np.testing.assert_allclose([a[k] for a in db], df, rtol=1e-14, atol=0)
     yr = out(car, 0.0, as_batch((0.0,) * 4 + (1e6, 0.0), 3), as_batch((0.0, 0.0), 3))
     assert np.all(np.array(yr)[:, 0] == out(car, 0.0, (0.0,) * 4 + (1e6, 0.0), (0.0, 0.0)))
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("hydraulic_quarter_car"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    entries = yaml.safe_load(textwrap.dedent(snippet))
-    (spec,) = [e for e in entries.values() if e["type"] == "hydraulic_quarter_car"]
-    make("hydraulic_quarter_car", **spec.get("params", {}))

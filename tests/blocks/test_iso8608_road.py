@@ -7,19 +7,15 @@ long statistical runs drive the block's ``update`` directly with our own numpy g
 a batch of independent roads at once); the seeding is checked through ``runner.api.simulate``.
 """
 
-import inspect
 import math
-import textwrap
 
 import numpy as np
 import pytest
-import yaml
 import scipy.linalg as sl
 import scipy.signal as ss
 from pydantic import ValidationError
 
 from runner.api import simulate
-from runner.block import get_block_class
 from runner.testing import as_batch, make, namespace, out, upd, x0
 
 
@@ -194,11 +190,3 @@ def test_runner_draws_one_fresh_normal_per_step():
     assert abs(w.mean()) < 5 / math.sqrt(n)
     assert w.std() == pytest.approx(1.0, abs=5 * math.sqrt(0.5 / n))
     assert abs(np.corrcoef(w[1:], w[:-1])[0, 1]) < 5 / math.sqrt(n)
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("iso8608_road"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    entries = yaml.safe_load(textwrap.dedent(snippet))
-    (spec,) = [e for e in entries.values() if e["type"] == "iso8608_road"]
-    make("iso8608_road", **spec.get("params", {}))

@@ -1,17 +1,13 @@
 """kalman_filter: convergence to the true states, the Riccati gain, covariance, noise rejection."""
 
-import inspect
-import textwrap
 
 import numpy as np
 import pytest
 import scipy.linalg as sla
-import yaml
 from pydantic import ValidationError
 
 from blocks.kalman import kalman_gain
 from runner.api import simulate
-from runner.block import get_block_class
 from runner.testing import as_batch, make, namespace, out, upd, x0
 
 
@@ -241,10 +237,3 @@ def test_in_a_diagram_held_between_hits_and_batch_matches_scalar():
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("kalman_filter", **bad)
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("kalman_filter"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    (spec,) = [e for e in yaml.safe_load(textwrap.dedent(snippet)).values() if e["type"] == "kalman_filter"]
-    make("kalman_filter", **spec.get("params", {}))

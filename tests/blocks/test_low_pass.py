@@ -1,16 +1,12 @@
 """low_pass: T_{K,w}(s) = K / (tau s + 1), with y_dot = (K u - y) / tau."""
 
-import inspect
-import textwrap
 
 import numpy as np
 import pytest
-import yaml
 from pydantic import ValidationError
 from scipy import signal
 
 from runner.api import simulate
-from runner.block import get_block_class
 from runner.testing import der, make, namespace, out
 
 
@@ -99,10 +95,3 @@ def test_floats_and_batch_agree():
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("low_pass", **bad)
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("low_pass"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    (spec,) = [e for e in yaml.safe_load(textwrap.dedent(snippet)).values() if e["type"] == "low_pass"]
-    make("low_pass", **spec.get("params", {}))

@@ -1,16 +1,12 @@
 """mit_rule: alpha_dot = rho sqrt(|T(f) T(f')|) and the paper's other readings."""
 
-import inspect
-import textwrap
 
 import numpy as np
 import pytest
-import yaml
 from pydantic import ValidationError
 from scipy.integrate import quad
 
 from runner.api import simulate
-from runner.block import get_block_class
 from runner.testing import make, namespace, out
 
 
@@ -67,13 +63,6 @@ def test_floats_and_batch_agree(form):
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("mit_rule", **bad)
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("mit_rule"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    (spec,) = [e for e in yaml.safe_load(textwrap.dedent(snippet)).values() if e["type"] == "mit_rule"]
-    make("mit_rule", **spec.get("params", {}))
 
 
 def test_adaptation_chain_in_a_diagram_gives_the_analytic_mean():

@@ -1,14 +1,10 @@
 """nlsef: u0 = kp fal(e1, gamma1, eta) + kd fal(e2, gamma2, eta); Han's continuous fal."""
 
-import inspect
-import textwrap
 
 import numpy as np
 import pytest
-import yaml
 from pydantic import ValidationError
 
-from runner.block import get_block_class
 from runner.testing import make, namespace, out
 
 
@@ -105,10 +101,3 @@ def test_floats_and_batch_agree():
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("nlsef", **bad)
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("nlsef"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    (spec,) = [e for e in yaml.safe_load(textwrap.dedent(snippet)).values() if e["type"] == "nlsef"]
-    make("nlsef", **spec.get("params", {}))

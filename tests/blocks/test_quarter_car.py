@@ -6,19 +6,15 @@ differences, equilibria are solved by hand, and the random-road RMS comes from t
 equation of road filter + car.
 """
 
-import inspect
 import math
-import textwrap
 
 import numpy as np
 import pytest
-import yaml
 import scipy.linalg as sl
 import scipy.signal as ss
 from pydantic import ValidationError
 
 from runner.api import simulate
-from runner.block import get_block_class
 from runner.testing import as_batch, der, make, namespace, out
 
 MS, MUS, KS, CS, KUS = 285.0, 41.0, 17765.0, 535.0, 190125.0
@@ -249,11 +245,3 @@ def test_passive_car_on_the_iso_road_matches_the_lyapunov_rms():
     rms_acc, rms_def = lyapunov_rms(256e-6)
     assert np.sqrt(np.mean(acc**2)) == pytest.approx(rms_acc, rel=0.03)
     assert np.sqrt(np.mean(dfl**2)) == pytest.approx(rms_def, rel=0.03)
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("quarter_car"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    entries = yaml.safe_load(textwrap.dedent(snippet))
-    (spec,) = [e for e in entries.values() if e["type"] == "quarter_car"]
-    make("quarter_car", **spec.get("params", {}))

@@ -1,12 +1,9 @@
 """tracking_differentiator: Han's discrete time-optimal TD and the paper's continuous sign law."""
 
-import inspect
 import math
-import textwrap
 
 import numpy as np
 import pytest
-import yaml
 from pydantic import ValidationError
 
 from runner.api import simulate
@@ -133,13 +130,6 @@ def test_floats_and_batch_agree():
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("tracking_differentiator", **bad)
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("tracking_differentiator"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    (spec,) = [e for e in yaml.safe_load(textwrap.dedent(snippet)).values() if e["type"] == "tracking_differentiator"]
-    make("tracking_differentiator", **spec.get("params", {}))
 
 
 def test_in_a_diagram_with_its_own_step():

@@ -1,14 +1,10 @@
 """tradeoff_output: y = zs - alpha zus."""
 
-import inspect
-import textwrap
 
 import numpy as np
 import pytest
-import yaml
 from pydantic import ValidationError
 
-from runner.block import get_block_class
 from runner.testing import make, out
 
 
@@ -44,10 +40,3 @@ def test_floats_and_batch_agree():
 def test_no_parameters():
     with pytest.raises(ValidationError):
         make("tradeoff_output", alpha=0.5)
-
-
-def test_docstring_yaml_example_builds_the_block():
-    doc = inspect.getdoc(get_block_class("tradeoff_output"))
-    snippet = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)[1]
-    (spec,) = [e for e in yaml.safe_load(textwrap.dedent(snippet)).values() if e["type"] == "tradeoff_output"]
-    make("tradeoff_output", **spec.get("params", {}))
