@@ -631,3 +631,25 @@ def test_recording_too_large_is_rejected_before_allocating(here, capsys):
     # the same run, recorded every 1e7 steps, is fine to load (1e4 rows)
     rc, out, err = run_cli(capsys, "validate", f, "--t-end", "1e9", "--set", "sim.log_every=10000000")
     assert rc == 0, err
+
+
+def test_progress_bar_appears_only_after_two_seconds(monkeypatch, capsys):
+    """The bar is silent for short runs and drawn on stderr once a run passes ~2 s."""
+    from runner import cli
+
+    clock = [100.0]
+    monkeypatch.setattr(cli.time, "perf_counter", lambda: clock[0])
+    bar = cli._Progress(enabled=True)
+    clock[0] += 1.0
+    bar(10, 100)
+    assert capsys.readouterr().err == ""
+    clock[0] += 2.0  # 3 s in, 30 % done: 7 s left
+    bar(30, 100)
+    err = capsys.readouterr().err
+    assert " 30.0%" in err and "7.0 s left" in err and err.startswith("\r")
+    bar.done()
+    assert capsys.readouterr().err == "\n"
+    off = cli._Progress(enabled=False)
+    clock[0] += 10.0
+    off(50, 100)
+    assert capsys.readouterr().err == ""
