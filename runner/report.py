@@ -34,10 +34,10 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from .diagram import System, add_load_hook
 from .errors import DiagramError
@@ -64,7 +64,13 @@ PASSIVE_COLOR, ADAPTIVE_COLOR = "tab:blue", "tab:red"  # the paper's Figs 7-9
 # The section
 # ---------------------------------------------------------------------------------------------
 
-Window = tuple[float, float]
+def _ordered_window(v: tuple[float, float] | None) -> tuple[float, float] | None:
+    if v is not None and not v[0] < v[1]:
+        raise ValueError(f"window start {v[0]} must be below its end {v[1]}")
+    return v
+
+
+Window = Annotated[tuple[float, float], AfterValidator(_ordered_window)]
 
 
 class _Model(BaseModel):
@@ -75,13 +81,6 @@ class StatSpec(_Model):
     signal: str
     stat: Literal["rms", "peak", "mean", "max", "min", "std"] = "rms"
     window: Window | None = None
-
-    @field_validator("window")
-    @classmethod
-    def _ordered(cls, v):
-        if v is not None and not v[0] < v[1]:
-            raise ValueError(f"window start {v[0]} must be below its end {v[1]}")
-        return v
 
 
 class FitSpec(_Model):
@@ -98,21 +97,6 @@ class MetricsSpec(_Model):
     stats: dict[str, StatSpec] = Field(default_factory=dict)
     fit: FitSpec | None = None
     plot: Literal["auto", "paper", "sweep", "none"] = "auto"
-
-    @field_validator("window")
-    @classmethod
-    def _ordered(cls, v):
-        if v is not None and not v[0] < v[1]:
-            raise ValueError(f"window start {v[0]} must be below its end {v[1]}")
-        return v
-
-    @field_validator("windows")
-    @classmethod
-    def _all_ordered(cls, v):
-        for name, w in v.items():
-            if not w[0] < w[1]:
-                raise ValueError(f"window {name!r}: start {w[0]} must be below its end {w[1]}")
-        return v
 
     @model_validator(mode="after")
     def _fit_names(self):
