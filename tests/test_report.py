@@ -260,3 +260,17 @@ def test_cli_prints_the_table_and_writes_files(tmp_path, capsys):
     assert rc == 0
     assert "RMS deflection [m]" in outp and "plot:" in outp
     assert (tmp_path / "out" / "metrics.json").exists() and (tmp_path / "out" / "two_cars.png").exists()
+
+
+def test_a_reversed_metrics_window_is_a_diagram_error(tmp_path):
+    from pathlib import Path
+
+    src = Path(__file__).resolve().parents[1] / "diagrams" / "fig8.yaml"
+    text = src.read_text().replace("before: [0.0, 1.0]", "before: [5.0, 1.0]")
+    assert "before: [5.0, 1.0]" in text
+    (tmp_path / "subsystems").symlink_to(src.parent / "subsystems")
+    bad = tmp_path / "fig8.yaml"
+    bad.write_text(text)
+    with pytest.raises(DiagramError) as ei:
+        load(bad)
+    assert "metrics.windows.before" in ei.value.path and "must be below" in str(ei.value)
