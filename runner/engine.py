@@ -104,7 +104,7 @@ class Compiled:
     noise_blocks: list[tuple[str, int, list[tuple[np.random.Generator, list[int]]]]]
     units: list[Unit]
     layout: list[tuple[str, str, str]] = field(default_factory=list)  # (block, state, kind)
-    var_port: dict[str, str] = field(default_factory=dict)  # signal local -> its port name
+    line_origin: dict[int, tuple[str, str, tuple[str, ...]]] = field(default_factory=dict)
 
 
 def compile_system(system: System, *, scalar: bool | None = None, log: list[str] | None = None) -> Compiled:
@@ -255,13 +255,22 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
     def held(u: Unit) -> bool:  # a discrete block: its outputs change only at its sample hits
         return blocks[u.block].sample_time is not None
 
-    def call_unit(u: Unit, stage: int, tvar: str) -> str:
+    lines: list[str] = []
+    origin: dict[int, tuple[str, str, tuple[str, ...]]] = {}  # line number -> (block, kind, ports)
+    emit = lines.append
+
+    def emit_call(kind: str, n: str, stage: int, tvar: str, targets: list[str], ind: str,
+                  ports: tuple[str, ...] = ()) -> None:
+        """``targets = <block n's output|derivatives|update>(...)``, remembered for messages."""
+        b, i = blocks[n], bidx[n]
+        extra = f", w{i}" if (b.noise and kind != "D") else ""
+        origin[len(lines) + 1] = (n, kind, ports)
+        emit(f"{ind}{', '.join(targets)}, = {kind}{i}({tvar}, {xtuple(n, stage)}, {utuple(n)}, P{i}{extra})")
+
+    def call_unit(u: Unit, stage: int, tvar: str, ind: str) -> None:
         b = blocks[u.block]
-        i = bidx[u.block]
         tgt = [sig[(u.block, o)] if o in u.outputs else "_" for o in b.output_names()]
-        lhs = ", ".join(tgt) + ","
-        extra = f", w{i}" if b.noise else ""
-        return f"{lhs} = F{i}({tvar}, {xtuple(u.block, stage)}, {utuple(u.block)}, P{i}{extra})"
+        emit_call("F", u.block, stage, tvar, tgt, ind, u.outputs)
 
     recs: list[_Rec] = []
     patterns = log if log is not None else system.log
@@ -279,9 +288,6 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
                                        for p in patterns):
                 recs.append(_Rec(full, sig[(n, q.name)], q.shape, n, q.name))
 
-    lines: list[str] = []
-    emit = lines.append
-
     def stage0(ind: str, tvar: str, with_noise_index: bool) -> None:
         for n in names:
             if blocks[n].noise:
@@ -290,9 +296,9 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
         for u in units:
             if held(u) and period_of(u.block) > 1:
                 emit(f"{ind}if not k % {period_of(u.block)}:")
-                emit(ind + "    " + call_unit(u, 0, tvar))
+                call_unit(u, 0, tvar, ind + "    ")
             else:
-                emit(ind + call_unit(u, 0, tvar))
+                call_unit(u, 0, tvar, ind)
 
     def log_rows(ind: str, row: str) -> None:
         for r_i, r in enumerate(recs):
@@ -336,24 +342,19 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
         b = blocks[n]
         if not b.discrete_states:
             continue
-        i = bidx[n]
         period = period_of(n)
-        extra = f", w{i}" if b.noise else ""
-        tmp = ", ".join("e" + v[1:] for v in dvars[n]) + ","
-        call = f"{tmp} = U{i}(t, {xtuple(n, 0)}, {utuple(n)}, P{i}{extra})"
+        tmp = ["e" + v[1:] for v in dvars[n]]
         if period == 1:
-            emit(ind + call)
+            emit_call("U", n, 0, "t", tmp, ind)
         else:
             emit(f"{ind}if not k % {period}:")
-            emit(f"{ind}    {call}")
+            emit_call("U", n, 0, "t", tmp, ind + "    ")
     # continuous stages
     s_count = tab.stages
     kv = lambda s, v: f"k{s}_{v[1:]}"  # noqa: E731
     if cont_blocks:
         for n in cont_blocks:
-            i = bidx[n]
-            lhs = ", ".join(kv(0, v) for v in xvars[n]) + ","
-            emit(f"{ind}{lhs} = D{i}(t, {xtuple(n, 0)}, {utuple(n)}, P{i})")
+            emit_call("D", n, 0, "t", [kv(0, v) for v in xvars[n]], ind)
         last_c: dict[Unit, float] = {u: 0.0 for u in units}
         for s in range(1, s_count):
             cs = tab.c[s]
@@ -371,11 +372,9 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
                 if blocks[u.block].time_only and last_c[u] == cs:
                     continue
                 last_c[u] = cs
-                emit(ind + call_unit(u, s, tvar))
+                call_unit(u, s, tvar, ind)
             for n in cont_blocks:
-                i = bidx[n]
-                lhs = ", ".join(kv(s, v) for v in xvars[n]) + ","
-                emit(f"{ind}{lhs} = D{i}({tvar}, {xtuple(n, s)}, {utuple(n)}, P{i})")
+                emit_call("D", n, s, tvar, [kv(s, v) for v in xvars[n]], ind)
         for n in cont_blocks:
             for v in xvars[n]:
                 terms = [f"{tab.b[j] * h!r} * {kv(j, v)}" for j in range(s_count) if tab.b[j] != 0.0]
@@ -413,8 +412,7 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
     comp = Compiled(system=system, source=src, chunk_fn=glb["_chunk"], final_fn=glb["_final"],
                     state_init=state_init + sig_init, state_names=state_vars, n_cont=n_cont,
                     records=recs, scalar=scalar, B=B, N=N, L=L, noise_blocks=noise_blocks,
-                    units=units, layout=layout,
-                    var_port={v: o for (_b, o), v in sig.items()})
+                    units=units, layout=layout, line_origin=origin)
     _dry_run(comp, namespaces, xvars, dvars, sig, driver, batch_shape)
     return comp
 
@@ -479,32 +477,22 @@ def _draw(comp: Compiled, n_steps: int) -> tuple:
 
 
 def _where_raised(comp: Compiled, exc: BaseException) -> tuple[str | None, str | None, str]:
-    """(block, port, what) of an exception raised in the loop, read off the generated line.
+    """(block, port, what) of an exception raised in the loop.
 
-    The traceback's frame in the generated source gives the exact call: an output unit (its
-    ports), a block's derivatives or its update.
+    The innermost frame of the generated source gives the line, and the line the call (or the
+    inlined body) it belongs to: a block's output unit (its ports), derivatives or update.
     """
-    lines = comp.source.splitlines()
-    tb, call = exc.__traceback__, None
+    tb, line = exc.__traceback__, None
     while tb is not None:
         if tb.tb_frame.f_code.co_filename.startswith("<blockrun:"):
-            call = lines[tb.tb_lineno - 1].strip()
+            line = tb.tb_lineno
         tb = tb.tb_next
-    if call is None:
+    if line is None or line not in comp.line_origin:
         return None, None, "the runner"
-    if call.startswith("if "):
-        call = call.split(":", 1)[1].strip()
-    lhs, _, rhs = call.partition(" = ")
-    fn = rhs.split("(", 1)[0].strip()
-    names = list(comp.system.blocks)
-    try:
-        block = names[int(fn[1:])]
-    except (ValueError, IndexError):
-        return None, None, "the runner"
-    if fn[0] == "F":
-        ports = [comp.var_port[v] for v in (x.strip() for x in lhs.split(",")) if v in comp.var_port]
+    block, kind, ports = comp.line_origin[line]
+    if kind == "F":
         return block, ports[0] if ports else None, f"its output ({', '.join(ports)})"
-    return block, None, "its derivatives" if fn[0] == "D" else "its discrete update"
+    return block, None, "its derivatives" if kind == "D" else "its discrete update"
 
 
 def run(comp: Compiled, *, recorder=None, progress: Callable[[int, int], None] | None = None,
