@@ -130,41 +130,36 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
     layout: list[tuple[str, str, str]] = []
     xvars: dict[str, list[str]] = {}  # block -> continuous state locals
     dvars: dict[str, list[str]] = {}
-    nx_ = nd_ = 0
     namespaces: dict[str, SimpleNamespace] = {}
-    initial_discrete: dict[str, list[tuple]] = {}
+    initial: dict[str, tuple[list[tuple], list[tuple]]] = {}  # block -> per-variant (x0, xd0)
     for n in names:
         b = blocks[n]
         per_variant = [b.prepare(pv, h) for pv in system.block_params[n]]
         namespaces[n] = _merge_params(b, per_variant, scalar)
         vns = [SimpleNamespace(**p) for p in per_variant]
         xi = [b.initial_state(v) for v in vns]
-        di = initial_discrete[n] = [b.initial_discrete_state(v) for v in vns]
+        di = [b.initial_discrete_state(v) for v in vns]
         if any(len(v) != len(b.states) for v in xi):
             raise SimulationError(f"block {n}: initial_state gives {len(xi[0])} values for "
                                   f"{len(b.states)} states")
         if any(len(v) != len(b.discrete_states) for v in di):
             raise SimulationError(f"block {n}: initial_discrete_state gives {len(di[0])} values for "
                                   f"{len(b.discrete_states)} discrete states")
-        xvars[n], dvars[n] = [], []
-        for j, sname in enumerate(b.states):
-            v = f"x{nx_}"
-            nx_ += 1
-            xvars[n].append(v)
-            state_vars.append(v)
-            state_init.append(_as_state([x[j] for x in xi], scalar))
-            layout.append((n, sname, "continuous"))
-    n_cont = nx_
-    for n in names:  # discrete states after all continuous ones
-        b = blocks[n]
-        di = initial_discrete[n]
-        for j, sname in enumerate(b.discrete_states):
-            v = f"d{nd_}"
-            nd_ += 1
-            dvars[n].append(v)
-            state_vars.append(v)
-            state_init.append(_as_state([d[j] for d in di], scalar))
-            layout.append((n, sname, "discrete"))
+        initial[n] = (xi, di)
+    # continuous states first (x0, x1, ...), then the discrete ones (d0, d1, ...)
+    for kind, prefix, table, which in (("continuous", "x", xvars, 0), ("discrete", "d", dvars, 1)):
+        count = 0
+        for n in names:
+            snames = blocks[n].states if which == 0 else blocks[n].discrete_states
+            table[n] = []
+            for j, sname in enumerate(snames):
+                v = f"{prefix}{count}"
+                count += 1
+                table[n].append(v)
+                state_vars.append(v)
+                state_init.append(_as_state([x[j] for x in initial[n][which]], scalar))
+                layout.append((n, sname, kind))
+    n_cont = sum(len(v) for v in xvars.values())
 
     batch_shape: tuple[int, ...] = () if scalar else (B,)
     sig: dict[tuple[str, str], str] = {}
