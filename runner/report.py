@@ -549,12 +549,7 @@ def write_plots(system: System, res, metrics: dict[str, Any], out_dir: str | Pat
             title += f"   RMS acc {fmt('acc_rms')}, RMS defl {fmt('defl_rms')} vs passive"
         if res.batch > 1:
             title += f"   (variant 0 of {res.batch})"
-        fig.suptitle(title, fontsize=10)
-        fig.tight_layout()
-        p = out / f"{system.name}.png"
-        fig.savefig(p, dpi=90)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(_save(fig, title, out / f"{system.name}.png"))
     elif kind == "sweep":
         fits = metrics.get("fit", {})
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
@@ -586,13 +581,19 @@ def write_plots(system: System, res, metrics: dict[str, Any], out_dir: str | Pat
             ax.set_ylabel(f"statistic of {sig}")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
-        fig.suptitle(title, fontsize=10)
-        fig.tight_layout()
-        p = out / f"{system.name}.png"
-        fig.savefig(p, dpi=90)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(_save(fig, title, out / f"{system.name}.png"))
     return paths
+
+
+def _save(fig, title: str, path):
+    """Title, lay out, write the PNG and free the figure."""
+    import matplotlib.pyplot as plt
+
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
 
 
 # ---------------------------------------------------------------------------------------------
