@@ -22,7 +22,7 @@ from typing import Any
 from . import __version__
 from .errors import BlockrunError, DiagramError
 
-SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers")
+SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "study")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -64,6 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
     _common(gr)
     gr.add_argument("--code", action="store_true", help="also print the generated step loop")
     sub.add_parser("solvers", help="list the integrators")
+    from .study.cli import add_subcommand as add_study
+
+    add_study(sub)
     return ap
 
 
@@ -99,6 +102,10 @@ def main(argv: list[str] | None = None) -> int:
         except ImportError as e:
             raise DiagramError(f"cannot import block module: {e}", file="<command line>",
                                suggestion="check --blocks and that the module is on PYTHONPATH") from None
+        if args.cmd == "study":
+            from .study.cli import run_subcommand as run_study
+
+            return run_study(args)
         return {"run": cmd_run, "validate": cmd_validate, "blocks": cmd_blocks, "graph": cmd_graph,
                 "solvers": cmd_solvers}[args.cmd](args)
     except DiagramError as e:

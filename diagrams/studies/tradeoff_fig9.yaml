@@ -1,0 +1,25 @@
+# The trade-off on Fig. 9 (hydraulic car): the adaptive controller against the same controller
+# with alpha held fixed, every variant on every test road, the passive car on the same road.
+#
+#   blockrun study diagrams/studies/tradeoff_fig9.yaml [--workers 2] [--seeds 1000:1009]
+#
+# The seed varies the road AND the sensor noise: the overrides unpin the subsystem's sensor
+# seeds (adaptive_adrc.yaml pins them today; once it stops, the three lines do nothing).
+# fixed_alpha holds alpha through the saturation's bounds (lower = upper = alpha); once the
+# subsystem has its alpha switch, map it there instead: switch: {fixed_alpha: [ctrl.fixed_alpha]}.
+name: tradeoff_fig9
+description: adaptive ADRC against fixed alpha on Fig. 9's random road + bumps, hydraulic plant
+diagram: ../fig9.yaml
+seeds: {train: [1, 20], test: [1000, 1099]}     # inclusive; --seeds A:B overrides test
+overrides: {ctrl.acc_s.seed: null, ctrl.acc_us.seed: null, ctrl.pot.seed: null}
+switch: {fixed_alpha: [ctrl.sat.lower, ctrl.sat.upper]}
+variants:
+  adaptive: {}
+  alpha: {fixed_alpha: [0.0, 0.25, 0.5, 0.75, 1.0]}   # alpha_0, alpha_0.25, ..., alpha_1
+reference: adaptive
+windows: {plain: [0.0, 7.0], bumps: bumps}      # bumps: first start to last end of the bumps block
+measures: [rms_acc, rms_acc_wk, rms_defl, peak_defl, rms_tyre, mean_alpha, max_alpha]
+objective: {plain.rms_acc_wk: 1.0, bumps.peak_defl: 1.0, all.rms_tyre: 0.5}   # ratios to passive
+limits: {car.deflection: 0.2}                   # strut travel beyond 0.2 m: the run has left any physical range
+front: {comfort: plain.rms_acc_wk, deflection: bumps.peak_defl, tyre: all.rms_tyre}
+chunk: 50

@@ -1,0 +1,154 @@
+"""Running one chunk: a variant on a block of seeds as ONE batch, then the measures of every seed.
+
+A seed on which the variant diverges (or crosses a ``limits:`` bound) is marked failed (status,
+time, signal) and the other seeds of the batch still get their numbers. When the engine reports
+a status per scenario (``Results.variant_status``, see the proposal in ``runner/study/__init__.py``)
+that is used directly; today's engine stops the whole batch at the first failure, so the chunk
+falls back to re-running the rest: without the failed seed when the engine named it, else in two
+halves, down to single runs. Every number is the same as a run of that seed on its own: a batch
+computes each scenario with the same operations (checked by the tests against ``blockrun
+DIAGRAM --seed S --set ...``).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import re
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .measures import measure_values
+from .plan import ChunkTask
+
+__all__ = ["run_chunk", "DIE_ONCE_ENV"]
+
+DIE_ONCE_ENV = "BLOCKRUN_STUDY_DIE_ONCE"
+"""Fault injection for the tests: a marker file path; the first worker process (never the main
+process) to start a chunk creates it and exits hard, as a crashed worker would."""
+
+_VARIANT_IN_MESSAGE = re.compile(r"\(variant (\d+)\)")
+
+
+def _maybe_die() -> None:
+    marker = os.environ.get(DIE_ONCE_ENV)
+    if not marker or multiprocessing.parent_process() is None:
+        return
+    try:
+        fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return
+    os.close(fd)
+    os._exit(3)
+
+
+def _diagram_data(task: ChunkTask, seeds: list[int]) -> dict[str, Any]:
+    """The diagram as data with absolute subsystem paths and a zip sweep over ``sim.seed``."""
+    path = Path(task.diagram)
+    data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    for b in (data.get("blocks") or {}).values():
+        if isinstance(b, dict) and isinstance(b.get("file"), str):
+            b["file"] = str((path.parent / b["file"]).resolve())
+    data["sweep"] = {"mode": "zip", "params": {"sim.seed": [int(s) for s in seeds]}}
+    return data
+
+
+def _simulate(task: ChunkTask, seeds: list[int]):
+    from ..api import load, simulate  # noqa: PLC0415
+
+    system = load(_diagram_data(task, seeds), sets=task.sets, t_end=task.t_end, dt=task.dt, label=task.label)
+    return simulate(system, log=task.log)
+
+
+def _failure(res, signal: str | None = None) -> dict[str, Any]:
+    sig = signal or (f"{res.stop_block}.{res.stop_port}" if res.stop_block and res.stop_port else res.stop_block)
+    return {"status": res.status, "time": res.stop_time, "signal": sig, "message": res.message}
+
+
+def _engine_status(res, n: int) -> list[dict | None] | None:
+    """Per-scenario failures (None = ok) if the engine gives them, else None when the batch stopped."""
+    per = getattr(res, "variant_status", None)
+    if per is not None and len(per) == n:
+        out = []
+        for s in per:
+            st = s if isinstance(s, dict) else {"status": s}
+            out.append(None if st.get("status", "ok") == "ok" else
+                       {"status": st.get("status"), "time": st.get("time"),
+                        "signal": st.get("signal") or st.get("block"), "message": st.get("message", "")})
+        return out
+    if res.status == "ok":
+        return [None] * n
+    return None
+
+
+def _limit_failure(task: ChunkTask, t: np.ndarray, res, i: int) -> dict | None:
+    for sig, lim in task.limits.items():
+        a = np.abs(np.asarray(res[sig][:, i], float))
+        over = ~(a <= lim)
+        if over.any():
+            k = int(np.argmax(over))
+            return {"status": "limit", "time": float(t[k]), "signal": sig,
+                    "message": f"|{sig}| = {a[k]:.4g} passes the limit {lim:g} at t = {t[k]:.6g} s"}
+    return None
+
+
+def _measure(task: ChunkTask, res, i: int) -> dict[str, Any]:
+    t = np.asarray(res.t, float)
+    bad = _limit_failure(task, t, res, i)
+    if bad is not None:
+        return bad
+    car = {role: res[sig][:, i] for role, sig in task.car.items()}
+    base = {role: res[sig][:, i] for role, sig in task.passive.items()}
+    return {"status": "ok", "values": measure_values(t, car, list(task.measures), task.windows),
+            "passive": measure_values(t, base, list(task.measures), task.windows)}
+
+
+def _run_seeds(task: ChunkTask, seeds: list[int], outcomes: dict[int, dict], batches: list[int]) -> None:
+    res = _simulate(task, seeds)
+    batches.append(len(seeds))
+    if res.status == "interrupted":
+        raise KeyboardInterrupt
+    per = _engine_status(res, len(seeds))
+    if per is None:  # the batch stopped at the first failure: find it, run the rest again
+        if len(seeds) == 1:
+            outcomes[seeds[0]] = _failure(res)
+            return
+        m = _VARIANT_IN_MESSAGE.search(res.message or "")
+        if m and int(m.group(1)) < len(seeds):
+            k = int(m.group(1))
+            outcomes[seeds[k]] = _failure(res)
+            rest = seeds[:k] + seeds[k + 1:]
+            _run_seeds(task, rest, outcomes, batches)
+        else:
+            half = len(seeds) // 2
+            _run_seeds(task, seeds[:half], outcomes, batches)
+            _run_seeds(task, seeds[half:], outcomes, batches)
+        return
+    with np.errstate(all="ignore"):
+        for i, s in enumerate(seeds):
+            outcomes[s] = per[i] if per[i] is not None else _measure(task, res, i)
+
+
+def run_chunk(task: ChunkTask) -> dict[str, Any]:
+    """Run one chunk; return ``{"key", "variant", "index", "seeds", "outcomes", "batches", "wall"}``.
+
+    ``outcomes`` holds one entry per seed, in the chunk's order: ``{"status": "ok", "values":
+    {window.measure: v}, "passive": {...}}`` or ``{"status", "time", "signal", "message"}``.
+    ``batches`` lists the size of every batch run (one entry unless a seed failed).
+    """
+    _maybe_die()
+    if task.plugins:
+        from ..block import load_plugins  # noqa: PLC0415
+
+        load_plugins(list(task.plugins))
+    t0 = time.perf_counter()
+    outcomes: dict[int, dict] = {}
+    batches: list[int] = []
+    _run_seeds(task, list(task.seeds), outcomes, batches)
+    return {"key": task.key, "variant": task.variant, "index": task.index, "seeds": list(task.seeds),
+            "outcomes": [outcomes[s] for s in task.seeds], "batches": batches,
+            "wall": time.perf_counter() - t0}

@@ -1,0 +1,189 @@
+"""Study measures: numbers of one run from its recorded signals, in named time windows.
+
+Quarter-car measures (paper, section 1; paper-notes for the tyre), of the controlled car and of
+the passive car on the same road::
+
+    rms_acc      RMS body acceleration zs''                          m/s^2   (comfort)
+    rms_acc_wk   RMS of zs'' through the ISO 2631-1 Wk weighting      m/s^2   (comfort, weighted)
+    rms_defl     RMS suspension deflection zs - zus                  m       (working space)
+    peak_defl    max |zs - zus|                                      m
+    rms_tyre     RMS dynamic tyre force (the car's ``tire_force``)   N       (road holding)
+    mean_alpha   mean of alpha (controlled car only)                 -
+    max_alpha    max of alpha (controlled car only)                  -
+
+A window ``[t0, t1]`` keeps the samples with t0 <= t <= t1 (as ``runner/report.py`` does); the
+window ``all`` is the whole run. The Wk filter runs over the whole signal from rest and is then
+windowed. Its realisation comes from ``blocks.comfort.wk_filter_ss`` (the ``wk_filter`` block's
+pure function), discretised for a signal linear between samples (first-order hold) and run
+as second-order sections.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import DiagramError
+
+__all__ = ["MEASURES", "WINDOW_ALL", "Measure", "measure_values", "bump_window", "objective",
+           "wk_weighted", "wk_available"]
+
+WINDOW_ALL = "all"
+
+
+@dataclass(frozen=True)
+class Measure:
+    role: str  # which signal: acc, defl, tyre (car ports) or alpha
+    stat: str  # rms, peak, mean, max, rms_wk
+    unit: str
+    label: str
+
+
+MEASURES: dict[str, Measure] = {
+    "rms_acc": Measure("acc", "rms", "m/s^2", "RMS body acceleration"),
+    "rms_acc_wk": Measure("acc", "rms_wk", "m/s^2", "RMS Wk-weighted body acceleration"),
+    "rms_defl": Measure("defl", "rms", "m", "RMS deflection"),
+    "peak_defl": Measure("defl", "peak", "m", "peak deflection"),
+    "rms_tyre": Measure("tyre", "rms", "N", "RMS dynamic tyre force"),
+    "mean_alpha": Measure("alpha", "mean", "-", "mean alpha"),
+    "max_alpha": Measure("alpha", "max", "-", "max alpha"),
+}
+
+CAR_PORTS = {"acc": "zs_ddot", "defl": "deflection", "tyre": "tire_force"}
+
+
+def wk_available() -> str | None:
+    """None when the Wk filter can be had, else why not (one line)."""
+    try:
+        from blocks.comfort import wk_filter_ss  # noqa: F401, PLC0415
+    except ImportError as e:
+        return f"blocks.comfort.wk_filter_ss cannot be imported ({e})"
+    return None
+
+
+def _wk_sos(dt: float) -> np.ndarray:
+    """Second-order sections of the Wk filter discretised at ``dt`` (first-order hold)."""
+    from scipy import signal  # noqa: PLC0415
+
+    from blocks.comfort import wk_filter_ss  # noqa: PLC0415  (the wk_filter block's pure function)
+
+    sys = wk_filter_ss()
+    if hasattr(sys, "to_ss"):
+        sys = sys.to_ss()
+    if hasattr(sys, "A"):
+        sys = (sys.A, sys.B, sys.C, sys.D)
+    if len(sys) == 2:
+        sys = signal.tf2ss(*sys)
+    Ad, Bd, Cd, Dd, _ = signal.cont2discrete(tuple(np.asarray(m, float) for m in sys), dt, method="foh")
+    z, p, k = signal.ss2zpk(Ad, Bd, Cd, Dd)
+    return signal.zpk2sos(z, p, k)
+
+
+def wk_weighted(a: np.ndarray, dt: float) -> np.ndarray:
+    """The Wk-weighted acceleration of samples ``a`` (shape (T,) or (T, N)) every ``dt`` s.
+
+    The filter starts at rest and runs along axis 0, each column on its own (the same numbers
+    whatever else is in the batch).
+    """
+    from scipy import signal  # noqa: PLC0415
+
+    return signal.sosfilt(_wk_sos(dt), np.asarray(a, float), axis=0)
+
+
+def bump_window(params) -> tuple[float, float]:
+    """(first bump start, last bump end) of a ``bump_road`` block's validated parameters."""
+    spans = []
+    for b in params.bumps:
+        dur = b.duration if b.duration is not None else (
+            b.length if b.length is not None else params.length) / params.v
+        spans.append((float(b.t1), float(b.t1) + dur))
+    return min(s for s, _ in spans), max(e for _, e in spans)
+
+
+def _mask(t: np.ndarray, w: tuple[float, float] | None) -> np.ndarray:
+    if w is None:
+        return np.ones(t.shape, dtype=bool)
+    return (t >= w[0] - 1e-12) & (t <= w[1] + 1e-12)
+
+
+def _stat(a: np.ndarray, stat: str) -> float | None:
+    if a.size == 0:
+        return None
+    if stat in ("rms", "rms_wk"):
+        v = float(np.sqrt(np.mean(a * a)))
+    elif stat == "peak":
+        v = float(np.max(np.abs(a)))
+    elif stat == "mean":
+        v = float(np.mean(a))
+    elif stat == "max":
+        v = float(np.max(a))
+    else:  # pragma: no cover - MEASURES holds only the above
+        raise ValueError(stat)
+    return v if math.isfinite(v) else None
+
+
+def measure_values(t: np.ndarray, signals: dict[str, np.ndarray], measures: list[str],
+                   windows: dict[str, tuple[float, float]]) -> dict[str, float | None]:
+    """``{"window.measure": value}`` of one run (one car).
+
+    Parameters
+    ----------
+    t : array, shape (T,)
+        Sample times (s), equally spaced.
+    signals : dict
+        Role (``acc``, ``defl``, ``tyre``, ``alpha``) -> samples of shape (T,); measures whose
+        role is missing are left out (the passive car has no alpha).
+    measures : list of str
+        Names from :data:`MEASURES`.
+    windows : dict
+        Name -> (t0, t1); the window ``all`` (the whole run) is added.
+    """
+    t = np.asarray(t, float)
+    wins = dict(windows)
+    wins[WINDOW_ALL] = None
+    masks = {w: _mask(t, span) for w, span in wins.items()}
+    out: dict[str, float | None] = {}
+    cache: dict[str, np.ndarray] = {}
+    for m in measures:
+        spec = MEASURES[m]
+        if spec.role not in signals:
+            continue
+        a = np.asarray(signals[spec.role], float)
+        if spec.stat == "rms_wk":
+            if "acc_wk" in signals:  # filtered for the whole batch at once
+                a = np.asarray(signals["acc_wk"], float)
+            else:
+                if "wk" not in cache:
+                    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+                    cache["wk"] = wk_weighted(a, dt)
+                a = cache["wk"]
+        for w, mask in masks.items():
+            out[f"{w}.{m}"] = _stat(a[mask], spec.stat)
+    return {f"{w}.{m}": out[f"{w}.{m}"] for w in wins for m in measures if f"{w}.{m}" in out}
+
+
+def objective(values: dict[str, float | None], passive: dict[str, float | None],
+              weights: dict[str, float]) -> float | None:
+    """Sum of weight x value / passive value over the terms; None if any term is missing."""
+    total = 0.0
+    for key, w in weights.items():
+        v, p = values.get(key), passive.get(key)
+        if v is None or p is None or p == 0.0:
+            return None
+        total += w * (v / p)
+    return total
+
+
+def check_wk(measures: list[str], file: str, line: Any) -> None:
+    """A study asking for ``rms_acc_wk`` without the Wk filter: one error line, exit 2."""
+    if "rms_acc_wk" not in measures:
+        return
+    why = wk_available()
+    if why is not None:
+        raise DiagramError(f"measure rms_acc_wk needs the wk_filter block's filter: {why}", file=file,
+                           path="measures", line=line,
+                           suggestion="install the blockrun version with blocks/comfort.py, or remove "
+                           "rms_acc_wk from measures and objective")

@@ -1,0 +1,330 @@
+"""Study files: YAML loaded safely into a pydantic model, variants expanded, every name checked.
+
+A study names a diagram, seeds, variants (parameter overrides on top of the diagram), time
+windows, measures and an objective::
+
+    name: tradeoff_fig9
+    diagram: ../fig9.yaml                       # relative to the study file
+    seeds: {train: [1, 20], test: [1000, 1099]} # inclusive ranges
+    overrides: {ctrl.acc_s.seed: null}          # on top of the diagram, for every variant
+    switch: {fixed_alpha: [ctrl.sat.lower, ctrl.sat.upper]}   # a study name -> diagram params
+    variants:
+      adaptive: {}
+      alpha: {fixed_alpha: [0.0, 0.5, 1.0]}     # a list expands: alpha_0, alpha_0.5, alpha_1
+    windows: {plain: [0.0, 7.0], bumps: bumps}  # "bumps": from the bump_road block's parameters
+    measures: [rms_acc, rms_defl, peak_defl, rms_tyre]
+    objective: {plain.rms_acc: 1.0, bumps.peak_defl: 1.0, all.rms_tyre: 0.5}  # ratios to passive
+
+Every mistake is one :class:`~runner.errors.DiagramError` naming the study file, the line, the
+YAML path and what to do (exit code 2).
+"""
+
+from __future__ import annotations
+
+import difflib
+import itertools
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any
+
+import yaml
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+
+from ..errors import DiagramError
+from .measures import MEASURES, WINDOW_ALL
+
+__all__ = ["StudySpec", "Study", "Variant", "load_study", "parse_seed_range"]
+
+
+def _ordered_pair(v: tuple[float, float]) -> tuple[float, float]:
+    if not v[0] <= v[1]:
+        raise ValueError(f"range start {v[0]} must not exceed its end {v[1]}")
+    return v
+
+
+def _ordered_window(v: tuple[float, float]) -> tuple[float, float]:
+    if v[0] < 0 or not v[0] < v[1]:
+        raise ValueError(f"window {list(v)} must start at t >= 0 and end after it starts")
+    return v
+
+
+SeedRange = Annotated[tuple[Annotated[int, Field(ge=0)], Annotated[int, Field(ge=0)]],
+                      AfterValidator(_ordered_pair)]
+Window = Annotated[tuple[float, float], AfterValidator(_ordered_window)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class SeedSets(_Model):
+    """``seeds:``: inclusive ranges of run seeds; ``test`` is what ``blockrun study`` runs."""
+
+    train: SeedRange | None = None
+    test: SeedRange
+
+
+class FrontSpec(_Model):
+    """``front:``: the keys (``window.measure``) on the axes of the front plot."""
+
+    comfort: str | None = None
+    deflection: str | None = None
+    tyre: str | None = None
+
+
+class StudySpec(_Model):
+    """The study file's schema."""
+
+    name: str
+    description: str = ""
+    diagram: str = Field(description="the diagram, relative to the study file")
+    seeds: SeedSets
+    t_end: float | None = Field(None, gt=0, description="end time override [s]")
+    dt: float | None = Field(None, gt=0, description="step override [s]")
+    overrides: dict[str, Any] = Field(default_factory=dict)
+    switch: dict[str, list[str]] = Field(default_factory=dict)
+    variants: dict[str, dict[str, Any]]
+    reference: str = Field("adaptive", description="the variant compared against all others")
+    baseline: str | None = Field(None, description="the passive car (default: the diagram's)")
+    car: str | None = Field(None, description="the controlled car (default: the diagram's)")
+    alpha: str | None = Field(None, description="the alpha signal (for the alpha measures)")
+    windows: dict[str, Window | str] = Field(default_factory=dict)
+    measures: list[str]
+    objective: dict[str, float] = Field(default_factory=dict)
+    limits: dict[str, Annotated[float, Field(gt=0)]] = Field(default_factory=dict)
+    chunk: int = Field(50, ge=1, description="seeds per chunk (one batch)")
+    front: FrontSpec = Field(default_factory=FrontSpec)
+
+
+@dataclass
+class Variant:
+    """One expanded variant: its name, the study's view of it and the diagram ``--set`` values."""
+
+    name: str
+    settings: dict[str, Any]  # as written in the study (switch names kept)
+    sets: dict[str, Any]  # diagram parameters, what `blockrun DIAGRAM --set` takes
+    family: str  # the variant entry it came from ("alpha" for alpha_0, alpha_0.5, ...)
+    value: Any = None  # the expanded value (the front plot orders a family by it)
+    line: int | None = None
+
+
+@dataclass
+class Study:
+    """A loaded study: the spec, its file, the diagram path and the expanded variants."""
+
+    spec: StudySpec
+    file: str
+    diagram_path: Path
+    diagram_label: str
+    variants: list[Variant]
+    text: str = ""
+    lines: Any = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    def seeds(self, which: str = "test", override: tuple[int, int] | None = None) -> list[int]:
+        """The run seeds: an inclusive range from the file (``test``/``train``) or ``override``."""
+        rng = override or getattr(self.spec.seeds, which)
+        if rng is None:
+            raise DiagramError(f"the study has no seeds.{which} range", file=self.file,
+                               path="seeds", line=self.lines.line(("seeds",)),
+                               suggestion=f"add seeds.{which}: [first, last] or give --seeds A:B")
+        return list(range(int(rng[0]), int(rng[1]) + 1))
+
+    def window_keys(self) -> list[str]:
+        """Every ``window.measure`` key, windows in file order then ``all``."""
+        wins = list(self.spec.windows) + [WINDOW_ALL]
+        return [f"{w}.{m}" for w in wins for m in self.spec.measures]
+
+
+class _Lines:
+    """YAML path -> line number, from the composed node tree (safe: no objects are built)."""
+
+    def __init__(self, text: str):
+        try:
+            self.root = yaml.compose(text, Loader=yaml.SafeLoader)
+        except yaml.YAMLError:
+            self.root = None
+
+    def line(self, loc) -> int | None:
+        node = self.root
+        if node is None:
+            return None
+        best = node.start_mark.line + 1
+        for part in loc:
+            nxt = None
+            if isinstance(node, yaml.MappingNode):
+                for k, v in node.value:
+                    if getattr(k, "value", None) == str(part):
+                        nxt, best = v, k.start_mark.line + 1
+                        break
+            elif isinstance(node, yaml.SequenceNode) and isinstance(part, int) and part < len(node.value):
+                nxt = node.value[part]
+                best = nxt.start_mark.line + 1
+            if nxt is None:
+                break
+            node = nxt
+        return best
+
+
+def _path(loc) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else ("." if out else "") + str(part)
+    return out
+
+
+def parse_seed_range(text: str) -> tuple[int, int]:
+    """``--seeds A:B`` (inclusive) or ``--seeds A`` -> (A, B); a DiagramError otherwise."""
+    m = re.fullmatch(r"\s*(\d+)\s*(?::\s*(\d+)\s*)?", text or "")
+    if not m or (m.group(2) is not None and int(m.group(2)) < int(m.group(1))):
+        raise DiagramError(f"--seeds {text!r} is not an inclusive range A:B with A <= B",
+                           file="<command line>", suggestion="e.g. --seeds 1000:1099")
+    lo = int(m.group(1))
+    return lo, int(m.group(2)) if m.group(2) is not None else lo
+
+
+def _from_validation(e: ValidationError, label: str, lines: _Lines) -> DiagramError:
+    errs = e.errors()
+    err = max(errs, key=lambda x: (len(x["loc"]), -errs.index(x)))
+    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and (
+        p.startswith(("tuple[", "list[", "dict[")) or p in ("str", "[key]", "function-after"))))
+    if err["type"] == "extra_forbidden":
+        known = ", ".join(StudySpec.model_fields) if len(loc) == 1 else "see runner/study/spec.py"
+        return DiagramError(f"unknown key {loc[-1]!r}", file=label, path=_path(loc),
+                            line=lines.line(loc), suggestion=f"known keys: {known}")
+    if err["type"] == "missing":
+        return DiagramError(f"{loc[-1]!r} is required", file=label, path=_path(loc),
+                            line=lines.line(loc), suggestion="add it")
+    msg = err["msg"].removeprefix("Value error, ")
+    if "input" in err and not isinstance(err["input"], (dict, list)):
+        msg += f" (got {err['input']!r})"
+    return DiagramError(msg, file=label, path=_path(loc), line=lines.line(loc),
+                        suggestion="fix the value (see runner/study/spec.py for the schema)")
+
+
+def _value_name(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
+
+
+def _expand(spec: StudySpec, label: str, lines: _Lines) -> list[Variant]:
+    """Variants with list values expanded (a grid over several lists), names checked unique."""
+    out: list[Variant] = []
+    for fam, settings in spec.variants.items():
+        line = lines.line(("variants", fam))
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.\-]*", fam):
+            raise DiagramError(f"variant name {fam!r} must be letters, digits, '_', '.', '-'",
+                               file=label, path=f"variants.{fam}", line=line, suggestion="rename it")
+        listed = [k for k, v in settings.items() if isinstance(v, list)]
+        for k in listed:
+            if not settings[k]:
+                raise DiagramError(f"variant {fam}: the list of {k} is empty", file=label,
+                                   path=f"variants.{fam}.{k}", line=lines.line(("variants", fam, k)),
+                                   suggestion="give at least one value (a list parameter: [[...]])")
+        combos = itertools.product(*(settings[k] for k in listed)) if listed else [()]
+        for combo in combos:
+            s = dict(settings)
+            s.update(dict(zip(listed, combo)))
+            name = "_".join([fam, *(_value_name(c) for c in combo)])
+            value = combo[0] if len(combo) == 1 else (combo or None)
+            out.append(Variant(name, s, {}, fam, value, line))
+    names = [v.name for v in out]
+    for v in out:
+        if names.count(v.name) > 1:
+            raise DiagramError(f"two variants are named {v.name!r}", file=label, path=f"variants.{v.family}",
+                               line=v.line, suggestion="rename one of them")
+    return out
+
+
+def _diagram_sets(spec: StudySpec, v: Variant, label: str, lines: _Lines) -> dict[str, Any]:
+    """The diagram ``--set`` values of a variant: overrides, then its settings (switch names mapped)."""
+    sets = dict(spec.overrides)
+    for k, val in v.settings.items():
+        if k in spec.switch:
+            for target in spec.switch[k]:
+                sets[target] = val
+        elif "." in k:
+            sets[k] = val
+        else:
+            close = difflib.get_close_matches(k, list(spec.switch), n=1)
+            raise DiagramError(f"variant {v.family}: {k!r} is neither a diagram parameter (block.param) "
+                               "nor a name under switch:", file=label, path=f"variants.{v.family}.{k}",
+                               line=lines.line(("variants", v.family, k)),
+                               suggestion=f"did you mean '{close[0]}'?" if close else
+                               f"add switch: {{{k}: [block.param, ...]}} or write block.param")
+    return sets
+
+
+def _check_names(spec: StudySpec, label: str, lines: _Lines, variants: list[Variant]) -> None:
+    def err(msg, loc, sugg):
+        return DiagramError(msg, file=label, path=_path(loc), line=lines.line(loc), suggestion=sugg)
+
+    for i, m in enumerate(spec.measures):
+        if m not in MEASURES:
+            close = difflib.get_close_matches(m, list(MEASURES), n=1)
+            raise err(f"unknown measure {m!r}", ("measures", i),
+                      f"did you mean '{close[0]}'?" if close else f"known: {', '.join(MEASURES)}")
+    if WINDOW_ALL in spec.windows:
+        raise err(f"window name {WINDOW_ALL!r} is reserved for the whole run", ("windows", WINDOW_ALL),
+                  "rename it")
+    wins = list(spec.windows) + [WINDOW_ALL]
+    for key in spec.objective:
+        w, _, m = key.partition(".")
+        if w not in wins or m not in spec.measures:
+            raise err(f"objective term {key!r} is no window.measure of this study", ("objective", key),
+                      f"windows: {', '.join(wins)}; measures: {', '.join(spec.measures)}")
+        if MEASURES[m].role == "alpha":
+            raise err(f"objective term {key!r}: {m} has no passive value to divide by", ("objective", key),
+                      "use a car measure (rms_acc, rms_defl, ...)")
+    for axis in ("comfort", "deflection", "tyre"):
+        key = getattr(spec.front, axis)
+        if key is not None and key not in [f"{w}.{m}" for w in wins for m in spec.measures]:
+            raise err(f"front.{axis} {key!r} is no window.measure of this study", ("front", axis),
+                      "use window.measure, e.g. plain.rms_acc")
+    for name, targets in spec.switch.items():
+        if not targets:
+            raise err(f"switch {name!r} maps to no parameter", ("switch", name), "list block.param names")
+    if spec.reference not in [v.name for v in variants]:
+        raise err(f"reference variant {spec.reference!r} is not among the variants", ("reference",),
+                  f"variants: {', '.join(v.name for v in variants)}")
+
+
+def load_study(path: str | Path, label: str | None = None) -> Study:
+    """Load, validate and expand a study file (the diagram is checked by :mod:`.plan`)."""
+    path = Path(path)
+    label = label or str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise DiagramError(f"cannot read the study file ({e.strerror})", file=label,
+                           suggestion="check the path") from None
+    except UnicodeDecodeError as e:
+        raise DiagramError(f"the study file is not UTF-8 text (byte {e.start})", file=label,
+                           suggestion="save it as UTF-8 YAML") from None
+    lines = _Lines(text)
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        raise DiagramError(f"invalid YAML: {getattr(e, 'problem', None) or e}", file=label,
+                           line=mark.line + 1 if mark else None, suggestion="fix the YAML syntax") from None
+    if not isinstance(data, dict):
+        raise DiagramError("a study must be a mapping with name, diagram, seeds, variants, measures",
+                           file=label, suggestion="see diagrams/studies/ for examples")
+    try:
+        spec = StudySpec.model_validate(data)
+    except ValidationError as e:
+        raise _from_validation(e, label, lines) from None
+    variants = _expand(spec, label, lines)
+    for v in variants:
+        v.sets = _diagram_sets(spec, v, label, lines)
+    _check_names(spec, label, lines, variants)
+    diagram_path = (path.parent / spec.diagram).resolve()
+    diagram_label = str(Path(label).parent / spec.diagram)
+    return Study(spec, label, diagram_path, diagram_label, variants, text=text, lines=lines)
