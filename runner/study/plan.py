@@ -74,8 +74,9 @@ def _load_variant(study: Study, v: Variant, t_end, dt):
     try:
         return load(study.diagram_path, sets=v.sets, t_end=t_end, dt=dt, label=study.diagram_label)
     except DiagramError as e:
-        raise _err(study, f"variant {v.name}: {e}", ("variants", v.family),
-                   "fix the override (or the diagram it names)") from None
+        where = f"{e.file}: {e.path}" if e.path else e.file
+        raise _err(study, f"variant {v.name}: {e.message} (in {where})", ("variants", v.family),
+                   e.suggestion or "fix the override") from None
 
 
 def _drives_zero(system, car: str) -> bool:

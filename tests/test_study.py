@@ -1,0 +1,195 @@
+"""The study file, its expansion and the numbers of the table (no simulation runs here)."""
+
+from __future__ import annotations
+
+import math
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from runner.cli import main
+from runner.study.measures import bump_window, measure_values, objective
+from runner.study.plan import make_plan
+from runner.study.spec import load_study, parse_seed_range
+from runner.study.summary import mean_ci, paired
+
+ROOT = Path(__file__).resolve().parents[1]
+STUDIES = ROOT / "diagrams" / "studies"
+
+BASE = """\
+name: t
+diagram: {diagram}
+seeds: {{train: [1, 4], test: [10, 19]}}
+switch: {{fixed_alpha: [ctrl.sat.lower, ctrl.sat.upper]}}
+variants:
+  adaptive: {{}}
+  alpha: {{fixed_alpha: [0.0, 0.25, 1.0]}}
+windows: {{plain: [0.0, 0.5], bumps: bumps}}
+measures: [rms_acc, rms_defl, peak_defl, rms_tyre]
+objective: {{plain.rms_acc: 1.0, all.peak_defl: 1.0}}
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "s.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(text.format(diagram=ROOT / "diagrams" / "fig9_linear.yaml") if "{diagram}" in text else text)
+    return p
+
+
+def test_shipped_studies_expand_to_adaptive_and_five_fixed_alphas():
+    for f in ("tradeoff_fig9.yaml", "tradeoff_fig9_linear.yaml"):
+        st = load_study(STUDIES / f)
+        assert [v.name for v in st.variants] == ["adaptive", "alpha_0", "alpha_0.25", "alpha_0.5",
+                                                  "alpha_0.75", "alpha_1"]
+        v = st.variants[2]
+        assert v.sets["ctrl.sat.lower"] == v.sets["ctrl.sat.upper"] == 0.25
+        # the seed varies the sensor noise too: every variant unpins the three sensor seeds
+        assert all(v.sets[f"ctrl.{s}.seed"] is None for v in st.variants for s in ("acc_s", "acc_us", "pot"))
+        assert st.seeds() == list(range(1000, 1100))
+        assert st.seeds("train") == list(range(1, 21))
+        assert st.diagram_path.exists()
+
+
+def test_plan_cuts_seeds_into_fixed_chunks_per_variant(tmp_path):
+    st = load_study(write(tmp_path, BASE))
+    plan = make_plan(st, list(range(100)), chunk=30)
+    assert len(plan.tasks) == 4 * 4
+    sizes = [len(t.seeds) for t in plan.tasks if t.variant == "alpha_0.25"]
+    assert sizes == [30, 30, 30, 10]
+    assert [s for t in plan.tasks if t.variant == "adaptive" for s in t.seeds] == list(range(100))
+    # the bump window comes from the bump block: first start (7 s) to the end of the last
+    # bump (11 s + 5 m / 15 m/s)
+    assert plan.windows["adaptive"]["bumps"] == (7.0, 11.0 + 5.0 / 15.0)
+    assert plan.tasks[0].log == sorted(["car.zs_ddot", "car.deflection", "car.tire_force",
+                                        "passive.zs_ddot", "passive.deflection", "passive.tire_force"])
+
+
+def test_bump_window_of_explicit_bumps():
+    from blocks.road import BumpRoad
+
+    p = BumpRoad.Params.model_validate({"bumps": [2.0, {"t1": 5.0, "duration": 0.5}, {"t1": 3.0, "length": 30.0}],
+                                        "v": 10.0, "length": 4.0})
+    assert bump_window(p) == (2.0, 6.0)  # 2 + 0.4, 5 + 0.5, 3 + 3.0
+
+
+@pytest.mark.parametrize("patch, where, words", [
+    ("mesures: [rms_acc]\n", "s.yaml:11: mesures:", "unknown key"),
+    ("", "s.yaml:9: measures[1]:", "unknown measure 'rms_deflection'; did you mean 'rms_defl'"),
+    ("", "objective.bumps.rms_tyree:", "no window.measure"),
+    ("", "variants.alpha:", "unknown parameter 'lowr'"),
+    ("", "variants.alpha.fixed_alph:", "neither a diagram parameter"),
+    ("", "seeds.test", "must not exceed"),
+    ("", "windows.plain", "must start at t >= 0"),
+    ("", "windows.bumps:", "no bump_road block"),
+])
+def test_bad_study_is_one_line_with_file_line_path_and_exit_2(tmp_path, capsys, patch, where, words):
+    text = BASE
+    if "measures[1]" in where:
+        text = text.replace("rms_defl, peak", "rms_deflection, peak")
+    elif "objective" in where:
+        text = text.replace("all.peak_defl", "bumps.rms_tyree")
+    elif "variants.alpha:" in where:
+        text = text.replace("ctrl.sat.upper]", "ctrl.sat.lowr]")
+    elif "fixed_alph" in where:
+        text = text.replace("{fixed_alpha: [0.0", "{fixed_alph: [0.0")
+    elif "seeds" in where:
+        text = text.replace("[10, 19]", "[19, 10]")
+    elif "windows.plain" in where:
+        text = text.replace("[0.0, 0.5]", "[0.5, 0.5]")
+    elif "windows.bumps" in where:
+        text = text.replace("bumps: bumps", "bumps: road")
+    p = write(tmp_path, text + patch)
+    rc = main(["study", str(p), "--out", str(tmp_path / "o"), "-q"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("error: ") and where in err and words in err, err
+    assert "Traceback" not in err
+
+
+def test_reference_must_be_a_variant(tmp_path, capsys):
+    p = write(tmp_path, BASE + "reference: adaptiv\n")
+    assert main(["study", str(p), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "reference:" in err and "'adaptiv'" in err and "alpha_0.25" in err
+
+
+def test_command_line_seed_range():
+    assert parse_seed_range("1000:1099") == (1000, 1099)
+    assert parse_seed_range("7") == (7, 7)
+    from runner.errors import DiagramError
+
+    for bad in ("5:3", "a:b", "1:2:3", "-1:4"):
+        with pytest.raises(DiagramError, match="--seeds"):
+            parse_seed_range(bad)
+
+
+def test_rms_acc_wk_without_the_filter_is_an_error_not_a_silent_gap(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "blocks.comfort", None)  # importing it fails
+    p = write(tmp_path, BASE.replace("rms_tyre]", "rms_tyre, rms_acc_wk]"))
+    assert main(["study", str(p), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "s.yaml:" in err and "measures:" in err and "rms_acc_wk" in err and "wk_filter" in err
+
+
+# --- numbers ---------------------------------------------------------------------------------
+
+
+def test_measures_of_sines_in_windows():
+    dt = 1e-3
+    t = np.arange(0, 4.0 + dt / 2, dt)
+    A, f = 0.3, 2.0  # whole periods in each window: RMS A / sqrt(2), peak A
+    sig = {"acc": A * np.sin(2 * np.pi * f * t), "defl": np.where(t < 2.0, 0.01, -0.05) + 0 * t,
+           "tyre": 100.0 + 0 * t, "alpha": np.clip(t - 3.0, 0.0, 1.0)}
+    v = measure_values(t, sig, ["rms_acc", "rms_defl", "peak_defl", "rms_tyre", "mean_alpha", "max_alpha"],
+                       {"a": (0.0, 1.5), "b": (2.0, 4.0)})
+    assert v["a.rms_acc"] == pytest.approx(A / math.sqrt(2), rel=1e-3)
+    assert v["all.rms_acc"] == pytest.approx(A / math.sqrt(2), rel=1e-3)
+    assert v["a.peak_defl"] == 0.01 and v["b.peak_defl"] == 0.05 and v["all.peak_defl"] == 0.05
+    n_a, n_b = int(round(2.0 / dt)), int(round(2.0 / dt)) + 1  # t < 2 and 2 <= t <= 4
+    assert v["all.rms_defl"] == pytest.approx(math.sqrt((n_a * 1e-4 + n_b * 25e-4) / (n_a + n_b)), rel=1e-12)
+    assert v["b.rms_tyre"] == 100.0
+    assert v["b.max_alpha"] == 1.0 and v["a.max_alpha"] == 0.0
+    assert v["b.mean_alpha"] == pytest.approx(0.25, abs=1e-3)  # 0 on [2, 3], ramp 0..1 on [3, 4]
+
+
+def test_rms_acc_wk_runs_the_weighting_as_an_lti_filter(monkeypatch):
+    """With a stand-in filter 1 / (s / wc + 1) the weighted RMS of a sine is |H(j w)| A / sqrt 2."""
+    wc = 2 * np.pi * 3.0
+    fake = types.ModuleType("blocks.comfort")
+    fake.wk_filter_ss = lambda: (np.array([[-wc]]), np.array([[wc]]), np.array([[1.0]]), np.array([[0.0]]))
+    monkeypatch.setitem(sys.modules, "blocks.comfort", fake)
+    dt, A, f = 2e-4, 1.5, 5.0
+    t = np.arange(0, 6.0 + dt / 2, dt)
+    v = measure_values(t, {"acc": A * np.sin(2 * np.pi * f * t)}, ["rms_acc_wk"], {"late": (2.0, 6.0)})
+    gain = 1.0 / abs(1j * 2 * np.pi * f / wc + 1.0)
+    assert v["late.rms_acc_wk"] == pytest.approx(gain * A / math.sqrt(2), rel=1e-4)
+
+
+def test_objective_is_the_weighted_sum_of_ratios():
+    vals = {"a.x": 2.0, "b.y": 3.0}
+    base = {"a.x": 4.0, "b.y": 2.0}
+    assert objective(vals, base, {"a.x": 1.0, "b.y": 0.5}) == 0.5 + 0.75
+    assert objective({"a.x": None, "b.y": 3.0}, base, {"a.x": 1.0}) is None
+
+
+def test_paired_counts_failures_as_losses_and_uses_the_exact_sign_test():
+    ref = [1.0, 1.0, 1.0, None, 2.0, 1.0, None, 1.0, 1.0, 1.0]
+    oth = [2.0, 2.0, 0.5, 1.0, 2.0, None, None, 3.0, 3.0, 3.0]
+    c = paired(ref, oth)
+    # wins: seeds 0, 1, 5 (other failed), 7, 8, 9; losses: 2, 3 (ref failed); ties: 4 (equal), 6 (both failed)
+    assert (c["wins"], c["losses"], c["ties"], c["n"]) == (6, 2, 2, 10)
+    n, k = 8, 2  # two-sided exact binomial test, p = 1/2: 2 P(X <= 2)
+    p = 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n
+    assert c["p_sign"] == pytest.approx(p, rel=1e-12)
+
+
+def test_mean_ci_is_the_student_t_interval():
+    x = [1.0, 2.0, 3.0, 4.0, 5.0]
+    m, lo, hi, n = mean_ci(x + [None])
+    half = 2.7764451051977987 * math.sqrt(2.5) / math.sqrt(5)  # t(0.975, 4) s / sqrt(n)
+    assert (m, n) == (3.0, 5)
+    assert lo == pytest.approx(3.0 - half, rel=1e-12) and hi == pytest.approx(3.0 + half, rel=1e-12)
