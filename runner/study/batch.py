@@ -5,7 +5,8 @@ time, signal) and the other seeds of the batch still get their numbers. When the
 a status per scenario (``Results.variant_status``, see the proposal in ``runner/study/__init__.py``)
 that is used directly; today's engine stops the whole batch at the first failure, so the chunk
 falls back to re-running the rest: without the failed seed when the engine named it, else in two
-halves, down to single runs. Every number is the same as a run of that seed on its own: a batch
+halves, down to single runs. A failed seed is run once more on its own with every signal recorded,
+so its status, time and signal are what ``blockrun DIAGRAM --seed S`` reports. Every number is the same as a run of that seed on its own: a batch
 computes each scenario with the same operations (checked by the tests against ``blockrun
 DIAGRAM --seed S --set ...``).
 """
@@ -57,11 +58,21 @@ def _diagram_data(task: ChunkTask, seeds: list[int]) -> dict[str, Any]:
     return data
 
 
-def _simulate(task: ChunkTask, seeds: list[int]):
+def _simulate(task: ChunkTask, seeds: list[int], log: list[str] | None | str = "task"):
     from ..api import load, simulate  # noqa: PLC0415
 
     system = load(_diagram_data(task, seeds), sets=task.sets, t_end=task.t_end, dt=task.dt, label=task.label)
-    return simulate(system, log=task.log)
+    return simulate(system, log=task.log if log == "task" else log)
+
+
+def _failure_of(task: ChunkTask, seed: int, res) -> dict[str, Any]:
+    """Status, time and signal of a failed seed as its own run reports them.
+
+    The batch records only the study's signals, so it may see the failure a sample later than a
+    run recording everything; the seed is run once more on its own, every signal recorded.
+    """
+    alone = _simulate(task, [seed], log=None)
+    return _failure(alone if alone.status != "ok" else res)
 
 
 def _failure(res, signal: str | None = None) -> dict[str, Any]:
@@ -115,12 +126,12 @@ def _run_seeds(task: ChunkTask, seeds: list[int], outcomes: dict[int, dict], bat
     per = _engine_status(res, len(seeds))
     if per is None:  # the batch stopped at the first failure: find it, run the rest again
         if len(seeds) == 1:
-            outcomes[seeds[0]] = _failure(res)
+            outcomes[seeds[0]] = _failure_of(task, seeds[0], res)
             return
         m = _VARIANT_IN_MESSAGE.search(res.message or "")
         if m and int(m.group(1)) < len(seeds):
             k = int(m.group(1))
-            outcomes[seeds[k]] = _failure(res)
+            outcomes[seeds[k]] = _failure_of(task, seeds[k], res)
             rest = seeds[:k] + seeds[k + 1:]
             _run_seeds(task, rest, outcomes, batches)
         else:
