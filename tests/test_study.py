@@ -193,3 +193,22 @@ def test_mean_ci_is_the_student_t_interval():
     half = 2.7764451051977987 * math.sqrt(2.5) / math.sqrt(5)  # t(0.975, 4) s / sqrt(n)
     assert (m, n) == (3.0, 5)
     assert lo == pytest.approx(3.0 - half, rel=1e-12) and hi == pytest.approx(3.0 + half, rel=1e-12)
+
+
+def test_rms_acc_wk_filter_is_the_exact_response_to_a_signal_linear_between_samples(monkeypatch):
+    """Against scipy.signal.lsim (first-order hold, from rest) with a stand-in 4th-order band-pass."""
+    from scipy import signal
+
+    A, B, C, D = signal.tf2ss(*signal.butter(2, [2 * np.pi * 0.4, 2 * np.pi * 20.0], "bandpass", analog=True))
+    fake = types.ModuleType("blocks.comfort")
+    fake.wk_filter_ss = lambda: (A, B, C, D)
+    monkeypatch.setitem(sys.modules, "blocks.comfort", fake)
+    from runner.study.measures import wk_weighted
+
+    dt = 2e-4
+    a = np.random.default_rng(5).normal(size=(20000, 2)) + 3.0  # a start off zero, two columns
+    t = np.arange(a.shape[0]) * dt
+    ref = np.column_stack([signal.lsim((A, B, C, D), a[:, j], t)[1] for j in range(2)])
+    y = wk_weighted(a, dt)
+    assert np.max(np.abs(y - ref)) <= 1e-10 * np.max(np.abs(ref))
+    assert np.array_equal(wk_weighted(a[:, 1], dt), y[:, 1])  # a column alone: the same numbers

@@ -15,7 +15,7 @@ A window ``[t0, t1]`` keeps the samples with t0 <= t <= t1 (as ``runner/report.p
 window ``all`` is the whole run. The Wk filter runs over the whole signal from rest and is then
 windowed. Its realisation comes from ``blocks.comfort.wk_filter_ss`` (the ``wk_filter`` block's
 pure function), discretised for a signal linear between samples (first-order hold) and run
-as second-order sections.
+in modal form.
 """
 
 from __future__ import annotations
@@ -64,8 +64,30 @@ def wk_available() -> str | None:
     return None
 
 
-def _wk_sos(dt: float) -> np.ndarray:
-    """Second-order sections of the Wk filter discretised at ``dt`` (first-order hold)."""
+def _foh(A, B, C, D, dt: float):
+    """Exact discretisation for an input linear between samples (what ``scipy.signal.lsim`` does).
+
+    x[k+1] = Phi x[k] + G0 u[k] + G1 (u[k+1] - u[k]); with xi = x - G1 u this is the proper
+    system xi[k+1] = Phi xi + (Phi G1 + G0 - G1) u[k], y[k] = C xi + (D + C G1) u[k].
+    """
+    from scipy.linalg import expm  # noqa: PLC0415
+
+    n = A.shape[0]
+    M = np.zeros((n + 2, n + 2))
+    M[:n, :n], M[:n, n], M[n, n + 1] = A, B[:, 0], 1.0 / dt
+    E = expm(M * dt)
+    phi, g0, g1 = E[:n, :n], E[:n, n:n + 1], E[:n, n + 1:n + 2]
+    return phi, phi @ g1 + g0 - g1, C, D + C @ g1, g1
+
+
+def _wk_modes(dt: float) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """The Wk filter discretised at ``dt`` (input linear between samples) in modal form.
+
+    Returns (poles p, residues r, D, start s): y[k] = sum_i z_i[k] + D u[k] with z_i[k+1] =
+    p_i z_i[k] + r_i u[k], one first-order recursion per eigenvalue of the discrete A (the
+    polynomial form loses the slow poles near z = 1 at small dt), z_i[0] = s_i u[0] (the filter
+    at rest: x(0) = 0).
+    """
     from scipy import signal  # noqa: PLC0415
 
     from blocks.comfort import wk_filter_ss  # noqa: PLC0415  (the wk_filter block's pure function)
@@ -77,9 +99,13 @@ def _wk_sos(dt: float) -> np.ndarray:
         sys = (sys.A, sys.B, sys.C, sys.D)
     if len(sys) == 2:
         sys = signal.tf2ss(*sys)
-    Ad, Bd, Cd, Dd, _ = signal.cont2discrete(tuple(np.asarray(m, float) for m in sys), dt, method="foh")
-    z, p, k = signal.ss2zpk(Ad, Bd, Cd, Dd)
-    return signal.zpk2sos(z, p, k)
+    A, B, C, D = (np.atleast_2d(np.asarray(m, float)) for m in sys)
+    Ad, Bd, Cd, Dd, g1 = _foh(A, B, C, D, dt)
+    lam, V = np.linalg.eig(Ad)
+    b = np.linalg.solve(V, Bd[:, 0].astype(complex))
+    c = Cd[0].astype(complex) @ V
+    start = -c * np.linalg.solve(V, g1[:, 0].astype(complex))  # xi(0) = x(0) - G1 u(0) = -G1 u(0)
+    return lam, c * b, float(Dd[0, 0]), start
 
 
 def wk_weighted(a: np.ndarray, dt: float) -> np.ndarray:
@@ -90,7 +116,15 @@ def wk_weighted(a: np.ndarray, dt: float) -> np.ndarray:
     """
     from scipy import signal  # noqa: PLC0415
 
-    return signal.sosfilt(_wk_sos(dt), np.asarray(a, float), axis=0)
+    u = np.asarray(a, float)
+    lam, res, d, start = _wk_modes(dt)
+    k = np.arange(u.shape[0])
+    free = np.zeros(u.shape[0])  # the response to the start state, per unit u[0]
+    y = d * u
+    for p_i, r_i, s_i in zip(lam, res, start):
+        y = y + signal.lfilter([0.0, r_i], [1.0, -p_i], u, axis=0).real
+        free += (s_i * p_i ** k).real
+    return y + (free if u.ndim == 1 else free[:, None]) * u[0]
 
 
 def bump_window(params) -> tuple[float, float]:
