@@ -23,10 +23,10 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-import yaml  # noqa: E402
+import yaml
 
-from runner.study.cli import run_study  # noqa: E402
-from runner.study.measures import wk_available  # noqa: E402
+from runner.study.cli import run_study
+from runner.study.measures import wk_available
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -149,7 +149,7 @@ def test_measures_of_sines_in_windows():
     assert v["a.rms_acc"] == pytest.approx(A / math.sqrt(2), rel=1e-3)
     assert v["all.rms_acc"] == pytest.approx(A / math.sqrt(2), rel=1e-3)
     assert v["a.peak_defl"] == 0.01 and v["b.peak_defl"] == 0.05 and v["all.peak_defl"] == 0.05
-    n_a, n_b = int(round(2.0 / dt)), int(round(2.0 / dt)) + 1  # t < 2 and 2 <= t <= 4
+    n_a, n_b = round(2.0 / dt), round(2.0 / dt) + 1  # t < 2 and 2 <= t <= 4
     assert v["all.rms_defl"] == pytest.approx(math.sqrt((n_a * 1e-4 + n_b * 25e-4) / (n_a + n_b)), rel=1e-12)
     assert v["b.rms_tyre"] == 100.0
     assert v["b.max_alpha"] == 1.0 and v["a.max_alpha"] == 0.0

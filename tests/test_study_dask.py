@@ -33,8 +33,8 @@ def test_dask_cluster_gives_the_numbers_of_one_process_even_when_a_worker_dies(t
 
     st = tmp_path / "s.yaml"
     st.write_text(STUDY)
-    kw = dict(t_end=0.3, dt=0.001, plots=False)
-    ref = run_study(st, tmp_path / "ref", **kw)
+    kw = {"t_end": 0.3, "dt": 0.001, "plots": False}
+    run_study(st, tmp_path / "ref", **kw)
     marker = tmp_path / "died"
     monkeypatch.setenv(DIE_ONCE_ENV, str(marker))  # inherited by the worker processes
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",

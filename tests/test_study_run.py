@@ -92,7 +92,7 @@ def test_every_number_equals_the_single_run_of_that_seed_and_variant(tmp_path, d
 
 
 def test_numbers_are_the_same_whatever_the_workers_and_chunks(tmp_path):
-    kw = dict(t_end=0.3, dt=0.001, plots=False)
+    kw = {"t_end": 0.3, "dt": 0.001, "plots": False}
     serial = run_study(study_file(tmp_path, chunk=3), tmp_path / "a", **kw)
     pooled = run_study(study_file(tmp_path, chunk=3), tmp_path / "b", workers=2, **kw)
     assert (tmp_path / "a" / "study.json").read_bytes() == (tmp_path / "b" / "study.json").read_bytes()
@@ -103,7 +103,7 @@ def test_numbers_are_the_same_whatever_the_workers_and_chunks(tmp_path):
 
 
 def test_resume_keeps_saved_chunks_and_reruns_only_the_missing(tmp_path):
-    kw = dict(t_end=0.3, dt=0.001, plots=False)
+    kw = {"t_end": 0.3, "dt": 0.001, "plots": False}
     st = study_file(tmp_path, chunk=2)
     run_study(st, tmp_path / "o", **kw)
     chunks = sorted((tmp_path / "o" / "chunks").glob("*.json"))
@@ -129,7 +129,7 @@ def test_resume_keeps_saved_chunks_and_reruns_only_the_missing(tmp_path):
 
 
 def test_a_chunk_whose_worker_dies_is_retried(tmp_path, monkeypatch):
-    kw = dict(t_end=0.3, dt=0.001, plots=False)
+    kw = {"t_end": 0.3, "dt": 0.001, "plots": False}
     marker = tmp_path / "died"
     monkeypatch.setenv(DIE_ONCE_ENV, str(marker))
     lines: list[str] = []

@@ -61,7 +61,7 @@ measures: [rms_acc, peak_defl, rms_tyre, mean_alpha]
 
 
 def test_the_clean_switch_gives_the_numbers_of_the_saturation_trick(tmp_path):
-    kw = dict(t_end=0.3, dt=0.001, plots=False)
+    kw = {"t_end": 0.3, "dt": 0.001, "plots": False}
     trick = tmp_path / "trick.yaml"
     trick.write_text(STUDY.format(diagram=ROOT / "diagrams" / "fig9_linear.yaml",
                                   targets="[ctrl.sat.lower, ctrl.sat.upper]"))

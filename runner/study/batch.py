@@ -26,7 +26,7 @@ import yaml
 from .measures import measure_values
 from .plan import ChunkTask
 
-__all__ = ["run_chunk", "DIE_ONCE_ENV"]
+__all__ = ["DIE_ONCE_ENV", "run_chunk"]
 
 DIE_ONCE_ENV = "BLOCKRUN_STUDY_DIE_ONCE"
 """Fault injection for the tests: a marker file path; the first worker process (never the main
@@ -59,7 +59,7 @@ def _diagram_data(task: ChunkTask, seeds: list[int]) -> dict[str, Any]:
 
 
 def _simulate(task: ChunkTask, seeds: list[int], log: list[str] | None | str = "task"):
-    from ..api import load, simulate  # noqa: PLC0415
+    from ..api import load, simulate
 
     system = load(_diagram_data(task, seeds), sets=task.sets, t_end=task.t_end, dt=task.dt, label=task.label)
     return simulate(system, log=task.log if log == "task" else log)
@@ -153,7 +153,7 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
     """
     _maybe_die()
     if task.plugins:
-        from ..block import load_plugins  # noqa: PLC0415
+        from ..block import load_plugins
 
         load_plugins(list(task.plugins))
     t0 = time.perf_counter()

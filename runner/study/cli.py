@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["add_subcommand", "run_subcommand", "run_study"]
+__all__ = ["add_subcommand", "run_study", "run_subcommand"]
 
 
 def add_subcommand(subparsers) -> argparse.ArgumentParser:
@@ -40,7 +40,7 @@ def add_subcommand(subparsers) -> argparse.ArgumentParser:
 
 
 def _check_args(args) -> None:
-    from ..errors import DiagramError  # noqa: PLC0415
+    from ..errors import DiagramError
 
     if args.workers is not None and args.workers < 1:
         raise DiagramError(f"--workers {args.workers}: need at least 1", file="<command line>",
@@ -60,10 +60,10 @@ def run_study(study_file: str | Path, out: str | Path | None = None, *, seeds: s
               chunk: int | None = None, t_end: float | None = None, dt: float | None = None,
               plots: bool = True, plugins: tuple[str, ...] = (), log=None) -> dict:
     """Run a study and write its outputs; return ``{"data", "table", "files", "wall"}``."""
-    from .execute import ChunkStore, run_tasks  # noqa: PLC0415
-    from .plan import make_plan  # noqa: PLC0415
-    from .spec import load_study, parse_seed_range  # noqa: PLC0415
-    from .summary import assemble, format_table, table_data, write_plots  # noqa: PLC0415
+    from .execute import ChunkStore, run_tasks
+    from .plan import make_plan
+    from .spec import load_study, parse_seed_range
+    from .summary import assemble, format_table, table_data, write_plots
 
     t0 = time.perf_counter()
     study = load_study(study_file)
@@ -101,7 +101,7 @@ def run_subcommand(args) -> int:
         if not args.quiet:
             print(msg, file=sys.stderr, flush=True)
 
-    from ..block import load_plugins  # noqa: PLC0415
+    from ..block import load_plugins
 
     load_plugins(args.blocks or [])
     out = run_study(args.study, args.out, seeds=args.seeds, train=args.train, workers=args.workers or 1,

@@ -14,14 +14,15 @@ import os
 import sys
 import time
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from ..errors import BlockrunError
 from .batch import run_chunk
 from .plan import ChunkTask, task_dict
 
-__all__ = ["ChunkStore", "run_tasks", "MAX_ATTEMPTS", "StudyRunError"]
+__all__ = ["MAX_ATTEMPTS", "ChunkStore", "StudyRunError", "run_tasks"]
 
 MAX_ATTEMPTS = 3
 
@@ -78,8 +79,8 @@ def _run_serial(todo: list[ChunkTask], on_result: Callable) -> None:
 
 
 def _run_pool(todo: list[ChunkTask], workers: int, on_result: Callable) -> None:
-    from concurrent.futures import ProcessPoolExecutor, as_completed  # noqa: PLC0415
-    from concurrent.futures.process import BrokenProcessPool  # noqa: PLC0415
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
 
     attempts: Counter = Counter()
     pending = list(todo)
@@ -99,7 +100,7 @@ def _run_pool(todo: list[ChunkTask], workers: int, on_result: Callable) -> None:
                 except BrokenProcessPool:
                     retry.append(t)
                     continue
-                except Exception as e:  # noqa: BLE001 - a chunk that raises is a bug to report
+                except Exception as e:
                     raise StudyRunError(f"chunk {t.variant} #{t.index} failed: {type(e).__name__}: {e}") from e
                 on_result(t, r)
         if retry:
@@ -108,12 +109,12 @@ def _run_pool(todo: list[ChunkTask], workers: int, on_result: Callable) -> None:
 
 
 def _run_dask(todo: list[ChunkTask], address: str, on_result: Callable) -> None:
-    from distributed import Client, as_completed  # noqa: PLC0415
+    from distributed import Client, as_completed
 
     try:
-        from distributed.scheduler import KilledWorker  # noqa: PLC0415
+        from distributed.scheduler import KilledWorker
     except ImportError:  # pragma: no cover - older layout
-        from distributed import KilledWorker  # noqa: PLC0415
+        from distributed import KilledWorker
     try:
         client = Client(address, timeout="20s")
     except (OSError, TimeoutError) as e:

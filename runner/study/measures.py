@@ -28,8 +28,16 @@ import numpy as np
 
 from ..errors import DiagramError
 
-__all__ = ["MEASURES", "WINDOW_ALL", "Measure", "measure_values", "bump_window", "objective",
-           "wk_weighted", "wk_available"]
+__all__ = [
+    "MEASURES",
+    "WINDOW_ALL",
+    "Measure",
+    "bump_window",
+    "measure_values",
+    "objective",
+    "wk_available",
+    "wk_weighted",
+]
 
 WINDOW_ALL = "all"
 
@@ -58,7 +66,7 @@ CAR_PORTS = {"acc": "zs_ddot", "defl": "deflection", "tyre": "tire_force"}
 def wk_available() -> str | None:
     """None when the Wk filter can be had, else why not (one line)."""
     try:
-        from blocks.comfort import wk_filter_ss  # noqa: F401, PLC0415
+        from blocks.comfort import wk_filter_ss  # noqa: F401
     except ImportError as e:
         return f"blocks.comfort.wk_filter_ss cannot be imported ({e})"
     return None
@@ -70,7 +78,7 @@ def _foh(A, B, C, D, dt: float):
     x[k+1] = Phi x[k] + G0 u[k] + G1 (u[k+1] - u[k]); with xi = x - G1 u this is the proper
     system xi[k+1] = Phi xi + (Phi G1 + G0 - G1) u[k], y[k] = C xi + (D + C G1) u[k].
     """
-    from scipy.linalg import expm  # noqa: PLC0415
+    from scipy.linalg import expm
 
     n = A.shape[0]
     M = np.zeros((n + 2, n + 2))
@@ -88,9 +96,8 @@ def _wk_modes(dt: float) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
     polynomial form loses the slow poles near z = 1 at small dt), z_i[0] = s_i u[0] (the filter
     at rest: x(0) = 0).
     """
-    from scipy import signal  # noqa: PLC0415
-
-    from blocks.comfort import wk_filter_ss  # noqa: PLC0415  (the wk_filter block's pure function)
+    from blocks.comfort import wk_filter_ss
+    from scipy import signal
 
     sys = wk_filter_ss()
     if hasattr(sys, "to_ss"):
@@ -114,7 +121,7 @@ def wk_weighted(a: np.ndarray, dt: float) -> np.ndarray:
     The filter starts at rest and runs along axis 0, each column on its own (the same numbers
     whatever else is in the batch).
     """
-    from scipy import signal  # noqa: PLC0415
+    from scipy import signal
 
     u = np.asarray(a, float)
     lam, res, d, start = _wk_modes(dt)

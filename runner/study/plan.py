@@ -69,7 +69,7 @@ def _err(study: Study, msg: str, loc: tuple, sugg: str) -> DiagramError:
 
 
 def _load_variant(study: Study, v: Variant, t_end, dt):
-    from ..api import load  # noqa: PLC0415
+    from ..api import load
 
     try:
         return load(study.diagram_path, sets=v.sets, t_end=t_end, dt=dt, label=study.diagram_label)

@@ -34,7 +34,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 from ..errors import DiagramError
 from .measures import MEASURES, WINDOW_ALL
 
-__all__ = ["StudySpec", "Study", "Variant", "load_study", "parse_seed_range"]
+__all__ = ["Study", "StudySpec", "Variant", "load_study", "parse_seed_range"]
 
 
 def _ordered_pair(v: tuple[float, float]) -> tuple[float, float]:

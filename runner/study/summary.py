@@ -29,7 +29,7 @@ import numpy as np
 from .measures import MEASURES, objective
 from .plan import Plan
 
-__all__ = ["assemble", "ratios", "mean_ci", "paired", "format_table", "table_data", "write_plots"]
+__all__ = ["assemble", "format_table", "mean_ci", "paired", "ratios", "table_data", "write_plots"]
 
 
 def assemble(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -83,7 +83,7 @@ def ratios(data: dict[str, Any], variant: str, key: str) -> list[float | None]:
 
 def mean_ci(values: list[float | None]) -> tuple[float | None, float | None, float | None, int]:
     """(mean, low, high, n): the mean of the finite values and its 95 % Student-t interval."""
-    from scipy import stats  # noqa: PLC0415
+    from scipy import stats
 
     x = np.array([v for v in values if v is not None and math.isfinite(v)], float)
     n = x.size
@@ -98,7 +98,7 @@ def mean_ci(values: list[float | None]) -> tuple[float | None, float | None, flo
 
 def paired(ref: list[float | None], other: list[float | None]) -> dict[str, Any]:
     """Wins, losses, ties of ``ref`` against ``other`` (lower wins) and the sign test's p-value."""
-    from scipy import stats  # noqa: PLC0415
+    from scipy import stats
 
     wins = losses = ties = 0
     for a, b in zip(ref, other):
@@ -106,9 +106,7 @@ def paired(ref: list[float | None], other: list[float | None]) -> dict[str, Any]
             ties += 1
         elif a is None:
             losses += 1
-        elif b is None:
-            wins += 1
-        elif a < b:
+        elif b is None or a < b:
             wins += 1
         elif a > b:
             losses += 1
@@ -149,8 +147,8 @@ def format_table(data: dict[str, Any], tab: dict[str, Any]) -> str:
     """The print-ready table (ratios to passive, then the paired comparisons)."""
     variants = list(data["measures"])
     n = len(data["seeds"])
-    lines = [f"study {data['study']}: {data['diagram']}, {len(variants)} variants x {n} seeds "
-             f"({data['seeds'][0]}-{data['seeds'][-1]})",
+    lines = [(f"study {data['study']}: {data['diagram']}, {len(variants)} variants x {n} seeds "
+              f"({data['seeds'][0]}-{data['seeds'][-1]})"),
              "  ratio to passive on the same road: mean [95 % interval of the mean] over seeds"]
     rows = tab["keys"] + (["objective"] if any(any(v is not None for v in o) for o in data["objective"].values())
                           else [])
@@ -203,10 +201,10 @@ def write_plots(plan: Plan, data: dict[str, Any], out_dir: str | Path) -> list[P
     points; error bars are the 95 % interval of the mean, faint dots the single seeds; passive
     is (1, 1).
     """
-    import matplotlib  # noqa: PLC0415
+    import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt
 
     keys = [k for k in next(iter(data["measures"].values())) if k in data["passive"]]
     ax_keys = _axes_keys(plan, keys)
