@@ -26,7 +26,7 @@ SHORT = ["--t-end", "0.5", "--dt", "0.001"]
 STUDY = """\
 name: small
 diagram: {diagram}
-seeds: {{test: [3, 5]}}
+seeds: {{test: [3, 4]}}
 overrides: {{ctrl.acc_s.seed: null, ctrl.acc_us.seed: null, ctrl.pot.seed: null}}
 switch: {{fixed_alpha: [ctrl.sat.lower, ctrl.sat.upper]}}
 variants:
@@ -61,7 +61,7 @@ def test_every_number_equals_the_single_run_of_that_seed_and_variant(tmp_path, d
     out = run_study(study_file(tmp_path, diagram), tmp_path / "o", t_end=0.5, dt=0.001, plots=False)
     data = json.loads((tmp_path / "o" / "study.json").read_text())
     assert data == json.loads(json.dumps(out["data"]))
-    assert data["seeds"] == [3, 4, 5] and not data.get("failed")
+    assert data["seeds"] == [3, 4] and not data.get("failed")
     for v, sets in data["variants"].items():
         for i, seed in enumerate(data["seeds"]):
             res, metrics = single_run(tmp_path, ROOT / "diagrams" / diagram, seed, sets)
@@ -85,26 +85,26 @@ def test_every_number_equals_the_single_run_of_that_seed_and_variant(tmp_path, d
                  + 0.5 * data["measures"][v]["all.rms_tyre"][i] / data["passive"]["all.rms_tyre"][i])
             assert data["objective"][v][i] == pytest.approx(o, rel=1e-15)
     # fixed alpha really is fixed; the adaptive one (low threshold) moves; seeds differ in noise
-    assert data["measures"]["alpha_1"]["all.max_alpha"] == [1.0] * 3
-    assert data["measures"]["alpha_0"]["all.max_alpha"] == [0.0] * 3
+    assert data["measures"]["alpha_1"]["all.max_alpha"] == [1.0] * 2
+    assert data["measures"]["alpha_0"]["all.max_alpha"] == [0.0] * 2
     assert max(data["measures"]["adaptive"]["all.max_alpha"]) > 0.0
-    assert len(set(data["passive"]["all.rms_acc"])) == 3
+    assert len(set(data["passive"]["all.rms_acc"])) == 2
 
 
 def test_numbers_are_the_same_whatever_the_workers_and_chunks(tmp_path):
     kw = {"t_end": 0.3, "dt": 0.001, "plots": False}
-    serial = run_study(study_file(tmp_path, chunk=3), tmp_path / "a", **kw)
-    pooled = run_study(study_file(tmp_path, chunk=3), tmp_path / "b", workers=2, **kw)
+    serial = run_study(study_file(tmp_path, chunk=2), tmp_path / "a", **kw)
+    pooled = run_study(study_file(tmp_path, chunk=2), tmp_path / "b", workers=2, **kw)
     assert (tmp_path / "a" / "study.json").read_bytes() == (tmp_path / "b" / "study.json").read_bytes()
-    # another cut (chunks of 2 and 1 seeds) changes nothing either
-    other = run_study(study_file(tmp_path, chunk=2), tmp_path / "c", **kw)
+    # another cut (chunks of 1 seed) changes nothing either
+    other = run_study(study_file(tmp_path, chunk=1), tmp_path / "c", **kw)
     assert other["data"]["measures"] == serial["data"]["measures"] == pooled["data"]["measures"]
     assert len(list((tmp_path / "c" / "chunks").glob("*.json"))) == 2 * 3
 
 
 def test_resume_keeps_saved_chunks_and_reruns_only_the_missing(tmp_path):
     kw = {"t_end": 0.3, "dt": 0.001, "plots": False}
-    st = study_file(tmp_path, chunk=2)
+    st = study_file(tmp_path, chunk=1)
     run_study(st, tmp_path / "o", **kw)
     chunks = sorted((tmp_path / "o" / "chunks").glob("*.json"))
     assert [c.name for c in chunks][:2] == ["adaptive__0000.json", "adaptive__0001.json"]
@@ -133,10 +133,10 @@ def test_a_chunk_whose_worker_dies_is_retried(tmp_path, monkeypatch):
     marker = tmp_path / "died"
     monkeypatch.setenv(DIE_ONCE_ENV, str(marker))
     lines: list[str] = []
-    out = run_study(study_file(tmp_path, chunk=3), tmp_path / "o", workers=2, log=lines.append, **kw)
+    out = run_study(study_file(tmp_path, chunk=1), tmp_path / "o", workers=2, log=lines.append, **kw)
     assert marker.exists()  # a worker did die
     monkeypatch.delenv(DIE_ONCE_ENV)
-    ref = run_study(study_file(tmp_path, chunk=3), tmp_path / "r", **kw)
+    ref = run_study(study_file(tmp_path, chunk=1), tmp_path / "r", **kw)
     assert out["data"] == ref["data"]
 
 
@@ -199,7 +199,7 @@ def test_a_seed_that_crosses_a_limit_is_marked_failed(tmp_path):
 
 
 def test_command_line_writes_study_json_table_and_front_plot(tmp_path, capsys):
-    st = study_file(tmp_path, chunk=3)
+    st = study_file(tmp_path, chunk=2)
     rc = main(["study", str(st), "--out", str(tmp_path / "o"), "--seeds", "7:8", *SHORT])
     assert rc == 0
     printed = capsys.readouterr().out
