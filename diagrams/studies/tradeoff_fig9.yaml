@@ -22,4 +22,4 @@ measures: [rms_acc, rms_acc_wk, rms_defl, peak_defl, rms_tyre, mean_alpha, max_a
 objective: {plain.rms_acc_wk: 1.0, bumps.peak_defl: 1.0, all.rms_tyre: 0.5}   # ratios to passive
 limits: {car.deflection: 0.2}                   # strut travel beyond 0.2 m: the run has left any physical range
 front: {comfort: plain.rms_acc_wk, deflection: bumps.peak_defl, tyre: all.rms_tyre}
-chunk: 50
+chunk: 100                                      # seeds per chunk: one batch per variant (numpy batches get cheaper per scenario as they grow)
