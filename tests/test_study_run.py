@@ -210,3 +210,24 @@ def test_command_line_writes_study_json_table_and_front_plot(tmp_path, capsys):
     assert data["diagram"].endswith("fig9_linear.yaml")
     assert (tmp_path / "o" / "front.png").stat().st_size > 1000
     assert (tmp_path / "o" / "table.txt").read_text().startswith("study small")
+
+
+def test_a_variant_that_changes_the_road_is_noted_and_its_objective_uses_its_own_passive(tmp_path):
+    p = tmp_path / "r.yaml"
+    p.write_text(f"""\
+name: road
+diagram: {ESCAPE}
+seeds: {{test: [1, 2]}}
+variants:
+  calm: {{noise.std: 1.0}}
+  rough: {{noise.std: 1.0, iso.Gq: 2.0e-3}}
+reference: calm
+measures: [rms_acc]
+objective: {{all.rms_acc: 1.0}}
+""")
+    data = run_study(p, tmp_path / "o", t_end=0.2, plots=False)["data"]
+    assert data["notes"] and "rough" in data["notes"][0]
+    for i, s in enumerate(data["seeds"]):
+        res = simulate(load(ESCAPE, seed=s, t_end=0.2, sets={"noise.std": 1.0, "iso.Gq": 2.0e-3}))
+        car, base = res["car.zs_ddot"][:, 0], res["passive.zs_ddot"][:, 0]
+        assert data["objective"]["rough"][i] == float(np.sqrt(np.mean(car * car))) / float(np.sqrt(np.mean(base * base)))

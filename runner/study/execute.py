@@ -93,19 +93,28 @@ def _run_pool(todo: list[ChunkTask], workers: int, on_result: Callable) -> None:
         retry: list[ChunkTask] = []
         with ProcessPoolExecutor(max_workers=workers) as ex:
             futs = {ex.submit(run_chunk, t): t for t in pending}
-            for f in as_completed(futs):
-                t = futs[f]
-                try:
-                    r = f.result()
-                except BrokenProcessPool:
-                    retry.append(t)
-                    continue
-                except Exception as e:
-                    raise StudyRunError(f"chunk {t.variant} #{t.index} failed: {type(e).__name__}: {e}") from e
-                on_result(t, r)
+            try:
+                _collect(as_completed(futs), futs, retry, on_result, BrokenProcessPool)
+            except KeyboardInterrupt:
+                ex.shutdown(wait=False, cancel_futures=True)
+                raise
         if retry:
             print(f"  a worker died: {len(retry)} chunk(s) submitted again", file=sys.stderr)
         pending = sorted(retry, key=lambda t: (t.variant, t.index))
+
+
+def _collect(done, futs: dict, retry: list, on_result: Callable, broken: type) -> None:
+    """Results of the pool's futures as they finish; the chunks of a broken pool go to ``retry``."""
+    for f in done:
+        t = futs[f]
+        try:
+            r = f.result()
+        except broken:
+            retry.append(t)
+            continue
+        except Exception as e:  # a chunk that raises is a bug to report
+            raise StudyRunError(f"chunk {t.variant} #{t.index} failed: {type(e).__name__}: {e}") from e
+        on_result(t, r)
 
 
 def _run_dask(todo: list[ChunkTask], address: str, on_result: Callable) -> None:

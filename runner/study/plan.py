@@ -142,8 +142,8 @@ def _signals(study: Study, system, car: str, base: str) -> tuple[dict, dict]:
     return car_sig, base_sig
 
 
-def _fingerprint(study: Study, system, v: Variant, seeds, t_end, dt, windows, plugins) -> str:
-    data = {"version": __version__, "sources": sorted(system.sources.values()), "sets": v.sets, "seeds": list(seeds),
+def _fingerprint(study: Study, system, v: Variant, seeds, t_end, dt, windows, plugins, signals) -> str:
+    data = {"version": __version__, "signals": signals, "sources": sorted(system.sources.values()), "sets": v.sets, "seeds": list(seeds),
             "t_end": t_end, "dt": dt, "measures": study.spec.measures, "windows": windows,
             "limits": study.spec.limits, "plugins": list(plugins)}
     blob = json.dumps(data, sort_keys=True, default=str).encode()
@@ -175,7 +175,7 @@ def make_plan(study: Study, seeds: list[int], *, t_end: float | None = None, dt:
         plan.windows[v.name] = wins
         for i in range(0, len(seeds), size):
             block = tuple(seeds[i:i + size])
-            key = _fingerprint(study, system, v, block, t_end, dt, wins, plugins)
+            key = _fingerprint(study, system, v, block, t_end, dt, wins, plugins, [car_sig, base_sig])
             plan.tasks.append(ChunkTask(key, v.name, i // size, str(study.diagram_path), study.diagram_label,
                                         dict(v.sets), block, t_end, dt, car_sig, base_sig,
                                         tuple(spec.measures), wins, dict(spec.limits), tuple(plugins)))

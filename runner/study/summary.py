@@ -44,6 +44,7 @@ def assemble(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
     objectives = {v.name: [None] * len(seeds) for v in study.variants}
     passive: dict[str, list] = {k: [None] * len(seeds) for k in car_keys}
     failed: dict[str, dict[str, Any]] = {v.name: {} for v in study.variants}
+    odd_passive: list[str] = []  # variants whose passive car differs (they change its road)
     for t in plan.tasks:  # plan order: variants in file order, so passive comes from the first
         r = results[t.file_name]
         for seed, out in zip(r["seeds"], r["outcomes"]):
@@ -57,6 +58,8 @@ def assemble(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
             for k in car_keys:
                 if passive[k][i] is None:
                     passive[k][i] = out["passive"].get(k)
+                elif out["passive"].get(k) != passive[k][i] and t.variant not in odd_passive:
+                    odd_passive.append(t.variant)
     first = study.variants[0].name
     return {
         "study": study.name,
@@ -70,7 +73,9 @@ def assemble(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
         "objective": objectives,
         "failed": {v: f for v, f in failed.items() if f},
         "objective_terms": dict(weights),
-    }
+    } | ({"notes": [f"variant {v} changes the passive car's numbers (it overrides the road or the passive "
+                      "car): its objective uses its own passive run, the table's ratios the first variant's"
+                      for v in odd_passive]} if odd_passive else {})
 
 
 def ratios(data: dict[str, Any], variant: str, key: str) -> list[float | None]:
