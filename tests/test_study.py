@@ -212,3 +212,17 @@ def test_rms_acc_wk_filter_is_the_exact_response_to_a_signal_linear_between_samp
     y = wk_weighted(a, dt)
     assert np.max(np.abs(y - ref)) <= 1e-10 * np.max(np.abs(ref))
     assert np.array_equal(wk_weighted(a[:, 1], dt), y[:, 1])  # a column alone: the same numbers
+
+
+def test_every_shipped_study_loads_and_plans(monkeypatch):
+    """Each file in diagrams/studies/ is a valid study against its diagram (Wk filter stood in)."""
+    fake = types.ModuleType("blocks.comfort")
+    fake.wk_filter_ss = lambda: (np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.0]]))
+    monkeypatch.setitem(sys.modules, "blocks.comfort", fake)
+    files = sorted(STUDIES.glob("*.yaml"))
+    assert [f.name for f in files] == ["tradeoff_fig9.yaml", "tradeoff_fig9_linear.yaml"]
+    for f in files:
+        st = load_study(f)
+        plan = make_plan(st, st.seeds())
+        assert len(plan.tasks) == 6 and all(len(t.seeds) == 100 for t in plan.tasks)
+        assert plan.windows["adaptive"] == {"plain": (0.0, 7.0), "bumps": (7.0, 11.0 + 5.0 / 15.0)}
