@@ -226,3 +226,10 @@ def test_every_shipped_study_loads_and_plans(monkeypatch):
         plan = make_plan(st, st.seeds())
         assert len(plan.tasks) == 6 and all(len(t.seeds) == 100 for t in plan.tasks)
         assert plan.windows["adaptive"] == {"plain": (0.0, 7.0), "bumps": (7.0, 11.0 + 5.0 / 15.0)}
+
+
+def test_a_diagram_that_sweeps_already_is_refused(tmp_path, capsys):
+    p = write(tmp_path, BASE.replace("{diagram}", str(ROOT / "diagrams" / "fig4.yaml")))
+    assert main(["study", str(p), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "s.yaml:2: diagram:" in err and "has a sweep: section" in err

@@ -165,7 +165,7 @@ def make_plan(study: Study, seeds: list[int], *, t_end: float | None = None, dt:
     plan = Plan(study, list(seeds), t_end, dt, {})
     for v in study.variants:
         system = _load_variant(study, v, t_end, dt)
-        if system.spec is not None and system.spec.sweep is not None:
+        if getattr(getattr(system, "spec", None), "sweep", None) is not None or system.batch != 1:
             raise _err(study, f"the diagram {study.diagram_label} has a sweep: section", ("diagram",),
                        "a study sweeps the seeds itself: use a diagram without sweep:")
         plan.sim = {"t_end": system.sim.t_end, "dt": system.sim.dt, "solver": system.sim.solver}
