@@ -229,7 +229,7 @@ def test_every_shipped_study_loads_and_plans(monkeypatch):
 
 
 def test_a_diagram_that_sweeps_already_is_refused(tmp_path, capsys):
-    p = write(tmp_path, BASE.replace("{diagram}", str(ROOT / "diagrams" / "fig4.yaml")))
+    p = write(tmp_path, BASE.format(diagram=ROOT / "diagrams" / "fig4.yaml"))
     assert main(["study", str(p), "-q"]) == 2
     err = capsys.readouterr().err
     assert "s.yaml:2: diagram:" in err and "has a sweep: section" in err
