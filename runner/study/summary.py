@@ -222,8 +222,12 @@ def write_plots(plan: Plan, data: dict[str, Any], out_dir: str | Path) -> list[P
         fams.setdefault(v.family, []).append(v)
     fig, axes = plt.subplots(1, len(pairs), figsize=(5.5 * len(pairs), 4.6), squeeze=False)
     for ax, (xk, yk) in zip(axes[0], pairs):
-        for j, (fam, vs) in enumerate(fams.items()):
-            color = "tab:red" if fam == plan.study.spec.reference else f"C{(j + 2) % 10}"
+        ref = plan.study.spec.reference
+        order = sorted(fams.items(), key=lambda kv: any(v.name == ref for v in kv[1]))  # reference on top
+        for j, (fam, vs) in enumerate(order):
+            top = 4 if any(v.name == ref for v in vs) else 2
+            others = ("tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:gray", "tab:olive", "tab:cyan")
+            color = "tab:red" if top == 4 else others[j % len(others)]
             if len(vs) > 1:
                 vs = sorted(vs, key=lambda v: v.value if isinstance(v.value, (int, float)) else 0)
             pts = []
@@ -238,7 +242,7 @@ def write_plots(plan: Plan, data: dict[str, Any], out_dir: str | Path) -> list[P
                 pts.append((mx, my))
                 ax.errorbar(mx, my, xerr=None if lx is None else [[mx - lx], [hx - mx]],
                             yerr=None if ly is None else [[my - ly], [hy - my]], fmt="o", color=color,
-                            ms=5, capsize=2)
+                            ms=5, capsize=2, zorder=top)
                 ax.annotate(v.name if len(vs) == 1 else f"{v.value:g}" if isinstance(v.value, float) else v.name,
                             (mx, my), textcoords="offset points", xytext=(4, 4), fontsize=7)
             if len(pts) > 1:
