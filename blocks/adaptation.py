@@ -10,13 +10,14 @@ turns alpha_dot into alpha. See paper-notes items 7-8 for why the printed rule a
 from __future__ import annotations
 
 from functools import lru_cache
+from types import SimpleNamespace
 from typing import Literal
 
 import numpy as np
 from scipy import signal
 
 from runner import ops
-from runner.block import Block, BlockParams, Port, param, register
+from runner.block import Block, BlockParams, Port, Signals, param, register
 
 __all__ = [
     "butterworth_realisation",
@@ -88,7 +89,7 @@ class TradeoffOutput(Block):
     outputs = (Port("y", unit="m"),)
     feedthrough = None
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         zs, zus, alpha = u
         return (zs - alpha * zus,)
 
@@ -132,10 +133,10 @@ class LowPass(Block):
     feedthrough = {"y_dot": ("u",)}
     state_outputs = {"y": "y"}
 
-    def derivatives(self, t, x, u, p):
+    def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return ((p.K * u[0] - x[0]) / p.tau,)
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (x[0], (p.K * u[0] - x[0]) / p.tau)
 
 
@@ -172,18 +173,19 @@ class Butterworth(Block):
         order: int = param(2, "-", "filter order n", ge=1, le=8)
         wc: float = param(4.0, "rad/s", "cut-off frequency", gt=0)
 
+    structural = ("order",)  # one state per order
     inputs = (Port("u"),)
     outputs = (Port("y"),)
     feedthrough = {}
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         self.states = tuple(f"x{i + 1}" for i in range(params.order))
         self._rows, self._b, self._c = butterworth_realisation(params.order)
 
-    def derivatives(self, t, x, u, p):
+    def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return _lti_derivatives(x, u[0], p.wc, self._rows, self._b)
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (_lti_output(x, self._c),)
 
 
@@ -225,10 +227,10 @@ class MITRule(Block):
     outputs = (Port("alpha_dot", unit="1/s"),)
     feedthrough = None
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         self._form = params.form
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         prod = u[0] * u[1]
         if self._form == "abs":
             return (p.rho * ops.sqrt(ops.abs(prod)),)
@@ -283,11 +285,13 @@ class Envelope(Block):
             "butterworth", "-", "butterworth: low-pass envelope; integrate: the literal integral (latches)"
         )
 
+    structural = ("order",)  # one state per order
+
     inputs = (Port("u", unit="1/s", description="alpha_dot"),)
     outputs = (Port("y", unit="-", description="alpha before saturation"),)
     feedthrough = {}
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         self._integrate = params.form == "integrate"
         if self._integrate:
             self.states = ("x1",)
@@ -296,10 +300,10 @@ class Envelope(Block):
             self.states = tuple(f"x{i + 1}" for i in range(params.order))
             self._rows, self._b, self._c = butterworth_realisation(params.order)
 
-    def derivatives(self, t, x, u, p):
+    def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         if self._integrate:
             return (u[0],)
         return _lti_derivatives(x, u[0], p.wc, self._rows, self._b)
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (_lti_output(x, self._c) - p.threshold,)

@@ -12,10 +12,11 @@ the literal forms stay available as options.
 
 from __future__ import annotations
 
-from typing import Literal
+from types import SimpleNamespace
+from typing import Any, Literal
 
 from runner import ops
-from runner.block import EVERY_STEP, Block, BlockParams, Port, param, register
+from runner.block import EVERY_STEP, Block, BlockParams, Port, Signals, param, register
 
 __all__ = [
     "fal",
@@ -125,7 +126,7 @@ class TrackingDifferentiator(Block):
     outputs = (Port("v1", description="tracking signal"), Port("v2", description="derivative of v1"))
     feedthrough = {}  # both outputs read the state only
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         if params.form == "fhan":
             self.discrete_states = ("v1", "v2")
             self.states = ()
@@ -135,25 +136,25 @@ class TrackingDifferentiator(Block):
             self.discrete_states = ()
             self.sample_time = None
 
-    def prepare(self, params, dt):
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         h = float(dt) if params.h is None else params.h
         return {"r": params.r, "h": h, "h0": h if params.h0 is None else params.h0}
 
-    def initial_state(self, p):
+    def initial_state(self, p: SimpleNamespace) -> Signals:
         return (0.0, 0.0) if self.states else ()
 
-    def initial_discrete_state(self, p):
+    def initial_discrete_state(self, p: SimpleNamespace) -> Signals:
         return (0.0, 0.0) if self.discrete_states else ()
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (x[0], x[1])
 
-    def derivatives(self, t, x, u, p):  # form: sign
+    def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:  # form: sign
         v1, v2 = x
         s = ops.sign(v1 - u[0] + v2 * ops.abs(v2) / (2.0 * p.r))
         return (v2, -p.r * s)
 
-    def update(self, t, x, u, p):  # form: fhan
+    def update(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:  # form: fhan
         v1, v2 = x
         return (v1 + p.h * v2, v2 + p.h * fhan(v1 - u[0], v2, p.r, p.h0))
 
@@ -223,14 +224,13 @@ class ExtendedStateObserver(Block):
         Port("z3_dot", unit="m/s^3", description="z3', an estimate of f'"),
     )
     states = ("z1", "z2", "z3")
-    state_units = ("m", "m/s", "m/s^2")
     feedthrough = {"z3_dot": ("y",)}
     state_outputs = {"z1": "z1", "z2": "z2", "z3": "z3"}
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         self._linear = params.form == "linear"
 
-    def prepare(self, params, dt):
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         w = params.w
         if self._linear:
             g = (3.0 * w, 3.0 * w**2, w**3)
@@ -244,12 +244,12 @@ class ExtendedStateObserver(Block):
             "k2": fal_slope(params.delta, 0.5), "k3": fal_slope(params.delta, 0.25),
         }
 
-    def _laws(self, e, p):
+    def _laws(self, e: Any, p: SimpleNamespace) -> tuple:
         if self._linear:
             return e, e
         return fal(e, 0.5, p.delta, p.k2), fal(e, 0.25, p.delta, p.k3)
 
-    def derivatives(self, t, x, u, p):
+    def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         z1, z2, z3 = x
         y, uc = u
         e = z1 - y
@@ -260,7 +260,7 @@ class ExtendedStateObserver(Block):
             p.s * p.beta3 * g3,  # z3' = -beta3 fal(e, 1/4, delta)
         )
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         z1, z2, z3 = x
         _, g3 = self._laws(z1 - u[0], p)
         return (z1, z2, z3, p.s * p.beta3 * g3)
@@ -322,7 +322,7 @@ class NLSEF(Block):
     outputs = (Port("u0", unit="m/s^2", description="virtual control (desired y'')"),)
     feedthrough = None  # u0 reads every input
 
-    def prepare(self, params, dt):
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         g1, g2, eta = params.gamma1, params.gamma2, params.eta
         if params.form == "fal":
             s1, s2 = fal_slope(eta, g1), fal_slope(eta, g2)
@@ -334,7 +334,7 @@ class NLSEF(Block):
             "gamma1": g1, "gamma2": g2, "eta": eta, "s1": s1, "s2": s2,
         }
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         v1, v2, z1, z2 = u
         e1, e2 = v1 - z1, v2 - z2
         return (p.kp * fal(e1, p.gamma1, p.eta, p.s1) + p.kd * fal(e2, p.gamma2, p.eta, p.s2),)
@@ -370,5 +370,5 @@ class DisturbanceRejection(Block):
     outputs = (Port("u", unit="N", description="control input to the plant"),)
     feedthrough = None
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return ((u[0] - u[1]) / p.b0,)

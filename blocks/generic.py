@@ -5,6 +5,7 @@ These carry no units (``unit=None`` ports accept any signal), like Simulink's li
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -12,7 +13,7 @@ from pydantic import field_validator, model_validator
 from scipy import signal as _sig
 
 from runner import ops
-from runner.block import Block, BlockParams, Port, param, register
+from runner.block import Block, BlockParams, Port, Signals, param, register
 
 _Y = (Port("y"),)
 _U = (Port("u"),)
@@ -27,7 +28,7 @@ class Constant(Block):
 
     outputs = _Y
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (p.value,)
 
 
@@ -42,8 +43,11 @@ class Step(Block):
 
     outputs = _Y
 
-    def output(self, t, x, u, p):
-        return (p.after if t >= p.t0 else p.before,)
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
+        on = t >= p.t0
+        if type(on) is bool:  # t0 equal across the batch (or one scenario)
+            return (p.after if on else p.before,)
+        return (np.where(on, p.after, p.before),)  # t0 swept: one switching time per variant
 
 
 @register("sine")
@@ -58,12 +62,12 @@ class Sine(Block):
 
     outputs = _Y
 
-    def prepare(self, params, dt):
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         d = super().prepare(params, dt)
         d["w"] = 2.0 * np.pi * params.frequency_hz
         return d
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (p.offset + p.amplitude * ops.sin(p.w * t + p.phase),)
 
 
@@ -73,7 +77,7 @@ class Clock(Block):
 
     outputs = (Port("t", unit="s"),)
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (t,)
 
 
@@ -87,7 +91,7 @@ class Gain(Block):
     inputs = _U
     outputs = _Y
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (p.k * u[0],)
 
 
@@ -106,15 +110,16 @@ class Sum(Block):
             return v
 
     outputs = _Y
+    structural = ("signs",)  # one input per sign
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         self.inputs = tuple(Port(f"u{i + 1}") for i in range(len(params.signs)))
 
-    def prepare(self, params, dt):
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         return {"c": tuple(1.0 if s == "+" else -1.0 for s in params.signs),
                 "plus": tuple(s == "+" for s in params.signs)}
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         y = u[0] if p.plus[0] else -u[0]
         for ui, plus in zip(u[1:], p.plus[1:]):
             y = y + ui if plus else y - ui
@@ -128,7 +133,7 @@ class Product(Block):
     inputs = (Port("u1"), Port("u2"))
     outputs = _Y
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (u[0] * u[1],)
 
 
@@ -145,13 +150,13 @@ class Integrator(Block):
     feedthrough = {}
     state_outputs = {"y": "x"}
 
-    def initial_state(self, p):
+    def initial_state(self, p: SimpleNamespace) -> Signals:
         return (p.x0,)
 
-    def derivatives(self, t, x, u, p):
+    def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (u[0],)
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (x[0],)
 
 
@@ -172,7 +177,7 @@ class Saturation(Block):
     inputs = _U
     outputs = _Y
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (ops.clip(u[0], p.lower, p.upper),)
 
 
@@ -183,11 +188,13 @@ class Mux(Block):
     class Params(BlockParams):
         n: int = param(2, "-", "number of inputs", ge=1, le=1024)
 
-    def configure(self, params):
+    structural = ("n",)
+
+    def configure(self, params: BlockParams) -> None:
         self.inputs = tuple(Port(f"u{i + 1}") for i in range(params.n))
         self.outputs = (Port("y", width=params.n),)
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (np.stack(np.broadcast_arrays(*u), axis=-1),)
 
 
@@ -198,11 +205,13 @@ class Demux(Block):
     class Params(BlockParams):
         n: int = param(2, "-", "width of the input", ge=1, le=1024)
 
-    def configure(self, params):
+    structural = ("n",)
+
+    def configure(self, params: BlockParams) -> None:
         self.inputs = (Port("u", width=params.n),)
         self.outputs = tuple(Port(f"y{i + 1}") for i in range(params.n))
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         v = u[0]
         if v.ndim == 1:  # scalar fast path: plain floats out
             return tuple(float(e) for e in v)
@@ -226,7 +235,7 @@ class _Linear(Block):
     def _abcd(self, params) -> tuple[np.ndarray, ...]:  # pragma: no cover - overridden
         raise NotImplementedError
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         A, B, C, D = self._abcd(params)
         m, q = B.shape[1], C.shape[0]
         self.states = tuple(f"x{i + 1}" for i in range(A.shape[0]))
@@ -237,7 +246,7 @@ class _Linear(Block):
             ft.update({f"y{i + 1}": ("u",) for i in range(q) if np.any(D[i] != 0)})
         self.feedthrough = ft
 
-    def prepare(self, params, dt):
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         A, B, C, D = self._abcd(params)
         x0 = getattr(params, "x0", None)
         return {"A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "D": D.tolist(),
@@ -258,11 +267,11 @@ class _Linear(Block):
                 acc = acc + d * ui
         return acc
 
-    def derivatives(self, t, x, u, p):
+    def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         us = self._inputs(u, p)
         return tuple(self._row(row, x, b, us, us[0]) for row, b in zip(p.A, p.B))
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         us = self._inputs(u, p)
         ys = [self._row(c, x, d, us, us[0]) for c, d in zip(p.C, p.D)]
         if p.q == 1:
@@ -281,6 +290,8 @@ class StateSpace(_Linear):
 
         car: {type: state_space, params: {A: [[0, 1], [-4, -0.4]], B: [[0], [1]], C: [[1, 0]]}}
     """
+
+    structural = ("A", "B", "C", "D")  # dimensions and feedthrough follow from them
 
     class Params(BlockParams):
         A: list[list[float]] = param(..., "-", "state matrix (n x n)")
@@ -306,18 +317,20 @@ class StateSpace(_Linear):
                 raise ValueError(f"x0 must have {n} entries")
             return self
 
-    def _abcd(self, params):
+    def _abcd(self, params: BlockParams) -> tuple[np.ndarray, ...]:
         A, B, C = (_matrix(m, k) for m, k in ((params.A, "A"), (params.B, "B"), (params.C, "C")))
         D = _matrix(params.D, "D") if params.D is not None else np.zeros((C.shape[0], B.shape[1]))
         return A, B, C, D
 
-    def initial_state(self, p):
+    def initial_state(self, p: SimpleNamespace) -> Signals:
         return tuple(p.x0) if p.x0 is not None else (0.0,) * len(self.states)
 
 
 @register("transfer_function")
 class TransferFunction(_Linear):
     """Y(s)/U(s) = num(s) / den(s) (SISO, proper), realised in controllable canonical form."""
+
+    structural = ("num", "den")  # the order and the feedthrough follow from them
 
     class Params(BlockParams):
         num: list[float] = param(..., "-", "numerator coefficients, highest power first", min_length=1)
@@ -337,7 +350,7 @@ class TransferFunction(_Linear):
                 raise ValueError("the coefficients divided by den[0] must be finite")
             return self
 
-    def _abcd(self, params):
+    def _abcd(self, params: BlockParams) -> tuple[np.ndarray, ...]:
         den = np.trim_zeros(np.asarray(params.den, float), "f")
         num = np.trim_zeros(np.asarray(params.num, float), "f")
         if den.size == 1:  # a pure gain
@@ -353,13 +366,15 @@ class ZeroOrderHold(Block):
     class Params(BlockParams):
         sample_time: float = param(0.01, "s", "sampling period Ts (a multiple of dt)", gt=0)
 
+    structural = ("sample_time",)
+
     inputs = _U
     outputs = _Y
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         self.sample_time = params.sample_time
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (u[0],)
 
 
@@ -371,19 +386,21 @@ class UnitDelay(Block):
         sample_time: float = param(0.01, "s", "sampling period Ts (a multiple of dt)", gt=0)
         x0: float = param(0.0, "-", "output before the first sample")
 
+    structural = ("sample_time",)
+
     inputs = _U
     outputs = _Y
     discrete_states = ("x",)
     feedthrough = {}
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         self.sample_time = params.sample_time
 
-    def initial_discrete_state(self, p):
+    def initial_discrete_state(self, p: SimpleNamespace) -> Signals:
         return (p.x0,)
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (x[0],)
 
-    def update(self, t, x, u, p):
+    def update(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (u[0],)

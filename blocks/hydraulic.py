@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
+from typing import Any
 
 from runner import ops
-from runner.block import Block, BlockParams, Port, param, register
+from runner.block import Block, BlockParams, Port, Signals, param, register
 
-from .quarter_car import MECH_OUTPUTS, QuarterCarParams, car_ports, suspension_accelerations
+from .quarter_car import (
+    MECH_OUTPUTS,
+    QuarterCarParams,
+    car_ports,
+    suspension_accelerations,
+)
 
-__all__ = ["HydraulicParams", "HydraulicQuarterCar", "HydraulicForceLoop", "valve_root",
+__all__ = ["HydraulicParams", "ValveParams", "HydraulicQuarterCar", "HydraulicForceLoop", "valve_root",
            "PAPER_PS", "TUNED_PS"]
 
 PAPER_PS = 10e5  # 10 bar, the paper's supply pressure (force limit Ap Ps = 335 N), Pa
@@ -28,8 +35,11 @@ def valve_root(Ps, dP, x_sp):
     return ops.sign(r) * ops.sqrt(ops.abs(r))
 
 
-class HydraulicParams(QuarterCarParams):
-    """Quarter car plus the valve and cylinder constants (paper, section 5.1)."""
+class ValveParams(BlockParams):
+    """The servo-valve and cylinder constants (paper, section 5.1), shared by the car and the force loop.
+
+    One class, so the plant and the loop that inverts it cannot drift apart in their defaults.
+    """
 
     alpha_h: float = param(4.515e13, "N/m^5", "4 beta_e / V_t: pressure per displaced volume", gt=0)
     beta_h: float = param(1.0, "1/s", "alpha_h C_tp: leakage rate", ge=0)
@@ -39,6 +49,14 @@ class HydraulicParams(QuarterCarParams):
     Kv: float = param(4e-3, "m/V", "servo-valve gain (spool travel per volt)", gt=0)
     Ap: float = param(3.35e-4, "m^2", "piston area (0: no actuator)", ge=0)
     Ps: float = param(TUNED_PS, "Pa", "supply pressure (tuned 10.3425 MPa; paper preset 10 bar)", gt=0)
+
+
+VALVE_KEYS = tuple(ValveParams.model_fields)
+"""alpha_h, beta_h, gamma_h, tau, Kv, Ap, Ps."""
+
+
+class HydraulicParams(ValveParams, QuarterCarParams):
+    """Quarter car plus the valve and cylinder constants (paper, section 5.1)."""
 
 
 _HYD_OUTPUTS = MECH_OUTPUTS + (
@@ -113,24 +131,22 @@ class HydraulicQuarterCar(Block):
 
     outputs = _HYD_OUTPUTS
     states = ("zs", "zs_dot", "zus", "zus_dot", "dP", "x_sp")
-    state_units = ("m", "m/s", "m", "m/s", "Pa", "m")
     state_outputs = {s: s for s in states}
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         self.inputs = car_ports(params, (Port("u", unit="V", description="valve voltage"),))
         self._has_zr_dot = params.zr_dot_input
         road = ("zr", "zr_dot") if params.zr_dot_input else ("zr",)
         self.feedthrough = {"zus_ddot": road, "tire_force": road}
 
-    def prepare(self, params, dt):
-        keys = ("ms", "mus", "Ks", "Cs", "Kus", "Cus", "alpha_h", "beta_h", "gamma_h", "tau", "Kv",
-                "Ap", "Ps")
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
+        keys = ("ms", "mus", "Ks", "Cs", "Kus", "Cus") + VALVE_KEYS
         return {k: float(getattr(params, k)) for k in keys}
 
-    def _road(self, u):
+    def _road(self, u: Signals) -> tuple:
         return u[0], (u[2] if self._has_zr_dot else None)
 
-    def derivatives(self, t, x, u, p):
+    def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         zr, zr_dot = self._road(u)
         zs_dot, zus_dot, dP, x_sp = x[1], x[3], x[4], x[5]
         zs_ddot, zus_ddot = suspension_accelerations(x, zr, zr_dot, p.Ap * dP, p)
@@ -139,7 +155,7 @@ class HydraulicQuarterCar(Block):
         x_sp_dot = (-x_sp + p.Kv * u[1]) / p.tau
         return (zs_dot, zs_ddot, zus_dot, zus_ddot, dP_dot, x_sp_dot)
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         zr, zr_dot = self._road(u)
         zs, zs_dot, zus, zus_dot, dP, x_sp = x
         force = p.Ap * dP
@@ -180,7 +196,7 @@ class HydraulicForceLoop(Block):
     closed loop keeps modes near the passive car's (7.5 and 65 rad/s against 7.6 and 71,
     damping 0.10 and 0.09). v* takes the sign of the wanted flow N (the sign the spool will
     take) and a floor v_floor Ps under the root, so the feed-forward stays finite near
-    |dP| = Ps. The plant constants here must match the car's.
+    |dP| = Ps. The plant constants are the car's (one class, ``ValveParams``).
 
     Parameters
     ----------
@@ -219,19 +235,12 @@ class HydraulicForceLoop(Block):
         #   {from: loop.u, to: car.u}
     """
 
-    class Params(BlockParams):
+    class Params(ValveParams):
         Kf: float = param(1e-4, "V/N", "force-error gain", ge=0)
         tau_c: float = param(1e-3, "s", "compensated valve time constant (tau: none)", gt=0)
         feedforward: bool = param(True, "-", "load-flow feed-forward")
         v_floor: float = param(0.01, "-", "floor of the root argument, fraction of Ps", gt=0, le=1)
         u_max: float | None = param(None, "V", "voltage saturation (None: off)", gt=0)
-        alpha_h: float = param(4.515e13, "N/m^5", "as hydraulic_quarter_car", gt=0)
-        beta_h: float = param(1.0, "1/s", "as hydraulic_quarter_car", ge=0)
-        gamma_h: float = param(1.545e9, "N/(m^(5/2) kg^(1/2))", "as hydraulic_quarter_car", gt=0)
-        tau: float = param(1.0 / 30.0, "s", "valve time constant, as hydraulic_quarter_car", gt=0)
-        Kv: float = param(4e-3, "m/V", "valve gain, as hydraulic_quarter_car", gt=0)
-        Ap: float = param(3.35e-4, "m^2", "piston area, as hydraulic_quarter_car", ge=0)
-        Ps: float = param(TUNED_PS, "Pa", "supply pressure, as hydraulic_quarter_car", gt=0)
 
     inputs = (Port("F_ref", unit="N", description="force command"),
               Port("dP", unit="Pa", description="measured load pressure"),
@@ -240,9 +249,8 @@ class HydraulicForceLoop(Block):
     outputs = (Port("u", unit="V", description="valve voltage"),
                Port("error", unit="N", description="force error F_ref - Ap dP"))
     states = ("z",)
-    state_units = ("V",)
 
-    def prepare(self, params, dt):
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         p = {k: float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
              for k, v in params.model_dump().items()}
         p["ff"] = 1.0 if params.feedforward else 0.0
@@ -251,27 +259,27 @@ class HydraulicForceLoop(Block):
         del p["feedforward"]
         return p
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         self._saturate = params.u_max is not None
         reads = ("F_ref", "dP", "zs_dot", "zus_dot") if params.feedforward else ("F_ref", "dP")
         self.feedthrough = {"u": reads, "error": ("F_ref", "dP")}
 
-    def _r(self, u, p):
+    def _r(self, u: Signals, p: SimpleNamespace) -> tuple:
         F_ref, dP, zs_dot, zus_dot = u
         e = F_ref - p.Ap * dP
         N = p.alpha_h * p.Ap * (zs_dot - zus_dot) + p.beta_h * dP  # load flow x gamma_h v
-        if type(N) is float and type(dP) is float and type(p.Ps) is float:  # scalar fast path
+        if type(N) is float and type(dP) is float and type(p.Ps) is float and type(p.v_floor) is float:
             r = p.Ps - dP if N > 0.0 else (p.Ps + dP if N < 0.0 else p.Ps)
             v = math.sqrt(max(r if r >= 0.0 else -r, p.v_floor * p.Ps))
             return p.Kf * e + p.ff * N / (p.gamma_h * p.Kv * v), e
         v = ops.sqrt(ops.maximum(ops.abs(p.Ps - ops.sign(N) * dP), p.v_floor * p.Ps))
         return p.Kf * e + p.ff * N / (p.gamma_h * p.Kv * v), e
 
-    def derivatives(self, t, x, u, p):
+    def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         r, _ = self._r(u, p)
         return ((r - x[0]) / p.tau_c,)
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         r, e = self._r(u, p)
         v = p.lead * r + (1.0 - p.lead) * x[0]  # (tau s + 1) / (tau_c s + 1) r
         if self._saturate:

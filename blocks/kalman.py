@@ -8,9 +8,12 @@ deflection alone, so a pseudo-measurement zus ~ 0 is added.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+from typing import Any
+
 import numpy as np
 
-from runner.block import Block, BlockParams, Port, param, register
+from runner.block import Block, BlockParams, Port, Signals, param, register
 
 __all__ = ["KalmanFilter", "kalman_gain", "model_matrices"]
 
@@ -116,28 +119,29 @@ class KalmanFilter(Block):
         Port("zus_std", unit="m", description="prior std of zus"),
     )
     discrete_states = ("xhat", "P")
+    structural = ("sample_time",)  # the block's period
     feedthrough = {}  # every output comes from the held estimate
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         self.sample_time = params.sample_time
 
-    def prepare(self, params, dt):
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         F, G, H, Q, R = model_matrices(params.sample_time, params.sigma_acc_s, params.sigma_acc_us,
                                        params.sigma_defl, params.sigma_pseudo)
         return {"F": F, "G": G, "H": H, "Q": Q, "R": R, "p0": params.p0,
                 "Ft": F.T.copy(), "Ht": H.T.copy(), "I4": np.eye(4)}
 
-    def initial_discrete_state(self, p):
+    def initial_discrete_state(self, p: SimpleNamespace) -> Signals:
         return (np.zeros(4), p.p0 * np.eye(4))
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         xh, P = x
         return (
             _scalar(xh[..., 0]), _scalar(xh[..., 1]), _scalar(xh[..., 2]), _scalar(xh[..., 3]),
             _scalar(np.sqrt(P[..., 0, 0])), _scalar(np.sqrt(P[..., 2, 2])),
         )
 
-    def update(self, t, x, u, p):
+    def update(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         xh, P = x
         m1, m2, m3 = u
         H, R = p.H, p.R

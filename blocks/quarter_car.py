@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+from typing import Any
+
 from pydantic import model_validator
 
-from runner.block import Block, BlockParams, Port, param, register
+from runner.block import Block, BlockParams, Port, Signals, param, register
 
 __all__ = ["QuarterCarParams", "QuarterCar", "suspension_accelerations", "car_ports"]
 
@@ -114,27 +117,26 @@ class QuarterCar(Block):
 
     outputs = MECH_OUTPUTS
     states = ("zs", "zs_dot", "zus", "zus_dot")
-    state_units = ("m", "m/s", "m", "m/s")
     state_outputs = {s: s for s in states}
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         self.inputs = car_ports(params, (Port("u", unit="N", description="actuator force"),))
         self._has_zr_dot = params.zr_dot_input
         road = ("zr", "zr_dot") if params.zr_dot_input else ("zr",)
         self.feedthrough = {"zs_ddot": ("u",), "zus_ddot": road + ("u",), "tire_force": road}
 
-    def prepare(self, params, dt):
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         return {k: float(getattr(params, k)) for k in ("ms", "mus", "Ks", "Cs", "Kus", "Cus")}
 
-    def _road(self, u):
+    def _road(self, u: Signals) -> tuple:
         return u[0], (u[2] if self._has_zr_dot else None)
 
-    def derivatives(self, t, x, u, p):
+    def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         zr, zr_dot = self._road(u)
         zs_ddot, zus_ddot = suspension_accelerations(x, zr, zr_dot, u[1], p)
         return (x[1], zs_ddot, x[3], zus_ddot)
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         zr, zr_dot = self._road(u)
         zs, zs_dot, zus, zus_dot = x
         zs_ddot, zus_ddot = suspension_accelerations(x, zr, zr_dot, u[1], p)

@@ -6,12 +6,13 @@ Both are source blocks: they have no input and drive a car's ``zr`` input.
 from __future__ import annotations
 
 import math
-from typing import Literal
+from types import SimpleNamespace
+from typing import Any, Literal
 
 from pydantic import field_validator, model_validator
 
 from runner import ops
-from runner.block import EVERY_STEP, Block, BlockParams, Port, param, register
+from runner.block import EVERY_STEP, Block, BlockParams, Port, Signals, param, register
 
 __all__ = ["ISO8608_CLASSES", "PAPER_GQ", "Iso8608Road", "Bump", "BumpRoad", "iso8608_gq"]
 
@@ -119,12 +120,11 @@ class Iso8608Road(Block):
 
     outputs = (Port("zr", unit="m", description="road height"),)
     discrete_states = ("q",)
-    state_units = ("m",)
     noise = ("w",)
     feedthrough = {}  # zr is the held state
     sample_time = EVERY_STEP
 
-    def prepare(self, params, dt):
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         a = 2.0 * math.pi * params.n00 * params.v  # 2 pi f0, rad/s
         b = 2.0 * math.pi * params.n0 * math.sqrt(params.gq * params.v * params.intensity)
         if a > 0.0:
@@ -136,10 +136,10 @@ class Iso8608Road(Block):
         return {"a": a, "b": b, "phi": phi, "sigma_d": sigma_d, "variance": var, "Gq": params.gq,
                 "n0": params.n0, "n00": params.n00, "v": params.v, "intensity": params.intensity}
 
-    def output(self, t, x, u, p, w):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace, w: Signals) -> Signals:
         return (x[0],)
 
-    def update(self, t, x, u, p, w):
+    def update(self, t: float, x: Signals, u: Signals, p: SimpleNamespace, w: Signals) -> Signals:
         return (p.phi * x[0] + p.sigma_d * w[0],)  # exact OU step
 
 
@@ -213,11 +213,12 @@ class BumpRoad(Block):
     outputs = (Port("zr", unit="m", description="road height"),
                Port("zr_dot", unit="m/s", description="road height rate"))
     feedthrough = {}
+    structural = ("bumps",)  # the number of bumps sets the parameter layout
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         self.n_bumps = len(params.bumps)
 
-    def prepare(self, params, dt):
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         p = {"h": params.h, "length": params.length, "v": params.v}
         for i, b in enumerate(params.bumps):
             dur = b.duration if b.duration is not None else (
@@ -231,7 +232,7 @@ class BumpRoad(Block):
                            for i in range(self.n_bumps))
         return p
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         zr = 0.0
         zr_dot = 0.0
         if type(p.bumps) is tuple:  # bumps equal across the batch: only the active ones cost

@@ -6,7 +6,9 @@ gives no noise figures; the defaults are paper-notes' choices.
 
 from __future__ import annotations
 
-from runner.block import Block, BlockParams, Port, param, register
+from types import SimpleNamespace
+
+from runner.block import Block, BlockParams, Port, Signals, param, register
 
 __all__ = ["Accelerometer", "Potentiometer"]
 
@@ -17,7 +19,7 @@ class _AdditiveNoiseSensor(Block):
     noise = ("w",)
     feedthrough = None  # set per class: the measurement reads the true signal directly
 
-    def output(self, t, x, u, p, w):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace, w: Signals) -> Signals:
         return (u[0] + p.bias + p.std * w[0],)
 
 

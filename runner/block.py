@@ -34,6 +34,15 @@ Feedthrough
 The runner orders blocks from these declarations, so a loop through an output that reads only
 the state (a plant's position) is no algebraic loop.
 
+Structure and numbers
+---------------------
+A block instance holds structure only: its ports, states, sample time and feedthrough, fixed at
+build (``configure``). Every parameter value reaches ``output``/``derivatives``/``update`` as data
+in ``p``, per variant. A parameter that changes the structure or the code path is *structural*
+(:meth:`Block.structural_params`): by default every ``Literal`` field, every optional ``X | None``
+field and every ``bool``, plus the names a block lists in ``structural = (...)``. A sweep over a
+structural parameter runs each structural group as its own compiled batch.
+
 Random blocks
 -------------
 A block that declares ``noise = ("w",)`` receives, as a last argument ``w`` of ``output`` and
@@ -45,18 +54,25 @@ from __future__ import annotations
 
 import difflib
 import inspect
+import json
+import types
+import typing
 from dataclasses import dataclass
 from types import SimpleNamespace
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+
+Signals = tuple
+"""Type of ``x``, ``u``, ``w`` and of what block functions return: a tuple of signal values."""
 
 EVERY_STEP = 0.0
 """``sample_time`` of a discrete block updated at every runner step (period ``dt``)."""
 
 __all__ = [
     "EVERY_STEP",
+    "Signals",
     "Block",
     "BlockParams",
     "Port",
@@ -111,8 +127,9 @@ class Block:
     # only at its sample hits (at the start of the step) and held in between; its update runs at
     # each hit after the outputs, from the same inputs (Simulink's output-then-update order).
     sample_time: float | None = None
-    # Units of the states, for the state layout listing (optional).
-    state_units: tuple[str, ...] = ()
+    # Parameters that change the structure (ports, states, sample time, feedthrough) or the code
+    # path, besides the ones found from their type (see ``structural_params``).
+    structural: ClassVar[tuple[str, ...]] = ()
     # Outputs that are continuous states unchanged ({"zs": "zs"}): within a solver stage the
     # runner reads them from the stage state instead of calling ``output`` (a declaration that
     # tests/test_block_contract.py checks for every block).
@@ -173,9 +190,30 @@ class Block:
             return frozenset(self.input_names())
         return frozenset(self.feedthrough.get(output, ()))
 
-    @property
-    def is_discrete(self) -> bool:
-        return bool(self.discrete_states)
+    @classmethod
+    def structural_params(cls) -> frozenset[str]:
+        """The parameters fixed per compiled batch: ``Literal``, ``X | None``, ``bool`` and ``structural``."""
+        names = set(cls.structural)
+        for fname, f in cls.Params.model_fields.items():
+            if _is_structural_type(f.annotation):
+                names.add(fname)
+        unknown = names - set(cls.Params.model_fields)
+        if unknown:
+            raise TypeError(f"{cls.__name__}: structural names unknown parameters {sorted(unknown)}")
+        return frozenset(names)
+
+    @classmethod
+    def structure_key(cls, params: BlockParams) -> str:
+        """The structural parameter values of ``params``, as one comparable string."""
+        names = sorted(cls.structural_params())
+        data = params.model_dump(mode="json", include=set(names))
+        return json.dumps(data, sort_keys=True, default=str)
+
+    def structure(self) -> tuple:
+        """What a build fixes: ports, states, noise, sample time, feedthrough, state outputs."""
+        ft = None if self.feedthrough is None else tuple(sorted((k, tuple(v)) for k, v in self.feedthrough.items()))
+        return (self.inputs, self.outputs, self.states, self.discrete_states, self.noise,
+                self.sample_time, ft, tuple(sorted(self.state_outputs.items())))
 
     @property
     def time_only(self) -> bool:
@@ -250,6 +288,18 @@ class Block:
             ),
             "params": params,
         }
+
+
+def _is_structural_type(ann: Any) -> bool:
+    """``Literal[...]``, ``bool`` or an optional ``X | None``."""
+    if ann is bool:
+        return True
+    origin = typing.get_origin(ann)
+    if origin is Literal:
+        return True
+    if origin in (typing.Union, types.UnionType):
+        return type(None) in typing.get_args(ann)
+    return False
 
 
 def _port_dict(q: Port) -> dict[str, Any]:

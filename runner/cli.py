@@ -269,6 +269,9 @@ def summary(system, comp, res, npz, extras, metrics_table: str) -> str:
     us = 1e6 * res.wall_time / steps
     lines.append(f"{system.name}: {res.status}  t_end {system.sim.t_end:g} s, dt {system.sim.dt:g} s, "
                  f"{system.sim.solver}, {comp.N} steps, batch {res.batch}, seed {system.sim.seed}")
+    if system.n_groups > 1:
+        lines.append(f"  {system.n_groups} structural groups ran, each its own compiled batch "
+                     "(a sweep over parameters that set the structure or the code path)")
     lines.append(f"  wall {res.wall_time:.3f} s ({us:.2f} us/step), {len(res.signals)} signals recorded")
     if res.status != "ok":
         lines.append(f"  {res.message}")

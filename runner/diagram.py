@@ -7,7 +7,7 @@ YAML path (``blocks.eso.params.b0``, ``connections[3].to``) and what to do.
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 import difflib
 import itertools
 from dataclasses import dataclass, field
@@ -137,18 +137,28 @@ class Connection:
 
 
 @dataclass
+class StructuralGroup:
+    """Variants that share every structural parameter value: one set of blocks, one compiled batch."""
+
+    variants: tuple[int, ...]  # indices into System.variants, ascending
+    blocks: dict[str, Block]
+    connections: list[Connection]
+
+
+@dataclass
 class System:
     """A flattened, validated diagram: what the runner compiles. Immutable during a run."""
 
     name: str
     file: str
     sim: SimConfig
-    blocks: dict[str, Block]  # flat dotted path -> instance (the first variant's parameters)
+    blocks: dict[str, Block]  # flat dotted path -> instance (the first structural group's)
     connections: list[Connection]
     variants: list[dict[str, Any]]  # per variant: {"block.param": value} (overrides applied)
     block_params: dict[str, list[Any]]  # flat path -> per-variant validated Params
     variant_seeds: list[int]
     aliases: dict[str, str] = field(default_factory=dict)  # exposed subsystem port -> internal
+    groups: list[StructuralGroup] = field(default_factory=list)  # empty: one group, all variants
     log: list[str] | None = None
     views: list[ViewSpec] | None = None
     metrics: dict[str, Any] | None = None
@@ -160,6 +170,23 @@ class System:
     @property
     def batch(self) -> int:
         return len(self.variants)
+
+    @property
+    def n_groups(self) -> int:
+        """How many structural groups (compiled batches) a run of this system makes."""
+        return max(1, len(self.groups))
+
+    def group(self, k: int) -> "System":
+        """The system restricted to structural group ``k``: its blocks, variants and parameters."""
+        if not self.groups:
+            return self
+        g = self.groups[k]
+        pick = list(g.variants)
+        whole = StructuralGroup(tuple(range(len(pick))), g.blocks, g.connections)
+        return dataclasses.replace(
+            self, blocks=g.blocks, connections=g.connections, groups=[whole],
+            variants=[self.variants[v] for v in pick], variant_seeds=[self.variant_seeds[v] for v in pick],
+            block_params={n: [ps[v] for v in pick] for n, ps in self.block_params.items()})
 
     def driver_of(self) -> dict[tuple[str, str], tuple[str, str]]:
         return {(c.dst_block, c.dst_port): (c.src_block, c.src_port) for c in self.connections}
@@ -519,7 +546,7 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None,
     rows = n_steps / sim.log_every + 1
 
     # instantiate and validate parameters (per variant)
-    blocks: dict[str, Block] = {}
+    classes: dict[str, type[Block]] = {}
     block_params: dict[str, list[Any]] = {}
     for fpath, fb in flat.blocks.items():
         loc_prefix = _parse_path(fb.yaml_path)
@@ -571,36 +598,17 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None,
                              "line": _line_in(flat, fb, loc_prefix + ["params", *floc]) or fb.line}
                 raise DiagramError(msg, suggestion=sugg, **where) from None
             per_variant.append(params)
-            if vi == 0:
-                try:
-                    blocks[fpath] = cls(fpath, params)
-                except (ValueError, TypeError) as e:
-                    raise DiagramError(f"{fb.type}: {e}", file=fb.file, path=f"{fb.yaml_path}.params",
-                                       line=fb.line, suggestion="fix the parameters") from None
-            else:  # structure must not change across a batch
-                inst = cls(fpath, params)
-                b0 = blocks[fpath]
-                if (inst.states, inst.discrete_states, inst.inputs, inst.outputs,
-                        inst.sample_time) != (b0.states, b0.discrete_states, b0.inputs,
-                                              b0.outputs, b0.sample_time):
-                    raise DiagramError(f"sweep variant {vi} changes the structure of {fpath} "
-                                       "(ports, states or sample time)", file=lbl, path="sweep",
-                                       suggestion="sweep only parameters that keep the structure; "
-                                       "run structural variants as separate diagrams")
         block_params[fpath] = per_variant
+        classes[fpath] = cls
 
-    # sample times
-    for fpath, b in blocks.items():
-        if b.sample_time is not None and b.sample_time != EVERY_STEP:
-            ratio = b.sample_time / sim.dt
-            if b.sample_time < 0 or abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
-                fb = flat.blocks[fpath]
-                raise DiagramError(
-                    f"sample time {b.sample_time:g} s of {fpath} is not a multiple of dt = {sim.dt:g} s",
-                    file=fb.file, path=f"{fb.yaml_path}.params", line=fb.line,
-                    suggestion=f"use a multiple of dt (e.g. {max(1, round(ratio)) * sim.dt:g}) or change sim.dt")
+    groups = []
+    for members in _group_variants(classes, block_params, len(variants)):
+        g_blocks = _build_group(flat, classes, block_params, members, lbl)
+        _check_sample_times(flat, g_blocks, sim)
+        g_conns, aliases = _connect(flat, g_blocks, lbl)
+        groups.append(StructuralGroup(tuple(members), g_blocks, g_conns))
+    blocks, connections = groups[0].blocks, groups[0].connections
 
-    connections, aliases = _connect(flat, blocks, lbl)
     n_rec = sum(max(1, q.width) for b in blocks.values() for q in b.outputs)
     if rows * n_rec * len(variants) * 8 > RECORD_LIMIT_BYTES and spec.log is None:
         raise DiagramError(
@@ -611,16 +619,71 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None,
 
     system = System(name=spec.name, file=lbl, sim=sim, blocks=blocks, connections=connections,
                     variants=variants, block_params=block_params, variant_seeds=variant_seeds,
-                    aliases=aliases, log=spec.log, views=spec.views, metrics=spec.metrics,
+                    aliases=aliases, groups=groups, log=spec.log, views=spec.views, metrics=spec.metrics,
                     recording=spec.recording, source=text, sources=flat.sources, spec=spec)
     from .graph import check_loops  # noqa: PLC0415
 
-    check_loops(system)
+    for k in range(len(groups)):
+        check_loops(system.group(k) if len(groups) > 1 else system)
     _check_log_patterns(system, lines)
     _import_section_modules()
     for hook in _LOAD_HOOKS:  # sections validated by their own modules (recording:, metrics:)
         hook(system, lines)
     return system
+
+
+def _group_variants(classes: dict[str, type[Block]], block_params: dict[str, list[Any]],
+                    n_variants: int) -> list[list[int]]:
+    """Variant indices grouped by their structural parameter values, groups in first-seen order."""
+    groups: dict[tuple, list[int]] = {}
+    for vi in range(n_variants):
+        key = tuple(cls.structure_key(block_params[n][vi]) for n, cls in classes.items())
+        groups.setdefault(key, []).append(vi)
+    return list(groups.values())
+
+
+def _build_group(flat: _Flat, classes: dict[str, type[Block]], block_params: dict[str, list[Any]],
+                 members: list[int], lbl: str) -> dict[str, Block]:
+    """One block instance per path for a structural group (built from its first variant).
+
+    Every other variant of the group must give the same structure; one that does not names a
+    parameter its block type should declare structural.
+    """
+    blocks: dict[str, Block] = {}
+    for fpath, cls in classes.items():
+        fb = flat.blocks[fpath]
+        first = block_params[fpath][members[0]]
+        try:
+            blocks[fpath] = cls(fpath, first)
+        except (ValueError, TypeError) as e:
+            raise DiagramError(f"{fb.type}: {e}", file=fb.file, path=f"{fb.yaml_path}.params",
+                               line=fb.line, suggestion="fix the parameters") from None
+        if len(members) == 1:
+            continue
+        for vi in members[1:]:
+            other = block_params[fpath][vi]
+            if other == first or cls(fpath, other).structure() == blocks[fpath].structure():
+                continue
+            changed = [k for k in cls.Params.model_fields if getattr(other, k) != getattr(first, k)]
+            raise DiagramError(f"sweep variant {vi} changes the structure of {fpath} through "
+                               f"{', '.join(changed)}, which {fb.type} does not declare structural",
+                               file=lbl, path="sweep", suggestion=f"add {changed[0]!r} to "
+                               f"`structural` of the {fb.type} block type (or run the variants apart)")
+    return blocks
+
+
+def _check_sample_times(flat: _Flat, blocks: dict[str, Block], sim: SimConfig) -> None:
+    """Every discrete block's period is a whole number of steps ``dt``."""
+    for fpath, b in blocks.items():
+        if b.sample_time is None or b.sample_time == EVERY_STEP:
+            continue
+        ratio = b.sample_time / sim.dt
+        if b.sample_time < 0 or abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            fb = flat.blocks[fpath]
+            raise DiagramError(
+                f"sample time {b.sample_time:g} s of {fpath} is not a multiple of dt = {sim.dt:g} s",
+                file=fb.file, path=f"{fb.yaml_path}.params", line=fb.line,
+                suggestion=f"use a multiple of dt (e.g. {max(1, round(ratio)) * sim.dt:g}) or change sim.dt")
 
 
 _LOAD_HOOKS: list = []
@@ -815,7 +878,3 @@ def _check_log_patterns(system: System, lines: _Lines) -> None:
                                path=f"log[{i}]", line=lines.line(("log", i)),
                                suggestion=f"did you mean '{close[0]}'?" if close else
                                "patterns are block.port globs, e.g. car.*")
-
-
-def copy_spec(spec: DiagramSpec) -> DiagramSpec:
-    return copy.deepcopy(spec)

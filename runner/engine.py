@@ -107,8 +107,54 @@ class Compiled:
     line_origin: dict[int, tuple[str, str, tuple[str, ...]]] = field(default_factory=dict)
 
 
-def compile_system(system: System, *, scalar: bool | None = None, log: list[str] | None = None) -> Compiled:
-    """Generate and compile the step loop of ``system``."""
+@dataclass
+class GroupedCompiled:
+    """A sweep over structural parameters: one :class:`Compiled` per structural group.
+
+    ``run`` runs the groups one after the other and merges their results back into the order of
+    the variants. ``records`` is the union of the groups' records (what the recorder sees).
+    """
+
+    system: System
+    parts: list[tuple[tuple[int, ...], Compiled]]  # (variant indices, compiled group)
+    records: list[_Rec]
+    N: int
+    L: int
+    B: int
+    scalar: bool = False
+
+    @property
+    def units(self) -> list[Unit]:
+        return self.parts[0][1].units
+
+    @property
+    def layout(self) -> list[tuple[str, str, str]]:
+        return self.parts[0][1].layout
+
+    @property
+    def source(self) -> str:
+        return self.parts[0][1].source
+
+
+def compile_system(system: System, *, scalar: bool | None = None, log: list[str] | None = None):
+    """Generate and compile the step loop of ``system`` (one per structural group of a sweep)."""
+    if system.n_groups > 1:
+        if scalar:
+            raise ValueError("the scalar fast path runs one scenario only")
+        parts = []
+        for k, g in enumerate(system.groups):
+            parts.append((g.variants, compile_system(system.group(k), log=log)))
+        records: dict[str, _Rec] = {}
+        for _, c in parts:
+            for r in c.records:
+                records.setdefault(r.name, r)
+        first = parts[0][1]
+        return GroupedCompiled(system, parts, list(records.values()), first.N, first.L, system.batch)
+    return _compile_group(system, scalar=scalar, log=log)
+
+
+def _compile_group(system: System, *, scalar: bool | None = None, log: list[str] | None = None) -> Compiled:
+    """Generate and compile the step loop of a system of one structural group."""
     sim = system.sim
     tab = get_solver(sim.solver)
     B = system.batch
@@ -490,9 +536,41 @@ def _where_raised(comp: Compiled, exc: BaseException) -> tuple[str | None, str |
     return block, None, "its derivatives" if kind == "D" else "its discrete update"
 
 
-def run(comp: Compiled, *, recorder=None, progress: Callable[[int, int], None] | None = None,
+def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=None) -> Results:
+    """Run every structural group, then merge the results in the order of the variants."""
+    system = comp.system
+    parts = [(cols, run(c, progress=progress, chunk=chunk)) for cols, c in comp.parts]
+    T = max(len(r.t) for _, r in parts)
+    longest = max(parts, key=lambda cr: len(cr[1].t))[1]
+    signals: dict[str, np.ndarray] = {}
+    for rec in comp.records:
+        shape = next(r[rec.name].shape for _, r in parts if rec.name in r.signals)
+        merged = np.full((T, system.batch) + shape[2:], np.nan)
+        for cols, r in parts:
+            if rec.name in r.signals:
+                a = r.signals[rec.name]
+                merged[: a.shape[0], list(cols)] = a
+        signals[rec.name] = merged
+    bad = next((r for _, r in parts if r.status != "ok"), None)
+    first = bad or parts[0][1]
+    res = Results(name=system.name, t=longest.t, signals=signals, variants=system.variants,
+                  seeds=system.variant_seeds, dt=system.sim.dt, steps=longest.steps, status=first.status,
+                  message=first.message, stop_time=first.stop_time, stop_block=first.stop_block,
+                  stop_port=first.stop_port, wall_time=sum(r.wall_time for _, r in parts),
+                  n_steps=min(r.n_steps for _, r in parts), aliases=dict(system.aliases))
+    res.meta["structural_groups"] = [list(cols) for cols, _ in parts]
+    if recorder is not None:
+        recorder.begin(comp, [signals[r.name] for r in comp.records])
+        recorder.write(0, T)
+        recorder.end(res, T)
+    return res
+
+
+def run(comp: Compiled | GroupedCompiled, *, recorder=None, progress: Callable[[int, int], None] | None = None,
         chunk: int | None = None) -> Results:
     """Run a compiled system; never raises on divergence or Ctrl-C (see ``Results.status``)."""
+    if isinstance(comp, GroupedCompiled):
+        return _run_groups(comp, recorder=recorder, progress=progress, chunk=chunk)
     system = comp.system
     N, L, B = comp.N, comp.L, comp.B
     T = N // L + 1

@@ -162,3 +162,117 @@ def test_docstring_yaml_example_builds_the_block(type_name):
     for spec in specs:
         cls = registry()[type_name]
         cls("example", cls.Params(**spec.get("params", {})))
+
+
+# -- a sweep runs each variant as its own single run would -----------------------------------------
+SWEEP_SIM = {"t_end": 0.2, "dt": 1e-3, "solver": "rk4", "seed": 3}
+
+
+def _scaled(v, k):
+    """Every number in ``v`` (nested lists and mappings) times ``k``; None and strings stay."""
+    if isinstance(v, bool) or v is None or isinstance(v, str):
+        return v
+    if isinstance(v, (int, float)):
+        return v * k
+    if isinstance(v, list):
+        return [_scaled(e, k) for e in v]
+    if isinstance(v, dict):
+        return {a: _scaled(e, k) for a, e in v.items()}
+    return v
+
+
+def _candidates(annotation, default):
+    """Second values to try for a parameter, from its type and default (the first valid one is used)."""
+    import typing
+
+    args = typing.get_args(annotation)
+    if typing.get_origin(annotation) is typing.Literal:
+        return [a for a in args if a != default]
+    if annotation is bool:
+        return [not default]
+    if type(None) in args:
+        if default is not None:
+            return [None]
+        inner = [a for a in args if a is not type(None)]
+        if inner and typing.get_origin(inner[0]) is typing.Literal:
+            return list(typing.get_args(inner[0]))
+        return [0.05, 1.0, 5, 0.002]
+    if annotation is int:
+        return [default + 1, default - 1]
+    if annotation is float:
+        return [0.5] if default == 0 else [default * 1.5, default * 0.5]
+    if annotation is str:
+        return [default[:-1] + ("-" if default[-1] == "+" else "+")] if default else []
+    return [_scaled(default, 1.1), _scaled(default, 0.5)]
+
+
+def _sweep_diagram(type_name, base):
+    """The block ``blk`` with every input driven by its own sine (through a mux for a vector)."""
+    cls = registry()[type_name]
+    b = cls("blk", cls.Params(**base))
+    blocks = {"blk": {"type": type_name, "params": dict(base)}}
+    conns = []
+    k = 0
+    for q in b.inputs:
+        drivers = []
+        for _ in range(q.width):
+            k += 1
+            blocks[f"s{k}"] = {"type": "sine", "params": {"amplitude": 0.3 / k, "frequency_hz": 1.3 * k}}
+            drivers.append(f"s{k}.y")
+        if q.width == 1:
+            conns.append({"from": drivers[0], "to": f"blk.{q.name}"})
+            continue
+        blocks[f"mux_{q.name}"] = {"type": "mux", "params": {"n": q.width}}
+        conns += [{"from": d, "to": f"mux_{q.name}.u{j + 1}"} for j, d in enumerate(drivers)]
+        conns.append({"from": f"mux_{q.name}.y", "to": f"blk.{q.name}"})
+    return {"name": "sweep_contract", "sim": dict(SWEEP_SIM), "blocks": blocks, "connections": conns}
+
+
+def _sweep_cases():
+    from runner.diagram import load
+    from runner.errors import DiagramError
+
+    cases = []
+    for type_name in PUBLIC:
+        cls = registry()[type_name]
+        base = dict(EXAMPLES.get(type_name, {}))
+        defaults = cls.Params(**base).model_dump()
+        load(_sweep_diagram(type_name, base))  # the harness itself must build every block type
+        for name, f in cls.Params.model_fields.items():
+            first = base.get(name, defaults[name])
+            for v in _candidates(f.annotation, first):
+                if v == first:
+                    continue
+                d = _sweep_diagram(type_name, base)
+                d["sweep"] = {"mode": "grid", "params": {f"blk.{name}": [first, v]}}
+                try:
+                    load(d)
+                except (DiagramError, ValueError, TypeError):
+                    continue  # not a valid second value for this harness: try the next one
+                cases.append(pytest.param(type_name, name, first, v, id=f"{type_name}.{name}"))
+                break
+    return cases
+
+
+@pytest.mark.parametrize(("type_name", "name", "first", "second"), _sweep_cases())
+def test_each_sweep_variant_equals_its_single_run(type_name, name, first, second):
+    """A two-variant sweep over any parameter gives, per variant, what that variant gives alone.
+
+    Variants of one structural group share a batch (numpy arrays) while a single run takes the
+    float fast path, so values may differ by rounding (rtol 1e-9); a variant run like another
+    differs by far more.
+    """
+    from runner.api import simulate
+
+    base = dict(EXAMPLES.get(type_name, {}))
+    d = _sweep_diagram(type_name, base)
+    d["sweep"] = {"mode": "grid", "params": {f"blk.{name}": [first, second]}}
+    swept = simulate(d)
+    for i, value in enumerate((first, second)):
+        single_d = _sweep_diagram(type_name, {**base, name: value})
+        single = simulate(single_d)
+        assert swept.status == single.status == "ok" or swept.status == single.status, swept.message
+        for sig, arr in single.signals.items():
+            np.testing.assert_allclose(swept[sig][:, i], arr[:, 0], rtol=1e-9, atol=1e-12,
+                                       err_msg=f"{type_name}: sweep over {name}, variant {i} "
+                                       f"({name} = {value!r}), signal {sig}")
