@@ -157,7 +157,10 @@ class System:
     variants: list[dict[str, Any]]  # per variant: {"block.param": value} (overrides applied)
     block_params: dict[str, list[Any]]  # flat path -> per-variant validated Params
     variant_seeds: list[int]
-    aliases: dict[str, str] = field(default_factory=dict)  # exposed subsystem port -> internal
+    # a subsystem's outputs are its public names: every exposed name -> its internal block.port
+    # (chains resolved once, at load), and each internal port that has one -> its public name
+    aliases: dict[str, str] = field(default_factory=dict)
+    public_names: dict[str, str] = field(default_factory=dict)
     groups: list[StructuralGroup] = field(default_factory=list)  # empty: one group, all variants
     log: list[str] | None = None
     views: list[ViewSpec] | None = None
@@ -187,6 +190,25 @@ class System:
             self, blocks=g.blocks, connections=g.connections, groups=[whole],
             variants=[self.variants[v] for v in pick], variant_seeds=[self.variant_seeds[v] for v in pick],
             block_params={n: [ps[v] for v in pick] for n, ps in self.block_params.items()})
+
+    def resolve(self, name: str) -> str:
+        """The internal ``block.port`` of a signal given by its public or internal name."""
+        return self.aliases.get(name, name)
+
+    def public(self, internal: str) -> str:
+        """The name a signal is shown and saved under: a subsystem output's public name, else ``block.port``."""
+        return self.public_names.get(internal, internal)
+
+    def names_of(self, internal: str) -> list[str]:
+        """Every name of an output port: its public name first, then the internal one and other aliases."""
+        public = self.public(internal)
+        names = [public] + ([internal] if internal != public else [])
+        return names + [a for a, t in self.aliases.items() if t == internal and a != public]
+
+    def signal_names(self) -> list[str]:
+        """Every name a ``log:``, ``views:`` or ``recording:`` pattern may match."""
+        internal = [f"{b}.{q.name}" for b, blk in self.blocks.items() for q in blk.outputs]
+        return internal + [a for a in self.aliases if a not in internal]
 
     def driver_of(self) -> dict[tuple[str, str], tuple[str, str]]:
         return {(c.dst_block, c.dst_port): (c.src_block, c.src_port) for c in self.connections}
@@ -619,7 +641,7 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None,
 
     system = System(name=spec.name, file=lbl, sim=sim, blocks=blocks, connections=connections,
                     variants=variants, block_params=block_params, variant_seeds=variant_seeds,
-                    aliases=aliases, groups=groups, log=spec.log, views=spec.views, metrics=spec.metrics,
+                    aliases=aliases, public_names=_public_names(aliases), groups=groups, log=spec.log, views=spec.views, metrics=spec.metrics,
                     recording=spec.recording, source=text, sources=flat.sources, spec=spec)
     from .graph import check_loops  # noqa: PLC0415
 
@@ -630,6 +652,15 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None,
     for hook in _LOAD_HOOKS:  # sections validated by their own modules (recording:, metrics:)
         hook(system, lines)
     return system
+
+
+def _public_names(aliases: dict[str, str]) -> dict[str, str]:
+    """internal block.port -> its public name: the outermost exposed name (fewest dots, first declared)."""
+    best: dict[str, str] = {}
+    for alias, internal in aliases.items():
+        if internal not in best or alias.count(".") < best[internal].count("."):
+            best[internal] = alias
+    return best
 
 
 def _group_variants(classes: dict[str, type[Block]], block_params: dict[str, list[Any]],
@@ -774,6 +805,11 @@ def _connect(flat: _Flat, blocks: dict[str, Block], lbl: str):
     for sub, outs in flat.exposed_out.items():
         for pname, internal in outs.items():
             aliases[f"{sub}.{pname}"] = internal
+    for name in aliases:  # resolve the chains of nested subsystems once
+        seen = {name}
+        while aliases[name] in aliases and aliases[name] not in seen:
+            seen.add(aliases[name])
+            aliases[name] = aliases[aliases[name]]
 
     def resolve_out(ep: str, file, where, line) -> list[tuple[str, str]]:
         seen = set()
@@ -869,8 +905,7 @@ def _check_log_patterns(system: System, lines: _Lines) -> None:
 
     if not system.log:
         return
-    names = [f"{b}.{q.name}" for b, blk in system.blocks.items() for q in blk.outputs]
-    names += list(system.aliases)
+    names = system.signal_names()
     for i, pat in enumerate(system.log):
         if not fnmatch.filter(names, pat):
             close = difflib.get_close_matches(pat, names, n=1)

@@ -80,7 +80,7 @@ def stream_seed(run_seed: int, block_path: str, own_seed: int | None) -> np.rand
 
 @dataclass
 class _Rec:
-    name: str  # block.port
+    name: str  # the public name (a subsystem output's, else block.port)
     var: str  # local variable in the generated code
     shape: tuple[int, ...]
     block: str
@@ -315,19 +315,11 @@ def _compile_group(system: System, *, scalar: bool | None = None, log: list[str]
 
     recs: list[_Rec] = []
     patterns = log if log is not None else system.log
-    names_of: dict[str, list[str]] = {}  # internal port -> the exposed names that reach it
-    for alias in system.aliases:
-        target, seen = alias, set()
-        while target in system.aliases and target not in seen:
-            seen.add(target)
-            target = system.aliases[target]
-        names_of.setdefault(target, []).append(alias)
     for n in names:
         for q in blocks[n].outputs:
-            full = f"{n}.{q.name}"
-            if patterns is None or any(fnmatch.fnmatchcase(nm, p) for nm in [full, *names_of.get(full, ())]
-                                       for p in patterns):
-                recs.append(_Rec(full, sig[(n, q.name)], q.shape, n, q.name))
+            known_as = system.names_of(f"{n}.{q.name}")
+            if patterns is None or any(fnmatch.fnmatchcase(nm, p) for nm in known_as for p in patterns):
+                recs.append(_Rec(known_as[0], sig[(n, q.name)], q.shape, n, q.name))
 
     def stage0(ind: str, tvar: str, with_noise_index: bool) -> None:
         for n in names:
@@ -557,7 +549,7 @@ def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=No
                   seeds=system.variant_seeds, dt=system.sim.dt, steps=longest.steps, status=first.status,
                   message=first.message, stop_time=first.stop_time, stop_block=first.stop_block,
                   stop_port=first.stop_port, wall_time=sum(r.wall_time for _, r in parts),
-                  n_steps=min(r.n_steps for _, r in parts), aliases=dict(system.aliases))
+                  n_steps=min(r.n_steps for _, r in parts), aliases=_result_aliases(system, comp.records))
     res.meta["structural_groups"] = [list(cols) for cols, _ in parts]
     if recorder is not None:
         recorder.begin(comp, [signals[r.name] for r in comp.records])
@@ -661,10 +653,19 @@ def run(comp: Compiled | GroupedCompiled, *, recorder=None, progress: Callable[[
                   seeds=system.variant_seeds, dt=system.sim.dt, steps=steps, status=status,
                   message=message, stop_time=stop_t, stop_block=stop_b, stop_port=stop_p,
                   wall_time=wall, n_steps=k if status != "ok" else N,
-                  aliases={a: t_ for a, t_ in system.aliases.items()})
+                  aliases=_result_aliases(system, comp.records))
     if recorder is not None:
         recorder.end(res, rows_sent)
     return res
+
+
+def _result_aliases(system: System, records: list[_Rec]) -> dict[str, str]:
+    """Every other name of a recorded signal -> the public name it is stored under."""
+    out = {}
+    for r in records:
+        for other in system.names_of(f"{r.block}.{r.port}")[1:]:
+            out[other] = r.name
+    return out
 
 
 def _first_bad(comp: Compiled, R, S, lo: int, hi: int):

@@ -118,26 +118,9 @@ def recording_config(system: System) -> RecordingConfig:
     return RecordingConfig.model_validate(system.recording or {})
 
 
-def _names_of(system: System) -> dict[str, list[str]]:
-    """signal block.port -> it and every exposed subsystem name that resolves to it."""
-    out: dict[str, list[str]] = {}
-    for alias in system.aliases:
-        target, seen = alias, set()
-        while target in system.aliases and target not in seen:  # aliases can chain
-            seen.add(target)
-            target = system.aliases[target]
-        out.setdefault(target, []).append(alias)
-    return out
-
-
-def _signal_names(system: System) -> list[str]:
-    names = [f"{b}.{q.name}" for b, blk in system.blocks.items() for q in blk.outputs]
-    return names + list(system.aliases)
-
-
 def _check_section(system: System, lines) -> None:
     """Load hook: validate ``recording:`` and the patterns of ``views:``."""
-    names = _signal_names(system)
+    names = system.signal_names()
     for i, view in enumerate(system.views or []):
         for j, pat in enumerate(view.signals):
             if not fnmatch.filter(names, pat):
@@ -319,7 +302,7 @@ class NullRecorder:
 @dataclass
 class _Series:
     rec_index: int  # index into comp.records / R
-    name: str  # block.port
+    name: str  # the public name (ctrl.alpha), also the entity path and the legend
     block: str
     port: str
     variant: int | None  # None: single scenario (no variant subtree)
@@ -385,7 +368,6 @@ class RerunRecorder:
         self._next = 0  # first result row not yet sent (a multiple of the stride)
         self._last_send = 0.0
         self._created = False
-        self._aliases: dict[str, list[str]] = {}
 
     # -- the engine's interface -------------------------------------------------------------
     def begin(self, comp, R) -> None:
@@ -494,7 +476,6 @@ class RerunRecorder:
 
         system, cfg = self.system, self.config
         self._comp, self._R = comp, R
-        self._aliases = _names_of(system)
         B = comp.B
         batch = system.batch > 1
         self.variants = pick_variants(system.batch, cfg)
@@ -506,7 +487,7 @@ class RerunRecorder:
             q = system.blocks[r.block].port(r.port)
             for v in (self.variants if batch else [None]):
                 self.series.append(_Series(i, r.name, r.block, r.port, v, 0 if v is None else v,
-                                           entity_path(r.block, r.port, v, digits),
+                                           entity_path(*r.name.rsplit(".", 1), v, digits),
                                            q.unit if q is not None else None, q.width if q is not None else 1))
         rows = comp.N // comp.L + 1
         per_row = sum(s.width for s in self.series)
@@ -540,7 +521,7 @@ class RerunRecorder:
         pats = self.config.signals
         if pats is None:
             return True
-        names = [name, *self._aliases.get(name, [])]
+        names = self.system.names_of(self.system.resolve(name))
         return any(fnmatch.fnmatchcase(n, p) for p in pats for n in names)
 
     def _send(self, hi: int) -> None:
@@ -576,7 +557,7 @@ class RerunRecorder:
                 members: list[_Series] = []  # in the order of the view's patterns
                 for pat in view.signals:
                     for s in self.series:
-                        names = [s.name, *self._aliases.get(s.name, [])]
+                        names = self.system.names_of(f"{s.block}.{s.port}")
                         if s not in members and any(fnmatch.fnmatchcase(n, pat) for n in names):
                             members.append(s)
                 if not members:
@@ -767,8 +748,11 @@ class Recording:
     # entity -> (step, sim_time [ns], values of shape (n,) or (n, width)), sorted by step
 
     def signal(self, name: str, variant: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """(step, values) of signal ``block.port`` (of ``variant`` in a batch)."""
-        ent = self.meta["signals"][name]["entities"][str(variant)]
+        """(step, values) of a signal by its public or internal name (of ``variant`` in a batch)."""
+        internal = self.meta.get("aliases", {}).get(name, name)
+        public = next((k for k, d in self.meta["signals"].items()
+                       if k == name or f"{d['block']}.{d['port']}" == internal), name)
+        ent = self.meta["signals"][public]["entities"][str(variant)]
         steps, _t, vals = self.series[ent]
         return steps, vals
 

@@ -109,7 +109,7 @@ class MetricsSpec(_Model):
 
 
 def _signal_names(system: System) -> list[str]:
-    return [f"{b}.{q.name}" for b, blk in system.blocks.items() for q in blk.outputs] + list(system.aliases)
+    return system.signal_names()
 
 
 def _is_car(system: System, name: str) -> bool:

@@ -12,7 +12,11 @@ import numpy as np
 
 @dataclass
 class Results:
-    """``t`` of shape (T,); ``signals["block.port"]`` of shape (T, B) or (T, B, N).
+    """``t`` of shape (T,); ``signals[name]`` of shape (T, B) or (T, B, N).
+
+    Signals are stored under their public names (a subsystem output's, ``ctrl.alpha``; else
+    ``block.port``); ``aliases`` maps every other name (``ctrl.sat.y``) to the stored one, so
+    lookups by either work without a second copy of the array.
 
     ``status`` is ``"ok"``, ``"diverged"``, ``"failed"`` or ``"interrupted"``; on anything but
     ``"ok"`` the arrays hold what was recorded up to the stop and ``message`` says where and why.
@@ -36,11 +40,7 @@ class Results:
     meta: dict[str, Any] = field(default_factory=dict)
 
     def _resolve(self, key: str) -> str:
-        seen = set()
-        while key in self.aliases and key not in seen:
-            seen.add(key)
-            key = self.aliases[key]
-        return key
+        return self.aliases.get(key, key)
 
     def __getitem__(self, key: str) -> np.ndarray:
         key = self._resolve(key)
@@ -69,14 +69,14 @@ class Results:
         return {k: v[:, i] for k, v in self.signals.items()}
 
     def save(self, out_dir: str | Path) -> Path:
-        """``<out>/results.npz``: ``t``, ``step`` and one array per signal keyed ``block.port``."""
+        """``<out>/results.npz``: ``t``, ``step`` and one array per signal under its public name."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         path = out / "results.npz"
         info = {"name": self.name, "status": self.status, "message": self.message,
                 "variants": self.variants, "seeds": self.seeds, "dt": self.dt,
                 "stop_time": self.stop_time, "stop_block": self.stop_block,
-                "stop_port": self.stop_port, "meta": self.meta}
+                "stop_port": self.stop_port, "meta": self.meta, "aliases": self.aliases}
         np.savez(path, t=self.t, step=self.steps, **self.signals,
                  __info__=np.array(json.dumps(info, default=_json_default)))
         return path
@@ -90,7 +90,7 @@ class Results:
                        seeds=info["seeds"], dt=info["dt"], steps=z["step"], status=info["status"],
                        message=info["message"], stop_time=info["stop_time"],
                        stop_block=info["stop_block"], stop_port=info["stop_port"],
-                       meta=info.get("meta", {}))
+                       aliases=info.get("aliases", {}), meta=info.get("meta", {}))
 
 
 def _json_default(o):

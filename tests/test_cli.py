@@ -267,7 +267,7 @@ def test_set_changes_the_parameter(here, capsys):
 def test_set_into_a_subsystem(here, capsys):
     write(here, "sub.yaml", SUB)
     res = _ramp_run(here, capsys, "--set", "ctrl.g.k=6", name="with_sub.yaml", text=WITH_SUB)
-    assert "ctrl.g.y" in res
+    assert "ctrl.y" in res and "ctrl.g.y" not in res  # saved once, under the public name
     np.testing.assert_allclose(res["i.y"][:, 0], 6.0 * res["t"], atol=1e-12)
 
 

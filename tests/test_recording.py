@@ -309,9 +309,10 @@ def test_nested_subsystem_paths(tmp_path):
     system, comp, recorder, res = record(main_file, tmp_path / "out")
     assert recorder.error is None
     series, _, _ = read_back(recorder.path)
-    want = {"/v/y", "/x/y", "/ctrl/kp/y", "/ctrl/kd/y", "/ctrl/s/y", "/ctrl/inner/g/y"}
+    # ctrl.inner.g.y is the subsystem's output ctrl.u: recorded under that public name
+    want = {"/v/y", "/x/y", "/ctrl/kp/y", "/ctrl/kd/y", "/ctrl/s/y", "/ctrl/u"}
     assert set(series) == want
-    steps, _, vals = series["/ctrl/inner/g/y"]
+    steps, _, vals = series["/ctrl/u"]
     assert np.array_equal(bits(vals[:, 0]), bits(res["ctrl.inner.g.y"][steps, 0]))
 
 
@@ -384,9 +385,9 @@ def test_selection_and_views_by_subsystem_port_names(tmp_path):
     main_file.write_text(text)
     system, comp, recorder, res = record(main_file, tmp_path / "out")
     series, _, _ = read_back(recorder.path)
-    assert set(series) == {"/ctrl/inner/g/y", "/x/y"}  # ctrl.u is the exposed name of ctrl.inner.g.y
+    assert set(series) == {"/ctrl/u", "/x/y"}  # ctrl.u, the public name of ctrl.inner.g.y
     views, _ = blueprint_of(recorder.path)
-    assert views["force"][1] == ["/ctrl/inner/g/y"]
+    assert views["force"][1] == ["/ctrl/u"]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -27,7 +27,8 @@ def test_flattened_names_and_exposed_ports():
     drivers = {c.dst: c.src for c in system.connections}
     assert drivers["ctrl.kp.u"] == "x.y" and drivers["ctrl.kd.u"] == "v.y"
     assert drivers["v.u"] == "ctrl.inner.g.y"
-    assert system.aliases["ctrl.u"] == "ctrl.inner.y" and system.aliases["ctrl.inner.y"] == "ctrl.inner.g.y"
+    assert system.aliases["ctrl.u"] == "ctrl.inner.g.y" and system.aliases["ctrl.inner.y"] == "ctrl.inner.g.y"
+    assert system.public("ctrl.inner.g.y") == "ctrl.u" and system.resolve("ctrl.u") == "ctrl.inner.g.y"
     res = simulate(system)
     np.testing.assert_allclose(res["x.y"][:, 0], damped(res.t, 4.0, 2.0), atol=1e-9)
     # exposed outputs are addressable by their subsystem names
@@ -59,5 +60,5 @@ def test_cli_set_into_subsystem(tmp_path, capsys):
 def test_log_selection_by_exposed_name_follows_nested_aliases():
     # ctrl.u -> ctrl.inner.y -> ctrl.inner.g.y: selecting the outermost name records the port
     res = simulate(DATA / "pd_mass.yaml", log=["ctrl.u"], t_end=0.1)
-    assert set(res.signals) == {"ctrl.inner.g.y"}
-    assert res["ctrl.u"] is res["ctrl.inner.g.y"]
+    assert set(res.signals) == {"ctrl.u"}  # stored once, under its public name
+    assert res["ctrl.u"] is res["ctrl.inner.g.y"] is res["ctrl.inner.y"]
