@@ -358,13 +358,13 @@ def register(name: str):
 
 
 def registry() -> dict[str, type[Block]]:
-    """All registered block types (the built-in ones are loaded on first use)."""
-    _ensure_builtin()
+    """All registered block types (the installed ``blockrun.blocks`` entry points load on first use)."""
+    _ensure_entry_points()
     return dict(sorted(_REGISTRY.items()))
 
 
 def get_block_class(name: str) -> type[Block]:
-    _ensure_builtin()
+    _ensure_entry_points()
     try:
         return _REGISTRY[name]
     except KeyError:
@@ -375,23 +375,34 @@ def get_block_class(name: str) -> type[Block]:
         raise UnknownBlockType(name, close[0] if close else None) from None
 
 
-_builtin_loaded = False
+_entry_points_loaded = False
 
 
-def _ensure_builtin() -> None:
-    global _builtin_loaded
-    if not _builtin_loaded:
-        _builtin_loaded = True
-        import blocks  # noqa: F401  (registers the built-in types)
+def _ensure_entry_points() -> None:
+    """Import every installed ``blockrun.blocks`` entry point once.
+
+    The built-in library (``blocks``) is one of them, declared in pyproject.toml like any user
+    package's: the framework never imports it by name.
+    """
+    global _entry_points_loaded
+    if not _entry_points_loaded:
+        _entry_points_loaded = True
+        _load_entry_points()
+
+
+def _load_entry_points() -> None:
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group="blockrun.blocks"):
+        ep.load()
 
 
 def load_plugins(modules: list[str] | tuple[str, ...] = ()) -> None:
-    """Import user block modules (``--blocks mypkg.myblocks``) and ``blockrun.blocks`` entry points."""
+    """Import the ``blockrun.blocks`` entry points and user block modules (``--blocks mypkg.myblocks``)."""
     import importlib
-    from importlib.metadata import entry_points
 
-    _ensure_builtin()
-    for ep in entry_points(group="blockrun.blocks"):
-        ep.load()
+    global _entry_points_loaded
+    _entry_points_loaded = True
+    _load_entry_points()
     for m in modules:
         importlib.import_module(m)
