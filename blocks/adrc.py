@@ -206,17 +206,28 @@ class ExtendedStateObserver(Block):
 
     class Params(BlockParams):
         w: float = param(W_TUNED, "rad/s", "observer frequency setting the gains (paper: 0.5)", gt=0)
-        beta1: float | None = param(None, "1/s", "gain on e in z1' (paper alpha1); None = 30w (linear: 3w)", gt=0)
-        beta2: float | None = param(None, "1/s^2", "gain in z2' (paper alpha2); None = 15w^2 (linear: 3w^2)", gt=0)
-        beta3: float | None = param(None, "1/s^3", "gain in z3' (paper alpha3); None = 85w^3 (linear: w^3)", gt=0)
+        beta1: float | None = param(
+            None, "1/s", "gain on e in z1' (paper alpha1); None = 30w (linear: 3w)", gt=0
+        )
+        beta2: float | None = param(
+            None, "1/s^2", "gain in z2' (paper alpha2); None = 15w^2 (linear: 3w^2)", gt=0
+        )
+        beta3: float | None = param(
+            None, "1/s^3", "gain in z3' (paper alpha3); None = 85w^3 (linear: w^3)", gt=0
+        )
         b0: float = param(B0_TUNED, "1/kg", "estimated input gain (paper: 0.15; tuned 1/ms + 1/mus)", gt=0)
         delta: float = param(0.01, "m", "linear zone of fal; 0 = the paper's pure powers", ge=0)
-        form: Literal["nonlinear", "linear"] = param("nonlinear", "-", "Han's fal observer or Gao's linear ESO")
+        form: Literal["nonlinear", "linear"] = param(
+            "nonlinear", "-", "Han's fal observer or Gao's linear ESO"
+        )
         sign: Literal["han", "printed"] = param(
             "han", "-", "han: -beta_i e (stable); printed: the paper's +beta_i e (diverges)"
         )
 
-    inputs = (Port("y", unit="m", description="measured output"), Port("u", unit="N", description="control input"))
+    inputs = (
+        Port("y", unit="m", description="measured output"),
+        Port("u", unit="N", description="control input"),
+    )
     outputs = (
         Port("z1", unit="m", description="estimate of y"),
         Port("z2", unit="m/s", description="estimate of y'"),
@@ -239,9 +250,14 @@ class ExtendedStateObserver(Block):
         given = (params.beta1, params.beta2, params.beta3)
         b1, b2, b3 = (gi if bi is None else bi for gi, bi in zip(g, given))
         return {
-            "beta1": b1, "beta2": b2, "beta3": b3, "b0": params.b0, "delta": params.delta,
+            "beta1": b1,
+            "beta2": b2,
+            "beta3": b3,
+            "b0": params.b0,
+            "delta": params.delta,
             "s": -1.0 if params.sign == "han" else 1.0,
-            "k2": fal_slope(params.delta, 0.5), "k3": fal_slope(params.delta, 0.25),
+            "k2": fal_slope(params.delta, 0.5),
+            "k3": fal_slope(params.delta, 0.25),
         }
 
     def _laws(self, e: Any, p: SimpleNamespace) -> tuple:
@@ -331,7 +347,11 @@ class NLSEF(Block):
         return {
             "kp": params.w**2 if params.kp is None else params.kp,
             "kd": 2.0 * params.w if params.kd is None else params.kd,
-            "gamma1": g1, "gamma2": g2, "eta": eta, "s1": s1, "s2": s2,
+            "gamma1": g1,
+            "gamma2": g2,
+            "eta": eta,
+            "s1": s1,
+            "s2": s2,
         }
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:

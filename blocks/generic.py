@@ -116,8 +116,10 @@ class Sum(Block):
         self.inputs = tuple(Port(f"u{i + 1}") for i in range(len(params.signs)))
 
     def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
-        return {"c": tuple(1.0 if s == "+" else -1.0 for s in params.signs),
-                "plus": tuple(s == "+" for s in params.signs)}
+        return {
+            "c": tuple(1.0 if s == "+" else -1.0 for s in params.signs),
+            "plus": tuple(s == "+" for s in params.signs),
+        }
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         y = u[0] if p.plus[0] else -u[0]
@@ -249,8 +251,15 @@ class _Linear(Block):
     def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         A, B, C, D = self._abcd(params)
         x0 = getattr(params, "x0", None)
-        return {"A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "D": D.tolist(),
-                "m": B.shape[1], "q": C.shape[0], "x0": None if x0 is None else [float(v) for v in x0]}
+        return {
+            "A": A.tolist(),
+            "B": B.tolist(),
+            "C": C.tolist(),
+            "D": D.tolist(),
+            "m": B.shape[1],
+            "q": C.shape[0],
+            "x0": None if x0 is None else [float(v) for v in x0],
+        }
 
     @staticmethod
     def _inputs(u, p):
@@ -354,7 +363,12 @@ class TransferFunction(_Linear):
         den = np.trim_zeros(np.asarray(params.den, float), "f")
         num = np.trim_zeros(np.asarray(params.num, float), "f")
         if den.size == 1:  # a pure gain
-            return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[0] / den[0] if num.size else 0.0]])
+            return (
+                np.zeros((0, 0)),
+                np.zeros((0, 1)),
+                np.zeros((1, 0)),
+                np.array([[num[0] / den[0] if num.size else 0.0]]),
+            )
         A, B, C, D = _sig.tf2ss(num if num.size else [0.0], den)
         return A, B, C, D
 

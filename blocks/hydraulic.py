@@ -16,8 +16,15 @@ from .quarter_car import (
     suspension_accelerations,
 )
 
-__all__ = ["HydraulicParams", "ValveParams", "HydraulicQuarterCar", "HydraulicForceLoop", "valve_root",
-           "PAPER_PS", "TUNED_PS"]
+__all__ = [
+    "HydraulicParams",
+    "ValveParams",
+    "HydraulicQuarterCar",
+    "HydraulicForceLoop",
+    "valve_root",
+    "PAPER_PS",
+    "TUNED_PS",
+]
 
 PAPER_PS = 10e5  # 10 bar, the paper's supply pressure (force limit Ap Ps = 335 N), Pa
 TUNED_PS = 10.3425e6  # 1500 psi, the supply pressure of the source of the hydraulic constants, Pa
@@ -43,8 +50,9 @@ class ValveParams(BlockParams):
 
     alpha_h: float = param(4.515e13, "N/m^5", "4 beta_e / V_t: pressure per displaced volume", gt=0)
     beta_h: float = param(1.0, "1/s", "alpha_h C_tp: leakage rate", ge=0)
-    gamma_h: float = param(1.545e9, "N/(m^(5/2) kg^(1/2))", "alpha_h C_d w_g sqrt(1/rho): valve flow gain",
-                           gt=0)
+    gamma_h: float = param(
+        1.545e9, "N/(m^(5/2) kg^(1/2))", "alpha_h C_d w_g sqrt(1/rho): valve flow gain", gt=0
+    )
     tau: float = param(1.0 / 30.0, "s", "servo-valve time constant", gt=0)
     Kv: float = param(4e-3, "m/V", "servo-valve gain (spool travel per volt)", gt=0)
     Ap: float = param(3.35e-4, "m^2", "piston area (0: no actuator)", ge=0)
@@ -163,8 +171,20 @@ class HydraulicQuarterCar(Block):
         tire = p.Kus * (zus - zr)
         if zr_dot is not None:
             tire = tire + p.Cus * (zus_dot - zr_dot)
-        return (zs, zs_dot, zus, zus_dot, zs_ddot, zus_ddot, zs - zus, zs_dot - zus_dot, tire,
-                dP, x_sp, force)
+        return (
+            zs,
+            zs_dot,
+            zus,
+            zus_dot,
+            zs_ddot,
+            zus_ddot,
+            zs - zus,
+            zs_dot - zus_dot,
+            tire,
+            dP,
+            x_sp,
+            force,
+        )
 
 
 @register("hydraulic_force_loop")
@@ -242,17 +262,23 @@ class HydraulicForceLoop(Block):
         v_floor: float = param(0.01, "-", "floor of the root argument, fraction of Ps", gt=0, le=1)
         u_max: float | None = param(None, "V", "voltage saturation (None: off)", gt=0)
 
-    inputs = (Port("F_ref", unit="N", description="force command"),
-              Port("dP", unit="Pa", description="measured load pressure"),
-              Port("zs_dot", unit="m/s", description="body velocity"),
-              Port("zus_dot", unit="m/s", description="wheel velocity"))
-    outputs = (Port("u", unit="V", description="valve voltage"),
-               Port("error", unit="N", description="force error F_ref - Ap dP"))
+    inputs = (
+        Port("F_ref", unit="N", description="force command"),
+        Port("dP", unit="Pa", description="measured load pressure"),
+        Port("zs_dot", unit="m/s", description="body velocity"),
+        Port("zus_dot", unit="m/s", description="wheel velocity"),
+    )
+    outputs = (
+        Port("u", unit="V", description="valve voltage"),
+        Port("error", unit="N", description="force error F_ref - Ap dP"),
+    )
     states = ("z",)
 
     def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
-        p = {k: float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
-             for k, v in params.model_dump().items()}
+        p = {
+            k: float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+            for k, v in params.model_dump().items()
+        }
         p["ff"] = 1.0 if params.feedforward else 0.0
         p["lead"] = params.tau / params.tau_c
         p["u_max"] = float(params.u_max) if params.u_max is not None else 0.0

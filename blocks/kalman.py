@@ -18,7 +18,9 @@ from runner.block import Block, BlockParams, Port, Signals, param, register
 __all__ = ["KalmanFilter", "kalman_gain", "model_matrices"]
 
 
-def model_matrices(Ts: float, sigma_acc_s: float, sigma_acc_us: float, sigma_defl: float, sigma_pseudo: float):
+def model_matrices(
+    Ts: float, sigma_acc_s: float, sigma_acc_us: float, sigma_defl: float, sigma_pseudo: float
+):
     """Discrete model of the filter: ``F, G, H, Q, R`` for the state (zs, zs', zus, zus').
 
     x[k+1] = F x[k] + G (m1, m2)[k] + G w[k],   y[k] = H x[k] + v[k],   y = (zs - zus, zus)
@@ -100,7 +102,9 @@ class KalmanFilter(Block):
     class Params(BlockParams):
         sample_time: float = param(1e-3, "s", "filter period Ts (a multiple of the runner step)", gt=0)
         sigma_acc_s: float = param(0.05, "m/s^2", "sprung-mass accelerometer noise std per sample (Q)", gt=0)
-        sigma_acc_us: float = param(0.05, "m/s^2", "unsprung-mass accelerometer noise std per sample (Q)", gt=0)
+        sigma_acc_us: float = param(
+            0.05, "m/s^2", "unsprung-mass accelerometer noise std per sample (Q)", gt=0
+        )
         sigma_defl: float = param(5e-4, "m", "potentiometer (deflection) noise std (R)", gt=0)
         sigma_pseudo: float = param(0.1, "m", "std of the pseudo-measurement zus ~ 0 (R)", gt=0)
         p0: float = param(1.0, "m^2", "initial covariance P0 = p0 I", gt=0)
@@ -126,10 +130,24 @@ class KalmanFilter(Block):
         self.sample_time = params.sample_time
 
     def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
-        F, G, H, Q, R = model_matrices(params.sample_time, params.sigma_acc_s, params.sigma_acc_us,
-                                       params.sigma_defl, params.sigma_pseudo)
-        return {"F": F, "G": G, "H": H, "Q": Q, "R": R, "p0": params.p0,
-                "Ft": F.T.copy(), "Ht": H.T.copy(), "I4": np.eye(4)}
+        F, G, H, Q, R = model_matrices(
+            params.sample_time,
+            params.sigma_acc_s,
+            params.sigma_acc_us,
+            params.sigma_defl,
+            params.sigma_pseudo,
+        )
+        return {
+            "F": F,
+            "G": G,
+            "H": H,
+            "Q": Q,
+            "R": R,
+            "p0": params.p0,
+            "Ft": F.T.copy(),
+            "Ht": H.T.copy(),
+            "I4": np.eye(4),
+        }
 
     def initial_discrete_state(self, p: SimpleNamespace) -> Signals:
         return (np.zeros(4), p.p0 * np.eye(4))
@@ -137,8 +155,12 @@ class KalmanFilter(Block):
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         xh, P = x
         return (
-            _scalar(xh[..., 0]), _scalar(xh[..., 1]), _scalar(xh[..., 2]), _scalar(xh[..., 3]),
-            _scalar(np.sqrt(P[..., 0, 0])), _scalar(np.sqrt(P[..., 2, 2])),
+            _scalar(xh[..., 0]),
+            _scalar(xh[..., 1]),
+            _scalar(xh[..., 2]),
+            _scalar(xh[..., 3]),
+            _scalar(np.sqrt(P[..., 0, 0])),
+            _scalar(np.sqrt(P[..., 2, 2])),
         )
 
     def update(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:

@@ -28,7 +28,8 @@ class QuarterCarParams(BlockParams):
         if self.Cus > 0 and not self.zr_dot_input:
             raise ValueError(
                 "Cus > 0 needs the road rate: set zr_dot_input: true and connect zr_dot "
-                "(bump_road has one; an ISO 8608 road has no finite rate, keep Cus = 0 there)")
+                "(bump_road has one; an ISO 8608 road has no finite rate, keep Cus = 0 there)"
+            )
         return self
 
 

@@ -88,14 +88,15 @@ class Iso8608Road(Block):
 
     class Params(BlockParams):
         road_class: Literal["A", "B", "C", "D", "E", "F", "G", "H"] | None = param(
-            None, "-", "ISO 8608 class A-H (Gq = class geometric mean)")
-        Gq: float | None = param(None, "m^3", "roughness Gd(n0), exclusive with road_class "
-                                 "(neither: the paper's 512e-6)", gt=0)
+            None, "-", "ISO 8608 class A-H (Gq = class geometric mean)"
+        )
+        Gq: float | None = param(
+            None, "m^3", "roughness Gd(n0), exclusive with road_class (neither: the paper's 512e-6)", gt=0
+        )
         n0: float = param(0.1, "cycles/m", "reference spatial frequency", gt=0)
         n00: float = param(0.011, "cycles/m", "low-frequency corner (f0 = n00 v)", ge=0)
         v: float = param(15.0, "m/s", "vehicle speed (54 km/h)", gt=0)
-        intensity: float = param(0.5, "-", "two-sided PSD of w (0.5 matches ISO; paper preset 1)",
-                                 ge=0)
+        intensity: float = param(0.5, "-", "two-sided PSD of w (0.5 matches ISO; paper preset 1)", ge=0)
         seed: int | None = param(None, "-", "seed of this block's noise stream", ge=0)
 
         @field_validator("road_class", mode="before")
@@ -133,8 +134,18 @@ class Iso8608Road(Block):
             var = b * b / (2.0 * a)
         else:  # f0 = 0: a random walk, no stationary variance
             phi, sigma_d, var = 1.0, b * math.sqrt(dt), math.inf
-        return {"a": a, "b": b, "phi": phi, "sigma_d": sigma_d, "variance": var, "Gq": params.gq,
-                "n0": params.n0, "n00": params.n00, "v": params.v, "intensity": params.intensity}
+        return {
+            "a": a,
+            "b": b,
+            "phi": phi,
+            "sigma_d": sigma_d,
+            "variance": var,
+            "Gq": params.gq,
+            "n0": params.n0,
+            "n00": params.n00,
+            "v": params.v,
+            "intensity": params.intensity,
+        }
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace, w: Signals) -> Signals:
         return (x[0],)
@@ -147,8 +158,7 @@ class Bump(BlockParams):
     """One (1 - cos) bump: start time ``t1`` and either a ``length`` (m) or a ``duration`` (s)."""
 
     t1: float = param(..., "s", "start time", ge=0)
-    length: float | None = param(None, "m", "bump length along the road (default: the block's)",
-                                 gt=0)
+    length: float | None = param(None, "m", "bump length along the road (default: the block's)", gt=0)
     duration: float | None = param(None, "s", "bump duration, exclusive with length", gt=0)
     h: float | None = param(None, "m", "height (default: the block's h)")
 
@@ -206,12 +216,15 @@ class BumpRoad(Block):
             if isinstance(v, (int, float)):
                 v = [v]
             if isinstance(v, (list, tuple)):
-                return [{"t1": b} if isinstance(b, (int, float)) and not isinstance(b, bool) else b
-                        for b in v]
+                return [
+                    {"t1": b} if isinstance(b, (int, float)) and not isinstance(b, bool) else b for b in v
+                ]
             return v
 
-    outputs = (Port("zr", unit="m", description="road height"),
-               Port("zr_dot", unit="m/s", description="road height rate"))
+    outputs = (
+        Port("zr", unit="m", description="road height"),
+        Port("zr_dot", unit="m/s", description="road height rate"),
+    )
     feedthrough = {}
     structural = ("bumps",)  # the number of bumps sets the parameter layout
 
@@ -221,15 +234,19 @@ class BumpRoad(Block):
     def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         p = {"h": params.h, "length": params.length, "v": params.v}
         for i, b in enumerate(params.bumps):
-            dur = b.duration if b.duration is not None else (
-                b.length if b.length is not None else params.length) / params.v
+            dur = (
+                b.duration
+                if b.duration is not None
+                else (b.length if b.length is not None else params.length) / params.v
+            )
             p[f"t1_{i}"] = float(b.t1)
             p[f"t2_{i}"] = float(b.t1) + dur
             p[f"h_{i}"] = float(b.h if b.h is not None else params.h)
             p[f"wb_{i}"] = 2.0 * math.pi / dur
         # the same bumps as one tuple of (t1, t2, h, wb), for the path where they are plain floats
-        p["bumps"] = tuple((p[f"t1_{i}"], p[f"t2_{i}"], p[f"h_{i}"], p[f"wb_{i}"])
-                           for i in range(self.n_bumps))
+        p["bumps"] = tuple(
+            (p[f"t1_{i}"], p[f"t2_{i}"], p[f"h_{i}"], p[f"wb_{i}"]) for i in range(self.n_bumps)
+        )
         return p
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
