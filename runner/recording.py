@@ -55,7 +55,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from . import __version__
-from .diagram import System, add_load_hook
+from .diagram import System, register_section
+from .diagram.source import Wording, from_validation
 from .errors import DiagramError
 
 __all__ = [
@@ -119,39 +120,20 @@ def recording_config(system: System) -> RecordingConfig:
 
 
 def _check_section(system: System, lines) -> None:
-    """Load hook: validate ``recording:`` and the patterns of ``views:``."""
-    names = system.signal_names()
-    for i, view in enumerate(system.views or []):
-        for j, pat in enumerate(view.signals):
-            if not fnmatch.filter(names, pat):
-                close = difflib.get_close_matches(pat, names, n=1)
-                raise DiagramError(
-                    f"view {view.name!r}: signal pattern {pat!r} matches no signal", file=system.file,
-                    path=f"views[{i}].signals[{j}]", line=lines.line(("views", i, "signals", j)),
-                    suggestion=f"did you mean '{close[0]}'?" if close else "patterns are block.port globs")
+    """Load check of ``recording:`` (its keys, values, signal patterns and variants)."""
     if system.recording is None:
         return
     if not isinstance(system.recording, dict):
         raise DiagramError("recording: must be a mapping", file=system.file, path="recording",
                            line=lines.line(("recording",)), suggestion="e.g. recording: {rate_hz: 500}")
+    wording = Wording(owner="in recording:", model=RecordingConfig, known_label="keys",
+                      hints=tuple(_FIELD_HINTS.items()))
     try:
         cfg = RecordingConfig.model_validate(system.recording)
     except ValidationError as e:
-        err = e.errors()[0]
-        loc = [err["loc"][0]] + [p for p in err["loc"][1:] if isinstance(p, int)]
-        key = str(loc[0])
-        if err["type"] == "extra_forbidden":
-            close = difflib.get_close_matches(key, list(RecordingConfig.model_fields), n=1)
-            msg = f"unknown key {key!r} in recording:"
-            sugg = f"did you mean '{close[0]}'?" if close else \
-                f"keys: {', '.join(RecordingConfig.model_fields)}"
-        else:
-            inp = err.get("input")
-            msg = f"recording.{key}: {err['msg']}" + ("" if isinstance(inp, (dict, list)) else f" (got {inp!r})")
-            sugg = _FIELD_HINTS.get(key, "fix the value")
-        path = "recording." + ".".join(str(p) if not isinstance(p, int) else f"[{p}]" for p in loc)
-        raise DiagramError(msg, file=system.file, path=path.replace(".[", "["),
-                           line=lines.line(("recording", *loc)), suggestion=sugg) from None
+        raise from_validation(e, system.recording, file=system.file, lines=lines, prefix=("recording",),
+                              wording=wording) from None
+    names = system.signal_names()
     for j, pat in enumerate(cfg.signals or []):
         if not fnmatch.filter(names, pat):
             close = difflib.get_close_matches(pat, names, n=1)
@@ -159,16 +141,15 @@ def _check_section(system: System, lines) -> None:
                                path=f"recording.signals[{j}]", line=lines.line(("recording", "signals", j)),
                                suggestion=f"did you mean '{close[0]}'?" if close else
                                "patterns are block.port globs, e.g. car.*")
-    if isinstance(cfg.variants, list):
-        for j, v in enumerate(cfg.variants):
-            if v >= system.batch:
-                raise DiagramError(f"recording.variants: variant {v} does not exist (the batch has "
-                                   f"{system.batch})", file=system.file, path=f"recording.variants[{j}]",
-                                   line=lines.line(("recording", "variants", j)),
-                                   suggestion=f"use indices 0..{system.batch - 1}")
+    for j, v in enumerate(cfg.variants if isinstance(cfg.variants, list) else []):
+        if v >= system.batch:
+            raise DiagramError(f"recording.variants: variant {v} does not exist (the batch has {system.batch})",
+                               file=system.file, path=f"recording.variants[{j}]",
+                               line=lines.line(("recording", "variants", j)),
+                               suggestion=f"use indices 0..{system.batch - 1}")
 
 
-add_load_hook(_check_section)
+register_section("recording", _check_section)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -39,7 +39,8 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .diagram import System, add_load_hook
+from .diagram import System, register_section
+from .diagram.source import Wording, from_validation
 from .errors import DiagramError
 
 __all__ = ["MetricsSpec", "compute_metrics", "format_table", "write_plots", "after_run", "rms", "linear_fit",
@@ -157,15 +158,10 @@ def _check_section(system: System, lines) -> None:
     try:
         spec = MetricsSpec.model_validate(system.metrics)
     except ValidationError as e:
-        first = e.errors()[0]
-        loc = [str(p) for p in first["loc"]]
-        path = ".".join(["metrics", *loc])
-        if first["type"] == "extra_forbidden":
-            known = ", ".join(MetricsSpec.model_fields) if len(loc) == 1 else ""
-            raise err(f"unknown key {loc[-1]!r} in metrics", path,
-                      f"known keys: {known}" if known else "remove it or check its spelling") from None
-        msg = first["msg"].removeprefix("Value error, ")
-        raise err(msg, path, "see runner/report.py for the metrics: schema") from None
+        wording = Wording(owner="in metrics", model=MetricsSpec,
+                          value_hint="see the metrics: schema in the report's docstring")
+        raise from_validation(e, system.metrics, file=label, lines=lines, prefix=("metrics",),
+                              wording=wording) from None
     names = _signal_names(system)
     import difflib
 
@@ -206,7 +202,7 @@ def _check_section(system: System, lines) -> None:
                       f"swept: {', '.join(swept)}" if swept else "add a sweep: section over it")
 
 
-add_load_hook(_check_section)
+register_section("metrics", _check_section)
 
 
 # ---------------------------------------------------------------------------------------------

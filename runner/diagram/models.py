@@ -1,0 +1,103 @@
+"""The schema of a diagram file: pydantic models with ``extra="forbid"``, validated once."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+MAX_VARIANTS = 100_000
+"""The largest sweep a diagram may ask for."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class SimConfig(_Model):
+    """``sim:``: the fixed-step run."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    t_end: float = Field(10.0, gt=0, description="end time [s]")
+    dt: float = Field(1e-3, gt=0, description="step [s]")
+    solver: str = Field("rk4", description="integrator name (`blockrun solvers`)")
+    seed: int = Field(0, ge=0, description="seed of every random block's stream")
+    log_every: int = Field(1, ge=1, description="record every n-th step")
+
+
+class BlockSpec(_Model):
+    """One entry of ``blocks:``: a registered type (or ``subsystem`` with a ``file:``) and its parameters."""
+
+    type: str
+    params: dict[str, Any] = Field(default_factory=dict)
+    file: str | None = None  # subsystems only
+
+
+class ConnectionSpec(_Model):
+    """One entry of ``connections:``: ``{from: block.port, to: block.port}``."""
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+    src: str = Field(alias="from")
+    dst: str = Field(alias="to")
+
+
+class RangeSpec(_Model):
+    """A swept range: ``{start, stop, num}`` (numpy's linspace)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    start: float
+    stop: float
+    num: int = Field(ge=1, le=MAX_VARIANTS)
+
+
+class SweepSpec(_Model):
+    """``sweep:``: parameter -> list of values (or a linspace range); ``grid`` or ``zip``."""
+
+    mode: Literal["grid", "zip"] = "grid"
+    params: dict[str, list[Any] | RangeSpec]
+
+    @field_validator("params")
+    @classmethod
+    def _non_empty(cls, v):
+        if not v:
+            raise ValueError("a sweep needs at least one parameter")
+        for k, vals in v.items():
+            if isinstance(vals, list) and not vals:
+                raise ValueError(f"sweep values of {k!r} are empty")
+        return v
+
+
+class ViewSpec(_Model):
+    """One panel of the recording's layout: a name and the signals (glob patterns) it plots."""
+
+    name: str
+    signals: list[str]
+    kind: Literal["timeseries"] = "timeseries"
+
+
+class DiagramSpec(_Model):
+    """A diagram file. Sections owned by other modules (``recording:``, ``metrics:``) are kept as
+    raw data here and validated by their owners (:func:`runner.diagram.sections.register_section`)."""
+
+    name: str
+    description: str = ""
+    sim: SimConfig = Field(default_factory=SimConfig)
+    blocks: dict[str, BlockSpec]
+    connections: list[ConnectionSpec] = Field(default_factory=list)
+    # subsystem files: the ports they expose
+    inputs: dict[str, str | list[str]] = Field(default_factory=dict)
+    outputs: dict[str, str] = Field(default_factory=dict)
+    sweep: SweepSpec | None = None
+    log: list[str] | None = None
+    views: list[ViewSpec] | None = None
+    metrics: dict[str, Any] | None = None  # validated by the report that registers it
+    recording: dict[str, Any] | None = None  # validated by runner.recording.config
+
+    @field_validator("blocks")
+    @classmethod
+    def _names(cls, v):
+        for name in v:
+            if not name or "." in name or "/" in name or not name.replace("_", "a").isalnum():
+                raise ValueError(f"block name {name!r} must be letters, digits and underscores (no dots)")
+        return v
