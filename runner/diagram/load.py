@@ -122,7 +122,8 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None, t_end
         For any problem, with the file, YAML path and a suggestion.
     """
     spec, text, lines, file, lbl = _read_source(source, label)
-    sets = dict(sets or {})
+    given = dict(sets or {})
+    sets = dict(given)
     sim = _sim_config(spec, sets, {"t_end": t_end, "dt": dt, "seed": seed}, lbl, lines)
     flat = Flat(sources={lbl: text})
     flatten(spec, file, lbl, lines, "", flat, {}, (str(file),))
@@ -135,7 +136,7 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None, t_end
     system = System(name=spec.name, file=lbl, sim=sim, blocks=groups[0].blocks, connections=groups[0].connections,
                     variants=variants, block_params=validated.block_params, variant_seeds=seeds,
                     aliases=aliases, public_names=public_names(aliases), groups=groups, log=spec.log,
-                    views=spec.views, metrics=spec.metrics, recording=spec.recording, source=text,
+                    views=spec.views, metrics=spec.metrics, recording=spec.recording, sets=given, source=text,
                     sources=flat.sources, spec=spec)
     _check_record_size(system, lines)
     for k in range(system.n_groups):

@@ -59,6 +59,7 @@ class System:
     views: list[ViewSpec] | None = None
     metrics: dict[str, Any] | None = None
     recording: dict[str, Any] | None = None
+    sets: dict[str, Any] = field(default_factory=dict)  # the --set overrides given to load
     source: str = ""  # the diagram's YAML text
     sources: dict[str, str] = field(default_factory=dict)  # every file read (subsystems too)
     spec: DiagramSpec | None = None

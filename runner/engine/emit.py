@@ -1,0 +1,262 @@
+"""The Python backend: write the step loop of a :class:`~runner.engine.plan.Plan` as Python source.
+
+The loop has one local variable per state and per signal and calls each block's pure functions
+directly: no graph, dict or pydantic work per step. Each block call carries a comment naming the
+block's path and type, numbered like the order table of ``blockrun graph``. The source is valid
+Python on its own: saved to a file and run, it rebuilds the blocks' functions and parameters with
+blockrun (:func:`runner.engine.standalone.main`) and runs the loop.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+from ..diagram import System
+from ..graph import Unit
+from ..solvers import Tableau
+from .plan import Plan
+
+__all__ = ["Source", "emit_source", "binding_names"]
+
+IND = " " * 12  # the body of the step loop
+
+
+@dataclass
+class Source:
+    """The generated module and, per line number, the call it holds: (block, kind, ports)."""
+
+    text: str
+    origin: dict[int, tuple[str, str, tuple[str, ...]]] = field(default_factory=dict)
+
+
+def binding_names(plan: Plan, system: System) -> list[str]:
+    """The globals the loop reads: ``F<i>`` output, ``D<i>`` derivatives, ``U<i>`` update, ``P<i>`` parameters."""
+    out = []
+    for i, n in enumerate(plan.blocks):
+        b = system.blocks[n]
+        out += [f"F{i}", f"P{i}"] + ([f"D{i}"] if b.states else []) + ([f"U{i}"] if b.discrete_states else [])
+    return sorted(out)
+
+
+class _Writer:
+    """Writes the loop line by line, remembering which call each line holds."""
+
+    def __init__(self, plan: Plan, system: System, tab: Tableau):
+        self.plan, self.system, self.tab = plan, system, tab
+        self.h, self.L = system.sim.dt, system.sim.log_every
+        self.lines: list[str] = []
+        self.origin: dict[int, tuple[str, str, tuple[str, ...]]] = {}
+        self.unit_number = {u: k for k, u in enumerate(plan.units)}
+        locals_ = [s.local for s in plan.continuous + plan.discrete] + list(plan.signals.values())
+        self.unpack = ", ".join(locals_)
+
+    def emit(self, line: str) -> None:
+        self.lines.append(line)
+
+    # -- calls ---------------------------------------------------------------------------------
+    def _tuple(self, items: list[str]) -> str:
+        return "(" + "".join(f"{v}, " for v in items) + ")" if items else "_E"
+
+    def _x(self, n: str, stage: int) -> str:
+        cont = self.plan.state_locals(n)
+        xs = [v if stage == 0 else "y" + v[1:] for v in cont] + self.plan.state_locals(n, "discrete")
+        return self._tuple(xs)
+
+    def _u(self, n: str) -> str:
+        b = self.system.blocks[n]
+        return self._tuple([self.plan.signals[self.plan.drivers[(n, q.name)]] for q in b.inputs])
+
+    def call(self, kind: str, n: str, stage: int, tvar: str, targets: list[str], ind: str,
+             ports: tuple[str, ...] = (), note: str = "") -> None:
+        """``targets = <block n's output|derivatives|update>(...)  # number path (type)``."""
+        b, i = self.system.blocks[n], self.plan.index(n)
+        extra = f", w{i}" if (b.noise and kind != "D") else ""
+        self.origin[len(self.lines) + 1] = (n, kind, ports)
+        self.emit(f"{ind}{', '.join(targets)}, = {kind}{i}({tvar}, {self._x(n, stage)}, {self._u(n)}, P{i}{extra})"
+                  f"  # {note}{n} ({b.type_name})")
+
+    def unit(self, u: Unit, stage: int, tvar: str, ind: str) -> None:
+        names = self.system.blocks[u.block].output_names()
+        tgt = [self.plan.signals[(u.block, o)] if o in u.outputs else "_" for o in names]
+        self.call("F", u.block, stage, tvar, tgt, ind, u.outputs, f"{self.unit_number[u]:d}  ")
+
+    # -- the parts of a step ---------------------------------------------------------------------
+    def outputs(self, ind: str, tvar: str) -> None:
+        """Every unit's outputs at the start of the step (held ones at their sample hits)."""
+        for n in self.plan.blocks:
+            if self.system.blocks[n].noise:
+                i = self.plan.index(n)
+                self.emit(f"{ind}w{i} = (" + "".join(f"{v}[i], " for v in self.plan.noise_locals(n)) + ")")
+        for u in self.plan.units:
+            period = self.plan.periods.get(u.block)
+            if period is not None and period > 1:
+                self.emit(f"{ind}if not k % {period}:")
+                self.unit(u, 0, tvar, ind + "    ")
+            else:
+                self.unit(u, 0, tvar, ind)
+
+    def log_rows(self, ind: str, row: str) -> None:
+        for r_i, r in enumerate(self.plan.records):
+            self.emit(f"{ind}R{r_i}[{row}] = {r.local}")
+
+    def logging(self) -> None:
+        if not self.plan.records:
+            return
+        if self.L == 1:
+            self.log_rows(IND, "k")
+            return
+        self.emit(f"{IND}if not k % {self.L}:")
+        self.emit(f"{IND}    j = k // {self.L}")
+        self.log_rows(IND + "    ", "j")
+
+    def updates(self) -> None:
+        """Discrete updates from the stage-0 inputs, into temporaries committed after the step."""
+        for n in self.plan.blocks:
+            d = self.plan.state_locals(n, "discrete")
+            if not d:
+                continue
+            tmp = ["e" + v[1:] for v in d]
+            if self.plan.periods[n] == 1:
+                self.call("U", n, 0, "t", tmp, IND, note="update of ")
+            else:
+                self.emit(f"{IND}if not k % {self.plan.periods[n]}:")
+                self.call("U", n, 0, "t", tmp, IND + "    ", note="update of ")
+
+    def commits(self) -> None:
+        for n in self.plan.blocks:
+            d = self.plan.state_locals(n, "discrete")
+            if not d:
+                continue
+            commit = "; ".join(f"{v} = e{v[1:]}" for v in d)
+            if self.plan.periods[n] == 1:
+                self.emit(f"{IND}{commit}")
+            else:
+                self.emit(f"{IND}if not k % {self.plan.periods[n]}:")
+                self.emit(f"{IND}    {commit}")
+
+    def stages(self) -> None:
+        """The Runge-Kutta stages of the continuous states, then the step itself."""
+        cont = [n for n in self.plan.blocks if self.system.blocks[n].states]
+        if not cont:
+            return
+        tab, h = self.tab, self.h
+        kv = lambda s, v: f"k{s}_{v[1:]}"  # noqa: E731
+        for n in cont:
+            self.call("D", n, 0, "t", [kv(0, v) for v in self.plan.state_locals(n)], IND, note="derivatives of ")
+        last_c: dict[Unit, float] = {u: 0.0 for u in self.plan.units}
+        for s in range(1, tab.stages):
+            cs = tab.c[s]
+            self.emit(f"{IND}t{s} = t + {cs * h!r}")
+            for n in cont:
+                for v in self.plan.state_locals(n):
+                    terms = [f"{tab.a[s][j] * h!r} * {kv(j, v)}" for j in range(s) if tab.a[s][j] != 0.0]
+                    self.emit(f"{IND}y{v[1:]} = {v}" + "".join(f" + {tm}" for tm in terms))
+            for sv, xv in self.plan.passthrough.items():
+                self.emit(f"{IND}{sv} = y{xv[1:]}")
+            for u in self.plan.units:
+                if u not in self.plan.stage_units or u.block in self.plan.periods:
+                    continue
+                if self.system.blocks[u.block].time_only and last_c[u] == cs:
+                    continue  # a function of t alone, already evaluated at this t
+                last_c[u] = cs
+                self.unit(u, s, f"t{s}", IND)
+            for n in cont:
+                self.call("D", n, s, f"t{s}", [kv(s, v) for v in self.plan.state_locals(n)], IND,
+                          note="derivatives of ")
+        for n in cont:
+            for v in self.plan.state_locals(n):
+                terms = [f"{tab.b[j] * h!r} * {kv(j, v)}" for j in range(tab.stages) if tab.b[j] != 0.0]
+                self.emit(f"{IND}{v} = {v}" + "".join(f" + {tm}" for tm in terms))
+
+    # -- the two functions -------------------------------------------------------------------------
+    def save_state(self, ind: str) -> None:
+        self.emit(f"{ind}S[:] = ({self.unpack},)" if self.unpack else f"{ind}pass")
+
+    def preamble(self, signature: str, bindings: list[str]) -> None:
+        """Unpack states, signals, noise and record buffers into locals; bind the functions."""
+        self.emit(f"def {signature}:")
+        if self.unpack:
+            self.emit(f"    {self.unpack}, = S")
+        if self.plan.noise:
+            self.emit("    " + ", ".join(c.local for c in self.plan.noise) + ", = NZ")
+        if self.plan.records:
+            self.emit("    " + ", ".join(f"R{j}" for j in range(len(self.plan.records))) + ", = R")
+        for key in bindings:
+            self.emit(f"    {key} = _G_{key}")
+
+    def chunk(self, bindings: list[str]) -> None:
+        """``_chunk(k0, k1, S, NZ, R)``: steps k0..k1-1; returns (step reached, exception or None)."""
+        self.preamble("_chunk(k0, k1, S, NZ, R)", bindings)
+        self.emit("    k = k0")
+        self.emit("    try:")
+        self.emit("        for k in range(k0, k1):")
+        self.emit(f"{IND}t = k * {self.h!r}")
+        if self.plan.noise:
+            self.emit(f"{IND}i = k - k0")
+        self.outputs(IND, "t")
+        self.logging()
+        self.updates()
+        self.stages()
+        self.commits()
+        self.emit("        k = k1")
+        self.emit("    except BaseException as exc:")
+        self.save_state("        ")
+        self.emit("        return k, exc")
+        self.save_state("    ")
+        self.emit("    return k, None")
+
+    def final(self, bindings: list[str]) -> None:
+        """``_final(k, S, NZ, R)``: the outputs at t_end (no step after them)."""
+        self.emit("")
+        self.emit("")
+        self.preamble("_final(k, S, NZ, R)", bindings)
+        self.emit(f"    t = k * {self.h!r}")
+        self.emit("    i = 0")
+        self.outputs("    ", "t")
+        if self.plan.records:
+            self.emit(f"    if not k % {self.L}:")
+            self.log_rows("        ", f"k // {self.L}")
+        self.save_state("    ")
+
+
+def _header(plan: Plan, system: System, group: int) -> list[str]:
+    where = f" ({system.file})" if system.file else ""
+    path = os.path.abspath(system.file) if system.file and os.path.isfile(system.file) else ""
+    return [
+        f'"""blockrun: the generated step loop of diagram {system.name!r}{where}, structural group {group}.',
+        "",
+        "Each block call is commented with its number in the order table, its path and its type.",
+        "Saved to a file and run (python loop.py), it rebuilds the blocks' functions and parameters",
+        "with blockrun and runs the loop below.",
+        '"""',
+        "",
+        "import math  # noqa: F401 (for the blocks' inlined code)",
+        "",
+        "import numpy as np  # noqa: F401",
+        "",
+        f"DIAGRAM = {path!r}",
+        f"SOURCE = {system.source!r}",
+        f"SETS = {dict(system.sets)!r}",
+        f"SIM = {system.sim.model_dump()!r}",
+        f"GROUP = {group}",
+        "_E = ()",
+        "",
+        "",
+    ]
+
+
+def _footer() -> list[str]:
+    return ["", "", 'if __name__ == "__main__":', "    from runner.engine.standalone import main",
+            "", "    main(globals())"]
+
+
+def emit_source(plan: Plan, system: System, tab: Tableau, group: int = 0) -> Source:
+    """The module text of ``plan``'s loop: ``_chunk`` and ``_final``, a header and a ``__main__``."""
+    w = _Writer(plan, system, tab)
+    w.lines.extend(_header(plan, system, group))
+    bindings = binding_names(plan, system)
+    w.chunk(bindings)
+    w.final(bindings)
+    w.lines.extend(_footer())
+    return Source("\n".join(w.lines) + "\n", w.origin)

@@ -1,0 +1,233 @@
+"""The run loop: call the compiled chunk function step range by step range, watch for trouble,
+feed the recorder, and return :class:`~runner.results.Results` (never raising on divergence)."""
+
+from __future__ import annotations
+
+import signal as _signal
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..diagram import System
+from ..results import Results
+from .compile import Compiled, GroupedCompiled
+
+__all__ = ["run", "install_sigint"]
+
+
+def _draw(comp: Compiled, n_steps: int) -> tuple:
+    """Standard normals for the next ``n_steps`` steps: one array (or list) per noise channel."""
+    out = []
+    for _n, nch, gens in comp.noise_blocks:
+        if comp.scalar:
+            rng, _ = gens[0]
+            z = rng.standard_normal((n_steps, nch))
+            out.extend(z[:, c].tolist() for c in range(nch))
+        else:
+            z = np.empty((n_steps, nch, comp.B))
+            for rng, cols in gens:
+                z[:, :, cols] = rng.standard_normal((n_steps, nch))[:, :, None]
+            out.extend(z[:, c, :] for c in range(nch))
+    return tuple(out)
+
+
+def _where_raised(comp: Compiled, exc: BaseException) -> tuple[str | None, str | None, str]:
+    """(block, port, what) of an exception raised in the loop.
+
+    The innermost frame of the generated source gives the line, and the line the call it holds:
+    a block's output unit (its ports), derivatives or update.
+    """
+    tb, line = exc.__traceback__, None
+    while tb is not None:
+        if tb.tb_frame.f_code.co_filename.startswith("<blockrun:"):
+            line = tb.tb_lineno
+        tb = tb.tb_next
+    if line is None or line not in comp.line_origin:
+        return None, None, "the runner"
+    block, kind, ports = comp.line_origin[line]
+    if kind == "F":
+        return block, ports[0] if ports else None, f"its output ({', '.join(ports)})"
+    return block, None, "its derivatives" if kind == "D" else "its discrete update"
+
+
+def _first_bad(comp: Compiled, R, S, lo: int, hi: int):
+    """First non-finite recorded row in [lo, hi): (row, signal, block, port, variant) or None."""
+    best = None
+    for r, arr in zip(comp.records, R):
+        seg = arr[lo:hi]
+        if seg.shape[0] == 0:
+            continue
+        fin = np.isfinite(seg.reshape(seg.shape[0], -1))
+        ok_rows = fin.all(axis=1)
+        if not ok_rows.all():
+            row = lo + int(np.argmin(ok_rows))
+            if best is None or row < best[0]:
+                variant = int(np.argmin(fin[row - lo])) if not comp.scalar else 0
+                best = (row, r.name, r.block, r.port, variant)
+    if best is not None:
+        return best
+    for (blk, sname, _kind), v in zip(comp.layout, S[: comp.n_states]):
+        if not np.all(np.isfinite(v)):
+            return (-1, f"{blk}.{sname}", blk, sname, 0)
+    return None
+
+
+@dataclass
+class _Stop:
+    """How and where a run ended."""
+
+    status: str = "ok"
+    message: str = ""
+    time: float | None = None
+    block: str | None = None
+    port: str | None = None
+
+
+def _stop_by_exception(comp: Compiled, exc: BaseException, k_stop: int) -> _Stop:
+    t_stop = k_stop * comp.system.sim.dt
+    if isinstance(exc, KeyboardInterrupt):
+        return _Stop("interrupted", f"interrupted at t = {t_stop:.6g} s (step {k_stop})", t_stop)
+    diverged = isinstance(exc, ArithmeticError | ValueError)
+    blk, port, what = _where_raised(comp, exc)
+    at_port = f", port {port}" if port else ""
+    message = (f"{'diverged' if diverged else 'failed'} at t = {t_stop:.6g} s in block {blk or '?'}{at_port} "
+               f"({type(exc).__name__} in {what}: {exc}); results kept up to the previous step")
+    return _Stop("diverged" if diverged else "failed", message, t_stop, blk, port)
+
+
+def _stop_by_value(comp: Compiled, bad: tuple, k1: int) -> tuple[_Stop, int]:
+    """The stop of a non-finite value found after a chunk, and the rows to keep."""
+    row, name, blk, port, variant = bad
+    dt, L = comp.system.sim.dt, comp.L
+    var = f" (variant {variant})" if comp.B > 1 else ""
+    if row == -1:  # only a state went bad, between records
+        stop_t = k1 * dt
+        return _Stop("diverged", f"diverged by t = {stop_t:.6g} s: state {name} of block {blk} became "
+                     f"non-finite{var}", stop_t, blk, port), (k1 - 1) // L + 1
+    stop_t = row * L * dt
+    return _Stop("diverged", f"diverged at t = {stop_t:.6g} s: {name} became non-finite in block {blk}{var}; "
+                 "results kept up to the last finite sample", stop_t, blk, port), row
+
+
+def _loop(comp: Compiled, S, R, recorder, progress, chunk: int) -> tuple[_Stop, int, int, int]:
+    """Run the chunks: (stop, rows kept, steps done, rows sent to the recorder)."""
+    N, L = comp.N, comp.L
+    T = N // L + 1
+    k, rows_sent = 0, 0
+    try:
+        while k < N:
+            k1 = min(N, k + chunk)
+            k_stop, exc = comp.chunk_fn(k, k1, S, _draw(comp, k1 - k), R)
+            if exc is not None:
+                rows = (k_stop - 1) // L + 1 if k_stop > 0 else 0
+                return _stop_by_exception(comp, exc, k_stop), rows, k, rows_sent
+            bad = _first_bad(comp, R, S, k // L, (k1 - 1) // L + 1)
+            if bad is not None:
+                stop, rows = _stop_by_value(comp, bad, k1)
+                return stop, rows, k1, rows_sent
+            if recorder is not None:
+                hi = (k1 - 1) // L + 1
+                recorder.write(rows_sent, hi)
+                rows_sent = hi
+            k = k1
+            if progress is not None:
+                progress(k, N)
+        comp.final_fn(N, S, _draw(comp, 1), R)
+        bad = _first_bad(comp, R, S, (N - 1) // L + 1, T)
+        if bad is not None and bad[0] >= 0:
+            stop_t = bad[0] * L * comp.system.sim.dt
+            return (_Stop("diverged", f"diverged at t = {stop_t:.6g} s: {bad[1]} became non-finite in block "
+                          f"{bad[2]}", stop_t, bad[2], bad[3]), bad[0], N, rows_sent)
+        return _Stop(), T, N, rows_sent
+    except KeyboardInterrupt:
+        stop_t = k * comp.system.sim.dt
+        return (_Stop("interrupted", f"interrupted at t = {stop_t:.6g} s (step {k})", stop_t),
+                min(T, k // L + 1) if k else 0, k, rows_sent)
+
+
+def run(comp: Compiled | GroupedCompiled, *, recorder=None, progress: Callable[[int, int], None] | None = None,
+        chunk: int | None = None) -> Results:
+    """Run a compiled system; never raises on divergence or Ctrl-C (see ``Results.status``)."""
+    if isinstance(comp, GroupedCompiled):
+        return _run_groups(comp, recorder=recorder, progress=progress, chunk=chunk)
+    system, B = comp.system, comp.B
+    T = comp.N // comp.L + 1
+    R = [np.full((T,) + (() if comp.scalar else (B,)) + r.shape, np.nan) for r in comp.records]
+    S = [v.copy() if isinstance(v, np.ndarray) else v for v in comp.state_init]
+    n_noise = sum(nch for _, nch, _ in comp.noise_blocks)
+    if chunk is None:
+        chunk = 4096 if not n_noise else int(max(64, min(4096, 4e6 // max(1, n_noise * B))))
+    if recorder is not None:
+        recorder.begin(comp, R)
+    t_wall = time.perf_counter()
+    old = np.seterr(all="ignore")
+    try:
+        stop, rows_kept, k, rows_sent = _loop(comp, S, R, recorder, progress, chunk)
+    finally:
+        np.seterr(**old)
+    wall = time.perf_counter() - t_wall
+    steps = np.arange(rows_kept) * comp.L
+    signals = {}
+    for r, arr in zip(comp.records, R):
+        a = arr[:rows_kept]
+        signals[r.name] = a.reshape((rows_kept, 1) + r.shape) if comp.scalar else a
+    res = Results(name=system.name, t=steps * system.sim.dt, signals=signals, variants=system.variants,
+                  seeds=system.variant_seeds, dt=system.sim.dt, steps=steps, status=stop.status,
+                  message=stop.message, stop_time=stop.time, stop_block=stop.block, stop_port=stop.port,
+                  wall_time=wall, n_steps=k if stop.status != "ok" else comp.N,
+                  aliases=_result_aliases(system, comp.records))
+    if recorder is not None:
+        recorder.end(res, rows_sent)
+    return res
+
+
+def _result_aliases(system: System, records) -> dict[str, str]:
+    """Every other name of a recorded signal -> the public name it is stored under."""
+    out = {}
+    for r in records:
+        for other in system.names_of(f"{r.block}.{r.port}")[1:]:
+            out[other] = r.name
+    return out
+
+
+def _merge(comp: GroupedCompiled, parts: list[tuple[tuple[int, ...], Results]], T: int) -> dict[str, np.ndarray]:
+    """Each group's signals written into the columns of its variants (NaN where a group lacks one)."""
+    signals: dict[str, np.ndarray] = {}
+    for rec in comp.records:
+        shape = next(r[rec.name].shape for _, r in parts if rec.name in r.signals)
+        merged = np.full((T, comp.B) + shape[2:], np.nan)
+        for cols, r in parts:
+            if rec.name in r.signals:
+                a = r.signals[rec.name]
+                merged[: a.shape[0], list(cols)] = a
+        signals[rec.name] = merged
+    return signals
+
+
+def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=None) -> Results:
+    """Run every structural group, then merge the results in the order of the variants."""
+    system = comp.system
+    parts = [(cols, run(c, progress=progress, chunk=chunk)) for cols, c in comp.parts]
+    longest = max((r for _, r in parts), key=lambda r: len(r.t))
+    T = len(longest.t)
+    signals = _merge(comp, parts, T)
+    first = next((r for _, r in parts if r.status != "ok"), parts[0][1])
+    res = Results(name=system.name, t=longest.t, signals=signals, variants=system.variants,
+                  seeds=system.variant_seeds, dt=system.sim.dt, steps=longest.steps, status=first.status,
+                  message=first.message, stop_time=first.stop_time, stop_block=first.stop_block,
+                  stop_port=first.stop_port, wall_time=sum(r.wall_time for _, r in parts),
+                  n_steps=min(r.n_steps for _, r in parts), aliases=_result_aliases(system, comp.records))
+    res.meta["structural_groups"] = [list(cols) for cols, _ in parts]
+    if recorder is not None:  # the groups ran apart: the recording gets the merged rows at the end
+        recorder.begin(comp, [signals[r.name] for r in comp.records])
+        recorder.write(0, T)
+        recorder.end(res, T)
+    return res
+
+
+def install_sigint() -> None:
+    """Make Ctrl-C raise KeyboardInterrupt (the default), even under runners that change it."""
+    _signal.signal(_signal.SIGINT, _signal.default_int_handler)
+
