@@ -62,7 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     gr = sub.add_parser("graph", help="print the execution order and the state layout")
     _diagram_args(gr)
     _common(gr)
-    gr.add_argument("--code", action="store_true", help="also print the generated step loop")
+    gr.add_argument("--code", action="store_true",
+                    help="also print the generated step loop (the whole output is then a Python module)")
     sub.add_parser("solvers", help="list the integrators")
     return ap
 
@@ -159,22 +160,37 @@ def cmd_blocks(args) -> int:
     return 0
 
 
+def _graph_tables(system, comp) -> list[str]:
+    """The order table (one line per evaluation unit, numbered as the generated code's calls) and
+    the state layout."""
+    lines = [f"{system.name}: execution order (one line per evaluation unit; [ft: ...] = direct inputs)"]
+    for i, u in enumerate(comp.units):
+        ft = f"  [ft: {', '.join(sorted(u.feedthrough))}]" if u.feedthrough else ""
+        lines.append(f"  {i:3d}  {u.block}.{{{', '.join(u.outputs)}}}{ft}  ({system.blocks[u.block].type_name})")
+    lines.append("state layout:")
+    if not comp.layout:
+        lines.append("  (no states)")
+    for i, (blk, s, kind) in enumerate(comp.layout):
+        lines.append(f"  {i:3d}  {blk}.{s}  ({kind})")
+    if system.n_groups > 1:
+        lines.append(f"structural group 0 of {system.n_groups} shown (variants "
+                     f"{', '.join(map(str, system.groups[0].variants))})")
+    return lines
+
+
 def cmd_graph(args) -> int:
     from .engine import compile_system
 
     system = _load(args)
     comp = compile_system(system)
-    print(f"{system.name}: execution order (one line per evaluation unit; [ft: ...] = direct inputs)")
-    for i, u in enumerate(comp.units):
-        ft = f"  [ft: {', '.join(sorted(u.feedthrough))}]" if u.feedthrough else ""
-        print(f"  {i:3d}  {u.block}.{{{', '.join(u.outputs)}}}{ft}")
-    print("state layout:")
-    if not comp.layout:
-        print("  (no states)")
-    for i, (blk, s, kind) in enumerate(comp.layout):
-        print(f"  {i:3d}  {blk}.{s}  ({kind})")
-    if args.code:
-        print(comp.source)
+    tables = _graph_tables(system, comp)
+    if not args.code:
+        print("\n".join(tables))
+        return 0
+    # with the code, the whole output is one valid Python module: the tables become comments
+    print("\n".join(f"# {ln}" for ln in tables))
+    print("#")
+    print(comp.source, end="")
     return 0
 
 

@@ -222,6 +222,35 @@ def test_graph_prints_order_from_per_output_feedthrough_and_state_layout(here, c
     assert [int(r[0]) for r in rows] == list(range(len(rows)))
 
 
+def test_graph_code_is_a_commented_python_module_that_runs_on_its_own(here, capsys):
+    """`graph --code`: each call names its block's path and type with the order table's number;
+    the whole output compiles, and saved and run as a script it gives the engine's own numbers."""
+    from runner.api import simulate
+
+    f = write(here, "g.yaml", GRAPH)
+    rc, out, err = run_cli(capsys, "graph", f, "--code", "--set", "k.k=-800")
+    assert rc == 0, err
+    compile(out, "loop.py", "exec")  # valid Python as printed
+    order = {}
+    for ln in out.splitlines():
+        parts = ln.split()
+        if ln.startswith("#  ") and len(parts) > 2 and parts[1].isdigit() and ".{" in parts[2]:
+            order[int(parts[1])] = (parts[2].split(".{")[0], ln.rsplit("(", 1)[1].rstrip(")"))
+    calls = [ln.split("# ", 1)[1].split() for ln in out.splitlines() if "= F" in ln and "# " in ln]
+    assert calls and len(order) == len({int(c[0]) for c in calls})
+    for number, path, typ in calls:  # "# 3  car (quarter_car)"
+        assert order[int(number)] == (path, typ.strip("()"))
+    assert "# derivatives of car (quarter_car)" in out
+    script = here / "loop.py"
+    script.write_text(out)
+    proc = subprocess.run([sys.executable, str(script)], cwd=here, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    printed = dict(ln.split(" = ", 1) for ln in proc.stdout.splitlines())
+    res = simulate(f, sets={"k.k": -800})
+    for name in ("car.zs", "i.y", "k.y", "road.zr"):
+        assert printed[name] == repr(float(res[name][-1, 0])), name
+
+
 # --- running: results.npz, overrides --------------------------------------------------------
 
 
