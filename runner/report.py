@@ -42,6 +42,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 from .diagram import System, register_section
 from .diagram.source import Wording, from_validation
 from .errors import DiagramError
+from .jsonutil import json_default
 
 __all__ = ["MetricsSpec", "compute_metrics", "format_table", "write_plots", "after_run", "rms", "linear_fit",
            "CAR_TYPES", "G"]
@@ -622,7 +623,7 @@ def after_run(system: System, res, out_dir: str | Path, plots: bool = True) -> t
         try:
             out.mkdir(parents=True, exist_ok=True)
             path = out / "metrics.json"
-            path.write_text(json.dumps(_clean(metrics), indent=1, default=_json_default, allow_nan=False))
+            path.write_text(json.dumps(_clean(metrics), indent=1, default=json_default, allow_nan=False))
             extra.append(f"metrics: {path}")
         except (OSError, ValueError, TypeError) as e:
             extra.append(f"metrics.json not written: {e}")
@@ -644,11 +645,3 @@ def _clean(o):
     if isinstance(o, (float, np.floating)):
         return float(o) if math.isfinite(o) else None
     return o
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from .jsonutil import json_default
+
 
 @dataclass
 class Results:
@@ -78,7 +80,7 @@ class Results:
                 "stop_time": self.stop_time, "stop_block": self.stop_block,
                 "stop_port": self.stop_port, "meta": self.meta, "aliases": self.aliases}
         np.savez(path, t=self.t, step=self.steps, **self.signals,
-                 __info__=np.array(json.dumps(info, default=_json_default)))
+                 __info__=np.array(json.dumps(info, default=json_default)))
         return path
 
     @classmethod
@@ -91,11 +93,3 @@ class Results:
                        message=info["message"], stop_time=info["stop_time"],
                        stop_block=info["stop_block"], stop_port=info["stop_port"],
                        aliases=info.get("aliases", {}), meta=info.get("meta", {}))
-
-
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    return str(o)

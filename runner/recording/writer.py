@@ -1,79 +1,35 @@
-"""Rerun recordings of a run: every recorded port an entity, sent as columns, laid out, self-describing.
+"""The recorder: the engine's result rows sent to a rerun ``.rrd`` file (and a viewer) as columns.
 
 The engine hands the recorder the preallocated result arrays and tells it which rows are final;
-the recorder sends those rows as columns (``send_columns``, never one call per sample), in chunks
-while a long run goes on, to a ``.rrd`` file and, with ``--spawn`` / ``--serve``, to a viewer.
-
-Layout of a recording
----------------------
-* ``/<block path>/<port>``: one entity per recorded output port (subsystems nested: signal
-  ``ctrl.eso.z3`` is ``/ctrl/eso/z3``), a scalar series (a width-N port: N series), on the
-  timelines ``step`` (sequence: the runner step) and ``sim_time`` (duration).
-* Batches: variant ``i`` under its own subtree, ``/v03/car/zs``; only a selection of the
-  variants is recorded by default (``recording.max_variants``).
-* ``/blockrun/diagram``: the diagram's YAML; ``/blockrun/meta``: a JSON document with the
-  resolved parameters of every block and variant, the seeds, the sweep, the YAML of every
-  subsystem file and the blockrun version; ``/blockrun/run``: status and wall time of the run.
-  :func:`load_recorded` rebuilds the diagram from these alone.
-* The blueprint (layout) travels inside the file: the diagram's ``views:`` as stacked
-  time-series panels, or by default one panel per block.
-
-The ``recording:`` section of a diagram (validated at load by :class:`RecordingConfig`)::
-
-    recording:
-      rate_hz: 500          # samples per second of simulated time, or "full"; default: automatic
-      signals: ["car.*", "ctrl.eso.z3"]   # block.port globs; default: every recorded signal
-      variants: [0, 5, 9]   # or "all"; default: up to max_variants, evenly spread
-      max_variants: 8
-
-Rerun itself is imported only when a recording is made: ``--no-rerun`` costs nothing.
+the recorder sends those rows with ``send_columns`` (never one call per sample), in chunks while a
+long run goes on. Every recorded signal is an entity under its public name (``ctrl.alpha`` is
+``/ctrl/alpha``), its legend that name; the diagram, its parameters and sources travel along.
 """
 
 from __future__ import annotations
 
 import atexit
-import difflib
 import fnmatch
 import json
-import math
 import os
-import posixpath
-import re
-import shutil
-import socket
 import subprocess
 import sys
 import tempfile
 import time
 import uuid
-from dataclasses import dataclass, field
-from pathlib import Path, PurePosixPath
-from typing import Annotated, Any, Literal
-from urllib.parse import quote
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from . import __version__
-from .diagram import System, register_section
-from .diagram.source import Wording, from_validation
-from .errors import DiagramError
+from .. import __version__
+from ..diagram import System
+from ..jsonutil import json_default
+from .config import RecordingConfig, pick_variants, recording_config, row_stride
+from .viewer import _Proc, start_viewer
 
-__all__ = [
-    "RecordingConfig",
-    "make_recorder",
-    "NullRecorder",
-    "RerunRecorder",
-    "entity_path",
-    "recording_config",
-    "read_recording",
-    "load_recorded",
-    "rerun_binary",
-    "AUTO_RATE_HZ",
-]
-
-AUTO_RATE_HZ = 500.0
-"""The automatic recording rate [Hz] before the size budget (``max_values``) applies."""
+__all__ = ["NullRecorder", "RerunRecorder", "make_recorder", "entity_path", "PALETTE", "META_ROOT"]
 
 META_ROOT = "blockrun"
 PALETTE = (  # matplotlib's tab10, in its order: the same colours as blockrun's PNG plots
@@ -82,77 +38,6 @@ PALETTE = (  # matplotlib's tab10, in its order: the same colours as blockrun's 
 )
 
 
-# ---------------------------------------------------------------------------------------------
-# The `recording:` section
-# ---------------------------------------------------------------------------------------------
-
-
-class RecordingConfig(BaseModel):
-    """``recording:``: what goes into the .rrd and how often."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    enabled: bool = Field(True, description="false: no recording at all (like --no-rerun)")
-    rate_hz: Annotated[float, Field(gt=0)] | Literal["full"] | None = Field(
-        None, description="recorded samples per second of simulated time; 'full' = every "
-        "recorded row; default: 500 Hz, lowered so that the file stays within max_values")
-    max_values: int = Field(1_500_000, ge=1, description="value budget of the automatic rate "
-                            "(about 26 bytes each: 1.5 M values is about 40 MB)")
-    signals: list[str] | None = Field(None, description="block.port glob patterns to record "
-                                      "(default: every signal the run records)")
-    variants: Literal["all"] | list[Annotated[int, Field(ge=0)]] | None = Field(
-        None, description="batch variants to record: indices or 'all' (default: up to "
-        "max_variants, evenly spread over the batch)")
-    max_variants: int = Field(8, ge=1, description="variants recorded by default in a batch")
-    chunk_rows: int = Field(4096, ge=1, description="recorded rows sent per chunk during a run")
-
-
-_FIELD_HINTS = {
-    "rate_hz": "give a positive number of samples per second, or \"full\"",
-    "variants": "give a list of variant indices or \"all\"",
-    "signals": "give a list of block.port patterns, e.g. [\"car.*\"]",
-}
-
-
-def recording_config(system: System) -> RecordingConfig:
-    """The validated ``recording:`` section of ``system`` (defaults when it has none)."""
-    return RecordingConfig.model_validate(system.recording or {})
-
-
-def _check_section(system: System, lines) -> None:
-    """Load check of ``recording:`` (its keys, values, signal patterns and variants)."""
-    if system.recording is None:
-        return
-    if not isinstance(system.recording, dict):
-        raise DiagramError("recording: must be a mapping", file=system.file, path="recording",
-                           line=lines.line(("recording",)), suggestion="e.g. recording: {rate_hz: 500}")
-    wording = Wording(owner="in recording:", model=RecordingConfig, known_label="keys",
-                      hints=tuple(_FIELD_HINTS.items()))
-    try:
-        cfg = RecordingConfig.model_validate(system.recording)
-    except ValidationError as e:
-        raise from_validation(e, system.recording, file=system.file, lines=lines, prefix=("recording",),
-                              wording=wording) from None
-    names = system.signal_names()
-    for j, pat in enumerate(cfg.signals or []):
-        if not fnmatch.filter(names, pat):
-            close = difflib.get_close_matches(pat, names, n=1)
-            raise DiagramError(f"recording.signals: pattern {pat!r} matches no signal", file=system.file,
-                               path=f"recording.signals[{j}]", line=lines.line(("recording", "signals", j)),
-                               suggestion=f"did you mean '{close[0]}'?" if close else
-                               "patterns are block.port globs, e.g. car.*")
-    for j, v in enumerate(cfg.variants if isinstance(cfg.variants, list) else []):
-        if v >= system.batch:
-            raise DiagramError(f"recording.variants: variant {v} does not exist (the batch has {system.batch})",
-                               file=system.file, path=f"recording.variants[{j}]",
-                               line=lines.line(("recording", "variants", j)),
-                               suggestion=f"use indices 0..{system.batch - 1}")
-
-
-register_section("recording", _check_section)
-
-
-# ---------------------------------------------------------------------------------------------
 # Helpers
 # ---------------------------------------------------------------------------------------------
 
@@ -173,75 +58,12 @@ def _escape(part: str) -> str:
     return rr.escape_entity_path_part(part)
 
 
-def pick_variants(batch: int, cfg: RecordingConfig) -> list[int]:
-    """The variants a recording holds: all of a small batch, else an even spread (or as asked)."""
-    if batch <= 1:
-        return [0]
-    if cfg.variants == "all":
-        return list(range(batch))
-    if isinstance(cfg.variants, list):
-        return sorted(set(cfg.variants))
-    if batch <= cfg.max_variants:
-        return list(range(batch))
-    return sorted({int(round(x)) for x in np.linspace(0, batch - 1, cfg.max_variants)})
-
-
-def row_stride(cfg: RecordingConfig, row_dt: float, rows: int, values_per_row: int) -> int:
-    """Every how many result rows one is recorded (1 = all)."""
-    if cfg.rate_hz == "full":
-        return 1
-    rate = AUTO_RATE_HZ if cfg.rate_hz is None else float(cfg.rate_hz)
-    stride = max(1, math.ceil(1.0 / (rate * row_dt) - 1e-9))
-    if cfg.rate_hz is None and values_per_row > 0:
-        budget_rows = max(1, cfg.max_values // values_per_row)
-        if math.ceil(rows / stride) > budget_rows:
-            stride = max(stride, math.ceil(rows / budget_rows))
-    return stride
-
-
-def rerun_binary() -> str:
-    """Path of the ``rerun`` executable shipped with rerun-sdk (not its Python wrapper)."""
-    try:
-        import rerun_cli  # noqa: PLC0415
-
-        exe = Path(rerun_cli.__file__).parent / ("rerun.exe" if os.name == "nt" else "rerun")
-        if exe.is_file():
-            return str(exe)
-    except ImportError:
-        pass
-    found = shutil.which("rerun")
-    if found:
-        return found
-    raise FileNotFoundError("the rerun executable (installed with rerun-sdk) was not found")
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _port_open(port: int) -> bool:
-    try:
-        with socket.create_connection(("127.0.0.1", port), timeout=0.2):
-            return True
-    except OSError:
-        return False
-
 
 def _safe_name(name: str) -> str:
     out = "".join(c if (c.isalnum() or c in "-_.") else "_" for c in name).strip(".")
     return out or "recording"
 
 
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    if isinstance(o, (set, tuple)):
-        return list(o)
-    return str(o)
 
 
 def _reason(e: BaseException) -> str:
@@ -291,25 +113,6 @@ class _Series:
     entity: str
     unit: str | None
     width: int
-
-
-@dataclass
-class _Proc:
-    popen: subprocess.Popen
-    log: Any
-    kind: str
-    ports: tuple[int, ...] = ()
-
-    def tail(self) -> str:
-        try:
-            self.log.seek(0)
-            text = self.log.read().decode(errors="replace")
-        except (OSError, ValueError):
-            return ""
-        lines = [ln for ln in text.splitlines() if ln.strip()]
-        if not lines:
-            return ""
-        return re.sub(r" at \S+\.rs:\d+:?", "", lines[-1])[-300:]  # drop Rust source locations
 
 
 class RerunRecorder:
@@ -621,7 +424,7 @@ class RerunRecorder:
         meta = self.meta()
         rec.log(f"{META_ROOT}/diagram", rr.TextDocument(self.system.source, media_type=rr.MediaType.TEXT),
                 static=True)
-        rec.log(f"{META_ROOT}/meta", rr.TextDocument(json.dumps(meta, indent=1, default=_json_default),
+        rec.log(f"{META_ROOT}/meta", rr.TextDocument(json.dumps(meta, indent=1, default=json_default),
                                                       media_type="application/json"), static=True)
         if self.system.batch > 1:
             keys = list(self.system.variants[0]) if self.system.variants else []
@@ -646,52 +449,20 @@ class RerunRecorder:
                 "rows_recorded": self.rows_recorded, "row_stride": self.stride,
                 "n_steps": int(res.n_steps), "wall_time_s": float(res.wall_time),
                 "stop_time": res.stop_time, "stop_block": res.stop_block, "stop_port": res.stop_port}
-        self._rec.log(f"{META_ROOT}/run", rr.TextDocument(json.dumps(info, default=_json_default),
+        self._rec.log(f"{META_ROOT}/run", rr.TextDocument(json.dumps(info, default=json_default),
                                                            media_type="application/json"), static=True)
 
     # -- viewers ------------------------------------------------------------------------------
     def _start_viewer(self) -> str | None:
-        """Start a native viewer or the web-viewer server on 127.0.0.1; its gRPC URL, or None."""
-        try:
-            exe = rerun_binary()
-        except FileNotFoundError as e:
-            self._warn(f"{e}; no viewer, the recording is saved to {self.path}")
+        """Start the viewer of ``mode`` (spawn or serve); its gRPC URL, or None (warned)."""
+        viewer = start_viewer(self.mode, self.path, self._warn)
+        if viewer is None:
             return None
-        grpc_port = _free_port()
-        log = tempfile.TemporaryFile()
-        if self.mode == "spawn":
-            if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-                self._warn(f"no display for the native viewer (DISPLAY is not set); open the recording "
-                           f"later with `rerun {self.path}`")
-                return None
-            cmd = [exe, "--bind", "127.0.0.1", "--port", str(grpc_port), "--expect-data-soon"]
-            popen = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=log,
-                                     start_new_session=True)  # the viewer outlives the run
-            ports: tuple[int, ...] = (grpc_port,)
-        else:
-            web_port = _free_port()
-            cmd = [exe, "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port),
-                   "--web-viewer-port", str(web_port)]
-            popen = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=log)
-            ports = (grpc_port, web_port)
-        proc = _Proc(popen, log, self.mode, ports)
-        deadline = time.monotonic() + 20.0
-        while not all(_port_open(p) for p in ports):
-            if popen.poll() is not None or time.monotonic() > deadline:
-                why = proc.tail() or (f"exit code {popen.returncode}" if popen.poll() is not None else "timeout")
-                if popen.poll() is None:
-                    popen.kill()
-                    popen.wait()
-                what = "native viewer" if self.mode == "spawn" else "web viewer"
-                self._warn(f"the {what} did not start ({why}); the recording is saved to {self.path}")
-                return None
-            time.sleep(0.05)
-        self._proc = proc
-        grpc_url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
-        if self.mode == "serve":
-            self.address = f"http://127.0.0.1:{ports[1]}/?url={quote(grpc_url, safe='')}"
+        self._proc = viewer.proc
+        if viewer.address is not None:
+            self.address = viewer.address
             atexit.register(self.close)
-        return grpc_url
+        return viewer.grpc_url
 
 
 def _rerun_version() -> str:
@@ -713,114 +484,3 @@ def make_recorder(system: System, out_dir: str | Path, mode: str = "file"):
 
 
 # ---------------------------------------------------------------------------------------------
-# Reading a recording back
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass
-class Recording:
-    """What :func:`read_recording` returns: the stored documents and every series."""
-
-    path: Path
-    meta: dict[str, Any]
-    diagram: str
-    run: dict[str, Any] | None
-    series: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
-    # entity -> (step, sim_time [ns], values of shape (n,) or (n, width)), sorted by step
-
-    def signal(self, name: str, variant: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """(step, values) of a signal by its public or internal name (of ``variant`` in a batch)."""
-        internal = self.meta.get("aliases", {}).get(name, name)
-        public = next((k for k, d in self.meta["signals"].items()
-                       if k == name or f"{d['block']}.{d['port']}" == internal), name)
-        ent = self.meta["signals"][public]["entities"][str(variant)]
-        steps, _t, vals = self.series[ent]
-        return steps, vals
-
-
-def read_recording(path: str | Path) -> Recording:
-    """Read a blockrun .rrd back with rerun's own reader."""
-    import pyarrow.compute as pc  # noqa: PLC0415
-    from rerun.chunk import RrdReader  # noqa: PLC0415
-
-    path = Path(path)
-    docs: dict[str, str] = {}
-    parts: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
-    for ch in RrdReader(str(path)).stream():
-        rb = ch.to_record_batch()
-        names = rb.schema.names
-        ent = str(ch.entity_path)
-        if ch.is_static:
-            if "TextDocument:text" in names:
-                docs[ent] = rb.column("TextDocument:text").to_pylist()[-1][-1]
-            continue
-        if "Scalars:scalars" not in names or "step" not in names:
-            continue
-        col = rb.column("Scalars:scalars")
-        lens = pc.list_value_length(col).to_numpy(zero_copy_only=False)
-        vals = pc.list_flatten(col).to_numpy(zero_copy_only=False)
-        steps = rb.column("step").to_numpy(zero_copy_only=False).astype(np.int64)
-        t = rb.column("sim_time").cast("int64").to_numpy(zero_copy_only=False)
-        width = int(lens[0]) if len(lens) else 1
-        parts.setdefault(ent, []).append((steps, t, vals.reshape(-1, width) if width > 1 else vals))
-    series = {}
-    for ent, ps in parts.items():
-        steps = np.concatenate([p[0] for p in ps])
-        order = np.argsort(steps, kind="stable")
-        series[ent] = (steps[order], np.concatenate([p[1] for p in ps])[order],
-                       np.concatenate([p[2] for p in ps])[order])
-    meta_key, diag_key, run_key = (f"/{META_ROOT}/{k}" for k in ("meta", "diagram", "run"))
-    if meta_key not in docs:
-        raise ValueError(f"{path} is not a blockrun recording (no /{META_ROOT}/meta)")
-    return Recording(path=path, meta=json.loads(docs[meta_key]), diagram=docs.get(diag_key, ""),
-                     run=json.loads(docs[run_key]) if run_key in docs else None, series=series)
-
-
-def _unpack_sources(meta: dict[str, Any], root: Path) -> Path:
-    """Write the stored YAML files under ``root`` keeping their relative layout; the main file."""
-    labels = dict(meta["sources"])
-    main = meta["file"]
-
-    def rel(label: str) -> PurePosixPath:
-        p = PurePosixPath(label.replace("\\", "/"))
-        return PurePosixPath(*p.parts[1:]) if p.is_absolute() else p
-
-    up = 0
-    for lab in labels:
-        parts = rel(lab).parts
-        depth = 0
-        for part in parts:
-            depth = depth - 1 if part == ".." else depth + 1
-            up = max(up, -depth)
-    base = root.joinpath(*(["_"] * up))
-    written = {}
-    for lab, text in labels.items():
-        norm = posixpath.normpath(str(rel(lab)))
-        dest = base / norm
-        if lab == main and not norm.endswith((".yaml", ".yml")):
-            dest = base / "_main.yaml"
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        dest.write_text(text)
-        written[lab] = dest
-    return written[main]
-
-
-def load_recorded(path: str | Path, workdir: str | Path | None = None) -> System:
-    """Rebuild the diagram of a recording from the file alone (its YAML files, the resolved
-    parameters and the run settings stored in it), ready for :func:`runner.api.simulate`.
-
-    Blocks from plugin modules (``--blocks``) must be importable as they were.
-    """
-    from .diagram import load  # noqa: PLC0415
-
-    rec = read_recording(path)
-    meta = rec.meta
-    root = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix="blockrun-recorded-"))
-    main = _unpack_sources(meta, root)
-    sets: dict[str, Any] = {f"sim.{k}": v for k, v in meta["sim"].items()}
-    for blk, per_variant in meta["params"].items():
-        swept = {k.rpartition(".")[2] for var in meta["variants"] for k in var if k.rpartition(".")[0] == blk}
-        for k, v in per_variant[0].items():
-            if k not in swept:
-                sets[f"{blk}.{k}"] = v
-    return load(main, sets=sets, label=meta["file"])
