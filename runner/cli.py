@@ -245,14 +245,9 @@ def cmd_run(args) -> int:
     except OSError as e:
         print(f"error: cannot save results to {out}: {e.strerror}", file=sys.stderr)
         return 1
-    extras: list[str] = []
-    metrics_table = ""
-    try:
-        from .report import after_run  # metrics and plots, when the diagram asks for them
+    from .report import after_run  # the signal table and views PNG, and the registered reports
 
-        metrics_table, extras = after_run(system, res, out, plots=not args.no_plots)
-    except ImportError:
-        pass
+    table, extras = after_run(system, res, out, npz, plots=not args.no_plots)
     if recorder is not None:
         rec_error = rec_error or getattr(recorder, "error", None)
         if getattr(recorder, "path", None) and not rec_error:
@@ -262,7 +257,7 @@ def cmd_run(args) -> int:
     if rec_error:
         extras.append(f"recording not written: {rec_error}")
     if not args.quiet:
-        print(summary(system, comp, res, npz, extras, metrics_table))
+        print(summary(system, comp, res, npz, extras, table))
     if recorder is not None and hasattr(recorder, "wait"):
         recorder.wait()
     if res.status != "ok":
@@ -276,9 +271,8 @@ def _short(v) -> str:
     return f"{v:.6g}" if isinstance(v, float) else repr(v)
 
 
-def summary(system, comp, res, npz, extras, metrics_table: str) -> str:
-    import numpy as np
-
+def summary(system, comp, res, npz, extras, table: str) -> str:
+    """The one-screen summary: the run line, the variants, the report's table, the files."""
     lines = []
     steps = max(res.n_steps, 1)
     us = 1e6 * res.wall_time / steps
@@ -297,26 +291,7 @@ def summary(system, comp, res, npz, extras, metrics_table: str) -> str:
             lines.append(f"    {i:3d}  " + "  ".join(f"{k}={_short(v[k])}" for k in keys))
         if len(system.variants) > 20:
             lines.append(f"    ... {len(system.variants) - 20} more")
-    if metrics_table:
-        lines.append(metrics_table)
-    else:
-        lines.append(f"  {'signal':32s} {'min':>11s} {'max':>11s} {'rms':>11s}")
-        shown = 0
-        for name, arr in res.signals.items():
-            if shown >= 12:
-                lines.append(f"  ... {len(res.signals) - shown} more in {npz}")
-                break
-            a = arr[:, 0] if arr.ndim >= 2 else arr
-            if a.size == 0:
-                continue
-            fin = a[np.isfinite(a)]
-            if fin.size == 0:
-                continue
-            with np.errstate(all="ignore"):
-                rms = float(np.sqrt(np.mean(np.square(fin / max(1.0, float(np.max(np.abs(fin))))))))
-                rms *= max(1.0, float(np.max(np.abs(fin))))
-            lines.append(f"  {name:32s} {fin.min():11.4g} {fin.max():11.4g} {rms:11.4g}")
-            shown += 1
+    lines.append(table)
     lines.append(f"  results: {npz}")
     lines.extend(f"  {e}" for e in extras)
     return "\n".join(lines)

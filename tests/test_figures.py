@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import yaml
 
-from runner import report
+from blocks import quarter_car_report as report
 from runner.api import load, simulate
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"

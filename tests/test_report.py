@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from runner import report
+from blocks import quarter_car_report as report
 from runner.api import load, simulate
 from runner.cli import main
 from runner.errors import DiagramError
@@ -274,3 +274,27 @@ def test_a_reversed_metrics_window_is_a_diagram_error(tmp_path):
     with pytest.raises(DiagramError) as ei:
         load(bad)
     assert "metrics.windows.before" in ei.value.path and "must be below" in str(ei.value)
+
+
+def test_generic_report_draws_any_diagram_and_tables_its_signals(tmp_path):
+    """A diagram without a car gets a PNG of its views (or of its blocks) and a signal table."""
+    from runner import report as generic
+
+    d = {"name": "plain", "sim": {"t_end": 1.0, "dt": 0.01},
+         "blocks": {"s": {"type": "sine"}, "g": {"type": "gain", "params": {"k": 2.0}}},
+         "connections": [{"from": "s.y", "to": "g.u"}],
+         "views": [{"name": "gain", "signals": ["g.*"]}]}
+    for views in (True, False):
+        dd = dict(d) if views else {k: v for k, v in d.items() if k != "views"}
+        system = load(dd)
+        res = simulate(system)
+        out = tmp_path / ("views" if views else "blocks")
+        table, lines = generic.after_run(system, res, out, out / "results.npz")
+        png = out / "plain_views.png"
+        assert f"plot: {png}" in lines and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        row = next(ln.split() for ln in table.splitlines() if ln.split()[:1] == ["g.y"])
+        # y = 2 sin(2 pi t) on [0, 1]: min -2, max 2, RMS 2 / sqrt(2) (sampled at 101 points)
+        t = np.linspace(0.0, 1.0, 101)
+        y = 2.0 * np.sin(2 * np.pi * t)
+        assert [float(v) for v in row[1:]] == pytest.approx([y.min(), y.max(), np.sqrt(np.mean(y * y))], rel=1e-3)
+        assert not (out / "metrics.json").exists()  # no car, no metrics: section: no quarter-car report
