@@ -312,36 +312,15 @@ def compute_metrics(system: System, res) -> dict[str, Any]:
     for vi in range(B):
         v: dict[str, Any] = {"index": vi, "params": dict(system.variants[vi]) if vi < len(system.variants) else {},
                              "seed": int(system.variant_seeds[vi]) if vi < len(system.variant_seeds) else None,
-                             "cars": {}, "change": {}, "stats": {}}
-        for car, sig in car_data.items():
-            vals: dict[str, float] = {}
-            if m.any():
-                if "zs_ddot" in sig:
-                    vals["acc_rms"] = float(rms(sig["zs_ddot"][m, vi]))
-                if "deflection" in sig:
-                    d = sig["deflection"][m, vi]
-                    vals["defl_rms"] = float(rms(d))
-                    vals["defl_peak"] = float(np.max(np.abs(d)))
-                if "tire_force" in sig:
-                    vals["tire_rms"] = float(rms(sig["tire_force"][m, vi]))
-                    pv = system.block_params[car][vi]
-                    vals["load_ratio"] = vals["tire_rms"] / ((float(pv.ms) + float(pv.mus)) * G)
-            v["cars"][car] = vals
+                             "cars": {car: _car_measures(system, car, sig, m, vi) for car, sig in car_data.items()},
+                             "change": {}, "stats": {}}
         if baseline and baseline in v["cars"]:
             ref = v["cars"][baseline]
             for car in cars:
                 v["change"][car] = {k: _change(val, ref[k]) for k, val in v["cars"].get(car, {}).items()
                                     if k in ref}
         if alpha_a is not None and m.any():
-            a = alpha_a[:, vi]
-            am = a[m]
-            v["alpha"] = {"min": float(am.min()), "max": float(am.max()), "mean": float(am.mean()),
-                          "windows": {}}
-            for wname, w in spec.windows.items():
-                wm = _mask(t, w)
-                v["alpha"]["windows"][wname] = float(a[wm].mean()) if wm.any() else None
-                if not wm.any() and vi == 0:
-                    notes.append(f"window {wname} {list(w)} holds no samples")
+            v["alpha"] = _alpha_measures(alpha_a[:, vi], t, m, spec, notes if vi == 0 else [])
         for name, st in spec.stats.items():
             a = stats_a.get(name)
             if a is None:
@@ -353,15 +332,52 @@ def compute_metrics(system: System, res) -> dict[str, Any]:
         out["variants"].append(v)
 
     if spec.fit is not None and B >= 2:
-        x = [vv["params"].get(spec.fit.x) for vv in out["variants"]]
-        for yname in spec.fit.y:
-            y = [vv["stats"].get(yname) for vv in out["variants"]]
-            if any(val is None for val in x + y):
-                notes.append(f"fit of {yname}: values missing")
-                continue
-            fit = linear_fit(np.asarray(x, float), np.asarray(y, float))
-            fit.update({"x": spec.fit.x, "y": yname, "xs": [float(a) for a in x], "ys": [float(a) for a in y]})
-            out["fit"][yname] = fit
+        out["fit"] = _fits(spec.fit, out["variants"], notes)
+    return out
+
+
+def _car_measures(system: System, car: str, sig: dict[str, np.ndarray], m: np.ndarray, vi: int) -> dict[str, float]:
+    """The measures of one car in one variant over the window mask ``m``."""
+    vals: dict[str, float] = {}
+    if not m.any():
+        return vals
+    if "zs_ddot" in sig:
+        vals["acc_rms"] = float(rms(sig["zs_ddot"][m, vi]))
+    if "deflection" in sig:
+        d = sig["deflection"][m, vi]
+        vals["defl_rms"] = float(rms(d))
+        vals["defl_peak"] = float(np.max(np.abs(d)))
+    if "tire_force" in sig:
+        vals["tire_rms"] = float(rms(sig["tire_force"][m, vi]))
+        pv = system.block_params[car][vi]
+        vals["load_ratio"] = vals["tire_rms"] / ((float(pv.ms) + float(pv.mus)) * G)
+    return vals
+
+
+def _alpha_measures(a: np.ndarray, t: np.ndarray, m: np.ndarray, spec: MetricsSpec, notes: list[str]) -> dict:
+    """Range and mean of alpha over the window, and its mean in each named window."""
+    am = a[m]
+    out = {"min": float(am.min()), "max": float(am.max()), "mean": float(am.mean()), "windows": {}}
+    for wname, w in spec.windows.items():
+        wm = _mask(t, w)
+        out["windows"][wname] = float(a[wm].mean()) if wm.any() else None
+        if not wm.any():
+            notes.append(f"window {wname} {list(w)} holds no samples")
+    return out
+
+
+def _fits(fit_spec: FitSpec, variants: list[dict], notes: list[str]) -> dict[str, dict]:
+    """A linear fit of each named statistic against the swept parameter."""
+    out = {}
+    x = [vv["params"].get(fit_spec.x) for vv in variants]
+    for yname in fit_spec.y:
+        y = [vv["stats"].get(yname) for vv in variants]
+        if any(val is None for val in x + y):
+            notes.append(f"fit of {yname}: values missing")
+            continue
+        fit = linear_fit(np.asarray(x, float), np.asarray(y, float))
+        fit.update({"x": fit_spec.x, "y": yname, "xs": [float(a) for a in x], "ys": [float(a) for a in y]})
+        out[yname] = fit
     return out
 
 
@@ -503,6 +519,77 @@ def _plot_kind(system: System, metrics: dict[str, Any]) -> str:
     return "none"
 
 
+def _paper_figure(plt, res, metrics: dict[str, Any], t: np.ndarray, title: str):
+    """The paper's layout: acceleration, deflection and alpha; baseline blue, controlled red."""
+    base, cars, alpha = metrics["baseline"], metrics["cars"], metrics["alpha"]
+    rows = [("zs_ddot", "body acceleration\n$\\ddot z_s$ [m/s$^2$]"), ("deflection", "deflection\n$z_s - z_{us}$ [m]")]
+    n_rows = len(rows) + (1 if alpha and alpha in res else 0)
+    fig, axes = plt.subplots(n_rows, 1, figsize=(9, 2.3 * n_rows + 0.6), sharex=True)
+    axes = np.atleast_1d(axes)
+    vi = 0
+    for ax, (port, label) in zip(axes, rows):
+        if base and f"{base}.{port}" in res:
+            ax.plot(t, res[f"{base}.{port}"][:, vi], color=PASSIVE_COLOR, lw=0.8, label="passive" if base == "passive" else f"passive ({base})")
+        for j, car in enumerate(cars):
+            if f"{car}.{port}" in res:
+                ax.plot(t, res[f"{car}.{port}"][:, vi], color=ADAPTIVE_COLOR if j == 0 else f"C{j + 2}",
+                        lw=0.8, label="adaptive ADRC" if car == "car" else f"adaptive ADRC ({car})")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        _clip_runaway(ax, res, base, cars, port, vi)
+    axes[0].legend(loc="upper right", fontsize=8, ncol=2)
+    if n_rows > len(rows):
+        ax = axes[-1]
+        ax.plot(t, res[alpha][:, vi], color=ADAPTIVE_COLOR, lw=1.0)
+        ax.set_ylabel("$\\alpha$")
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    v0 = metrics["variants"][0] if metrics["variants"] else None
+    if v0 and base and cars and v0["change"].get(cars[0]):
+        ch = v0["change"][cars[0]]
+        fmt = lambda k: _pct_short(ch.get(k))  # noqa: E731
+        title += f"   RMS acc {fmt('acc_rms')}, RMS defl {fmt('defl_rms')} vs passive"
+    if res.batch > 1:
+        title += f"   (variant 0 of {res.batch})"
+    return fig, title
+
+
+def _sweep_figure(plt, system: System, res, metrics: dict[str, Any], t: np.ndarray):
+    """A fitted sweep: the statistic's signal per variant, and the statistic against the parameter."""
+    fits = metrics.get("fit", {})
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    spec = MetricsSpec.model_validate(system.metrics or {})
+    first = next(iter(fits.values()), None)
+    sig = spec.stats[first["y"]].signal if first else None
+    ax = axes[0]
+    if sig and sig in res:
+        a = res[sig]
+        cmap = plt.get_cmap("viridis")
+        for vi in range(a.shape[1]):
+            xv = metrics["variants"][vi]["params"].get(first["x"])
+            ax.plot(t, a[:, vi], lw=0.8, color=cmap(vi / max(1, a.shape[1] - 1)),
+                    label=f"{first['x'].split('.')[-1]} = {xv:.3g}")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(sig)
+        ax.legend(fontsize=7, ncol=2)
+        ax.grid(alpha=0.3)
+    ax = axes[1]
+    for j, (yname, fit) in enumerate(fits.items()):
+        xs, ys = np.asarray(fit["xs"]), np.asarray(fit["ys"])
+        ax.plot(xs, ys, "o", color=f"C{j}", label=f"{yname}")
+        xx = np.linspace(0.0, xs.max() * 1.05, 50)
+        ax.plot(xx, fit["slope"] * xx + fit["intercept"], "-", color=f"C{j}", lw=0.8,
+                label=f"fit: R$^2$ = {fit['r2']:.4f}")
+    if first:
+        ax.set_xlabel(first["x"])
+    if first:
+        ax.set_ylabel(f"statistic of {sig}")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
 def write_plots(system: System, res, metrics: dict[str, Any], out_dir: str | Path) -> list[Path]:
     """PNGs in ``out_dir``: the paper's layout (acceleration, deflection, alpha; baseline blue,
     controlled red) and, for fitted sweeps, the statistic against the swept parameter."""
@@ -514,77 +601,15 @@ def write_plots(system: System, res, metrics: dict[str, Any], out_dir: str | Pat
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     kind = _plot_kind(system, metrics)
-    paths: list[Path] = []
     if kind == "none":
-        return paths
+        return []
     t = np.asarray(res.t)
-    base, cars, alpha = metrics["baseline"], metrics["cars"], metrics["alpha"]
     title = system.name + (f" ({res.status}: stopped at t = {t[-1]:.3g} s)" if res.status != "ok" else "")
     if kind == "paper":
-        rows = [("zs_ddot", "body acceleration\n$\\ddot z_s$ [m/s$^2$]"), ("deflection", "deflection\n$z_s - z_{us}$ [m]")]
-        n_rows = len(rows) + (1 if alpha and alpha in res else 0)
-        fig, axes = plt.subplots(n_rows, 1, figsize=(9, 2.3 * n_rows + 0.6), sharex=True)
-        axes = np.atleast_1d(axes)
-        vi = 0
-        for ax, (port, label) in zip(axes, rows):
-            if base and f"{base}.{port}" in res:
-                ax.plot(t, res[f"{base}.{port}"][:, vi], color=PASSIVE_COLOR, lw=0.8, label="passive" if base == "passive" else f"passive ({base})")
-            for j, car in enumerate(cars):
-                if f"{car}.{port}" in res:
-                    ax.plot(t, res[f"{car}.{port}"][:, vi], color=ADAPTIVE_COLOR if j == 0 else f"C{j + 2}",
-                            lw=0.8, label="adaptive ADRC" if car == "car" else f"adaptive ADRC ({car})")
-            ax.set_ylabel(label)
-            ax.grid(alpha=0.3)
-            _clip_runaway(ax, res, base, cars, port, vi)
-        axes[0].legend(loc="upper right", fontsize=8, ncol=2)
-        if n_rows > len(rows):
-            ax = axes[-1]
-            ax.plot(t, res[alpha][:, vi], color=ADAPTIVE_COLOR, lw=1.0)
-            ax.set_ylabel("$\\alpha$")
-            ax.set_ylim(-0.05, 1.05)
-            ax.grid(alpha=0.3)
-        axes[-1].set_xlabel("t [s]")
-        v0 = metrics["variants"][0] if metrics["variants"] else None
-        if v0 and base and cars and v0["change"].get(cars[0]):
-            ch = v0["change"][cars[0]]
-            fmt = lambda k: _pct_short(ch.get(k))  # noqa: E731
-            title += f"   RMS acc {fmt('acc_rms')}, RMS defl {fmt('defl_rms')} vs passive"
-        if res.batch > 1:
-            title += f"   (variant 0 of {res.batch})"
-        paths.append(save_figure(fig, title, out / f"{system.name}.png"))
-    elif kind == "sweep":
-        fits = metrics.get("fit", {})
-        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-        spec = MetricsSpec.model_validate(system.metrics or {})
-        first = next(iter(fits.values()), None)
-        sig = spec.stats[first["y"]].signal if first else None
-        ax = axes[0]
-        if sig and sig in res:
-            a = res[sig]
-            cmap = plt.get_cmap("viridis")
-            for vi in range(a.shape[1]):
-                xv = metrics["variants"][vi]["params"].get(first["x"])
-                ax.plot(t, a[:, vi], lw=0.8, color=cmap(vi / max(1, a.shape[1] - 1)),
-                        label=f"{first['x'].split('.')[-1]} = {xv:.3g}")
-            ax.set_xlabel("t [s]")
-            ax.set_ylabel(sig)
-            ax.legend(fontsize=7, ncol=2)
-            ax.grid(alpha=0.3)
-        ax = axes[1]
-        for j, (yname, fit) in enumerate(fits.items()):
-            xs, ys = np.asarray(fit["xs"]), np.asarray(fit["ys"])
-            ax.plot(xs, ys, "o", color=f"C{j}", label=f"{yname}")
-            xx = np.linspace(0.0, xs.max() * 1.05, 50)
-            ax.plot(xx, fit["slope"] * xx + fit["intercept"], "-", color=f"C{j}", lw=0.8,
-                    label=f"fit: R$^2$ = {fit['r2']:.4f}")
-        if first:
-            ax.set_xlabel(first["x"])
-        if first:
-            ax.set_ylabel(f"statistic of {sig}")
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
-        paths.append(save_figure(fig, title, out / f"{system.name}.png"))
-    return paths
+        fig, title = _paper_figure(plt, res, metrics, t, title)
+    else:
+        fig = _sweep_figure(plt, system, res, metrics, t)
+    return [save_figure(fig, title, out / f"{system.name}.png")]
 
 
 # ---------------------------------------------------------------------------------------------
