@@ -20,12 +20,6 @@ class DiagramError(BlockrunError):
         self.suggestion, self.line = suggestion, line
         super().__init__(self.__str__())
 
-    def located(self, file: str | None = None, line: int | None = None, prefix: str = "") -> "DiagramError":
-        """A copy with the file/line filled in and the YAML path prefixed (for subsystems)."""
-        path = f"{prefix}.{self.path}" if prefix and self.path else (prefix or self.path)
-        return DiagramError(self.message, file=self.file or file, path=path,
-                            suggestion=self.suggestion, line=self.line if self.line is not None else line)
-
     def __str__(self) -> str:
         where = self.file or "<diagram>"
         if self.line is not None:

@@ -20,9 +20,9 @@ import re
 from pathlib import Path
 
 import pytest
+import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-import yaml
 
 from runner.block import registry
 from runner.diagram import System, load

@@ -30,13 +30,18 @@ from runner.cli import main
 from runner.engine import compile_system, run
 from runner.errors import DiagramError
 from runner.recording import (
-    NullRecorder, RecordingConfig, load_recorded, make_recorder, pick_variants,
-    read_recording, rerun_binary, row_stride,
+    NullRecorder,
+    RecordingConfig,
+    load_recorded,
+    make_recorder,
+    pick_variants,
+    read_recording,
+    rerun_binary,
+    row_stride,
 )
 
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
-
 
 # ---------------------------------------------------------------------------------------------
 # Fixtures: no telemetry, strict mode

@@ -9,7 +9,6 @@ from pydantic import ValidationError
 from runner.api import simulate
 from runner.testing import as_batch, der, make, namespace, out
 
-
 B0 = 0.0279
 
 

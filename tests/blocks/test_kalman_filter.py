@@ -10,7 +10,6 @@ from blocks.kalman import kalman_gain
 from runner.api import simulate
 from runner.testing import as_batch, make, namespace, out, upd, x0
 
-
 TS = 1e-3
 
 

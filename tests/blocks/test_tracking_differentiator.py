@@ -7,7 +7,7 @@ import pytest
 from pydantic import ValidationError
 
 from runner.api import simulate
-from runner.block import EVERY_STEP, get_block_class
+from runner.block import EVERY_STEP
 from runner.testing import as_batch, der, make, namespace, out, upd, x0
 
 
