@@ -54,9 +54,19 @@ def blockrun_once(out_dir: Path, record: bool = True):
     after_run(system, res, out_dir, plots=True)
     t3 = time.perf_counter()
     rec_path = getattr(recorder, "path", None)
-    return res, system, {"load+compile": t1 - t0, "run": t2 - t1, "report": t3 - t2, "total": t3 - t0,
-                         "engine_wall": res.wall_time, "rrd": rec_path,
-                         "rrd_error": getattr(recorder, "error", None)}
+    return (
+        res,
+        system,
+        {
+            "load+compile": t1 - t0,
+            "run": t2 - t1,
+            "report": t3 - t2,
+            "total": t3 - t0,
+            "engine_wall": res.wall_time,
+            "rrd": rec_path,
+            "rrd_error": getattr(recorder, "error", None),
+        },
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -97,8 +107,8 @@ def hand_loop(system):
     F = np.array([[1, Ts, 0, 0], [0, 1, 0, 0], [0, 0, 1, Ts], [0, 0, 0, 1.0]])
     Gm = np.array([[Ts * Ts / 2, 0], [Ts, 0], [0, Ts * Ts / 2], [0, Ts]])
     H = np.array([[1.0, 0, -1, 0], [0, 0, 1, 0]])
-    Q = Gm @ np.diag([kf.sigma_acc_s ** 2, kf.sigma_acc_us ** 2]) @ Gm.T
-    R = np.diag([kf.sigma_defl ** 2, kf.sigma_pseudo ** 2])
+    Q = Gm @ np.diag([kf.sigma_acc_s**2, kf.sigma_acc_us**2]) @ Gm.T
+    R = np.diag([kf.sigma_defl**2, kf.sigma_pseudo**2])
     I4 = np.eye(4)
     xh, Pk = np.zeros(4), kf.p0 * np.eye(4)
     # ADRC
@@ -106,10 +116,10 @@ def hand_loop(system):
     r_td, h_td = td.r, (td.h or h)
     h0 = td.h0 or h_td
     w = eso.w
-    be1, be2, be3 = eso.beta1 or 30 * w, eso.beta2 or 15 * w * w, eso.beta3 or 85 * w ** 3
+    be1, be2, be3 = eso.beta1 or 30 * w, eso.beta2 or 15 * w * w, eso.beta3 or 85 * w**3
     b0e, dl = eso.b0, eso.delta
-    k2, k3 = dl ** -0.5, dl ** -0.75
-    kp, kd = nl.kp or nl.w ** 2, nl.kd or 2 * nl.w
+    k2, k3 = dl**-0.5, dl**-0.75
+    kp, kd = nl.kp or nl.w**2, nl.kd or 2 * nl.w
     g1, g2, eta = nl.gamma1, nl.gamma2, nl.eta
     n1, n2 = eta ** (g1 - 1), eta ** (g2 - 1)
     b0d = drs.b0
@@ -124,7 +134,7 @@ def hand_loop(system):
 
     def fal(e, a, d, s):
         ae = abs(e)
-        return e * s if ae <= d else ae ** a * sign(e)
+        return e * s if ae <= d else ae**a * sign(e)
 
     def fhan(x1, x2):
         d = r_td * h0 * h0
@@ -150,8 +160,12 @@ def hand_loop(system):
         rng = np.random.Generator(np.random.PCG64(stream_seed(sim.seed, path, own)))
         return rng.standard_normal(N + 1).tolist()
 
-    Nq, N1, N2, N3 = stream("iso", iso.seed), stream("ctrl.acc_s", s1.seed), stream("ctrl.acc_us", s2.seed), \
-        stream("ctrl.pot", s3.seed)
+    Nq, N1, N2, N3 = (
+        stream("iso", iso.seed),
+        stream("ctrl.acc_s", s1.seed),
+        stream("ctrl.acc_us", s2.seed),
+        stream("ctrl.pot", s3.seed),
+    )
 
     def cont(X, zr, kfo, v1, v2):
         """Outputs needed by the derivatives, and the derivatives, at one stage."""
@@ -176,12 +190,25 @@ def hand_loop(system):
         vv = sign(rr) * math.sqrt(abs(rr))
         # passive car
         pfs = pKs * (pzs - pzus) + pCs * (pvs - pvus)
-        dX = (vs, (-fs + force) / ms, vus, (fs - ft - force) / mus,
-              -bh * dP - ah * Ap * (vs - vus) + gh * xsp * vv, (-xsp + Kv * uv) / tau,
-              (r - zl) / tau_c,
-              pvs, -pfs / pms, pvus, (pfs - pKus * (pzus - zr)) / pmus,
-              z2 - be1 * e, z3 - be2 * fal(e, 0.5, dl, k2) + b0e * u, -be3 * fal(e, 0.25, dl, k3),
-              ly_dot, wc * (-sq2 * e1 - e2 + adot), wc * e1)
+        dX = (
+            vs,
+            (-fs + force) / ms,
+            vus,
+            (fs - ft - force) / mus,
+            -bh * dP - ah * Ap * (vs - vus) + gh * xsp * vv,
+            (-xsp + Kv * uv) / tau,
+            (r - zl) / tau_c,
+            pvs,
+            -pfs / pms,
+            pvus,
+            (pfs - pKus * (pzus - zr)) / pmus,
+            z2 - be1 * e,
+            z3 - be2 * fal(e, 0.5, dl, k2) + b0e * u,
+            -be3 * fal(e, 0.25, dl, k3),
+            ly_dot,
+            wc * (-sq2 * e1 - e2 + adot),
+            wc * e1,
+        )
         return dX, (alpha, y, e, u0, u, ly_dot, adot, uv, r, force, fs, ft, pfs)
 
     X = [0.0] * 17
@@ -194,7 +221,14 @@ def hand_loop(system):
         bz, bzd = bump(t)
         zr = q + bz
         if k % per == 0:  # the filter's outputs change at its hits only
-            kfo = (float(xh[0]), float(xh[1]), float(xh[2]), float(xh[3]), math.sqrt(Pk[0, 0]), math.sqrt(Pk[2, 2]))
+            kfo = (
+                float(xh[0]),
+                float(xh[1]),
+                float(xh[2]),
+                float(xh[3]),
+                math.sqrt(Pk[0, 0]),
+                math.sqrt(Pk[2, 2]),
+            )
         dX1, o = cont(X, zr, kfo, v1, v2)
         alpha, y, e, u0, u, ly_dot, adot, uv, r, force, fs, ft, pfs = o
         zs, vs, zus, vus, dP, xsp, zl, pzs, pvs, pzus, pvus, z1, z2, z3, ly, e1, e2 = X
@@ -202,12 +236,55 @@ def hand_loop(system):
         m1 = zs_dd + s1.bias + s1.std * N1[k]
         m2 = zus_dd + s2.bias + s2.std * N2[k]
         m3 = (zs - zus) + s3.bias + s3.std * N3[k]
-        rows[k] = (q, bz, bzd, zr,
-                   zs, vs, zus, vus, zs_dd, zus_dd, zs - zus, vs - vus, ft, dP, xsp, force,
-                   uv, u - force,
-                   pzs, pvs, pzus, pvus, dX1[8], dX1[10], pzs - pzus, pvs - pvus, pKus * (pzus - zr),
-                   0.0, m1, m2, m3, *kfo, y, v0, v1, v2, z1, z2, z3, -be3 * fal(e, 0.25, dl, k3),
-                   u0, u, ly, ly_dot, adot, e2 - thr, alpha)
+        rows[k] = (
+            q,
+            bz,
+            bzd,
+            zr,
+            zs,
+            vs,
+            zus,
+            vus,
+            zs_dd,
+            zus_dd,
+            zs - zus,
+            vs - vus,
+            ft,
+            dP,
+            xsp,
+            force,
+            uv,
+            u - force,
+            pzs,
+            pvs,
+            pzus,
+            pvus,
+            dX1[8],
+            dX1[10],
+            pzs - pzus,
+            pvs - pvus,
+            pKus * (pzus - zr),
+            0.0,
+            m1,
+            m2,
+            m3,
+            *kfo,
+            y,
+            v0,
+            v1,
+            v2,
+            z1,
+            z2,
+            z3,
+            -be3 * fal(e, 0.25, dl, k3),
+            u0,
+            u,
+            ly,
+            ly_dot,
+            adot,
+            e2 - thr,
+            alpha,
+        )
         if k == N:
             break
         # discrete updates at t (stage-0 inputs), committed after the continuous step
@@ -237,15 +314,60 @@ def hand_loop(system):
     return np.arange(N + 1) * h, rows
 
 
-HAND_NAMES = ["iso.zr", "bumps.zr", "bumps.zr_dot", "road.y",
-              "car.zs", "car.zs_dot", "car.zus", "car.zus_dot", "car.zs_ddot", "car.zus_ddot", "car.deflection",
-              "car.deflection_rate", "car.tire_force", "car.dP", "car.x_sp", "car.force", "loop.u", "loop.error",
-              "passive.zs", "passive.zs_dot", "passive.zus", "passive.zus_dot", "passive.zs_ddot",
-              "passive.zus_ddot", "passive.deflection", "passive.deflection_rate", "passive.tire_force", "u0.y",
-              "ctrl.acc_s.m", "ctrl.acc_us.m", "ctrl.pot.m", "ctrl.kf.zs", "ctrl.kf.zs_dot", "ctrl.kf.zus",
-              "ctrl.kf.zus_dot", "ctrl.kf.zs_std", "ctrl.kf.zus_std", "ctrl.y.y", "ctrl.ref.y", "ctrl.td.v1",
-              "ctrl.td.v2", "ctrl.eso.z1", "ctrl.eso.z2", "ctrl.eso.z3", "ctrl.eso.z3_dot", "ctrl.nlsef.u0",
-              "ctrl.drs.u", "ctrl.lpf.y", "ctrl.lpf.y_dot", "ctrl.mit.alpha_dot", "ctrl.env.y", "ctrl.sat.y"]
+HAND_NAMES = [
+    "iso.zr",
+    "bumps.zr",
+    "bumps.zr_dot",
+    "road.y",
+    "car.zs",
+    "car.zs_dot",
+    "car.zus",
+    "car.zus_dot",
+    "car.zs_ddot",
+    "car.zus_ddot",
+    "car.deflection",
+    "car.deflection_rate",
+    "car.tire_force",
+    "car.dP",
+    "car.x_sp",
+    "car.force",
+    "loop.u",
+    "loop.error",
+    "passive.zs",
+    "passive.zs_dot",
+    "passive.zus",
+    "passive.zus_dot",
+    "passive.zs_ddot",
+    "passive.zus_ddot",
+    "passive.deflection",
+    "passive.deflection_rate",
+    "passive.tire_force",
+    "u0.y",
+    "ctrl.acc_s.m",
+    "ctrl.acc_us.m",
+    "ctrl.pot.m",
+    "ctrl.kf.zs",
+    "ctrl.kf.zs_dot",
+    "ctrl.kf.zus",
+    "ctrl.kf.zus_dot",
+    "ctrl.kf.zs_std",
+    "ctrl.kf.zus_std",
+    "ctrl.y.y",
+    "ctrl.ref.y",
+    "ctrl.td.v1",
+    "ctrl.td.v2",
+    "ctrl.eso.z1",
+    "ctrl.eso.z2",
+    "ctrl.eso.z3",
+    "ctrl.eso.z3_dot",
+    "ctrl.nlsef.u0",
+    "ctrl.drs.u",
+    "ctrl.lpf.y",
+    "ctrl.lpf.y_dot",
+    "ctrl.mit.alpha_dot",
+    "ctrl.env.y",
+    "ctrl.sat.y",
+]
 
 
 def main(argv=None) -> int:
@@ -253,8 +375,10 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-hand", action="store_true", help="skip the hand-written loop")
     args = ap.parse_args(argv)
-    print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
-          f"{os.cpu_count()} cpu(s); diagram {DIAGRAM.name}")
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
+        f"{os.cpu_count()} cpu(s); diagram {DIAGRAM.name}"
+    )
     best = None
     best_norec = None
     with tempfile.TemporaryDirectory() as tmp:
@@ -271,9 +395,13 @@ def main(argv=None) -> int:
         size = Path(rrd).stat().st_size / 1e6 if rrd and Path(rrd).exists() else float("nan")
         print(f"blockrun fig9 ({res.status}): {n} steps, {len(res.signals)} signals recorded")
         print(f"  load + compile        {times['load+compile']:8.3f} s")
-        print(f"  run + rerun recording {times['run']:8.3f} s   {1e6 * times['run'] / n:7.2f} us/step"
-              f"   (recording {size:.1f} MB{'; ' + str(times['rrd_error']) if times['rrd_error'] else ''})")
-        print(f"  run, no recording     {best_norec['run']:8.3f} s   {1e6 * best_norec['run'] / n:7.2f} us/step")
+        print(
+            f"  run + rerun recording {times['run']:8.3f} s   {1e6 * times['run'] / n:7.2f} us/step"
+            f"   (recording {size:.1f} MB{'; ' + str(times['rrd_error']) if times['rrd_error'] else ''})"
+        )
+        print(
+            f"  run, no recording     {best_norec['run']:8.3f} s   {1e6 * best_norec['run'] / n:7.2f} us/step"
+        )
         print(f"  metrics + plot        {times['report']:8.3f} s")
         print(f"  end to end            {times['total']:8.3f} s")
     if args.no_hand:
@@ -283,14 +411,20 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         t_h, rows = hand_loop(system)
         hand_best = min(hand_best, time.perf_counter() - t0)
-    worst = max(float(np.max(np.abs(rows[:, j] - res[name][:, 0]) / (np.max(np.abs(res[name][:, 0])) or 1.0)))
-                for j, name in enumerate(HAND_NAMES))
-    print(f"hand-written loop (floats + numpy KF, same noise, 52 signals recorded): {hand_best:8.3f} s   "
-          f"{1e6 * hand_best / n:7.2f} us/step")
+    worst = max(
+        float(np.max(np.abs(rows[:, j] - res[name][:, 0]) / (np.max(np.abs(res[name][:, 0])) or 1.0)))
+        for j, name in enumerate(HAND_NAMES)
+    )
+    print(
+        f"hand-written loop (floats + numpy KF, same noise, 52 signals recorded): {hand_best:8.3f} s   "
+        f"{1e6 * hand_best / n:7.2f} us/step"
+    )
     print(f"  agreement with the diagram: max |difference| / max |signal| over 52 signals = {worst:.2e}")
     ratio = times["run"] / hand_best
-    print(f"ratio blockrun (run + recording) / hand loop = {ratio:.2f}x   "
-          f"(without recording {best_norec['run'] / hand_best:.2f}x; target <= 1.5x)")
+    print(
+        f"ratio blockrun (run + recording) / hand loop = {ratio:.2f}x   "
+        f"(without recording {best_norec['run'] / hand_best:.2f}x; target <= 1.5x)"
+    )
     return 0
 
 

@@ -89,8 +89,11 @@ def main() -> int:
             n = len(np.load(dirs[0] / "results.npz").files) - 1
             names = ", ".join(f"{a} -> {b}" for a, b in compare.renamed.items())
             status = "identical" if not problems else "DIFFERENT: " + "; ".join(problems)
-            print(f"{fig}: {status} ({n} arrays bit for bit, metrics.json byte for byte"
-                  + (f"; renamed {names}" if names else "") + ")")
+            print(
+                f"{fig}: {status} ({n} arrays bit for bit, metrics.json byte for byte"
+                + (f"; renamed {names}" if names else "")
+                + ")"
+            )
             bad += bool(problems)
     return 1 if bad else 0
 

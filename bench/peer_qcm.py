@@ -42,9 +42,12 @@ def diagram(batch: int = 1) -> dict:
             "sum": {"type": "sum", "params": {"signs": "++"}},
         },
         "connections": [
-            {"from": "road.y", "to": "car.zr"}, {"from": "car.zs", "to": "kp.u"},
-            {"from": "car.zs_dot", "to": "kd.u"}, {"from": "kp.y", "to": "sum.u1"},
-            {"from": "kd.y", "to": "sum.u2"}, {"from": "sum.y", "to": "car.u"},
+            {"from": "road.y", "to": "car.zr"},
+            {"from": "car.zs", "to": "kp.u"},
+            {"from": "car.zs_dot", "to": "kd.u"},
+            {"from": "kp.y", "to": "sum.u1"},
+            {"from": "kd.y", "to": "sum.u2"},
+            {"from": "sum.y", "to": "car.u"},
         ],
     }
     if batch > 1:
@@ -71,13 +74,31 @@ def hand_loop(record: bool = True):
         t = k * h
         a1, b1, c1, d1, zr, u = f(t, zs, vs, zus, vus)
         if record:
-            r = (zr, zs, vs, zus, vus, b1, d1, zs - zus, vs - vus, KUS * (zus - zr), -1000.0 * zs, -500.0 * vs, u)
+            r = (
+                zr,
+                zs,
+                vs,
+                zus,
+                vus,
+                b1,
+                d1,
+                zs - zus,
+                vs - vus,
+                KUS * (zus - zr),
+                -1000.0 * zs,
+                -500.0 * vs,
+                u,
+            )
             for arr, v in zip(rec, r):
                 arr[k] = v
         if k == n:
             break
-        a2, b2, c2, d2, _, _ = f(t + h / 2, zs + h / 2 * a1, vs + h / 2 * b1, zus + h / 2 * c1, vus + h / 2 * d1)
-        a3, b3, c3, d3, _, _ = f(t + h / 2, zs + h / 2 * a2, vs + h / 2 * b2, zus + h / 2 * c2, vus + h / 2 * d2)
+        a2, b2, c2, d2, _, _ = f(
+            t + h / 2, zs + h / 2 * a1, vs + h / 2 * b1, zus + h / 2 * c1, vus + h / 2 * d1
+        )
+        a3, b3, c3, d3, _, _ = f(
+            t + h / 2, zs + h / 2 * a2, vs + h / 2 * b2, zus + h / 2 * c2, vus + h / 2 * d2
+        )
         a4, b4, c4, d4, _, _ = f(t + h, zs + h * a3, vs + h * b3, zus + h * c3, vus + h * d3)
         zs += h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
         vs += h / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
@@ -101,8 +122,10 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=1000)
     args = ap.parse_args()
     n = int(round(T_END / DT))
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-          f"numpy {np.__version__}")
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"numpy {np.__version__}"
+    )
 
     comp = compile_system(load(diagram()))
     t1, res = best(lambda: run(comp), args.repeat)
@@ -110,18 +133,26 @@ def main() -> None:
     th, rec = best(hand_loop, args.repeat)
     th_norec, _ = best(lambda: hand_loop(record=False), args.repeat)
     diff = np.max(np.abs(res["car.zs"][:, 0] - rec[1]))
-    print(f"batch 1: {1e6 * t1 / n:7.2f} us/step  ({t1:.3f} s for {n} steps, "
-          f"{len(res.signals)} signals recorded)")
-    print(f"hand-written plain-Python RK4: {1e6 * th / n:7.2f} us/step recording the same signals, "
-          f"{1e6 * th_norec / n:.2f} without recording")
-    print(f"  ratio framework / hand loop (both recording): {t1 / th:.2f}x;  max |zs difference| = {diff:.2e} m")
+    print(
+        f"batch 1: {1e6 * t1 / n:7.2f} us/step  ({t1:.3f} s for {n} steps, "
+        f"{len(res.signals)} signals recorded)"
+    )
+    print(
+        f"hand-written plain-Python RK4: {1e6 * th / n:7.2f} us/step recording the same signals, "
+        f"{1e6 * th_norec / n:.2f} without recording"
+    )
+    print(
+        f"  ratio framework / hand loop (both recording): {t1 / th:.2f}x;  max |zs difference| = {diff:.2e} m"
+    )
 
     compb = compile_system(load(diagram(args.batch)))
     tb, resb = best(lambda: run(compb), max(1, args.repeat - 1))
     assert resb.ok, resb.message
     per = 1e6 * tb / n / args.batch
-    print(f"batch {args.batch}: {1e6 * tb / n:8.2f} us/step for the batch = {per:.3f} us/step per scenario "
-          f"({'below' if per < 1e6 * th / n else 'ABOVE'} the hand loop's {1e6 * th / n:.2f})")
+    print(
+        f"batch {args.batch}: {1e6 * tb / n:8.2f} us/step for the batch = {per:.3f} us/step per scenario "
+        f"({'below' if per < 1e6 * th / n else 'ABOVE'} the hand loop's {1e6 * th / n:.2f})"
+    )
     # the batch's variant 0 is the batch-1 model (kp = -1000)
     assert np.max(np.abs(resb["car.zs"][:, 0] - res["car.zs"][:, 0])) < 1e-12
 
@@ -131,8 +162,10 @@ def main() -> None:
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
         recorded = sum(a.nbytes for a in r.signals.values())
-        print(f"peak memory {label}: {peak / 1e6:7.1f} MB traced; recorded arrays {recorded / 1e6:7.1f} MB; "
-              f"other {(peak - recorded) / 1e6:6.1f} MB")
+        print(
+            f"peak memory {label}: {peak / 1e6:7.1f} MB traced; recorded arrays {recorded / 1e6:7.1f} MB; "
+            f"other {(peak - recorded) / 1e6:6.1f} MB"
+        )
 
 
 if __name__ == "__main__":

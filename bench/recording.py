@@ -33,29 +33,40 @@ def builtin_diagram(n_chains: int = 6, t_end: float = 20.0, dt: float = 2e-4) ->
     for c in range(n_chains):
         p = f"c{c}_"
         f = 0.5 + 0.7 * c
-        blocks.update({
-            p + "src": {"type": "sine", "params": {"amplitude": 1.0 + c, "frequency_hz": f}},
-            p + "bias": {"type": "step", "params": {"t0": 1.0 + c, "after": 0.2}},
-            p + "s": {"type": "sum", "params": {"signs": "+--+"}},
-            p + "v": {"type": "integrator"},
-            p + "x": {"type": "integrator", "params": {"x0": 0.1 * c}},
-            p + "kx": {"type": "gain", "params": {"k": (2 * np.pi * (1.5 + 0.3 * c)) ** 2}},
-            p + "kv": {"type": "gain", "params": {"k": 2.0 + 0.5 * c}},
-            p + "sat": {"type": "saturation", "params": {"lower": -0.05, "upper": 0.05}},
-            p + "sq": {"type": "product"},
-            p + "e": {"type": "integrator"},  # energy-like integral of x^2
-        })
+        blocks.update(
+            {
+                p + "src": {"type": "sine", "params": {"amplitude": 1.0 + c, "frequency_hz": f}},
+                p + "bias": {"type": "step", "params": {"t0": 1.0 + c, "after": 0.2}},
+                p + "s": {"type": "sum", "params": {"signs": "+--+"}},
+                p + "v": {"type": "integrator"},
+                p + "x": {"type": "integrator", "params": {"x0": 0.1 * c}},
+                p + "kx": {"type": "gain", "params": {"k": (2 * np.pi * (1.5 + 0.3 * c)) ** 2}},
+                p + "kv": {"type": "gain", "params": {"k": 2.0 + 0.5 * c}},
+                p + "sat": {"type": "saturation", "params": {"lower": -0.05, "upper": 0.05}},
+                p + "sq": {"type": "product"},
+                p + "e": {"type": "integrator"},  # energy-like integral of x^2
+            }
+        )
         conns += [
-            {"from": p + "src.y", "to": p + "s.u1"}, {"from": p + "kx.y", "to": p + "s.u2"},
-            {"from": p + "kv.y", "to": p + "s.u3"}, {"from": p + "bias.y", "to": p + "s.u4"},
-            {"from": p + "s.y", "to": p + "v.u"}, {"from": p + "v.y", "to": p + "x.u"},
-            {"from": p + "sat.y", "to": p + "kx.u"}, {"from": p + "x.y", "to": p + "sat.u"},
+            {"from": p + "src.y", "to": p + "s.u1"},
+            {"from": p + "kx.y", "to": p + "s.u2"},
+            {"from": p + "kv.y", "to": p + "s.u3"},
+            {"from": p + "bias.y", "to": p + "s.u4"},
+            {"from": p + "s.y", "to": p + "v.u"},
+            {"from": p + "v.y", "to": p + "x.u"},
+            {"from": p + "sat.y", "to": p + "kx.u"},
+            {"from": p + "x.y", "to": p + "sat.u"},
             {"from": p + "v.y", "to": p + "kv.u"},
-            {"from": p + "x.y", "to": p + "sq.u1"}, {"from": p + "x.y", "to": p + "sq.u2"},
+            {"from": p + "x.y", "to": p + "sq.u1"},
+            {"from": p + "x.y", "to": p + "sq.u2"},
             {"from": p + "sq.y", "to": p + "e.u"},
         ]
-    return {"name": "bench_recording", "sim": {"t_end": t_end, "dt": dt, "solver": "rk4"},
-            "blocks": blocks, "connections": conns}
+    return {
+        "name": "bench_recording",
+        "sim": {"t_end": t_end, "dt": dt, "solver": "rk4"},
+        "blocks": blocks,
+        "connections": conns,
+    }
 
 
 class Timed:
@@ -104,9 +115,11 @@ def compare_log(n: int) -> tuple[float, float]:
         rec.save(str(tmp / "cols.rrd"))
         t0 = time.perf_counter()
         steps = np.arange(n)
-        rec.send_columns("sig/y", indexes=[rr.TimeColumn("step", sequence=steps),
-                                           rr.TimeColumn("sim_time", duration=steps * 1e-3)],
-                         columns=rr.Scalars.columns(scalars=vals))
+        rec.send_columns(
+            "sig/y",
+            indexes=[rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=steps * 1e-3)],
+            columns=rr.Scalars.columns(scalars=vals),
+        )
         rec.flush()
         t_cols = time.perf_counter() - t0
         rec.disconnect()
@@ -122,8 +135,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dt", type=float, help="step [s] (built-in default 2e-4)")
     ap.add_argument("--repeat", type=int, default=3, help="runs of each kind (the fastest counts)")
     ap.add_argument("--out", help="folder for the .rrd (default: a temporary one, removed)")
-    ap.add_argument("--compare-log", type=int, metavar="N", default=0,
-                    help="also time N per-sample rr.log calls against one send_columns")
+    ap.add_argument(
+        "--compare-log",
+        type=int,
+        metavar="N",
+        default=0,
+        help="also time N per-sample rr.log calls against one send_columns",
+    )
     args = ap.parse_args(argv)
 
     t_imp = time.perf_counter()
@@ -165,19 +183,27 @@ def main(argv: list[str] | None = None) -> int:
         if not args.out:
             shutil.rmtree(out, ignore_errors=True)
     a, b = min(plain), min(recorded)
-    print(f"diagram {system.name}: {comp.N} steps of {system.sim.dt:g} s, batch {system.batch}, "
-          f"{len(comp.records)} signals recorded in memory")
+    print(
+        f"diagram {system.name}: {comp.N} steps of {system.sim.dt:g} s, batch {system.batch}, "
+        f"{len(comp.records)} signals recorded in memory"
+    )
     print(f"recording: {n_series} series x {rows} rows (every {stride}. row), {size / 1e6:.1f} MB")
     print(f"without recording: {a:8.3f} s   (fastest of {args.repeat})")
-    print(f"with recording:    {b:8.3f} s   (fastest of {args.repeat}; rerun import {t_imp:.2f} s once, apart)")
+    print(
+        f"with recording:    {b:8.3f} s   (fastest of {args.repeat}; rerun import {t_imp:.2f} s once, apart)"
+    )
     print(f"overhead:          {100 * (b / a - 1):+7.1f} %   (ratio {b / a:.3f}; target <= 10 %)")
     c = float(np.median(inside))
-    print(f"in the recorder:   {c:8.3f} s   ({100 * c / a:.1f} % of the run without recording; median of "
-          f"{args.repeat}: begin + every write + end, the part of the overhead that is not timing noise)")
+    print(
+        f"in the recorder:   {c:8.3f} s   ({100 * c / a:.1f} % of the run without recording; median of "
+        f"{args.repeat}: begin + every write + end, the part of the overhead that is not timing noise)"
+    )
     if args.compare_log:
         t_log, t_cols = compare_log(args.compare_log)
-        print(f"{args.compare_log} samples of one signal: rr.log per sample {t_log:.3f} s, "
-              f"send_columns {t_cols:.4f} s ({t_log / t_cols:.0f}x)")
+        print(
+            f"{args.compare_log} samples of one signal: rr.log per sample {t_log:.3f} s, "
+            f"send_columns {t_cols:.4f} s ({t_log / t_cols:.0f}x)"
+        )
     return 0
 
 

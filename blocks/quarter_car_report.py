@@ -49,8 +49,17 @@ from runner.errors import DiagramError
 from runner.jsonutil import json_default
 from runner.report import ReportOutput, register_report, save_figure
 
-__all__ = ["MetricsSpec", "compute_metrics", "format_table", "write_plots", "after_run", "rms", "linear_fit",
-           "CAR_TYPES", "G"]
+__all__ = [
+    "MetricsSpec",
+    "compute_metrics",
+    "format_table",
+    "write_plots",
+    "after_run",
+    "rms",
+    "linear_fit",
+    "CAR_TYPES",
+    "G",
+]
 
 G = 9.81  # m/s^2, for the dynamic load ratio
 CAR_TYPES = ("quarter_car", "hydraulic_quarter_car")
@@ -70,6 +79,7 @@ PASSIVE_COLOR, ADAPTIVE_COLOR = "tab:blue", "tab:red"  # the paper's Figs 7-9
 # ---------------------------------------------------------------------------------------------
 # The section
 # ---------------------------------------------------------------------------------------------
+
 
 def _ordered_window(v: tuple[float, float] | None) -> tuple[float, float] | None:
     if v is not None and not v[0] < v[1]:
@@ -110,8 +120,10 @@ class MetricsSpec(_Model):
         if self.fit is not None:
             for y in self.fit.y:
                 if y not in self.stats:
-                    raise ValueError(f"fit.y names {y!r}, which is not under stats "
-                                     f"({', '.join(self.stats) or 'none defined'})")
+                    raise ValueError(
+                        f"fit.y names {y!r}, which is not under stats "
+                        f"({', '.join(self.stats) or 'none defined'})"
+                    )
         return self
 
 
@@ -158,36 +170,51 @@ def _check_section(system: System, lines) -> None:
     label = system.file
 
     def err(msg, path, sugg):
-        loc = tuple(int(p) if p.isdigit() else p for p in path.replace("[", ".").replace("]", "").split(".") if p)
+        loc = tuple(
+            int(p) if p.isdigit() else p for p in path.replace("[", ".").replace("]", "").split(".") if p
+        )
         return DiagramError(msg, file=label, path=path, line=lines.line(loc), suggestion=sugg)
 
     try:
         spec = MetricsSpec.model_validate(system.metrics)
     except ValidationError as e:
-        wording = Wording(owner="in metrics", model=MetricsSpec,
-                          value_hint="see the metrics: schema in the report's docstring")
-        raise from_validation(e, system.metrics, file=label, lines=lines, prefix=("metrics",),
-                              wording=wording) from None
+        wording = Wording(
+            owner="in metrics",
+            model=MetricsSpec,
+            value_hint="see the metrics: schema in the report's docstring",
+        )
+        raise from_validation(
+            e, system.metrics, file=label, lines=lines, prefix=("metrics",), wording=wording
+        ) from None
     names = _signal_names(system)
     import difflib
 
     def check_signal(sig: str, path: str) -> None:
         if sig not in names:
             close = difflib.get_close_matches(sig, names, n=1)
-            raise err(f"metrics signal {sig!r} is no output of the diagram", path,
-                      f"did you mean '{close[0]}'?" if close else "use block.port (or a subsystem output)")
+            raise err(
+                f"metrics signal {sig!r} is no output of the diagram",
+                path,
+                f"did you mean '{close[0]}'?" if close else "use block.port (or a subsystem output)",
+            )
 
     for key in ("baseline",):
         v = getattr(spec, key)
         if v is not None and not _is_car(system, v):
             cars = [n for n in system.blocks if _is_car(system, n)]
-            raise err(f"metrics.{key} {v!r} is not a quarter car", f"metrics.{key}",
-                      f"the cars of this diagram: {', '.join(cars) or 'none'}")
+            raise err(
+                f"metrics.{key} {v!r} is not a quarter car",
+                f"metrics.{key}",
+                f"the cars of this diagram: {', '.join(cars) or 'none'}",
+            )
     for i, c in enumerate(spec.cars or []):
         if not _is_car(system, c):
             cars = [n for n in system.blocks if _is_car(system, n)]
-            raise err(f"metrics.cars entry {c!r} is not a quarter car", f"metrics.cars[{i}]",
-                      f"the cars of this diagram: {', '.join(cars) or 'none'}")
+            raise err(
+                f"metrics.cars entry {c!r} is not a quarter car",
+                f"metrics.cars[{i}]",
+                f"the cars of this diagram: {', '.join(cars) or 'none'}",
+            )
     if spec.alpha is not None:
         check_signal(spec.alpha, "metrics.alpha")
     for name, st in spec.stats.items():
@@ -197,15 +224,23 @@ def _check_section(system: System, lines) -> None:
     wins += [(f"metrics.stats.{k}.window", s.window) for k, s in spec.stats.items()]
     for path, w in wins:
         if w is not None and w[0] < 0:
-            raise err(f"window {list(w)} starts before t = 0", path, "give times in s from the start of the run")
+            raise err(
+                f"window {list(w)} starts before t = 0", path, "give times in s from the start of the run"
+            )
     if spec.windows and spec.alpha is None and resolve(system)[3] is None:
-        raise err("metrics.windows averages alpha, but the diagram has no alpha signal", "metrics.windows",
-                  "name it with metrics.alpha")
+        raise err(
+            "metrics.windows averages alpha, but the diagram has no alpha signal",
+            "metrics.windows",
+            "name it with metrics.alpha",
+        )
     if spec.fit is not None:
         swept = list(system.variants[0]) if system.variants and system.variants[0] else []
         if spec.fit.x not in swept:
-            raise err(f"metrics.fit.x {spec.fit.x!r} is not a swept parameter", "metrics.fit.x",
-                      f"swept: {', '.join(swept)}" if swept else "add a sweep: section over it")
+            raise err(
+                f"metrics.fit.x {spec.fit.x!r} is not a swept parameter",
+                "metrics.fit.x",
+                f"swept: {', '.join(swept)}" if swept else "add a sweep: section over it",
+            )
 
 
 register_section("metrics", _check_section)
@@ -238,8 +273,11 @@ def linear_fit(x, y) -> dict[str, float]:
     ss_res = float(np.sum((y - A @ np.array([slope, icpt])) ** 2))
     ss_tot = float(np.sum((y - y.mean()) ** 2))
     ratio = y[x != 0] / x[x != 0]
-    out = {"slope": float(slope), "intercept": float(icpt),
-           "r2": 1.0 - ss_res / ss_tot if ss_tot > 0 else float("nan")}
+    out = {
+        "slope": float(slope),
+        "intercept": float(icpt),
+        "r2": 1.0 - ss_res / ss_tot if ss_tot > 0 else float("nan"),
+    }
     if ratio.size:
         out["ratio_min"], out["ratio_max"] = float(ratio.min()), float(ratio.max())
         out["ratio_spread"] = float(ratio.max() / ratio.min() - 1.0) if ratio.min() > 0 else float("nan")
@@ -277,9 +315,16 @@ def compute_metrics(system: System, res) -> dict[str, Any]:
     if t.size == 0 or not m.any():
         notes.append("no samples in the averaging window")
     out: dict[str, Any] = {
-        "name": system.name, "status": res.status, "message": res.message,
-        "window": list(win) if win else [0.0, t_hi], "baseline": baseline, "cars": list(cars),
-        "alpha": alpha, "variants": [], "fit": {}, "notes": notes,
+        "name": system.name,
+        "status": res.status,
+        "message": res.message,
+        "window": list(win) if win else [0.0, t_hi],
+        "baseline": baseline,
+        "cars": list(cars),
+        "alpha": alpha,
+        "variants": [],
+        "fit": {},
+        "notes": notes,
     }
     B = res.batch if hasattr(res, "batch") else len(system.variants)
 
@@ -294,8 +339,7 @@ def compute_metrics(system: System, res) -> dict[str, Any]:
         for s in CAR_SIGNALS:
             a = get(f"{car}.{s}")
             if a is None:
-                notes.append(f"{car}.{s} was not recorded: its measures are left out "
-                             "(add it to log:)")
+                notes.append(f"{car}.{s} was not recorded: its measures are left out (add it to log:)")
             else:
                 sig[s] = a
         car_data[car] = sig
@@ -310,15 +354,20 @@ def compute_metrics(system: System, res) -> dict[str, Any]:
         stats_a[name] = a
 
     for vi in range(B):
-        v: dict[str, Any] = {"index": vi, "params": dict(system.variants[vi]) if vi < len(system.variants) else {},
-                             "seed": int(system.variant_seeds[vi]) if vi < len(system.variant_seeds) else None,
-                             "cars": {car: _car_measures(system, car, sig, m, vi) for car, sig in car_data.items()},
-                             "change": {}, "stats": {}}
+        v: dict[str, Any] = {
+            "index": vi,
+            "params": dict(system.variants[vi]) if vi < len(system.variants) else {},
+            "seed": int(system.variant_seeds[vi]) if vi < len(system.variant_seeds) else None,
+            "cars": {car: _car_measures(system, car, sig, m, vi) for car, sig in car_data.items()},
+            "change": {},
+            "stats": {},
+        }
         if baseline and baseline in v["cars"]:
             ref = v["cars"][baseline]
             for car in cars:
-                v["change"][car] = {k: _change(val, ref[k]) for k, val in v["cars"].get(car, {}).items()
-                                    if k in ref}
+                v["change"][car] = {
+                    k: _change(val, ref[k]) for k, val in v["cars"].get(car, {}).items() if k in ref
+                }
         if alpha_a is not None and m.any():
             v["alpha"] = _alpha_measures(alpha_a[:, vi], t, m, spec, notes if vi == 0 else [])
         for name, st in spec.stats.items():
@@ -336,7 +385,9 @@ def compute_metrics(system: System, res) -> dict[str, Any]:
     return out
 
 
-def _car_measures(system: System, car: str, sig: dict[str, np.ndarray], m: np.ndarray, vi: int) -> dict[str, float]:
+def _car_measures(
+    system: System, car: str, sig: dict[str, np.ndarray], m: np.ndarray, vi: int
+) -> dict[str, float]:
     """The measures of one car in one variant over the window mask ``m``."""
     vals: dict[str, float] = {}
     if not m.any():
@@ -424,7 +475,8 @@ def format_table(metrics: dict[str, Any]) -> str:
                 if not any(key in v["cars"].get(c, {}) for c in shown):
                     continue
                 row = f"  {label + ' [' + unit + ']':30s}" + "".join(
-                    " " + _fmt(v["cars"].get(c, {}).get(key)) for c in shown)
+                    " " + _fmt(v["cars"].get(c, {}).get(key)) for c in shown
+                )
                 if base:
                     row += "".join("   " + _pct(v["change"].get(c, {}).get(key)) for c in cars)
                 lines.append(row)
@@ -449,25 +501,37 @@ def format_table(metrics: dict[str, Any]) -> str:
         if "alpha" in variants[0]:
             cols.append(("alpha_max", lambda vv: vv.get("alpha", {}).get("max"), False))
             for wname in variants[0]["alpha"]["windows"]:
-                cols.append((f"alpha_{wname}",
-                             lambda vv, wname=wname: vv.get("alpha", {}).get("windows", {}).get(wname), False))
+                cols.append(
+                    (
+                        f"alpha_{wname}",
+                        lambda vv, wname=wname: vv.get("alpha", {}).get("windows", {}).get(wname),
+                        False,
+                    )
+                )
         for name in variants[0]["stats"]:
             cols.append((name, lambda vv, name=name: vv["stats"].get(name), False))
-        lines.append("  " + f"{'#':>3s} " + "".join(f"{s[-10:]:>10s} " for s in short)
-                     + "".join(f"{n[-11:]:>12s}" for n, _, _ in cols))
+        lines.append(
+            "  "
+            + f"{'#':>3s} "
+            + "".join(f"{s[-10:]:>10s} " for s in short)
+            + "".join(f"{n[-11:]:>12s}" for n, _, _ in cols)
+        )
         for vv in variants:
             vals = [vv["params"].get(k, vv["index"]) for k in keys] if vv["params"] else [vv["index"]]
             row = f"  {vv['index']:3d} " + "".join(
-                (f"{x:10.4g} " if isinstance(x, (int, float)) else f"{str(x)[-10:]:>10s} ") for x in vals)
+                (f"{x:10.4g} " if isinstance(x, (int, float)) else f"{str(x)[-10:]:>10s} ") for x in vals
+            )
             for _n, fn, is_change in cols:
                 val = fn(vv)
                 row += ("   " + _pct(val)) if is_change else ("  " + _fmt(val))
             lines.append(row)
     for yname, fit in metrics.get("fit", {}).items():
-        s = (f"  fit {yname} = {fit['slope']:.4g} {fit['x']} + {fit['intercept']:.3g}:  R^2 = {fit['r2']:.5f}")
+        s = f"  fit {yname} = {fit['slope']:.4g} {fit['x']} + {fit['intercept']:.3g}:  R^2 = {fit['r2']:.5f}"
         if "ratio_spread" in fit:
-            s += f", {yname}/{fit['x'].split('.')[-1]} from {fit['ratio_min']:.4g} to {fit['ratio_max']:.4g} " \
-                 f"(spread {100 * fit['ratio_spread']:.1f} %)"
+            s += (
+                f", {yname}/{fit['x'].split('.')[-1]} from {fit['ratio_min']:.4g} to {fit['ratio_max']:.4g} "
+                f"(spread {100 * fit['ratio_spread']:.1f} %)"
+            )
         lines.append(s)
     lines.extend(f"  note: {n}" for n in metrics["notes"])
     return "\n".join(lines)
@@ -504,8 +568,13 @@ def _clip_runaway(ax, res, base, cars, port, vi) -> None:
             t_out = float(t[int(np.argmax(out))])
             ax.set_ylim(-lim, lim)
             ax.axvline(t_out, color="k", ls="--", lw=0.8)
-            ax.text(t_out, -0.92 * lim, f" {car} leaves 3x the passive range at t = {t_out:.2f} s",
-                    fontsize=8, va="bottom")
+            ax.text(
+                t_out,
+                -0.92 * lim,
+                f" {car} leaves 3x the passive range at t = {t_out:.2f} s",
+                fontsize=8,
+                va="bottom",
+            )
 
 
 def _plot_kind(system: System, metrics: dict[str, Any]) -> str:
@@ -522,18 +591,32 @@ def _plot_kind(system: System, metrics: dict[str, Any]) -> str:
 def _paper_figure(plt, res, metrics: dict[str, Any], t: np.ndarray, title: str):
     """The paper's layout: acceleration, deflection and alpha; baseline blue, controlled red."""
     base, cars, alpha = metrics["baseline"], metrics["cars"], metrics["alpha"]
-    rows = [("zs_ddot", "body acceleration\n$\\ddot z_s$ [m/s$^2$]"), ("deflection", "deflection\n$z_s - z_{us}$ [m]")]
+    rows = [
+        ("zs_ddot", "body acceleration\n$\\ddot z_s$ [m/s$^2$]"),
+        ("deflection", "deflection\n$z_s - z_{us}$ [m]"),
+    ]
     n_rows = len(rows) + (1 if alpha and alpha in res else 0)
     fig, axes = plt.subplots(n_rows, 1, figsize=(9, 2.3 * n_rows + 0.6), sharex=True)
     axes = np.atleast_1d(axes)
     vi = 0
     for ax, (port, label) in zip(axes, rows):
         if base and f"{base}.{port}" in res:
-            ax.plot(t, res[f"{base}.{port}"][:, vi], color=PASSIVE_COLOR, lw=0.8, label="passive" if base == "passive" else f"passive ({base})")
+            ax.plot(
+                t,
+                res[f"{base}.{port}"][:, vi],
+                color=PASSIVE_COLOR,
+                lw=0.8,
+                label="passive" if base == "passive" else f"passive ({base})",
+            )
         for j, car in enumerate(cars):
             if f"{car}.{port}" in res:
-                ax.plot(t, res[f"{car}.{port}"][:, vi], color=ADAPTIVE_COLOR if j == 0 else f"C{j + 2}",
-                        lw=0.8, label="adaptive ADRC" if car == "car" else f"adaptive ADRC ({car})")
+                ax.plot(
+                    t,
+                    res[f"{car}.{port}"][:, vi],
+                    color=ADAPTIVE_COLOR if j == 0 else f"C{j + 2}",
+                    lw=0.8,
+                    label="adaptive ADRC" if car == "car" else f"adaptive ADRC ({car})",
+                )
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
         _clip_runaway(ax, res, base, cars, port, vi)
@@ -568,8 +651,13 @@ def _sweep_figure(plt, system: System, res, metrics: dict[str, Any], t: np.ndarr
         cmap = plt.get_cmap("viridis")
         for vi in range(a.shape[1]):
             xv = metrics["variants"][vi]["params"].get(first["x"])
-            ax.plot(t, a[:, vi], lw=0.8, color=cmap(vi / max(1, a.shape[1] - 1)),
-                    label=f"{first['x'].split('.')[-1]} = {xv:.3g}")
+            ax.plot(
+                t,
+                a[:, vi],
+                lw=0.8,
+                color=cmap(vi / max(1, a.shape[1] - 1)),
+                label=f"{first['x'].split('.')[-1]} = {xv:.3g}",
+            )
         ax.set_xlabel("t [s]")
         ax.set_ylabel(sig)
         ax.legend(fontsize=7, ncol=2)
@@ -579,8 +667,14 @@ def _sweep_figure(plt, system: System, res, metrics: dict[str, Any], t: np.ndarr
         xs, ys = np.asarray(fit["xs"]), np.asarray(fit["ys"])
         ax.plot(xs, ys, "o", color=f"C{j}", label=f"{yname}")
         xx = np.linspace(0.0, xs.max() * 1.05, 50)
-        ax.plot(xx, fit["slope"] * xx + fit["intercept"], "-", color=f"C{j}", lw=0.8,
-                label=f"fit: R$^2$ = {fit['r2']:.4f}")
+        ax.plot(
+            xx,
+            fit["slope"] * xx + fit["intercept"],
+            "-",
+            color=f"C{j}",
+            lw=0.8,
+            label=f"fit: R$^2$ = {fit['r2']:.4f}",
+        )
     if first:
         ax.set_xlabel(first["x"])
     if first:

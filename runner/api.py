@@ -21,15 +21,25 @@ from .results import Results
 __all__ = ["load", "simulate", "System", "Results"]
 
 
-def simulate(diagram: str | Path | dict | System, *, sets: dict[str, Any] | None = None,
-             t_end: float | None = None, dt: float | None = None, seed: int | None = None,
-             scalar: bool | None = None, log: list[str] | None = None, recorder=None,
-             progress=None) -> Results:
+def simulate(
+    diagram: str | Path | dict | System,
+    *,
+    sets: dict[str, Any] | None = None,
+    t_end: float | None = None,
+    dt: float | None = None,
+    seed: int | None = None,
+    scalar: bool | None = None,
+    log: list[str] | None = None,
+    recorder=None,
+    progress=None,
+) -> Results:
     """Run a diagram (path, YAML text, dict or loaded System) and return its :class:`Results`.
 
     ``scalar=None`` picks the float fast path for a single scenario; ``False`` forces arrays of
     shape (1,). The run never raises on divergence: check ``res.status`` / ``res.message``.
     """
-    system = diagram if isinstance(diagram, System) else load(diagram, sets=sets, t_end=t_end, dt=dt, seed=seed)
+    system = (
+        diagram if isinstance(diagram, System) else load(diagram, sets=sets, t_end=t_end, dt=dt, seed=seed)
+    )
     comp = compile_system(system, scalar=scalar, log=log)
     return run(comp, recorder=recorder, progress=progress)

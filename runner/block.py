@@ -211,9 +211,21 @@ class Block:
 
     def structure(self) -> tuple:
         """What a build fixes: ports, states, noise, sample time, feedthrough, state outputs."""
-        ft = None if self.feedthrough is None else tuple(sorted((k, tuple(v)) for k, v in self.feedthrough.items()))
-        return (self.inputs, self.outputs, self.states, self.discrete_states, self.noise,
-                self.sample_time, ft, tuple(sorted(self.state_outputs.items())))
+        ft = (
+            None
+            if self.feedthrough is None
+            else tuple(sorted((k, tuple(v)) for k, v in self.feedthrough.items()))
+        )
+        return (
+            self.inputs,
+            self.outputs,
+            self.states,
+            self.discrete_states,
+            self.noise,
+            self.sample_time,
+            ft,
+            tuple(sorted(self.state_outputs.items())),
+        )
 
     @property
     def time_only(self) -> bool:
@@ -232,15 +244,19 @@ class Block:
                         raise TypeError(f"{type(self).__name__}: feedthrough names unknown input {i!r}")
         for o, st in self.state_outputs.items():
             if o not in self.output_names() or st not in self.states:
-                raise TypeError(f"{type(self).__name__}: state_outputs maps {o!r} to {st!r}, "
-                                "which must be an output and a continuous state")
+                raise TypeError(
+                    f"{type(self).__name__}: state_outputs maps {o!r} to {st!r}, "
+                    "which must be an output and a continuous state"
+                )
             if self.feedthrough_of(o):
                 raise TypeError(f"{type(self).__name__}: state output {o!r} cannot read an input")
         if self.discrete_states and self.sample_time is None:
             raise TypeError(f"{type(self).__name__}: discrete states need a sample_time")
         if self.states and self.sample_time is not None:
-            raise TypeError(f"{type(self).__name__}: a discrete block (sample_time set) cannot have "
-                            "continuous states; split it into two blocks")
+            raise TypeError(
+                f"{type(self).__name__}: a discrete block (sample_time set) cannot have "
+                "continuous states; split it into two blocks"
+            )
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.name!r}>"
@@ -349,7 +365,9 @@ def register(name: str):
             raise TypeError("@register decorates Block subclasses")
         old = _REGISTRY.get(name)
         if old is not None and old.__qualname__ != cls.__qualname__:
-            raise ValueError(f"block type {name!r} is already registered by {old.__module__}.{old.__qualname__}")
+            raise ValueError(
+                f"block type {name!r} is already registered by {old.__module__}.{old.__qualname__}"
+            )
         cls.type_name = name
         _REGISTRY[name] = cls
         return cls

@@ -25,14 +25,24 @@ SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--blocks", action="append", default=[], metavar="MODULE",
-                   help="import block types from this Python module (repeatable)")
+    p.add_argument(
+        "--blocks",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import block types from this Python module (repeatable)",
+    )
 
 
 def _diagram_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("diagram", help="the diagram YAML file")
-    p.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
-                   help="override a parameter (dotted into subsystems: ctrl.eso.b0=0.03)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="BLOCK.PARAM=VALUE",
+        help="override a parameter (dotted into subsystems: ctrl.eso.b0=0.03)",
+    )
     p.add_argument("--t-end", type=float, help="end time [s]")
     p.add_argument("--dt", type=float, help="step [s]")
     p.add_argument("--seed", type=int, help="seed of the random blocks")
@@ -61,8 +71,11 @@ def build_parser() -> argparse.ArgumentParser:
     gr = sub.add_parser("graph", help="print the execution order and the state layout")
     _diagram_args(gr)
     _common(gr)
-    gr.add_argument("--code", action="store_true",
-                    help="also print the generated step loop (the whole output is then a Python module)")
+    gr.add_argument(
+        "--code",
+        action="store_true",
+        help="also print the generated step loop (the whole output is then a Python module)",
+    )
     sub.add_parser("solvers", help="list the integrators")
     return ap
 
@@ -74,8 +87,11 @@ def _parse_sets(items: list[str]) -> dict[str, Any]:
     for it in items:
         key, eq, val = it.partition("=")
         if not eq or not key.strip():
-            raise DiagramError(f"--set {it!r} is not of the form block.param=value",
-                               file="<command line>", suggestion="e.g. --set eso.b0=0.03")
+            raise DiagramError(
+                f"--set {it!r} is not of the form block.param=value",
+                file="<command line>",
+                suggestion="e.g. --set eso.b0=0.03",
+            )
         out[key.strip()] = parse_value(val)
     return out
 
@@ -97,10 +113,18 @@ def main(argv: list[str] | None = None) -> int:
         try:
             load_plugins(getattr(args, "blocks", []) or [])
         except ImportError as e:
-            raise DiagramError(f"cannot import block module: {e}", file="<command line>",
-                               suggestion="check --blocks and that the module is on PYTHONPATH") from None
-        return {"run": cmd_run, "validate": cmd_validate, "blocks": cmd_blocks, "graph": cmd_graph,
-                "solvers": cmd_solvers}[args.cmd](args)
+            raise DiagramError(
+                f"cannot import block module: {e}",
+                file="<command line>",
+                suggestion="check --blocks and that the module is on PYTHONPATH",
+            ) from None
+        return {
+            "run": cmd_run,
+            "validate": cmd_validate,
+            "blocks": cmd_blocks,
+            "graph": cmd_graph,
+            "solvers": cmd_solvers,
+        }[args.cmd](args)
     except DiagramError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -115,15 +139,23 @@ def main(argv: list[str] | None = None) -> int:
 def _load(args):
     from .diagram import load
 
-    return load(Path(args.diagram), sets=_parse_sets(args.set), t_end=args.t_end, dt=args.dt,
-                seed=args.seed, label=args.diagram)
+    return load(
+        Path(args.diagram),
+        sets=_parse_sets(args.set),
+        t_end=args.t_end,
+        dt=args.dt,
+        seed=args.seed,
+        label=args.diagram,
+    )
 
 
 def cmd_validate(args) -> int:
     system = _load(args)
     n_states = sum(len(b.states) + len(b.discrete_states) for b in system.blocks.values())
-    print(f"{args.diagram}: ok ({len(system.blocks)} blocks, {len(system.connections)} connections, "
-          f"{n_states} states, batch {system.batch})")
+    print(
+        f"{args.diagram}: ok ({len(system.blocks)} blocks, {len(system.connections)} connections, "
+        f"{n_states} states, batch {system.batch})"
+    )
     return 0
 
 
@@ -144,9 +176,15 @@ def cmd_blocks(args) -> int:
         return 0
     for d in desc:
         print(f"{d['type']}: {d['summary']}")
-        fmt = lambda ps: ", ".join(  # noqa: E731
-            f"{p['name']}" + (f"[{p['unit']}]" if p["unit"] else "") + (f"x{p['width']}" if p["width"] > 1 else "")
-            for p in ps) or "-"
+        fmt = lambda ps: (
+            ", ".join(  # noqa: E731
+                f"{p['name']}"
+                + (f"[{p['unit']}]" if p["unit"] else "")
+                + (f"x{p['width']}" if p["width"] > 1 else "")
+                for p in ps
+            )
+            or "-"
+        )
         print(f"    in:  {fmt(d['inputs'])}")
         print(f"    out: {fmt(d['outputs'])}")
         if d["states"] or d["discrete_states"]:
@@ -165,15 +203,19 @@ def _graph_tables(system, comp) -> list[str]:
     lines = [f"{system.name}: execution order (one line per evaluation unit; [ft: ...] = direct inputs)"]
     for i, u in enumerate(comp.units):
         ft = f"  [ft: {', '.join(sorted(u.feedthrough))}]" if u.feedthrough else ""
-        lines.append(f"  {i:3d}  {u.block}.{{{', '.join(u.outputs)}}}{ft}  ({system.blocks[u.block].type_name})")
+        lines.append(
+            f"  {i:3d}  {u.block}.{{{', '.join(u.outputs)}}}{ft}  ({system.blocks[u.block].type_name})"
+        )
     lines.append("state layout:")
     if not comp.layout:
         lines.append("  (no states)")
     for i, (blk, s, kind) in enumerate(comp.layout):
         lines.append(f"  {i:3d}  {blk}.{s}  ({kind})")
     if system.n_groups > 1:
-        lines.append(f"structural group 0 of {system.n_groups} shown (variants "
-                     f"{', '.join(map(str, system.groups[0].variants))})")
+        lines.append(
+            f"structural group 0 of {system.n_groups} shown (variants "
+            f"{', '.join(map(str, system.groups[0].variants))})"
+        )
     return lines
 
 
@@ -276,11 +318,15 @@ def summary(system, comp, res, npz, extras, table: str) -> str:
     lines = []
     steps = max(res.n_steps, 1)
     us = 1e6 * res.wall_time / steps
-    lines.append(f"{system.name}: {res.status}  t_end {system.sim.t_end:g} s, dt {system.sim.dt:g} s, "
-                 f"{system.sim.solver}, {comp.N} steps, batch {res.batch}, seed {system.sim.seed}")
+    lines.append(
+        f"{system.name}: {res.status}  t_end {system.sim.t_end:g} s, dt {system.sim.dt:g} s, "
+        f"{system.sim.solver}, {comp.N} steps, batch {res.batch}, seed {system.sim.seed}"
+    )
     if system.n_groups > 1:
-        lines.append(f"  {system.n_groups} structural groups ran, each its own compiled batch "
-                     "(a sweep over parameters that set the structure or the code path)")
+        lines.append(
+            f"  {system.n_groups} structural groups ran, each its own compiled batch "
+            "(a sweep over parameters that set the structure or the code path)"
+        )
     lines.append(f"  wall {res.wall_time:.3f} s ({us:.2f} us/step), {len(res.signals)} signals recorded")
     if res.status != "ok":
         lines.append(f"  {res.message}")

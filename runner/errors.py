@@ -14,8 +14,15 @@ class DiagramError(BlockrunError):
 
     exit_code = 2
 
-    def __init__(self, message: str, *, file: str | None = None, path: str = "",
-                 suggestion: str = "", line: int | None = None):
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str | None = None,
+        path: str = "",
+        suggestion: str = "",
+        line: int | None = None,
+    ):
         self.message, self.file, self.path = message, file, path
         self.suggestion, self.line = suggestion, line
         super().__init__(self.__str__())

@@ -51,10 +51,13 @@ def check_loops(system) -> None:
     except nx.NetworkXNoCycle:
         return
     ports = sorted({f"{n[0]}.{n[1]}" for e in cycle for n in e[:2]})
-    raise DiagramError(f"algebraic loop: {describe_cycle(cycle)} (ports on the cycle: {', '.join(ports)})",
-                       file=system.file, path="connections",
-                       suggestion="break it with a block that has state (an integrator, a low_pass, a delay) "
-                       "or a discrete block")
+    raise DiagramError(
+        f"algebraic loop: {describe_cycle(cycle)} (ports on the cycle: {', '.join(ports)})",
+        file=system.file,
+        path="connections",
+        suggestion="break it with a block that has state (an integrator, a low_pass, a delay) "
+        "or a discrete block",
+    )
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,22 @@ import math
 
 import numpy as np
 
-__all__ = ["sqrt", "abs", "sign", "clip", "minimum", "maximum", "where", "sin", "cos", "exp",
-           "tanh", "power", "isfinite", "PI"]
+__all__ = [
+    "sqrt",
+    "abs",
+    "sign",
+    "clip",
+    "minimum",
+    "maximum",
+    "where",
+    "sin",
+    "cos",
+    "exp",
+    "tanh",
+    "power",
+    "isfinite",
+    "PI",
+]
 
 PI = math.pi
 _nan = float("nan")

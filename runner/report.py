@@ -109,8 +109,14 @@ def write_views_png(system, res, out_dir: str | Path) -> Path | None:
             a = np.asarray(res.signals[name], dtype=float)
             for vi in range(min(a.shape[1], MAX_LINES)):
                 label = name if vi == 0 else None
-                ax.plot(res.t, a[:, vi].reshape(len(res.t), -1), color=f"C{j % 10}", lw=0.8,
-                        alpha=1.0 if vi == 0 else 0.5, label=label)
+                ax.plot(
+                    res.t,
+                    a[:, vi].reshape(len(res.t), -1),
+                    color=f"C{j % 10}",
+                    lw=0.8,
+                    alpha=1.0 if vi == 0 else 0.5,
+                    label=label,
+                )
         ax.set_ylabel(title)
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=7)

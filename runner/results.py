@@ -75,12 +75,26 @@ class Results:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         path = out / "results.npz"
-        info = {"name": self.name, "status": self.status, "message": self.message,
-                "variants": self.variants, "seeds": self.seeds, "dt": self.dt,
-                "stop_time": self.stop_time, "stop_block": self.stop_block,
-                "stop_port": self.stop_port, "meta": self.meta, "aliases": self.aliases}
-        np.savez(path, t=self.t, step=self.steps, **self.signals,
-                 __info__=np.array(json.dumps(info, default=json_default)))
+        info = {
+            "name": self.name,
+            "status": self.status,
+            "message": self.message,
+            "variants": self.variants,
+            "seeds": self.seeds,
+            "dt": self.dt,
+            "stop_time": self.stop_time,
+            "stop_block": self.stop_block,
+            "stop_port": self.stop_port,
+            "meta": self.meta,
+            "aliases": self.aliases,
+        }
+        np.savez(
+            path,
+            t=self.t,
+            step=self.steps,
+            **self.signals,
+            __info__=np.array(json.dumps(info, default=json_default)),
+        )
         return path
 
     @classmethod
@@ -88,8 +102,19 @@ class Results:
         with np.load(path, allow_pickle=False) as z:
             info = json.loads(str(z["__info__"]))
             sig = {k: z[k] for k in z.files if k not in ("t", "step", "__info__")}
-            return cls(name=info["name"], t=z["t"], signals=sig, variants=info["variants"],
-                       seeds=info["seeds"], dt=info["dt"], steps=z["step"], status=info["status"],
-                       message=info["message"], stop_time=info["stop_time"],
-                       stop_block=info["stop_block"], stop_port=info["stop_port"],
-                       aliases=info.get("aliases", {}), meta=info.get("meta", {}))
+            return cls(
+                name=info["name"],
+                t=z["t"],
+                signals=sig,
+                variants=info["variants"],
+                seeds=info["seeds"],
+                dt=info["dt"],
+                steps=z["step"],
+                status=info["status"],
+                message=info["message"],
+                stop_time=info["stop_time"],
+                stop_block=info["stop_block"],
+                stop_port=info["stop_port"],
+                aliases=info.get("aliases", {}),
+                meta=info.get("meta", {}),
+            )

@@ -56,10 +56,26 @@ def solvers() -> dict[str, Tableau]:
     return dict(_SOLVERS)
 
 
-register_solver(Tableau("euler", a=[[]], b=[1.0], c=[0.0], order=1,
-                        description="explicit Euler, first order"))
-register_solver(Tableau("heun", a=[[], [1.0]], b=[0.5, 0.5], c=[0.0, 1.0], order=2,
-                        description="Heun's method (explicit trapezoid), second order"))
-register_solver(Tableau("rk4", a=[[], [0.5], [0.0, 0.5], [0.0, 0.0, 1.0]],
-                        b=[1 / 6, 1 / 3, 1 / 3, 1 / 6], c=[0.0, 0.5, 0.5, 1.0], order=4,
-                        description="classical Runge-Kutta, fourth order"))
+register_solver(
+    Tableau("euler", a=[[]], b=[1.0], c=[0.0], order=1, description="explicit Euler, first order")
+)
+register_solver(
+    Tableau(
+        "heun",
+        a=[[], [1.0]],
+        b=[0.5, 0.5],
+        c=[0.0, 1.0],
+        order=2,
+        description="Heun's method (explicit trapezoid), second order",
+    )
+)
+register_solver(
+    Tableau(
+        "rk4",
+        a=[[], [0.5], [0.0, 0.5], [0.0, 0.0, 1.0]],
+        b=[1 / 6, 1 / 3, 1 / 3, 1 / 6],
+        c=[0.0, 0.5, 0.5, 1.0],
+        order=4,
+        description="classical Runge-Kutta, fourth order",
+    )
+)

@@ -20,8 +20,12 @@ import pytest
 def _no_telemetry():
     home = Path(tempfile.mkdtemp(prefix="blockrun-test-home-"))
     old = {k: os.environ.get(k) for k in ("HOME", "XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME")}
-    os.environ.update(HOME=str(home), XDG_CONFIG_HOME=str(home / ".config"),
-                      XDG_DATA_HOME=str(home / ".local/share"), XDG_CACHE_HOME=str(home / ".cache"))
+    os.environ.update(
+        HOME=str(home),
+        XDG_CONFIG_HOME=str(home / ".config"),
+        XDG_DATA_HOME=str(home / ".local/share"),
+        XDG_CACHE_HOME=str(home / ".cache"),
+    )
     rerun = Path(sys.executable).with_name("rerun")
     if rerun.exists():
         subprocess.run([str(rerun), "analytics", "disable"], capture_output=True, timeout=60)

@@ -64,8 +64,9 @@ def test_declared_feedthrough_is_true(type_name):
             y1 = call(b.output, b, 0.37, x, u2, p, w)
             for o, a, c in zip(b.output_names(), y0, y1):
                 if q.name not in b.feedthrough_of(o):
-                    np.testing.assert_array_equal(a, c, err_msg=f"{type_name}.{o} reads {q.name} "
-                                                  "directly but does not declare it")
+                    np.testing.assert_array_equal(
+                        a, c, err_msg=f"{type_name}.{o} reads {q.name} directly but does not declare it"
+                    )
 
 
 @pytest.mark.parametrize("type_name", PUBLIC)
@@ -89,8 +90,9 @@ def test_floats_and_batches_agree(type_name):
         yi = call(b.output, b, 0.21, xi, ui, p, wi)
         for o, a, c in zip(b.output_names(), yb, yi):
             a_i = np.asarray(a)[i] if np.ndim(a) >= 1 and np.shape(a)[0] == B else a
-            np.testing.assert_allclose(a_i, c, rtol=1e-12, atol=1e-300,
-                                       err_msg=f"{type_name}.{o}: batch and float differ")
+            np.testing.assert_allclose(
+                a_i, c, rtol=1e-12, atol=1e-300, err_msg=f"{type_name}.{o}: batch and float differ"
+            )
         if b.states:
             di = b.derivatives(0.21, xi, tuple(ui), p)
             for a, c in zip(db, di):
@@ -114,12 +116,38 @@ def test_unknown_parameters_are_rejected_and_described(type_name):
 
 
 def test_every_figure_block_type_is_registered():
-    want = {"constant", "step", "sine", "clock", "gain", "sum", "product", "integrator", "saturation",
-            "mux", "demux", "transfer_function", "state_space",
-            "iso8608_road", "bump_road", "quarter_car", "hydraulic_quarter_car", "hydraulic_force_loop",
-            "accelerometer", "potentiometer", "kalman_filter", "tracking_differentiator",
-            "extended_state_observer", "nlsef", "disturbance_rejection", "tradeoff_output", "low_pass",
-            "butterworth", "mit_rule", "envelope"}
+    want = {
+        "constant",
+        "step",
+        "sine",
+        "clock",
+        "gain",
+        "sum",
+        "product",
+        "integrator",
+        "saturation",
+        "mux",
+        "demux",
+        "transfer_function",
+        "state_space",
+        "iso8608_road",
+        "bump_road",
+        "quarter_car",
+        "hydraulic_quarter_car",
+        "hydraulic_force_loop",
+        "accelerometer",
+        "potentiometer",
+        "kalman_filter",
+        "tracking_differentiator",
+        "extended_state_observer",
+        "nlsef",
+        "disturbance_rejection",
+        "tradeoff_output",
+        "low_pass",
+        "butterworth",
+        "mit_rule",
+        "envelope",
+    }
     missing = want - set(registry())
     assert not missing, missing
 
@@ -137,10 +165,25 @@ def test_declared_state_outputs_equal_their_states(type_name):
             assert y[b.output_names().index(o)] == x[b.states.index(st)], (type_name, o)
 
 
-PAPER_TYPES = ("iso8608_road", "bump_road", "quarter_car", "hydraulic_quarter_car", "hydraulic_force_loop",
-               "accelerometer", "potentiometer", "kalman_filter", "tracking_differentiator",
-               "extended_state_observer", "nlsef", "disturbance_rejection", "tradeoff_output", "low_pass",
-               "butterworth", "mit_rule", "envelope")
+PAPER_TYPES = (
+    "iso8608_road",
+    "bump_road",
+    "quarter_car",
+    "hydraulic_quarter_car",
+    "hydraulic_force_loop",
+    "accelerometer",
+    "potentiometer",
+    "kalman_filter",
+    "tracking_differentiator",
+    "extended_state_observer",
+    "nlsef",
+    "disturbance_rejection",
+    "tradeoff_output",
+    "low_pass",
+    "butterworth",
+    "mit_rule",
+    "envelope",
+)
 
 
 @pytest.mark.parametrize("type_name", PUBLIC)
@@ -273,6 +316,10 @@ def test_each_sweep_variant_equals_its_single_run(type_name, name, first, second
         single = simulate(single_d)
         assert swept.status == single.status == "ok" or swept.status == single.status, swept.message
         for sig, arr in single.signals.items():
-            np.testing.assert_allclose(swept[sig][:, i], arr[:, 0], rtol=1e-9, atol=1e-12,
-                                       err_msg=f"{type_name}: sweep over {name}, variant {i} "
-                                       f"({name} = {value!r}), signal {sig}")
+            np.testing.assert_allclose(
+                swept[sig][:, i],
+                arr[:, 0],
+                rtol=1e-9,
+                atol=1e-12,
+                err_msg=f"{type_name}: sweep over {name}, variant {i} ({name} = {value!r}), signal {sig}",
+            )

@@ -35,8 +35,9 @@ from runner.recording import PALETTE, make_recorder, rerun_binary
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
-CHROMIUM = next((p for p in (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome"))
-                 if p), None)
+CHROMIUM = next(
+    (p for p in (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")) if p), None
+)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -49,13 +50,17 @@ class WebSocket:
 
     def __init__(self, url: str, timeout: float = 60.0):
         assert url.startswith("ws://"), url
-        hostport, _, path = url[len("ws://"):].partition("/")
+        hostport, _, path = url[len("ws://") :].partition("/")
         host, _, port = hostport.partition(":")
         self.sock = socket.create_connection((host, int(port)), timeout=timeout)
         key = base64.b64encode(os.urandom(16)).decode()
-        self.sock.sendall((f"GET /{path} HTTP/1.1\r\nHost: {hostport}\r\nUpgrade: websocket\r\n"
-                           f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
-                           "Sec-WebSocket-Version: 13\r\n\r\n").encode())
+        self.sock.sendall(
+            (
+                f"GET /{path} HTTP/1.1\r\nHost: {hostport}\r\nUpgrade: websocket\r\n"
+                f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
+                "Sec-WebSocket-Version: 13\r\n\r\n"
+            ).encode()
+        )
         buf = b""
         while b"\r\n\r\n" not in buf:
             chunk = self.sock.recv(4096)
@@ -142,23 +147,36 @@ class Chromium:
     def __init__(self, exe: str, profile: Path, width: int = 1400, height: int = 900):
         self.profile = profile
         flags = [
-            "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-            "--disable-background-networking", "--disable-component-update", "--disable-sync",
-            "--no-first-run", "--no-default-browser-check", "--disable-extensions",
-            "--metrics-recording-only", "--disable-breakpad",
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--enable-unsafe-swiftshader",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            "--no-default-browser-check",
+            "--disable-extensions",
+            "--metrics-recording-only",
+            "--disable-breakpad",
             "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1",
-            f"--user-data-dir={profile}", "--remote-debugging-address=127.0.0.1",
-            "--remote-debugging-port=0", f"--window-size={width},{height}",
+            f"--user-data-dir={profile}",
+            "--remote-debugging-address=127.0.0.1",
+            "--remote-debugging-port=0",
+            f"--window-size={width},{height}",
         ]
         self.log = tempfile.TemporaryFile()
-        self.proc = subprocess.Popen([exe, *flags, "about:blank"], stdin=subprocess.DEVNULL,
-                                     stdout=self.log, stderr=self.log)
+        self.proc = subprocess.Popen(
+            [exe, *flags, "about:blank"], stdin=subprocess.DEVNULL, stdout=self.log, stderr=self.log
+        )
         port_file = profile / "DevToolsActivePort"
         deadline = time.monotonic() + 30
         while not (port_file.exists() and port_file.read_text().strip()):
             if self.proc.poll() is not None or time.monotonic() > deadline:
                 self.log.seek(0)
-                raise RuntimeError("chromium did not start: " + self.log.read().decode(errors="replace")[-500:])
+                raise RuntimeError(
+                    "chromium did not start: " + self.log.read().decode(errors="replace")[-500:]
+                )
             time.sleep(0.05)
         self.port = int(port_file.read_text().split()[0])
         with urllib.request.urlopen(f"http://127.0.0.1:{self.port}/json/list", timeout=10) as f:
@@ -219,8 +237,12 @@ def quiet_home(tmp_path, monkeypatch):
     """HOME in a temporary folder with rerun analytics disabled (for the rerun server)."""
     home = tmp_path / "home"
     home.mkdir()
-    for k, sub in (("HOME", ""), ("XDG_CONFIG_HOME", ".config"), ("XDG_DATA_HOME", ".local/share"),
-                   ("XDG_CACHE_HOME", ".cache")):
+    for k, sub in (
+        ("HOME", ""),
+        ("XDG_CONFIG_HOME", ".config"),
+        ("XDG_DATA_HOME", ".local/share"),
+        ("XDG_CACHE_HOME", ".cache"),
+    ):
         monkeypatch.setenv(k, str(home / sub) if sub else str(home))
     subprocess.run([rerun_binary(), "analytics", "disable"], check=True, capture_output=True)
     assert json.loads((home / ".config/rerun/analytics.json").read_text())["analytics_enabled"] is False
@@ -238,8 +260,11 @@ DIAGRAM = {
         "s": {"type": "sum", "params": {"signs": "++"}},
     },
     "connections": [
-        {"from": "src.y", "to": "s.u1"}, {"from": "g.y", "to": "s.u2"}, {"from": "s.y", "to": "v.u"},
-        {"from": "v.y", "to": "x.u"}, {"from": "x.y", "to": "g.u"},
+        {"from": "src.y", "to": "s.u1"},
+        {"from": "g.y", "to": "s.u2"},
+        {"from": "s.y", "to": "v.u"},
+        {"from": "v.y", "to": "x.u"},
+        {"from": "x.y", "to": "g.u"},
     ],
     # one panel with two series: colours PALETTE[0] (blue) and PALETTE[1] (orange)
     "views": [{"name": "oscillator", "signals": ["x.y", "src.y"]}],
@@ -247,8 +272,10 @@ DIAGRAM = {
 }
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="no Chromium on this machine (Debian: apt-get install chromium; "
-                    ".ci/run installs it)")
+@pytest.mark.skipif(
+    CHROMIUM is None,
+    reason="no Chromium on this machine (Debian: apt-get install chromium; .ci/run installs it)",
+)
 def test_web_viewer_renders_the_recording(tmp_path, quiet_home):
     import rerun as rr
 
@@ -284,8 +311,10 @@ def test_web_viewer_renders_the_recording(tmp_path, quiet_home):
             shutil.copy(shot, Path(keep) / shot.name)
         assert img is not None and not_blank(img), f"blank page; see {shot}"
         # the two series are drawn: lines across the panel, far more than a legend dot
-        assert drawn(img), (f"series not rendered (blue {near(img, PALETTE[0])}, orange "
-                            f"{near(img, PALETTE[1])}: pixels, column fraction); see {shot}")
+        assert drawn(img), (
+            f"series not rendered (blue {near(img, PALETTE[0])}, orange "
+            f"{near(img, PALETTE[1])}: pixels, column fraction); see {shot}"
+        )
         # control: the same viewer without the recording (its welcome screen) must not pass
         page("Page.navigate", url=recorder.address.split("?", 1)[0])
         control = tmp_path / "welcome.png"
@@ -299,8 +328,11 @@ def test_web_viewer_renders_the_recording(tmp_path, quiet_home):
             shutil.copy(control, Path(keep) / control.name)
         assert not_blank(ctl) and not drawn(ctl), f"the check cannot tell; see {control}"
         # nothing but 127.0.0.1 answered (telemetry and update checks stay on the machine)
-        answered = {e["params"]["response"]["url"] for e in page.events
-                    if e.get("method") == "Network.responseReceived"}
+        answered = {
+            e["params"]["response"]["url"]
+            for e in page.events
+            if e.get("method") == "Network.responseReceived"
+        }
         assert answered, "no responses recorded"
         hosts = {u.split("/")[2].rsplit(":", 1)[0] for u in answered if u.startswith("http")}
         assert hosts <= {"127.0.0.1"}, hosts

@@ -108,7 +108,9 @@ def test_validate_ok(here, capsys):
 
 def test_validate_counts_a_sweep_and_subsystem_blocks(here, capsys):
     write(here, "sub.yaml", SUB)
-    f = write(here, "s.yaml", WITH_SUB + "sweep: {params: {ctrl.g.k: [1.0, 2.0, 3.0], src.after: [1.0, 2.0]}}\n")
+    f = write(
+        here, "s.yaml", WITH_SUB + "sweep: {params: {ctrl.g.k: [1.0, 2.0, 3.0], src.after: [1.0, 2.0]}}\n"
+    )
     rc, out, err = run_cli(capsys, "validate", f)
     assert rc == 0, err
     assert "3 blocks" in out and "batch 6" in out  # ctrl.g is one flat block; a 3 x 2 grid
@@ -157,9 +159,11 @@ def test_blocks_json_matches_every_declaration(capsys):
         except Exception:  # required parameters (state_space, transfer_function): class-level ports
             inst = cls
         assert [(p["name"], p["unit"], p["width"]) for p in d["inputs"]] == [
-            (q.name, q.unit, q.width) for q in inst.inputs], name
+            (q.name, q.unit, q.width) for q in inst.inputs
+        ], name
         assert [(p["name"], p["unit"], p["width"]) for p in d["outputs"]] == [
-            (q.name, q.unit, q.width) for q in inst.outputs], name
+            (q.name, q.unit, q.width) for q in inst.outputs
+        ], name
         assert [p["name"] for p in d["params"]] == list(cls.Params.model_fields), name
         for p in d["params"]:
             assert set(p) >= {"name", "type", "default", "required", "unit", "description"}
@@ -243,7 +247,9 @@ def test_graph_code_is_a_commented_python_module_that_runs_on_its_own(here, caps
     assert "# derivatives of car (quarter_car)" in out
     script = here / "loop.py"
     script.write_text(out)
-    proc = subprocess.run([sys.executable, str(script)], cwd=here, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, str(script)], cwd=here, capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 0, proc.stderr
     printed = dict(ln.split(" = ", 1) for ln in proc.stdout.splitlines())
     res = simulate(f, sets={"k.k": -800})
@@ -335,8 +341,20 @@ def test_seed_override(here, capsys):
 
 def test_summary_mentions_the_overrides(here, capsys):
     f = write(here, "ramp.yaml", RAMP)
-    rc, out, _ = run_cli(capsys, f, "--no-rerun", "--no-plots", "--out", here / "o",
-                         "--t-end", "0.5", "--dt", "0.05", "--seed", "7")
+    rc, out, _ = run_cli(
+        capsys,
+        f,
+        "--no-rerun",
+        "--no-plots",
+        "--out",
+        here / "o",
+        "--t-end",
+        "0.5",
+        "--dt",
+        "0.05",
+        "--seed",
+        "7",
+    )
     assert rc == 0
     first = out.splitlines()[0]
     assert "t_end 0.5 s" in first and "dt 0.05 s" in first and "seed 7" in first and "10 steps" in first
@@ -425,9 +443,24 @@ def test_blocks_module_from_pythonpath_subprocess(tmp_path):
     (tmp_path / f"{mod}.py").write_text(USER_MODULE.format(marker=str(tmp_path / "imported.txt")))
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
     f = write(tmp_path, "cube.yaml", CUBE)
-    p = subprocess.run([*blockrun_cmd(), str(f), "--blocks", mod, "--no-rerun", "--no-plots", "-q",
-                        "--out", str(tmp_path / "o")], capture_output=True, text=True, env=env,
-                       cwd=tmp_path, timeout=120)
+    p = subprocess.run(
+        [
+            *blockrun_cmd(),
+            str(f),
+            "--blocks",
+            mod,
+            "--no-rerun",
+            "--no-plots",
+            "-q",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=120,
+    )
     assert p.returncode == 0 and p.stderr == "", p.stderr
     with np.load(tmp_path / "o" / "results.npz") as z:
         np.testing.assert_allclose(z["c.y"], 4.0)
@@ -463,7 +496,9 @@ def test_subprocess_exit_codes_and_no_traceback(tmp_path):
         ([str(good), "--no-rerun", "--no-plots", "--out", str(tmp_path / "o")], 0),
     ]
     for argv, want in cases:
-        p = subprocess.run([*blockrun_cmd(), *argv], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+        p = subprocess.run(
+            [*blockrun_cmd(), *argv], capture_output=True, text=True, cwd=tmp_path, timeout=120
+        )
         assert p.returncode == want, (argv, p.stdout, p.stderr)
         assert "Traceback" not in p.stderr + p.stdout, (argv, p.stderr)
         if want == 2:
@@ -537,7 +572,7 @@ def test_overflowing_loop_keeps_the_finite_rows(here, capsys):
     assert k_out - 2 <= n <= k_out  # stopped where it overflowed, not before
     assert np.all(np.isfinite(x)) and np.all(np.isfinite(y))
     k = np.arange(n)
-    np.testing.assert_allclose(x, R**k.astype(float), rtol=1e-10)
+    np.testing.assert_allclose(x, R ** k.astype(float), rtol=1e-10)
     np.testing.assert_allclose(t, k * 1e-3, atol=1e-12)
     stop = float(lines[0].split("t = ")[1].split(" s")[0])
     assert abs(stop - n * 1e-3) < 1e-9  # the message's time is the first row not kept
@@ -590,9 +625,14 @@ def test_ctrl_c_exits_1_and_keeps_the_rows(tmp_path):
     f = write(tmp_path, "long.yaml", LONG.format(marker=str(marker)))
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
     out_dir = tmp_path / "o"
-    p = subprocess.Popen([*blockrun_cmd(), str(f), "--blocks", mod, "--no-rerun", "--no-plots",
-                          "--out", str(out_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, cwd=tmp_path, env=env)
+    p = subprocess.Popen(
+        [*blockrun_cmd(), str(f), "--blocks", mod, "--no-rerun", "--no-plots", "--out", str(out_dir)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+    )
     try:
         deadline = time.monotonic() + 60
         while not marker.exists():
@@ -630,12 +670,16 @@ def test_ctrl_c_exits_1_and_keeps_the_rows(tmp_path):
 @pytest.mark.filterwarnings("error")  # a numpy warning would be a second stderr line
 def test_summary_keeps_stderr_clean_on_huge_values(here, capsys):
     """Finite values near the float limit must not print numpy overflow warnings."""
-    f = write(here, "big.yaml", textwrap.dedent("""\
+    f = write(
+        here,
+        "big.yaml",
+        textwrap.dedent("""\
         name: big
         sim: {t_end: 0.1, dt: 0.01}
         blocks:
           c: {type: constant, params: {value: 1.0e300}}
-        """))
+        """),
+    )
     rc, out, err = run_cli(capsys, f, "--no-rerun", "--no-plots", "--out", here / "o")
     assert rc == 0
     assert err == ""
@@ -649,8 +693,10 @@ def test_recording_too_large_is_rejected_before_allocating(here, capsys):
     from tests.test_fuzz_loader import memory_ceiling
 
     f = write(here, "ramp.yaml", RAMP)
-    for argv in (("validate", f, "--t-end", "1e9"),
-                 (f, "--t-end", "1e9", "--no-rerun", "--no-plots", "--out", here / "o")):
+    for argv in (
+        ("validate", f, "--t-end", "1e9"),
+        (f, "--t-end", "1e9", "--no-rerun", "--no-plots", "--out", here / "o"),
+    ):
         with memory_ceiling(1 << 30):
             rc, out, err = run_cli(capsys, *argv)
         assert rc == 2, (argv, out, err)

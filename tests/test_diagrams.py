@@ -17,8 +17,14 @@ DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 SUBSYSTEM = DIAGRAMS / "subsystems" / "adaptive_adrc.yaml"
 RUNNABLE = sorted(p for p in DIAGRAMS.rglob("*.yaml") if "subsystems" not in p.parts)
 FIGURES = ("fig7", "fig8", "fig9", "fig9_linear")
-PAPER_CTRL = {"eso.b0": 0.15, "drs.b0": 0.15, "eso.w": 0.5, "nlsef.w": 0.5, "mit.rho": 200.0,
-              "env.threshold": 0.0}
+PAPER_CTRL = {
+    "eso.b0": 0.15,
+    "drs.b0": 0.15,
+    "eso.w": 0.5,
+    "nlsef.w": 0.5,
+    "mit.rho": 200.0,
+    "env.threshold": 0.0,
+}
 
 
 def rel(p: Path) -> str:
@@ -56,12 +62,20 @@ def test_runs_a_few_steps_on_floats_and_on_arrays_alike(path):
 
 def test_the_subsystem_runs_on_its_own_in_a_harness():
     """The controller file alone, fed constant 'measurements': it loads and its outputs are finite."""
-    d = {"name": "harness", "sim": {"t_end": 0.01, "dt": 2e-4},
-         "blocks": {"a": {"type": "constant", "params": {"value": 0.5}},
-                    "d": {"type": "constant", "params": {"value": 0.01}},
-                    "ctrl": {"type": "subsystem", "file": str(SUBSYSTEM)}},
-         "connections": [{"from": "a.y", "to": "ctrl.zs_ddot"}, {"from": "a.y", "to": "ctrl.zus_ddot"},
-                         {"from": "d.y", "to": "ctrl.deflection"}]}
+    d = {
+        "name": "harness",
+        "sim": {"t_end": 0.01, "dt": 2e-4},
+        "blocks": {
+            "a": {"type": "constant", "params": {"value": 0.5}},
+            "d": {"type": "constant", "params": {"value": 0.01}},
+            "ctrl": {"type": "subsystem", "file": str(SUBSYSTEM)},
+        },
+        "connections": [
+            {"from": "a.y", "to": "ctrl.zs_ddot"},
+            {"from": "a.y", "to": "ctrl.zus_ddot"},
+            {"from": "d.y", "to": "ctrl.deflection"},
+        ],
+    }
     res = simulate(d)
     assert res.ok
     for port in ("u", "alpha", "f", "y", "zs_hat"):
@@ -84,8 +98,9 @@ def test_figures_hold_the_passive_car_on_the_same_road(fig, preset):
     raw = yaml.safe_load((DIAGRAMS / f"{preset}{fig}.yaml").read_text())
     assert raw["blocks"]["ctrl"]["type"] == "subsystem"
     assert Path(raw["blocks"]["ctrl"]["file"]).name == "adaptive_adrc.yaml"
-    assert not any(b["type"] in ("extended_state_observer", "kalman_filter", "mit_rule")
-                   for b in raw["blocks"].values())
+    assert not any(
+        b["type"] in ("extended_state_observer", "kalman_filter", "mit_rule") for b in raw["blocks"].values()
+    )
     # views mirror the paper's rows: acceleration, deflection, alpha
     names = [v.name for v in system.views]
     assert any("acceleration" in n for n in names) and any("deflection" in n for n in names)
@@ -106,9 +121,16 @@ def test_paper_preset_differs_from_tuned_only_by_the_printed_numbers(fig):
             continue
         pb = paper["blocks"][name]
         assert pb["type"] == b["type"]
-        diff = {k for k in set(b.get("params", {})) | set(pb.get("params", {}))
-                if b.get("params", {}).get(k) != pb.get("params", {}).get(k)}
-        allowed = {"intensity"} if "road" in b["type"] else ({"Ps"} if b["type"] == "hydraulic_quarter_car" else set())
+        diff = {
+            k
+            for k in set(b.get("params", {})) | set(pb.get("params", {}))
+            if b.get("params", {}).get(k) != pb.get("params", {}).get(k)
+        }
+        allowed = (
+            {"intensity"}
+            if "road" in b["type"]
+            else ({"Ps"} if b["type"] == "hydraulic_quarter_car" else set())
+        )
         assert diff <= allowed, (name, diff)
         if "intensity" in diff:
             assert (b["params"]["intensity"], pb["params"]["intensity"]) == (0.5, 1.0)

@@ -12,14 +12,20 @@ from runner.errors import DiagramError
 
 
 def decay(solver: str, dt: float, t_end: float = 1.0) -> dict:
-    return {"name": "decay", "sim": {"t_end": t_end, "dt": dt, "solver": solver},
-            "blocks": {"i": {"type": "integrator", "params": {"x0": 1.0}},
-                       "g": {"type": "gain", "params": {"k": -1.0}}},
-            "connections": [{"from": "i.y", "to": "g.u"}, {"from": "g.y", "to": "i.u"}]}
+    return {
+        "name": "decay",
+        "sim": {"t_end": t_end, "dt": dt, "solver": solver},
+        "blocks": {
+            "i": {"type": "integrator", "params": {"x0": 1.0}},
+            "g": {"type": "gain", "params": {"k": -1.0}},
+        },
+        "connections": [{"from": "i.y", "to": "g.u"}, {"from": "g.y", "to": "i.u"}],
+    }
 
 
-@pytest.mark.parametrize("solver, ratio_lo, ratio_hi", [("rk4", 14.0, 17.0), ("euler", 1.8, 2.2),
-                                                          ("heun", 3.6, 4.4)])
+@pytest.mark.parametrize(
+    "solver, ratio_lo, ratio_hi", [("rk4", 14.0, 17.0), ("euler", 1.8, 2.2), ("heun", 3.6, 4.4)]
+)
 def test_global_error_order(solver, ratio_lo, ratio_hi):
     """x' = -x: halving dt divides the global error at t = 1 by 2^order."""
     errs = []
@@ -34,27 +40,37 @@ def test_global_error_order(solver, ratio_lo, ratio_hi):
 def msd_diagram(force: dict, m=2.0, c=0.8, k=30.0, t_end=5.0, dt=1e-3) -> dict:
     """m x'' + c x' + k x = F, from integrator/gain/sum blocks."""
     return {
-        "name": "msd", "sim": {"t_end": t_end, "dt": dt, "solver": "rk4"},
+        "name": "msd",
+        "sim": {"t_end": t_end, "dt": dt, "solver": "rk4"},
         "blocks": {
             "force": force,
             "sum": {"type": "sum", "params": {"signs": "+--"}},
             "inv_m": {"type": "gain", "params": {"k": 1.0 / m}},
-            "v": {"type": "integrator"}, "x": {"type": "integrator"},
-            "c": {"type": "gain", "params": {"k": c}}, "k": {"type": "gain", "params": {"k": k}},
+            "v": {"type": "integrator"},
+            "x": {"type": "integrator"},
+            "c": {"type": "gain", "params": {"k": c}},
+            "k": {"type": "gain", "params": {"k": k}},
         },
         "connections": [
-            {"from": "force.y", "to": "sum.u1"}, {"from": "c.y", "to": "sum.u2"},
-            {"from": "k.y", "to": "sum.u3"}, {"from": "sum.y", "to": "inv_m.u"},
-            {"from": "inv_m.y", "to": "v.u"}, {"from": "v.y", "to": "x.u"},
-            {"from": "v.y", "to": "c.u"}, {"from": "x.y", "to": "k.u"},
+            {"from": "force.y", "to": "sum.u1"},
+            {"from": "c.y", "to": "sum.u2"},
+            {"from": "k.y", "to": "sum.u3"},
+            {"from": "sum.y", "to": "inv_m.u"},
+            {"from": "inv_m.y", "to": "v.u"},
+            {"from": "v.y", "to": "x.u"},
+            {"from": "v.y", "to": "c.u"},
+            {"from": "x.y", "to": "k.u"},
         ],
     }
 
 
-@pytest.mark.parametrize("force", [
-    {"type": "step", "params": {"t0": 0.0, "after": 3.0}},
-    {"type": "sine", "params": {"amplitude": 2.0, "frequency_hz": 0.7, "phase": 0.3}},
-])
+@pytest.mark.parametrize(
+    "force",
+    [
+        {"type": "step", "params": {"t0": 0.0, "after": 3.0}},
+        {"type": "sine", "params": {"amplitude": 2.0, "frequency_hz": 0.7, "phase": 0.3}},
+    ],
+)
 def test_mass_spring_damper_matches_lsim(force):
     m, c, k = 2.0, 0.8, 30.0
     res = simulate(msd_diagram(force, m, c, k))
@@ -69,18 +85,27 @@ QCM = dict(ms=285.0, mus=41.0, Ks=17765.0, Cs=535.0, Kus=190125.0)
 
 
 def qcm_matrices(ms, mus, Ks, Cs, Kus):
-    A = [[0, 1, 0, 0], [-Ks / ms, -Cs / ms, Ks / ms, Cs / ms], [0, 0, 0, 1],
-         [Ks / mus, Cs / mus, -(Ks + Kus) / mus, -Cs / mus]]
+    A = [
+        [0, 1, 0, 0],
+        [-Ks / ms, -Cs / ms, Ks / ms, Cs / ms],
+        [0, 0, 0, 1],
+        [Ks / mus, Cs / mus, -(Ks + Kus) / mus, -Cs / mus],
+    ]
     B = [[0], [0], [0], [Kus / mus]]
     return A, B
 
 
 def test_linear_quarter_car_state_space_on_sine_road_matches_lsim():
     A, B = qcm_matrices(**QCM)
-    d = {"name": "qcm_ss", "sim": {"t_end": 3.0, "dt": 5e-4},
-         "blocks": {"road": {"type": "sine", "params": {"amplitude": 0.05, "frequency_hz": 1.5}},
-                    "car": {"type": "state_space", "params": {"A": A, "B": B, "C": [[1, 0, 0, 0]]}}},
-         "connections": [{"from": "road.y", "to": "car.u"}]}
+    d = {
+        "name": "qcm_ss",
+        "sim": {"t_end": 3.0, "dt": 5e-4},
+        "blocks": {
+            "road": {"type": "sine", "params": {"amplitude": 0.05, "frequency_hz": 1.5}},
+            "car": {"type": "state_space", "params": {"A": A, "B": B, "C": [[1, 0, 0, 0]]}},
+        },
+        "connections": [{"from": "road.y", "to": "car.u"}],
+    }
     res = simulate(d)
     _, y, _ = signal.lsim(signal.StateSpace(A, B, [[1, 0, 0, 0]], [[0]]), res["road.y"][:, 0], res.t)
     assert np.max(np.abs(res["car.y"][:, 0] - y)) < 1e-6
@@ -88,11 +113,16 @@ def test_linear_quarter_car_state_space_on_sine_road_matches_lsim():
 
 
 def test_transfer_function_matches_lsim_and_feedthrough_from_D():
-    d = {"name": "tf", "sim": {"t_end": 4.0, "dt": 1e-3},
-         "blocks": {"u": {"type": "sine", "params": {"frequency_hz": 0.4}},
-                    "g": {"type": "transfer_function", "params": {"num": [2.0, 1.0], "den": [1.0, 3.0, 2.0]}},
-                    "lead": {"type": "transfer_function", "params": {"num": [1.0, 2.0], "den": [1.0, 5.0]}}},
-         "connections": [{"from": "u.y", "to": "g.u"}, {"from": "u.y", "to": "lead.u"}]}
+    d = {
+        "name": "tf",
+        "sim": {"t_end": 4.0, "dt": 1e-3},
+        "blocks": {
+            "u": {"type": "sine", "params": {"frequency_hz": 0.4}},
+            "g": {"type": "transfer_function", "params": {"num": [2.0, 1.0], "den": [1.0, 3.0, 2.0]}},
+            "lead": {"type": "transfer_function", "params": {"num": [1.0, 2.0], "den": [1.0, 5.0]}},
+        },
+        "connections": [{"from": "u.y", "to": "g.u"}, {"from": "u.y", "to": "lead.u"}],
+    }
     system = load(d)
     assert system.blocks["g"].feedthrough_of("y") == frozenset()
     assert system.blocks["lead"].feedthrough_of("y") == frozenset({"u"})
@@ -104,11 +134,16 @@ def test_transfer_function_matches_lsim_and_feedthrough_from_D():
 
 def test_multirate_zero_order_hold():
     """A 1 kHz sine sampled at 100 Hz: held between samples; its integral is piecewise linear."""
-    d = {"name": "zoh", "sim": {"t_end": 0.5, "dt": 1e-3},
-         "blocks": {"s": {"type": "sine", "params": {"frequency_hz": 2.0}},
-                    "zoh": {"type": "zero_order_hold", "params": {"sample_time": 0.01}},
-                    "i": {"type": "integrator"}},
-         "connections": [{"from": "s.y", "to": "zoh.u"}, {"from": "zoh.y", "to": "i.u"}]}
+    d = {
+        "name": "zoh",
+        "sim": {"t_end": 0.5, "dt": 1e-3},
+        "blocks": {
+            "s": {"type": "sine", "params": {"frequency_hz": 2.0}},
+            "zoh": {"type": "zero_order_hold", "params": {"sample_time": 0.01}},
+            "i": {"type": "integrator"},
+        },
+        "connections": [{"from": "s.y", "to": "zoh.u"}, {"from": "zoh.y", "to": "i.u"}],
+    }
     res = simulate(d)
     k = np.arange(len(res.t))
     t_hold = (k // 10) * 10 * 1e-3
@@ -121,24 +156,44 @@ def test_multirate_zero_order_hold():
 
 def test_unit_delay_breaks_a_loop_and_delays_by_one_sample():
     # y[k] = 0.5 y[k-1] + 1 with a unit delay in the loop: y[k] = 2 (1 - 0.5^(k+1))
-    d = {"name": "delay", "sim": {"t_end": 0.2, "dt": 0.01},
-         "blocks": {"one": {"type": "constant", "params": {"value": 1.0}},
-                    "half": {"type": "gain", "params": {"k": 0.5}},
-                    "sum": {"type": "sum", "params": {"signs": "++"}},
-                    "z": {"type": "unit_delay", "params": {"sample_time": 0.01}}},
-         "connections": [{"from": "one.y", "to": "sum.u1"}, {"from": "half.y", "to": "sum.u2"},
-                         {"from": "sum.y", "to": "z.u"}, {"from": "z.y", "to": "half.u"}]}
+    d = {
+        "name": "delay",
+        "sim": {"t_end": 0.2, "dt": 0.01},
+        "blocks": {
+            "one": {"type": "constant", "params": {"value": 1.0}},
+            "half": {"type": "gain", "params": {"k": 0.5}},
+            "sum": {"type": "sum", "params": {"signs": "++"}},
+            "z": {"type": "unit_delay", "params": {"sample_time": 0.01}},
+        },
+        "connections": [
+            {"from": "one.y", "to": "sum.u1"},
+            {"from": "half.y", "to": "sum.u2"},
+            {"from": "sum.y", "to": "z.u"},
+            {"from": "z.y", "to": "half.u"},
+        ],
+    }
     res = simulate(d)
     k = np.arange(len(res.t))
     np.testing.assert_allclose(res["sum.y"][:, 0], 2 * (1 - 0.5 ** (k + 1)), rtol=1e-14)
 
 
 def loop_diagram() -> dict:
-    return {"name": "loop", "sim": {"t_end": 1.0, "dt": 0.01},
-            "blocks": {"a": {"type": "gain"}, "b": {"type": "gain"}, "c": {"type": "sum"},
-                       "one": {"type": "constant"}},
-            "connections": [{"from": "a.y", "to": "b.u"}, {"from": "b.y", "to": "c.u1"},
-                            {"from": "one.y", "to": "c.u2"}, {"from": "c.y", "to": "a.u"}]}
+    return {
+        "name": "loop",
+        "sim": {"t_end": 1.0, "dt": 0.01},
+        "blocks": {
+            "a": {"type": "gain"},
+            "b": {"type": "gain"},
+            "c": {"type": "sum"},
+            "one": {"type": "constant"},
+        },
+        "connections": [
+            {"from": "a.y", "to": "b.u"},
+            {"from": "b.y", "to": "c.u1"},
+            {"from": "one.y", "to": "c.u2"},
+            {"from": "c.y", "to": "a.u"},
+        ],
+    }
 
 
 def test_algebraic_loop_names_every_port_on_the_cycle():
@@ -179,8 +234,14 @@ def test_grid_sweep_orders_variants_as_a_product():
     base = msd_diagram({"type": "step", "params": {}}, t_end=0.1)
     d = dict(base, sweep={"params": {"k.k": [1.0, 2.0], "c.k": {"start": 0.0, "stop": 1.0, "num": 3}}})
     system = load(d)
-    assert system.variants == [{"k.k": 1.0, "c.k": 0.0}, {"k.k": 1.0, "c.k": 0.5}, {"k.k": 1.0, "c.k": 1.0},
-                               {"k.k": 2.0, "c.k": 0.0}, {"k.k": 2.0, "c.k": 0.5}, {"k.k": 2.0, "c.k": 1.0}]
+    assert system.variants == [
+        {"k.k": 1.0, "c.k": 0.0},
+        {"k.k": 1.0, "c.k": 0.5},
+        {"k.k": 1.0, "c.k": 1.0},
+        {"k.k": 2.0, "c.k": 0.0},
+        {"k.k": 2.0, "c.k": 0.5},
+        {"k.k": 2.0, "c.k": 1.0},
+    ]
 
 
 def test_log_selection_and_log_every():
@@ -196,10 +257,15 @@ def test_log_selection_and_log_every():
 
 def test_divergence_stops_with_time_block_and_keeps_data():
     # x' = 1e3 x blows up; the run must stop, name the block, keep the finite rows
-    d = {"name": "boom", "sim": {"t_end": 5.0, "dt": 0.01},
-         "blocks": {"i": {"type": "integrator", "params": {"x0": 1.0}},
-                    "g": {"type": "gain", "params": {"k": 1e3}}},
-         "connections": [{"from": "i.y", "to": "g.u"}, {"from": "g.y", "to": "i.u"}]}
+    d = {
+        "name": "boom",
+        "sim": {"t_end": 5.0, "dt": 0.01},
+        "blocks": {
+            "i": {"type": "integrator", "params": {"x0": 1.0}},
+            "g": {"type": "gain", "params": {"k": 1e3}},
+        },
+        "connections": [{"from": "i.y", "to": "g.u"}, {"from": "g.y", "to": "i.u"}],
+    }
     for scalar in (True, False):
         res = simulate(d, scalar=scalar)
         assert res.status == "diverged", res.message
@@ -225,9 +291,12 @@ def test_same_seed_same_noise_and_streams_are_per_block():
         def output(self, t, x, u, p, w):
             return (w[0],)
 
-    d = {"name": "noise", "sim": {"t_end": 1.0, "dt": 0.01, "seed": 7},
-         "blocks": {"a": {"type": "_test_noise"}, "i": {"type": "integrator"}},
-         "connections": [{"from": "a.y", "to": "i.u"}]}
+    d = {
+        "name": "noise",
+        "sim": {"t_end": 1.0, "dt": 0.01, "seed": 7},
+        "blocks": {"a": {"type": "_test_noise"}, "i": {"type": "integrator"}},
+        "connections": [{"from": "a.y", "to": "i.u"}],
+    }
     r1, r2 = simulate(d), simulate(d)
     np.testing.assert_array_equal(r1["a.y"], r2["a.y"])
     np.testing.assert_array_equal(r1["i.y"], r2["i.y"])
@@ -271,13 +340,23 @@ def test_per_output_feedthrough_allows_feedback_through_positions():
         def output(self, t, x, u, p):
             return (x[0], x[1], u[0])
 
-    d = {"name": "pd", "sim": {"t_end": 3.0, "dt": 1e-3},
-         "blocks": {"m": {"type": "_test_mass"}, "kp": {"type": "gain", "params": {"k": -4.0}},
-                    "kd": {"type": "gain", "params": {"k": -2.0}},
-                    "s": {"type": "sum", "params": {"signs": "++"}}},
-         "connections": [{"from": "m.x", "to": "kp.u"}, {"from": "m.v", "to": "kd.u"},
-                         {"from": "kp.y", "to": "s.u1"}, {"from": "kd.y", "to": "s.u2"},
-                         {"from": "s.y", "to": "m.u"}]}
+    d = {
+        "name": "pd",
+        "sim": {"t_end": 3.0, "dt": 1e-3},
+        "blocks": {
+            "m": {"type": "_test_mass"},
+            "kp": {"type": "gain", "params": {"k": -4.0}},
+            "kd": {"type": "gain", "params": {"k": -2.0}},
+            "s": {"type": "sum", "params": {"signs": "++"}},
+        },
+        "connections": [
+            {"from": "m.x", "to": "kp.u"},
+            {"from": "m.v", "to": "kd.u"},
+            {"from": "kp.y", "to": "s.u1"},
+            {"from": "kd.y", "to": "s.u2"},
+            {"from": "s.y", "to": "m.u"},
+        ],
+    }
     res = simulate(d)
     t = res.t
     # x'' + 2 x' + 4 x = 0, x(0) = 1: wd = sqrt(3)
@@ -287,10 +366,17 @@ def test_per_output_feedthrough_allows_feedback_through_positions():
     # the acceleration output equals the input at the same instant (feedthrough evaluated after s)
     np.testing.assert_allclose(res["m.a"][:, 0], res["s.y"][:, 0], atol=0)
     # and a block with all-feedthrough would be an algebraic loop
-    d_bad = {**d, "blocks": {**d["blocks"], "m": {"type": "gain"}},
-             "connections": [{"from": "m.y", "to": "kp.u"}, {"from": "m.y", "to": "kd.u"},
-                             {"from": "kp.y", "to": "s.u1"}, {"from": "kd.y", "to": "s.u2"},
-                             {"from": "s.y", "to": "m.u"}]}
+    d_bad = {
+        **d,
+        "blocks": {**d["blocks"], "m": {"type": "gain"}},
+        "connections": [
+            {"from": "m.y", "to": "kp.u"},
+            {"from": "m.y", "to": "kd.u"},
+            {"from": "kp.y", "to": "s.u1"},
+            {"from": "kd.y", "to": "s.u2"},
+            {"from": "s.y", "to": "m.u"},
+        ],
+    }
     with pytest.raises(DiagramError, match="algebraic loop"):
         load(d_bad)
 
@@ -298,7 +384,7 @@ def test_per_output_feedthrough_allows_feedback_through_positions():
 def test_generated_loop_holds_no_graph_or_dict_work():
     comp = compile_system(load(msd_diagram({"type": "step", "params": {}})))
     body = comp.source.split("for k in range", 1)[1].split("except BaseException", 1)[0]
-    for forbidden in ("[\"", "['", ".get(", "networkx", "model_", "getattr"):
+    for forbidden in ('["', "['", ".get(", "networkx", "model_", "getattr"):
         assert forbidden not in body
 
 
@@ -317,9 +403,12 @@ def test_interrupt_keeps_rows(monkeypatch):
                 raise KeyboardInterrupt
             return (t,)
 
-    d = {"name": "stop", "sim": {"t_end": 1.0, "dt": 0.01},
-         "blocks": {"s": {"type": "_test_interrupt"}, "i": {"type": "integrator"}},
-         "connections": [{"from": "s.y", "to": "i.u"}]}
+    d = {
+        "name": "stop",
+        "sim": {"t_end": 1.0, "dt": 0.01},
+        "blocks": {"s": {"type": "_test_interrupt"}, "i": {"type": "integrator"}},
+        "connections": [{"from": "s.y", "to": "i.u"}],
+    }
     comp = compile_system(load(d))
     res = run(comp)
     assert res.status == "interrupted"
@@ -332,10 +421,15 @@ def test_interrupt_keeps_rows(monkeypatch):
 
 def test_multirate_update_across_chunk_boundaries():
     """A unit delay at 5 steps per sample, run in chunks that do not divide by 5: same as one chunk."""
-    d = {"name": "chunks", "sim": {"t_end": 1.0, "dt": 0.001},
-         "blocks": {"s": {"type": "sine", "params": {"frequency_hz": 3.0}},
-                    "z": {"type": "unit_delay", "params": {"sample_time": 0.005}}},
-         "connections": [{"from": "s.y", "to": "z.u"}]}
+    d = {
+        "name": "chunks",
+        "sim": {"t_end": 1.0, "dt": 0.001},
+        "blocks": {
+            "s": {"type": "sine", "params": {"frequency_hz": 3.0}},
+            "z": {"type": "unit_delay", "params": {"sample_time": 0.005}},
+        },
+        "connections": [{"from": "s.y", "to": "z.u"}],
+    }
     comp = compile_system(load(d))
     a, b = run(comp, chunk=37), run(comp, chunk=5000)
     assert a.ok and b.ok, (a.message, b.message)
@@ -347,9 +441,12 @@ def test_multirate_update_across_chunk_boundaries():
 
 
 def test_log_every_not_dividing_the_steps_with_a_vector_signal():
-    d = {"name": "lv", "sim": {"t_end": 1.0, "dt": 5e-4, "log_every": 3},
-         "blocks": {"a": {"type": "sine"}, "b": {"type": "clock"}, "m": {"type": "mux", "params": {"n": 2}}},
-         "connections": [{"from": "a.y", "to": "m.u1"}, {"from": "b.t", "to": "m.u2"}]}
+    d = {
+        "name": "lv",
+        "sim": {"t_end": 1.0, "dt": 5e-4, "log_every": 3},
+        "blocks": {"a": {"type": "sine"}, "b": {"type": "clock"}, "m": {"type": "mux", "params": {"n": 2}}},
+        "connections": [{"from": "a.y", "to": "m.u1"}, {"from": "b.t", "to": "m.u2"}],
+    }
     res = simulate(d)
     assert res.ok, res.message
     n = 2000 // 3 + 1
@@ -374,10 +471,16 @@ def test_exception_in_a_block_names_block_port_and_time():
 
             return (math.exp(u[0]) ** 2,)
 
-    d = {"name": "ovf", "sim": {"t_end": 2.0, "dt": 0.01},
-         "blocks": {"c": {"type": "clock"}, "g": {"type": "gain", "params": {"k": 400.0}},
-                    "o": {"type": "_test_overflow"}},
-         "connections": [{"from": "c.t", "to": "g.u"}, {"from": "g.y", "to": "o.u"}]}
+    d = {
+        "name": "ovf",
+        "sim": {"t_end": 2.0, "dt": 0.01},
+        "blocks": {
+            "c": {"type": "clock"},
+            "g": {"type": "gain", "params": {"k": 400.0}},
+            "o": {"type": "_test_overflow"},
+        },
+        "connections": [{"from": "c.t", "to": "g.u"}, {"from": "g.y", "to": "o.u"}],
+    }
     res = simulate(d)
     # exp(400 t)^2 overflows when 800 t > ln(max float) = 709.78: first at t = 0.89
     assert res.status == "diverged"

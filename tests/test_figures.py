@@ -187,8 +187,11 @@ def _all_metrics(system, res) -> dict[str, float]:
 
 def _assert_converged(a: dict, b: dict, tol: float = 1e-3):
     assert a.keys() == b.keys()
-    bad = {k: (a[k], b[k]) for k in a
-           if abs(a[k] - b[k]) > tol * max(abs(a[k]), abs(b[k])) and max(abs(a[k]), abs(b[k])) > 1e-12}
+    bad = {
+        k: (a[k], b[k])
+        for k in a
+        if abs(a[k] - b[k]) > tol * max(abs(a[k]), abs(b[k])) and max(abs(a[k]), abs(b[k])) > 1e-12
+    }
     assert not bad, bad
 
 
@@ -212,12 +215,16 @@ def iso_like_road(v=15.0, Gq=5.12e-4, n0=0.1, n00=0.011, intensity=0.5, n=16, se
     edges = np.sqrt(f[1:] * f[:-1])
     df = np.diff(np.concatenate([[f[0] ** 2 / edges[0]], edges, [f[-1] ** 2 / edges[-1]]]))
     f0 = n00 * v
-    S = 2 * intensity * Gq * n0 ** 2 * v / (f ** 2 + f0 ** 2)
+    S = 2 * intensity * Gq * n0**2 * v / (f**2 + f0**2)
     amp = np.sqrt(2 * S * df)
     ph = np.random.default_rng(seed).uniform(0, 2 * np.pi, n)
-    blocks = {f"s{i}": {"type": "sine", "params": {"amplitude": float(a), "frequency_hz": float(fi),
-                                                    "phase": float(p)}}
-              for i, (a, fi, p) in enumerate(zip(amp, f, ph))}
+    blocks = {
+        f"s{i}": {
+            "type": "sine",
+            "params": {"amplitude": float(a), "frequency_hz": float(fi), "phase": float(p)},
+        }
+        for i, (a, fi, p) in enumerate(zip(amp, f, ph))
+    }
     return blocks
 
 
@@ -227,8 +234,9 @@ def fig7_deterministic() -> dict:
     sines = iso_like_road()
     d["blocks"].update(sines)
     d["blocks"]["road"] = {"type": "sum", "params": {"signs": "+" * len(sines)}}
-    d["connections"] = [{"from": c["from"].replace("road.zr", "road.y"), "to": c["to"]}
-                        for c in d["connections"]]
+    d["connections"] = [
+        {"from": c["from"].replace("road.zr", "road.y"), "to": c["to"]} for c in d["connections"]
+    ]
     d["connections"] += [{"from": f"{s}.y", "to": f"road.u{i + 1}"} for i, s in enumerate(sines)]
     d["views"] = [v for v in d["views"] if "road" not in v["name"]]
     return d

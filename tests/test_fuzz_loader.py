@@ -37,8 +37,14 @@ _N = int(os.environ.get("BLOCKRUN_FUZZ_EXAMPLES", "0"))
 
 
 def fuzz(n: int):
-    return settings(max_examples=_N or n, deadline=None, derandomize=not _N, database=None,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+    return settings(
+        max_examples=_N or n,
+        deadline=None,
+        derandomize=not _N,
+        database=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    )
+
 
 # ---------------------------------------------------------------------------------------------
 # What the registry offers (read once; the strategies draw real names most of the time)
@@ -47,8 +53,10 @@ def fuzz(n: int):
 _REG = registry()
 TYPES = sorted(_REG)
 PARAMS = {t: sorted(cls.Params.model_fields) for t, cls in _REG.items()}
-PORTS = sorted({p["name"] for cls in _REG.values() for side in ("inputs", "outputs")
-                for p in cls.describe()[side]} | {"u1", "u2", "u3", "y1", "y2", "zz"})
+PORTS = sorted(
+    {p["name"] for cls in _REG.values() for side in ("inputs", "outputs") for p in cls.describe()[side]}
+    | {"u1", "u2", "u3", "y1", "y2", "zz"}
+)
 BLOCK_NAMES = ["src", "g", "i", "s", "m", "ctrl", "car", "road", "eso", "a_b", "x1"]
 ODD_NAMES = ["", "a.b", "1x", "a/b", "with space", "ü"]
 
@@ -65,12 +73,35 @@ scalars = st.one_of(
     st.floats(-1e3, 1e3),
     st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0, 1e-12, 0.001, 0.01]),
     st.text(alphabet=_LETTERS, max_size=8),
-    st.sampled_from(["+-", "+*", "C", "rk4", "euler", "rk45", "g.y", "src.y", "i.u", "1", "1e-3",
-                     "grid", "zip", "*", "g.*", "yes", "~"]),
+    st.sampled_from(
+        [
+            "+-",
+            "+*",
+            "C",
+            "rk4",
+            "euler",
+            "rk45",
+            "g.y",
+            "src.y",
+            "i.u",
+            "1",
+            "1e-3",
+            "grid",
+            "zip",
+            "*",
+            "g.*",
+            "yes",
+            "~",
+        ]
+    ),
 )
-values = st.recursive(scalars, lambda c: st.lists(c, max_size=3)
-                      | st.dictionaries(st.text(alphabet=_LETTERS, max_size=5), c, max_size=3),
-                      max_leaves=8)
+values = st.recursive(
+    scalars,
+    lambda c: (
+        st.lists(c, max_size=3) | st.dictionaries(st.text(alphabet=_LETTERS, max_size=5), c, max_size=3)
+    ),
+    max_leaves=8,
+)
 
 
 @st.composite
@@ -93,8 +124,7 @@ def block_spec(draw):
     names = st.sampled_from(known + ["kk", "seed", "n"]) if known else st.sampled_from(["kk", "n"])
     spec["params"] = draw(st.dictionaries(names, values, max_size=3))
     if t == "subsystem" or draw(st.integers(0, 19)) == 0:
-        spec["file"] = draw(st.sampled_from([SUB_OK, SUB_OK, SUB_BAD, SUB_LOOP, "no_such.yaml", ""])
-                            | values)
+        spec["file"] = draw(st.sampled_from([SUB_OK, SUB_OK, SUB_BAD, SUB_LOOP, "no_such.yaml", ""]) | values)
     if draw(st.integers(0, 19)) == 0:
         spec[draw(st.sampled_from(["junk", "param", "ports"]))] = draw(values)
     if draw(st.integers(0, 19)) == 0:
@@ -116,23 +146,35 @@ def diagram_dict(draw):
         d["name"] = draw(st.sampled_from(["fuzz", "x"]) | values)
     if draw(st.booleans()):
         sim_keys = st.sampled_from(["t_end", "dt", "solver", "seed", "log_every", "tend"])
-        d["sim"] = draw(st.dictionaries(sim_keys, values, max_size=4)
-                        | st.fixed_dictionaries({"t_end": st.sampled_from([0.05, 0.1, 1.0]),
-                                                 "dt": st.sampled_from([0.01, 0.001, 0.003])}))
+        d["sim"] = draw(
+            st.dictionaries(sim_keys, values, max_size=4)
+            | st.fixed_dictionaries(
+                {"t_end": st.sampled_from([0.05, 0.1, 1.0]), "dt": st.sampled_from([0.01, 0.001, 0.003])}
+            )
+        )
     if draw(st.integers(0, 19)):
         names = st.sampled_from(BLOCK_NAMES + ODD_NAMES)
         d["blocks"] = draw(st.dictionaries(names, block_spec(), max_size=5) | values)
     conn = st.fixed_dictionaries({"from": endpoint(), "to": endpoint()}) | st.dictionaries(
-        st.sampled_from(["from", "to", "gain"]), endpoint(), max_size=3)
+        st.sampled_from(["from", "to", "gain"]), endpoint(), max_size=3
+    )
     if draw(st.booleans()):
         d["connections"] = draw(st.lists(conn, max_size=6) | values)
     if draw(st.integers(0, 4)) == 0:
-        d["sweep"] = {"mode": draw(st.sampled_from(["grid", "zip", "product"])),
-                      "params": draw(st.dictionaries(
-                          st.sampled_from(["g.k", "src.after", "sim.seed", "gg.k", "g.kk", "ctrl.g.k"]),
-                          sweep_values, max_size=3))}
+        d["sweep"] = {
+            "mode": draw(st.sampled_from(["grid", "zip", "product"])),
+            "params": draw(
+                st.dictionaries(
+                    st.sampled_from(["g.k", "src.after", "sim.seed", "gg.k", "g.kk", "ctrl.g.k"]),
+                    sweep_values,
+                    max_size=3,
+                )
+            ),
+        }
     if draw(st.integers(0, 4)) == 0:
-        d["log"] = draw(st.lists(st.sampled_from(["g.*", "*", "car.*", "i.y", "ctrl.y"]) | values, max_size=3))
+        d["log"] = draw(
+            st.lists(st.sampled_from(["g.*", "*", "car.*", "i.y", "ctrl.y"]) | values, max_size=3)
+        )
     if draw(st.integers(0, 6)) == 0:
         d["inputs"] = draw(st.dictionaries(st.sampled_from(["u", "v"]), endpoint(), max_size=2))
     if draw(st.integers(0, 6)) == 0:
@@ -200,8 +242,26 @@ def _at(doc, path):
     return doc
 
 
-RENAMES = ["sim.seed", "g.k", "src.after", "ctrl.g.k", "i.x0", "kk", "type", "file", "from", "to",
-           "params", "num", "mode", "g", "src", "ctrl", "log_every", "solver"]
+RENAMES = [
+    "sim.seed",
+    "g.k",
+    "src.after",
+    "ctrl.g.k",
+    "i.x0",
+    "kk",
+    "type",
+    "file",
+    "from",
+    "to",
+    "params",
+    "num",
+    "mode",
+    "g",
+    "src",
+    "ctrl",
+    "log_every",
+    "solver",
+]
 
 
 @st.composite
@@ -284,8 +344,13 @@ def test_mutated_dicts_reach_deep():
     (in connections, loops, sweeps), so the fuzz reaches past the schema check."""
     seen = {"ok": 0, "late": 0}
 
-    @settings(max_examples=100, deadline=None, derandomize=True, database=None,
-              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+    @settings(
+        max_examples=100,
+        deadline=None,
+        derandomize=True,
+        database=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    )
     @given(mutated_dict())
     def probe(d):
         try:
@@ -299,9 +364,37 @@ def test_mutated_dicts_reach_deep():
     assert seen["ok"] > 0 and seen["late"] > 0, seen
 
 
-TOKENS = ["gain", "gian", "subsystem", "&a", "*a", "!!python/object/apply:os.system ['true']",
-          "!!binary aGk=", "~", ".nan", ".inf", "-1", "0", "[", "]", "{", "}", ": ", "- ", "? ",
-          "'", '"', "\t", "%YAML 1.1\n", "---\n", "...\n", "<<: *a", "1e-3", "g.y", "src.y"]
+TOKENS = [
+    "gain",
+    "gian",
+    "subsystem",
+    "&a",
+    "*a",
+    "!!python/object/apply:os.system ['true']",
+    "!!binary aGk=",
+    "~",
+    ".nan",
+    ".inf",
+    "-1",
+    "0",
+    "[",
+    "]",
+    "{",
+    "}",
+    ": ",
+    "- ",
+    "? ",
+    "'",
+    '"',
+    "\t",
+    "%YAML 1.1\n",
+    "---\n",
+    "...\n",
+    "<<: *a",
+    "1e-3",
+    "g.y",
+    "src.y",
+]
 
 
 def _mutate(text: str, ops) -> str:
@@ -311,14 +404,14 @@ def _mutate(text: str, ops) -> str:
         lines = text.split("\n")
         if kind == "del":
             p = op[1] % n
-            text = text[:p] + text[p + op[2]:]
+            text = text[:p] + text[p + op[2] :]
         elif kind == "ins":
             p = op[1] % (n + 1)
             text = text[:p] + op[2] + text[p:]
         elif kind == "tok":
             p = op[1] % n
             m = re.compile(r"[\w.+-]+").search(text, p)
-            text = text[:m.start()] + op[2] + text[m.end():] if m else text + op[2]
+            text = text[: m.start()] + op[2] + text[m.end() :] if m else text + op[2]
         elif kind == "dup":
             i = op[1] % len(lines)
             lines.insert(i, lines[i])
@@ -330,14 +423,16 @@ def _mutate(text: str, ops) -> str:
         elif kind == "indent":
             i = op[1] % len(lines)
             line = lines[i]
-            lines[i] = (" " * op[2] + line) if op[2] >= 0 else line[-op[2]:]
+            lines[i] = (" " * op[2] + line) if op[2] >= 0 else line[-op[2] :]
             text = "\n".join(lines)
     return text
 
 
 mutation = st.one_of(
     st.tuples(st.just("del"), st.integers(0, 5000), st.integers(1, 30)),
-    st.tuples(st.just("ins"), st.integers(0, 5000), st.text(alphabet=_LETTERS + "0123", min_size=1, max_size=6)),
+    st.tuples(
+        st.just("ins"), st.integers(0, 5000), st.text(alphabet=_LETTERS + "0123", min_size=1, max_size=6)
+    ),
     st.tuples(st.just("tok"), st.integers(0, 5000), st.sampled_from(TOKENS)),
     st.tuples(st.just("dup"), st.integers(0, 200)),
     st.tuples(st.just("swap"), st.integers(0, 200), st.integers(0, 200)),
@@ -370,7 +465,7 @@ HOSTILE = {
     "recursive_alias": "name: x\nblocks:\n  g: {type: gain, params: {k: &a [*a]}}\n",
     "recursive_mapping": "name: x\nblocks: &b {g: {type: gain, params: *b}}\n",
     "alias_fanout": "a: &a [x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a]\n"
-                    "c: [*b, *b, *b, *b, *b, *b, *b, *b]\nname: x\nblocks: {}\n",
+    "c: [*b, *b, *b, *b, *b, *b, *b, *b]\nname: x\nblocks: {}\n",
     "python_tag": "name: !!python/object/apply:os.system ['true']\nblocks: {}\n",
     "python_name_tag": "name: x\nblocks: {g: {type: !!python/name:os.system gain}}\n",
     "binary_value": "name: x\nblocks: {g: {type: gain, params: {k: !!binary aGVsbG8=}}}\n",
@@ -386,12 +481,12 @@ HOSTILE = {
     "sweep_seed_strings": "name: x\nblocks: {c: {type: constant}}\nsweep: {params: {sim.seed: [a, b]}}\n",
     "sweep_seed_float": "name: x\nblocks: {c: {type: constant}}\nsweep: {params: {sim.seed: [1.5]}}\n",
     "sweep_range_huge": "name: x\nblocks: {c: {type: constant}}\n"
-                        "sweep: {params: {c.value: {start: 0, stop: 1, num: 100000000000}}}\n",
+    "sweep: {params: {c.value: {start: 0, stop: 1, num: 100000000000}}}\n",
     "huge_seed": "name: x\nsim: {seed: 100000000000000000000000}\nblocks: {c: {type: constant}}\n",
     "nan_times": "name: x\nsim: {t_end: .nan, dt: .nan}\nblocks: {c: {type: constant}}\n",
     "inf_t_end": "name: x\nsim: {t_end: .inf}\nblocks: {c: {type: constant}}\n",
     "bool_as_number": "name: x\nblocks: {g: {type: gain, params: {k: true}}}\nconnections: []\n",
-    "control_chars": "name: \"\\x00\\x07\"\nblocks: {}\n",
+    "control_chars": 'name: "\\x00\\x07"\nblocks: {}\n',
     "bom": "\ufeffname: x\nblocks: {}\n",
     "subsystem_dir": f"name: x\nblocks: {{s: {{type: subsystem, file: {HERE}}}}}\n",
     "subsystem_binary_file": "name: x\nblocks: {s: {type: subsystem, file: /bin/sh}}\n",
@@ -426,14 +521,27 @@ def test_dict_with_numpy_values_loads():
     """`simulate(dict)` from Python code: numpy scalars and arrays are ordinary parameter values."""
     import numpy as np
 
-    system = load({"name": "x", "sim": {"t_end": np.float64(0.1), "dt": 0.01},
-                   "blocks": {"src": {"type": "step"},
-                              "g": {"type": "gain", "params": {"k": np.float64(2.5)}},
-                              "tf": {"type": "transfer_function",
-                                     "params": {"num": np.array([1.0]), "den": np.array([1.0, 1.0])}},
-                              "m": {"type": "mux", "params": {"n": np.int64(2)}}},
-                   "connections": [{"from": "src.y", "to": "g.u"}, {"from": "g.y", "to": "tf.u"},
-                                   {"from": "g.y", "to": "m.u1"}, {"from": "tf.y", "to": "m.u2"}]})
+    system = load(
+        {
+            "name": "x",
+            "sim": {"t_end": np.float64(0.1), "dt": 0.01},
+            "blocks": {
+                "src": {"type": "step"},
+                "g": {"type": "gain", "params": {"k": np.float64(2.5)}},
+                "tf": {
+                    "type": "transfer_function",
+                    "params": {"num": np.array([1.0]), "den": np.array([1.0, 1.0])},
+                },
+                "m": {"type": "mux", "params": {"n": np.int64(2)}},
+            },
+            "connections": [
+                {"from": "src.y", "to": "g.u"},
+                {"from": "g.y", "to": "tf.u"},
+                {"from": "g.y", "to": "m.u1"},
+                {"from": "tf.y", "to": "m.u2"},
+            ],
+        }
+    )
     assert system.block_params["g"][0].k == 2.5
     assert system.block_params["m"][0].n == 2
 
@@ -444,11 +552,14 @@ def test_dict_with_unrepresentable_value_is_rejected():
         load({"name": "x", "blocks": {"g": {"type": "gain", "params": {"k": object()}}}})
 
 
-@pytest.mark.parametrize("block, params", [
-    ("mux", {"n": 10**9}),
-    ("demux", {"n": 10**20}),
-    ("mux", {"n": 1e12}),  # an integral float is accepted as an int by pydantic
-])
+@pytest.mark.parametrize(
+    "block, params",
+    [
+        ("mux", {"n": 10**9}),
+        ("demux", {"n": 10**20}),
+        ("mux", {"n": 1e12}),  # an integral float is accepted as an int by pydantic
+    ],
+)
 def test_absurd_widths_are_rejected_not_built(block, params):
     """A typo like `n: 1000000000` must be a DiagramError, not a billion ports (or an OOM kill)."""
     with memory_ceiling(128 << 20), pytest.raises(DiagramError) as info:
@@ -463,8 +574,11 @@ def test_unknown_type_hint_survives_odd_registered_names(monkeypatch):
 
     rb.registry()  # built-ins loaded
     monkeypatch.setitem(rb._REGISTRY, "_private__odd_", rb.get_block_class("gain"))
-    base = {"name": "x", "blocks": {"s": {"type": "constant"}, "g": {"type": "gian"}},
-            "connections": [{"from": "s.y", "to": "g.u"}]}
+    base = {
+        "name": "x",
+        "blocks": {"s": {"type": "constant"}, "g": {"type": "gian"}},
+        "connections": [{"from": "s.y", "to": "g.u"}],
+    }
     with pytest.raises(DiagramError, match="did you mean 'gain'"):
         load(base)
     base["blocks"]["g"]["type"] = "eso"

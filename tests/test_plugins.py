@@ -32,10 +32,15 @@ BLOCK_SRC = textwrap.dedent('''
 
 
 def diagram(type_name):
-    return {"name": "plug", "sim": {"t_end": 0.1, "dt": 0.01},
-            "blocks": {"s": {"type": "constant", "params": {"value": 2.0}},
-                       "c": {"type": type_name, "params": {"c": 0.5}}},
-            "connections": [{"from": "s.y", "to": "c.u"}]}
+    return {
+        "name": "plug",
+        "sim": {"t_end": 0.1, "dt": 0.01},
+        "blocks": {
+            "s": {"type": "constant", "params": {"value": 2.0}},
+            "c": {"type": type_name, "params": {"c": 0.5}},
+        },
+        "connections": [{"from": "s.y", "to": "c.u"}],
+    }
 
 
 def test_entry_point_plugin(tmp_path, monkeypatch):

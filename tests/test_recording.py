@@ -54,9 +54,17 @@ def quiet_rerun(tmp_path_factory):
     home = tmp_path_factory.mktemp("home")
     mp = pytest.MonkeyPatch()
     for k in ("HOME", "XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME"):
-        mp.setenv(k, str(home if k == "HOME" else home / {"XDG_CONFIG_HOME": ".config",
-                                                          "XDG_DATA_HOME": ".local/share",
-                                                          "XDG_CACHE_HOME": ".cache"}[k]))
+        mp.setenv(
+            k,
+            str(
+                home
+                if k == "HOME"
+                else home
+                / {"XDG_CONFIG_HOME": ".config", "XDG_DATA_HOME": ".local/share", "XDG_CACHE_HOME": ".cache"}[
+                    k
+                ]
+            ),
+        )
     subprocess.run([rerun_binary(), "analytics", "disable"], check=True, capture_output=True)
     cfg = json.loads((home / ".config" / "rerun" / "analytics.json").read_text())
     assert cfg["analytics_enabled"] is False
@@ -85,9 +93,13 @@ def oscillator(t_end=2.0, dt=1e-3, **extra):
             "m": {"type": "mux", "params": {"n": 2}},
         },
         "connections": [
-            {"from": "src.y", "to": "s.u1"}, {"from": "g.y", "to": "s.u2"},
-            {"from": "s.y", "to": "v.u"}, {"from": "v.y", "to": "x.u"}, {"from": "x.y", "to": "g.u"},
-            {"from": "x.y", "to": "m.u1"}, {"from": "v.y", "to": "m.u2"},
+            {"from": "src.y", "to": "s.u1"},
+            {"from": "g.y", "to": "s.u2"},
+            {"from": "s.y", "to": "v.u"},
+            {"from": "v.y", "to": "x.u"},
+            {"from": "x.y", "to": "g.u"},
+            {"from": "x.y", "to": "m.u1"},
+            {"from": "v.y", "to": "m.u2"},
         ],
     }
     d.update(extra)
@@ -97,14 +109,17 @@ def oscillator(t_end=2.0, dt=1e-3, **extra):
 def write_nested(tmp: Path) -> Path:
     """A diagram with a subsystem inside a subsystem: blocks ctrl.kp, ctrl.inner.g, ..."""
     (tmp / "sub").mkdir(parents=True, exist_ok=True)
-    (tmp / "sub" / "inner.yaml").write_text(textwrap.dedent("""\
+    (tmp / "sub" / "inner.yaml").write_text(
+        textwrap.dedent("""\
         name: inner
         blocks:
           g: {type: gain, params: {k: 1.0}}
         inputs: {u: g.u}
         outputs: {y: g.y}
-        """))
-    (tmp / "sub" / "pd.yaml").write_text(textwrap.dedent("""\
+        """)
+    )
+    (tmp / "sub" / "pd.yaml").write_text(
+        textwrap.dedent("""\
         name: pd
         blocks:
           kp: {type: gain, params: {k: 4.0}}
@@ -117,9 +132,11 @@ def write_nested(tmp: Path) -> Path:
           - {from: s.y, to: inner.u}
         inputs: {x: kp.u, v: kd.u}
         outputs: {u: inner.y}
-        """))
+        """)
+    )
     main = tmp / "nested.yaml"
-    main.write_text(textwrap.dedent("""\
+    main.write_text(
+        textwrap.dedent("""\
         name: nested
         sim: {t_end: 1.0, dt: 0.001}
         blocks:
@@ -132,7 +149,8 @@ def write_nested(tmp: Path) -> Path:
           - {from: x.y, to: ctrl.x}
           - {from: v.y, to: ctrl.v}
         recording: {rate_hz: full}
-        """))
+        """)
+    )
     return main
 
 
@@ -153,8 +171,11 @@ def columns(rb):
     """The component columns of a record batch as Python lists (time columns left out)."""
     import pyarrow as pa
 
-    return {f.name: rb.column(f.name).to_pylist() for f in rb.schema
-            if not (pa.types.is_timestamp(f.type) or pa.types.is_duration(f.type))}
+    return {
+        f.name: rb.column(f.name).to_pylist()
+        for f in rb.schema
+        if not (pa.types.is_timestamp(f.type) or pa.types.is_duration(f.type))
+    }
 
 
 def read_back(path):
@@ -178,8 +199,11 @@ def read_back(path):
     for ent, parts in got.items():
         steps = np.concatenate([p[0] for p in parts])
         o = np.argsort(steps)
-        out[ent] = (steps[o], np.concatenate([p[1] for p in parts])[o],
-                    np.concatenate([p[2] for p in parts])[o])
+        out[ent] = (
+            steps[o],
+            np.concatenate([p[1] for p in parts])[o],
+            np.concatenate([p[2] for p in parts])[o],
+        )
     return out, static, got
 
 
@@ -197,7 +221,10 @@ def blueprint_of(path):
         ent = str(ch.entity_path)
         cols = columns(rb)
         if "ViewBlueprint:display_name" in cols:
-            views[ent] = (cols["ViewBlueprint:display_name"][-1][-1], cols["ViewBlueprint:class_identifier"][-1][-1])
+            views[ent] = (
+                cols["ViewBlueprint:display_name"][-1][-1],
+                cols["ViewBlueprint:class_identifier"][-1][-1],
+            )
         if "ViewContents:query" in cols:
             queries[ent.rsplit("/ViewContents", 1)[0]] = cols["ViewContents:query"][-1]
         if "ContainerBlueprint:container_kind" in cols:
@@ -275,8 +302,12 @@ def test_twenty_seconds_sixty_signals_stay_small(tmp_path):
     for i in range(59):
         blocks[f"g{i}"] = {"type": "gain", "params": {"k": 1.0 + i}}
         conns.append({"from": "src.y", "to": f"g{i}.u"})
-    d = {"name": "sixty", "sim": {"t_end": 20.0, "dt": 2e-4, "solver": "euler"}, "blocks": blocks,
-         "connections": conns}
+    d = {
+        "name": "sixty",
+        "sim": {"t_end": 20.0, "dt": 2e-4, "solver": "euler"},
+        "blocks": blocks,
+        "connections": conns,
+    }
     system, comp, recorder, res = record(d, tmp_path)
     assert recorder.error is None and len(res.signals) == 60
     size = recorder.path.stat().st_size
@@ -327,7 +358,10 @@ def test_diverged_run_records_the_valid_rows_only(tmp_path):
     d["blocks"]["g"]["type"] = "gain"
     d["blocks"]["s2"] = {"type": "product"}
     d["connections"] = [c for c in d["connections"] if c["to"] != "x.u"] + [
-        {"from": "s2.y", "to": "x.u"}, {"from": "v.y", "to": "s2.u1"}, {"from": "x.y", "to": "s2.u2"}]
+        {"from": "s2.y", "to": "x.u"},
+        {"from": "v.y", "to": "s2.u1"},
+        {"from": "x.y", "to": "s2.u2"},
+    ]
     system, comp, recorder, res = record(d, tmp_path)
     assert res.status == "diverged" and recorder.error is None
     series, static, _ = read_back(recorder.path)
@@ -384,9 +418,10 @@ def test_log_every_and_rate_together(tmp_path):
 
 def test_selection_and_views_by_subsystem_port_names(tmp_path):
     main_file = write_nested(tmp_path / "src")
-    text = main_file.read_text().replace("recording: {rate_hz: full}",
-                                         "recording: {signals: [ctrl.u, x.*]}\n"
-                                         "views:\n  - {name: force, signals: [ctrl.u]}")
+    text = main_file.read_text().replace(
+        "recording: {rate_hz: full}",
+        "recording: {signals: [ctrl.u, x.*]}\nviews:\n  - {name: force, signals: [ctrl.u]}",
+    )
     main_file.write_text(text)
     system, comp, recorder, res = record(main_file, tmp_path / "out")
     series, _, _ = read_back(recorder.path)
@@ -401,8 +436,9 @@ def test_selection_and_views_by_subsystem_port_names(tmp_path):
 
 
 def rrd_verify(path):
-    return subprocess.run([rerun_binary(), "rrd", "verify", str(path)], capture_output=True, text=True,
-                          timeout=60)
+    return subprocess.run(
+        [rerun_binary(), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60
+    )
 
 
 def test_rrd_verify_passes(tmp_path):
@@ -425,8 +461,12 @@ def test_default_blueprint_one_panel_per_block(tmp_path):
 
 
 def test_views_become_the_blueprint(tmp_path):
-    d = oscillator(views=[{"name": "position", "signals": ["x.y", "v.*"]},
-                          {"name": "forcing", "signals": ["src.y", "g.y"]}])
+    d = oscillator(
+        views=[
+            {"name": "position", "signals": ["x.y", "v.*"]},
+            {"name": "forcing", "signals": ["src.y", "g.y"]},
+        ]
+    )
     system, comp, recorder, res = record(d, tmp_path)
     views, kinds = blueprint_of(recorder.path)
     ts = {n: q for n, (cls, q) in views.items() if cls == "TimeSeries"}
@@ -510,8 +550,9 @@ def test_metadata_stored(tmp_path):
 def test_run_reproduced_from_the_file_alone(tmp_path):
     src = write_noisy(tmp_path / "src")
     # overrides that are not in the YAML: they must come back from the recording
-    system, comp, recorder, res = record(src, tmp_path / "out", sets={"ctrl.kp.k": 6.0, "acc.std": 0.2},
-                                         t_end=0.4, seed=9)
+    system, comp, recorder, res = record(
+        src, tmp_path / "out", sets={"ctrl.kp.k": 6.0, "acc.std": 0.2}, t_end=0.4, seed=9
+    )
     assert recorder.error is None and recorder.stride == 2
     moved = tmp_path / "elsewhere" / "copy.rrd"
     moved.parent.mkdir()
@@ -529,8 +570,12 @@ def test_run_reproduced_from_the_file_alone(tmp_path):
     # and the noise did depend on the run seed: another seed gives other values
     res3 = run(compile_system(load_recorded(moved, workdir=tmp_path / "w3")))
     assert np.array_equal(res3["acc.m"], res2["acc.m"])
-    other = load(str(next((tmp_path / "w3").rglob("noisy.yaml"))), seed=10,
-                 sets={"ctrl.kp.k": 6.0, "acc.std": 0.2}, t_end=0.4)
+    other = load(
+        str(next((tmp_path / "w3").rglob("noisy.yaml"))),
+        seed=10,
+        sets={"ctrl.kp.k": 6.0, "acc.std": 0.2},
+        t_end=0.4,
+    )
     assert not np.array_equal(run(compile_system(other))["acc.m"], res2["acc.m"])
 
 
@@ -605,15 +650,18 @@ def test_reproduce_a_batch(tmp_path):
 # ---------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("section, path, words", [
-    ("{rate_hz: -5}", "recording.rate_hz", "positive"),
-    ("{rate_hz: fast}", "recording.rate_hz", "full"),
-    ("{rate: 100}", "recording.rate", "rate_hz"),
-    ("{signals: [car.*]}", "recording.signals[0]", "matches no signal"),
-    ("{signals: [x.yy]}", "recording.signals[0]", "x.y"),
-    ("{variants: [0, 4]}", "recording.variants[1]", "0..0"),
-    ("{max_variants: 0}", "recording.max_variants", "greater than"),
-])
+@pytest.mark.parametrize(
+    "section, path, words",
+    [
+        ("{rate_hz: -5}", "recording.rate_hz", "positive"),
+        ("{rate_hz: fast}", "recording.rate_hz", "full"),
+        ("{rate: 100}", "recording.rate", "rate_hz"),
+        ("{signals: [car.*]}", "recording.signals[0]", "matches no signal"),
+        ("{signals: [x.yy]}", "recording.signals[0]", "x.y"),
+        ("{variants: [0, 4]}", "recording.variants[1]", "0..0"),
+        ("{max_variants: 0}", "recording.max_variants", "greater than"),
+    ],
+)
 def test_bad_recording_section(section, path, words):
     text = yaml.safe_dump(oscillator(), sort_keys=False) + f"recording: {section}\n"
     with pytest.raises(DiagramError) as ei:
@@ -711,7 +759,9 @@ def test_disabled_recorder_writes_nothing(tmp_path):
     assert res.status == "ok" and recorder.path is None and recorder.error is None
     assert not (tmp_path / "out").exists() and list(tmp_path.iterdir()) == []
     # the CLI's --no-rerun: results, no .rrd
-    rc = main([str(write_osc(tmp_path / "d")), "--out", str(tmp_path / "o2"), "--no-rerun", "--no-plots", "-q"])
+    rc = main(
+        [str(write_osc(tmp_path / "d")), "--out", str(tmp_path / "o2"), "--no-rerun", "--no-plots", "-q"]
+    )
     assert rc == 0 and not list((tmp_path / "o2").glob("*.rrd"))
 
 
@@ -801,8 +851,12 @@ def xvfb():
     exe = shutil.which("Xvfb")
     if exe is None:
         pytest.skip("no Xvfb here (apt-get install xvfb mesa-vulkan-drivers) for the native viewer")
-    proc = subprocess.Popen([exe, "-displayfd", "1", "-screen", "0", "1280x800x24", "-nolisten", "tcp"],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(
+        [exe, "-displayfd", "1", "-screen", "0", "1280x800x24", "-nolisten", "tcp"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     try:
         display = proc.stdout.readline().strip()
         if not display:
@@ -839,7 +893,9 @@ def test_spawn_streams_to_a_native_viewer(tmp_path, monkeypatch, xvfb):
 def test_serve_with_an_unwritable_file_stops_its_server(tmp_path, monkeypatch):
     started = []
     real_popen = subprocess.Popen
-    monkeypatch.setattr(subprocess, "Popen", lambda *a, **k: started.append(real_popen(*a, **k)) or started[-1])
+    monkeypatch.setattr(
+        subprocess, "Popen", lambda *a, **k: started.append(real_popen(*a, **k)) or started[-1]
+    )
     os.symlink("/dev/full", tmp_path / "osc.rrd")  # the server starts, then the file fails
     system, comp, recorder, res = record(oscillator(), tmp_path, mode="serve")
     assert res.status == "ok" and "No space left on device" in recorder.error

@@ -21,17 +21,32 @@ A_ROAD, F_ROAD = 0.01, 2.0  # m, Hz
 K_SKY = 2000.0  # N s/m: u = -K_SKY zs' on the controlled car
 
 
-def two_cars(sky: float = K_SKY, metrics: dict | None = None, sweep: dict | None = None,
-             log: list | None = None, t_end: float = 14.0) -> dict:
+def two_cars(
+    sky: float = K_SKY,
+    metrics: dict | None = None,
+    sweep: dict | None = None,
+    log: list | None = None,
+    t_end: float = 14.0,
+) -> dict:
     """A passive car (u = 0) and a skyhook-damped car (u = -sky zs') on one sine road."""
-    d = {"name": "two_cars", "sim": {"t_end": t_end, "dt": 2e-3, "solver": "rk4"},
-         "blocks": {"road": {"type": "sine", "params": {"amplitude": A_ROAD, "frequency_hz": F_ROAD}},
-                    "ref_car": {"type": "quarter_car"}, "car": {"type": "quarter_car"},
-                    "zero": {"type": "constant", "params": {"value": 0.0}},
-                    "sky": {"type": "gain", "params": {"k": -sky}}},
-         "connections": [{"from": "road.y", "to": "ref_car.zr"}, {"from": "road.y", "to": "car.zr"},
-                         {"from": "zero.y", "to": "ref_car.u"}, {"from": "car.zs_dot", "to": "sky.u"},
-                         {"from": "sky.y", "to": "car.u"}]}
+    d = {
+        "name": "two_cars",
+        "sim": {"t_end": t_end, "dt": 2e-3, "solver": "rk4"},
+        "blocks": {
+            "road": {"type": "sine", "params": {"amplitude": A_ROAD, "frequency_hz": F_ROAD}},
+            "ref_car": {"type": "quarter_car"},
+            "car": {"type": "quarter_car"},
+            "zero": {"type": "constant", "params": {"value": 0.0}},
+            "sky": {"type": "gain", "params": {"k": -sky}},
+        },
+        "connections": [
+            {"from": "road.y", "to": "ref_car.zr"},
+            {"from": "road.y", "to": "car.zr"},
+            {"from": "zero.y", "to": "ref_car.u"},
+            {"from": "car.zs_dot", "to": "sky.u"},
+            {"from": "sky.y", "to": "car.u"},
+        ],
+    }
     if metrics is not None:
         d["metrics"] = metrics
     if sweep is not None:
@@ -44,10 +59,14 @@ def two_cars(sky: float = K_SKY, metrics: dict | None = None, sweep: dict | None
 def car_response(sky: float, f_hz: float) -> dict[str, complex]:
     """Steady-state complex gains zr -> (zs'', zs - zus, Kus (zus - zr)) from the paper's equations,
     written here independently of the block: x = (zs, zs', zus, zus'), u = -sky zs'."""
-    A = np.array([[0, 1, 0, 0],
-                  [-KS / MS, -(CS + sky) / MS, KS / MS, CS / MS],
-                  [0, 0, 0, 1],
-                  [KS / MUS, (CS + sky) / MUS, -(KS + KUS) / MUS, -CS / MUS]])
+    A = np.array(
+        [
+            [0, 1, 0, 0],
+            [-KS / MS, -(CS + sky) / MS, KS / MS, CS / MS],
+            [0, 0, 0, 1],
+            [KS / MUS, (CS + sky) / MUS, -(KS + KUS) / MUS, -CS / MUS],
+        ]
+    )
     B = np.array([[0], [0], [0], [KUS / MUS]])
     C = np.array([A[1], [1, 0, -1, 0], [0, 0, KUS, 0]])
     D = np.array([[0], [0], [-KUS]])
@@ -99,12 +118,17 @@ def test_alpha_windows_and_stats_against_hand_counts():
     d = two_cars(t_end=4.0)
     d["sim"]["dt"] = 0.01
     d["blocks"]["a"] = {"type": "step", "params": {"t0": 2.0, "before": 0.0, "after": 1.0}}
-    d["metrics"] = {"alpha": "a.y", "windows": {"early": [0.0, 1.0], "mid": [1.0, 3.0], "all": [0.0, 4.0]},
-                    "stats": {"a_rms": {"signal": "a.y", "stat": "rms", "window": [1.0, 3.0]},
-                              "a_mean": {"signal": "a.y", "stat": "mean"},
-                              "road_peak": {"signal": "road.y", "stat": "peak"},
-                              "road_min": {"signal": "road.y", "stat": "min"},
-                              "road_std": {"signal": "road.y", "stat": "std", "window": [0.0, 3.0]}}}
+    d["metrics"] = {
+        "alpha": "a.y",
+        "windows": {"early": [0.0, 1.0], "mid": [1.0, 3.0], "all": [0.0, 4.0]},
+        "stats": {
+            "a_rms": {"signal": "a.y", "stat": "rms", "window": [1.0, 3.0]},
+            "a_mean": {"signal": "a.y", "stat": "mean"},
+            "road_peak": {"signal": "road.y", "stat": "peak"},
+            "road_min": {"signal": "road.y", "stat": "min"},
+            "road_std": {"signal": "road.y", "stat": "std", "window": [0.0, 3.0]},
+        },
+    }
     system = load(d)
     m = report.compute_metrics(system, simulate(system))
     v = m["variants"][0]
@@ -131,15 +155,21 @@ def test_linear_fit_matches_scipy_linregress():
     ref = stats.linregress(x, y)
     assert fit["slope"] == pytest.approx(ref.slope, rel=1e-10)
     assert fit["intercept"] == pytest.approx(ref.intercept, rel=1e-8, abs=1e-12)
-    assert fit["r2"] == pytest.approx(ref.rvalue ** 2, rel=1e-10)
+    assert fit["r2"] == pytest.approx(ref.rvalue**2, rel=1e-10)
     assert fit["ratio_spread"] == pytest.approx((y / x).max() / (y / x).min() - 1)
 
 
 def test_fit_of_a_sweep_is_computed_and_tabled():
-    system = load(two_cars(t_end=3.0, metrics={"stats": {"acc": {"signal": "car.zs_ddot", "stat": "rms",
-                                                                   "window": [1.0, 3.0]}},
-                                               "fit": {"x": "road.amplitude", "y": ["acc"]}},
-                           sweep={"params": {"road.amplitude": [0.01, 0.02, 0.04]}}))
+    system = load(
+        two_cars(
+            t_end=3.0,
+            metrics={
+                "stats": {"acc": {"signal": "car.zs_ddot", "stat": "rms", "window": [1.0, 3.0]}},
+                "fit": {"x": "road.amplitude", "y": ["acc"]},
+            },
+            sweep={"params": {"road.amplitude": [0.01, 0.02, 0.04]}},
+        )
+    )
     m = report.compute_metrics(system, simulate(system))
     fit = m["fit"]["acc"]
     assert fit["r2"] > 0.999999  # a linear system: exactly proportional
@@ -150,21 +180,31 @@ def test_fit_of_a_sweep_is_computed_and_tabled():
 # --- the metrics: section, validated at load --------------------------------------------------
 
 
-@pytest.mark.parametrize("metrics, path, words", [
-    ({"basline": "ref_car"}, "metrics.basline", "unknown key"),
-    ({"alpha": "car.alfa"}, "metrics.alpha", "no output"),
-    ({"baseline": "road"}, "metrics.baseline", "not a quarter car"),
-    ({"cars": ["car", "sky"]}, "metrics.cars[1]", "not a quarter car"),
-    ({"window": [5.0, 1.0]}, "metrics.window", "below its end"),
-    ({"windows": {"early": [-1.0, 2.0]}, "alpha": "road.y"}, "metrics.windows.early", "before t = 0"),
-    ({"stats": {"s": {"signal": "car.zs", "stat": "median"}}}, "metrics.stats.s.stat", "rms"),
-    ({"stats": {"s": {"signal": "car.zs", "window": [2.0, 1.0]}}}, "metrics.stats.s.window", "below its end"),
-    ({"plot": "pie"}, "metrics.plot", "paper"),
-    ({"stats": {"s": {"signal": "car.zz"}}}, "metrics.stats.s.signal", "no output"),
-    ({"stats": {}, "fit": {"x": "road.amplitude", "y": ["nope"]}}, "metrics", "not under stats"),
-    ({"stats": {"s": {"signal": "car.zs"}}, "fit": {"x": "road.amplitude", "y": ["s"]}}, "metrics.fit.x",
-     "not a swept parameter"),
-])
+@pytest.mark.parametrize(
+    "metrics, path, words",
+    [
+        ({"basline": "ref_car"}, "metrics.basline", "unknown key"),
+        ({"alpha": "car.alfa"}, "metrics.alpha", "no output"),
+        ({"baseline": "road"}, "metrics.baseline", "not a quarter car"),
+        ({"cars": ["car", "sky"]}, "metrics.cars[1]", "not a quarter car"),
+        ({"window": [5.0, 1.0]}, "metrics.window", "below its end"),
+        ({"windows": {"early": [-1.0, 2.0]}, "alpha": "road.y"}, "metrics.windows.early", "before t = 0"),
+        ({"stats": {"s": {"signal": "car.zs", "stat": "median"}}}, "metrics.stats.s.stat", "rms"),
+        (
+            {"stats": {"s": {"signal": "car.zs", "window": [2.0, 1.0]}}},
+            "metrics.stats.s.window",
+            "below its end",
+        ),
+        ({"plot": "pie"}, "metrics.plot", "paper"),
+        ({"stats": {"s": {"signal": "car.zz"}}}, "metrics.stats.s.signal", "no output"),
+        ({"stats": {}, "fit": {"x": "road.amplitude", "y": ["nope"]}}, "metrics", "not under stats"),
+        (
+            {"stats": {"s": {"signal": "car.zs"}}, "fit": {"x": "road.amplitude", "y": ["s"]}},
+            "metrics.fit.x",
+            "not a swept parameter",
+        ),
+    ],
+)
 def test_bad_metrics_sections_are_rejected_at_load(metrics, path, words):
     with pytest.raises(DiagramError) as ei:
         load(two_cars(metrics=metrics))
@@ -224,8 +264,15 @@ def test_a_diverged_run_is_reported_not_raised(tmp_path):
 
 
 def test_windows_beyond_a_shortened_run_give_notes(tmp_path):
-    d = two_cars(t_end=2.0, metrics={"window": [5.0, 6.0], "alpha": "road.y", "windows": {"late": [8.0, 9.0]},
-                                     "stats": {"s": {"signal": "car.zs", "window": [3.0, 4.0]}}})
+    d = two_cars(
+        t_end=2.0,
+        metrics={
+            "window": [5.0, 6.0],
+            "alpha": "road.y",
+            "windows": {"late": [8.0, 9.0]},
+            "stats": {"s": {"signal": "car.zs", "window": [3.0, 4.0]}},
+        },
+    )
     system = load(d)
     table, _ = report.after_run(system, simulate(system), tmp_path)
     m = json.loads((tmp_path / "metrics.json").read_text())
@@ -235,16 +282,28 @@ def test_windows_beyond_a_shortened_run_give_notes(tmp_path):
 
 def test_a_broken_results_object_never_raises(tmp_path):
     system = load(two_cars(t_end=1.0))
-    res = Results(name="x", t=np.zeros(0), signals={}, variants=[{}], seeds=[0], dt=1e-3, steps=np.zeros(0),
-                  status="failed", message="boom")
+    res = Results(
+        name="x",
+        t=np.zeros(0),
+        signals={},
+        variants=[{}],
+        seeds=[0],
+        dt=1e-3,
+        steps=np.zeros(0),
+        status="failed",
+        message="boom",
+    )
     table, lines = report.after_run(system, res, tmp_path)
     assert isinstance(table, str) and isinstance(lines, list)
 
 
 def test_no_cars_no_section_no_report(tmp_path):
-    d = {"name": "plain", "sim": {"t_end": 0.1, "dt": 0.01},
-         "blocks": {"c": {"type": "constant"}, "g": {"type": "gain"}},
-         "connections": [{"from": "c.y", "to": "g.u"}]}
+    d = {
+        "name": "plain",
+        "sim": {"t_end": 0.1, "dt": 0.01},
+        "blocks": {"c": {"type": "constant"}, "g": {"type": "gain"}},
+        "connections": [{"from": "c.y", "to": "g.u"}],
+    }
     system = load(d)
     assert report.after_run(system, simulate(system), tmp_path) == ("", [])
     assert not (tmp_path / "metrics.json").exists()
@@ -280,10 +339,13 @@ def test_generic_report_draws_any_diagram_and_tables_its_signals(tmp_path):
     """A diagram without a car gets a PNG of its views (or of its blocks) and a signal table."""
     from runner import report as generic
 
-    d = {"name": "plain", "sim": {"t_end": 1.0, "dt": 0.01},
-         "blocks": {"s": {"type": "sine"}, "g": {"type": "gain", "params": {"k": 2.0}}},
-         "connections": [{"from": "s.y", "to": "g.u"}],
-         "views": [{"name": "gain", "signals": ["g.*"]}]}
+    d = {
+        "name": "plain",
+        "sim": {"t_end": 1.0, "dt": 0.01},
+        "blocks": {"s": {"type": "sine"}, "g": {"type": "gain", "params": {"k": 2.0}}},
+        "connections": [{"from": "s.y", "to": "g.u"}],
+        "views": [{"name": "gain", "signals": ["g.*"]}],
+    }
     for views in (True, False):
         dd = dict(d) if views else {k: v for k, v in d.items() if k != "views"}
         system = load(dd)
@@ -296,5 +358,7 @@ def test_generic_report_draws_any_diagram_and_tables_its_signals(tmp_path):
         # y = 2 sin(2 pi t) on [0, 1]: min -2, max 2, RMS 2 / sqrt(2) (sampled at 101 points)
         t = np.linspace(0.0, 1.0, 101)
         y = 2.0 * np.sin(2 * np.pi * t)
-        assert [float(v) for v in row[1:]] == pytest.approx([y.min(), y.max(), np.sqrt(np.mean(y * y))], rel=1e-3)
+        assert [float(v) for v in row[1:]] == pytest.approx(
+            [y.min(), y.max(), np.sqrt(np.mean(y * y))], rel=1e-3
+        )
         assert not (out / "metrics.json").exists()  # no car, no metrics: section: no quarter-car report

@@ -13,21 +13,35 @@ import numpy as np
 from runner.api import simulate
 from runner.diagram import load
 
-ESO = {"name": "eso_form", "sim": {"t_end": 2.0, "dt": 1e-3, "solver": "rk4"},
-       "blocks": {"src": {"type": "sine", "params": {"amplitude": 0.05, "frequency_hz": 1.5}},
-                  "u": {"type": "constant", "params": {"value": 0.0}},
-                  "eso": {"type": "extended_state_observer"}},
-       "connections": [{"from": "src.y", "to": "eso.y"}, {"from": "u.y", "to": "eso.u"}]}
+ESO = {
+    "name": "eso_form",
+    "sim": {"t_end": 2.0, "dt": 1e-3, "solver": "rk4"},
+    "blocks": {
+        "src": {"type": "sine", "params": {"amplitude": 0.05, "frequency_hz": 1.5}},
+        "u": {"type": "constant", "params": {"value": 0.0}},
+        "eso": {"type": "extended_state_observer"},
+    },
+    "connections": [{"from": "src.y", "to": "eso.y"}, {"from": "u.y", "to": "eso.u"}],
+}
 
-LOOP = {"name": "loop_u_max", "sim": {"t_end": 0.5, "dt": 2e-4, "solver": "rk4"},
-        "blocks": {"ref": {"type": "step", "params": {"t0": 0.01, "after": 2000.0}},
-                   "road": {"type": "constant", "params": {"value": 0.0}},
-                   "car": {"type": "hydraulic_quarter_car"},
-                   "loop": {"type": "hydraulic_force_loop"}},
-        "connections": [{"from": "road.y", "to": "car.zr"}, {"from": "loop.u", "to": "car.u"},
-                        {"from": "ref.y", "to": "loop.F_ref"}, {"from": "car.dP", "to": "loop.dP"},
-                        {"from": "car.zs_dot", "to": "loop.zs_dot"},
-                        {"from": "car.zus_dot", "to": "loop.zus_dot"}]}
+LOOP = {
+    "name": "loop_u_max",
+    "sim": {"t_end": 0.5, "dt": 2e-4, "solver": "rk4"},
+    "blocks": {
+        "ref": {"type": "step", "params": {"t0": 0.01, "after": 2000.0}},
+        "road": {"type": "constant", "params": {"value": 0.0}},
+        "car": {"type": "hydraulic_quarter_car"},
+        "loop": {"type": "hydraulic_force_loop"},
+    },
+    "connections": [
+        {"from": "road.y", "to": "car.zr"},
+        {"from": "loop.u", "to": "car.u"},
+        {"from": "ref.y", "to": "loop.F_ref"},
+        {"from": "car.dP", "to": "loop.dP"},
+        {"from": "car.zs_dot", "to": "loop.zs_dot"},
+        {"from": "car.zus_dot", "to": "loop.zus_dot"},
+    ],
+}
 
 
 def _swept(diagram, key, values):
@@ -43,13 +57,16 @@ def _check_each_variant(diagram, key, values, signals):
     for i, single in enumerate(singles):
         assert single.ok, single.message
         for s in signals:  # one structural group per value: each runs alone, so bit for bit
-            np.testing.assert_array_equal(sweep[s][:, i], single[s][:, 0], err_msg=f"{key}={values[i]!r}: {s}")
+            np.testing.assert_array_equal(
+                sweep[s][:, i], single[s][:, 0], err_msg=f"{key}={values[i]!r}: {s}"
+            )
     return sweep, singles
 
 
 def test_eso_form_sweep_runs_each_form():
-    sweep, (nonlinear, linear) = _check_each_variant(ESO, "eso.form", ["nonlinear", "linear"],
-                                                     ["eso.z1", "eso.z2", "eso.z3"])
+    sweep, (nonlinear, linear) = _check_each_variant(
+        ESO, "eso.form", ["nonlinear", "linear"], ["eso.z1", "eso.z2", "eso.z3"]
+    )
     # the two observers differ (fal against linear error feedback): variant 1 is not variant 0
     assert np.max(np.abs(sweep["eso.z3"][:, 0] - sweep["eso.z3"][:, 1])) > 1e-3
     assert load(_swept(ESO, "eso.form", ["nonlinear", "linear"])).n_groups == 2

@@ -49,8 +49,19 @@ def test_parent_override_and_set_into_subsystem(tmp_path):
 
 
 def test_cli_set_into_subsystem(tmp_path, capsys):
-    rc = main([str(DATA / "pd_mass.yaml"), "--no-rerun", "--no-plots", "--out", str(tmp_path),
-               "--set", "ctrl.kp.k=9", "--t-end", "1.0"])
+    rc = main(
+        [
+            str(DATA / "pd_mass.yaml"),
+            "--no-rerun",
+            "--no-plots",
+            "--out",
+            str(tmp_path),
+            "--set",
+            "ctrl.kp.k=9",
+            "--t-end",
+            "1.0",
+        ]
+    )
     assert rc == 0
     z = np.load(tmp_path / "results.npz")
     np.testing.assert_allclose(z["x.y"][:, 0], damped(z["t"], 9.0, 2.0), atol=1e-9)

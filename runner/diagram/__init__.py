@@ -12,19 +12,34 @@ sweeps, per-variant validation, structural groups), :mod:`.connect` (endpoints, 
 
 from .load import RECORD_LIMIT_BYTES, load
 from .models import (
-                     MAX_VARIANTS,
-                     BlockSpec,
-                     ConnectionSpec,
-                     DiagramSpec,
-                     RangeSpec,
-                     SimConfig,
-                     SweepSpec,
-                     ViewSpec,
+    MAX_VARIANTS,
+    BlockSpec,
+    ConnectionSpec,
+    DiagramSpec,
+    RangeSpec,
+    SimConfig,
+    SweepSpec,
+    ViewSpec,
 )
 from .sections import register_section
 from .source import YamlLines, parse_value
 from .system import Connection, StructuralGroup, System
 
-__all__ = ["load", "System", "StructuralGroup", "Connection", "DiagramSpec", "BlockSpec", "ConnectionSpec",
-           "SimConfig", "SweepSpec", "RangeSpec", "ViewSpec", "MAX_VARIANTS", "RECORD_LIMIT_BYTES",
-           "register_section", "parse_value", "YamlLines"]
+__all__ = [
+    "load",
+    "System",
+    "StructuralGroup",
+    "Connection",
+    "DiagramSpec",
+    "BlockSpec",
+    "ConnectionSpec",
+    "SimConfig",
+    "SweepSpec",
+    "RangeSpec",
+    "ViewSpec",
+    "MAX_VARIANTS",
+    "RECORD_LIMIT_BYTES",
+    "register_section",
+    "parse_value",
+    "YamlLines",
+]

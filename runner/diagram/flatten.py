@@ -62,48 +62,89 @@ def _split_overrides(spec: DiagramSpec, label: str, overrides: dict[str, Overrid
         head, _, rest = key.partition(".")
         if head not in spec.blocks or not rest:
             close = difflib.get_close_matches(head, list(spec.blocks), n=1)
-            raise DiagramError(f"parameter override {key!r} names no block {head!r} in {label}",
-                               suggestion=f"did you mean '{close[0]}'?" if close else
-                               f"use block.param with a block of {label}", **where)
+            raise DiagramError(
+                f"parameter override {key!r} names no block {head!r} in {label}",
+                suggestion=f"did you mean '{close[0]}'?"
+                if close
+                else f"use block.param with a block of {label}",
+                **where,
+            )
         if spec.blocks[head].type == "subsystem":
             if "." not in rest:
-                raise DiagramError(f"override {key!r} must name a block inside subsystem {head!r}",
-                                   suggestion="use sub.block.param", **where)
+                raise DiagramError(
+                    f"override {key!r} must name a block inside subsystem {head!r}",
+                    suggestion="use sub.block.param",
+                    **where,
+                )
             nested.setdefault(head, {})[rest] = (value, where)
         else:
             if "." in rest:
-                raise DiagramError(f"override {key!r}: {head!r} is a block, not a subsystem",
-                                   suggestion="use block.param", **where)
+                raise DiagramError(
+                    f"override {key!r}: {head!r} is a block, not a subsystem",
+                    suggestion="use block.param",
+                    **where,
+                )
             local[head][rest] = value
             origins[head][rest] = where
     return local, origins, nested
 
 
-def _include(b: BlockSpec, name: str, fpath: str, file: Path, label: str, lines: YamlLines, flat: Flat,
-             nested: dict[str, Override], stack: tuple[str, ...]) -> None:
+def _include(
+    b: BlockSpec,
+    name: str,
+    fpath: str,
+    file: Path,
+    label: str,
+    lines: YamlLines,
+    flat: Flat,
+    nested: dict[str, Override],
+    stack: tuple[str, ...],
+) -> None:
     """Flatten the subsystem ``name`` (declared by ``b`` in ``label``) under ``fpath.``."""
     ypath = f"blocks.{name}"
     if not b.file:
-        raise DiagramError("a subsystem needs `file:`", file=label, path=ypath, line=lines.line(("blocks", name)),
-                           suggestion="give the path of its YAML file, relative to this one")
+        raise DiagramError(
+            "a subsystem needs `file:`",
+            file=label,
+            path=ypath,
+            line=lines.line(("blocks", name)),
+            suggestion="give the path of its YAML file, relative to this one",
+        )
     at_file = {"file": label, "path": f"{ypath}.file", "line": lines.line(("blocks", name, "file"))}
     sub_file = (file.parent / b.file).resolve()
     if str(sub_file) in stack:
-        raise DiagramError(f"subsystem {b.file!r} includes itself", suggestion="break the recursion", **at_file)
+        raise DiagramError(
+            f"subsystem {b.file!r} includes itself", suggestion="break the recursion", **at_file
+        )
     sub_label = str(Path(label).parent / b.file) if label else b.file
     sub_spec, text, sub_lines = parse(read_text(sub_file, sub_label, at=at_file), sub_label)
     flat.sources[sub_label] = text
-    sub_over = {k: (v, {"file": label, "path": f"{ypath}.params.{k}",
-                        "line": lines.line(("blocks", name, "params", k))}) for k, v in b.params.items()}
+    sub_over = {
+        k: (
+            v,
+            {"file": label, "path": f"{ypath}.params.{k}", "line": lines.line(("blocks", name, "params", k))},
+        )
+        for k, v in b.params.items()
+    }
     sub_over.update(nested)
     flatten(sub_spec, sub_file, sub_label, sub_lines, f"{fpath}.", flat, sub_over, stack + (str(sub_file),))
-    flat.exposed_in[fpath] = {p: [f"{fpath}.{t}" for t in ([ts] if isinstance(ts, str) else ts)]
-                              for p, ts in sub_spec.inputs.items()}
+    flat.exposed_in[fpath] = {
+        p: [f"{fpath}.{t}" for t in ([ts] if isinstance(ts, str) else ts)]
+        for p, ts in sub_spec.inputs.items()
+    }
     flat.exposed_out[fpath] = {p: f"{fpath}.{s}" for p, s in sub_spec.outputs.items()}
 
 
-def flatten(spec: DiagramSpec, file: Path, label: str, lines: YamlLines, prefix: str, flat: Flat,
-            overrides: dict[str, Override], stack: tuple[str, ...]) -> None:
+def flatten(
+    spec: DiagramSpec,
+    file: Path,
+    label: str,
+    lines: YamlLines,
+    prefix: str,
+    flat: Flat,
+    overrides: dict[str, Override],
+    stack: tuple[str, ...],
+) -> None:
     """Add ``spec``'s blocks (as ``prefix + name``) and connections to ``flat``.
 
     ``overrides`` maps ``"block.param"`` or ``"sub.block.param"`` (relative to this file) to
@@ -116,17 +157,33 @@ def flatten(spec: DiagramSpec, file: Path, label: str, lines: YamlLines, prefix:
             _include(b, name, fpath, file, label, lines, flat, nested.get(name, {}), stack)
             continue
         if b.file is not None:
-            raise DiagramError("`file:` is only for subsystems", file=label, path=f"blocks.{name}.file",
-                               line=lines.line(("blocks", name, "file")),
-                               suggestion="remove it or set `type: subsystem`")
-        flat.blocks[fpath] = FlatBlock(fpath, b.type, local[name], label, f"blocks.{name}",
-                                       lines.line(("blocks", name)), origins[name])
+            raise DiagramError(
+                "`file:` is only for subsystems",
+                file=label,
+                path=f"blocks.{name}.file",
+                line=lines.line(("blocks", name, "file")),
+                suggestion="remove it or set `type: subsystem`",
+            )
+        flat.blocks[fpath] = FlatBlock(
+            fpath, b.type, local[name], label, f"blocks.{name}", lines.line(("blocks", name)), origins[name]
+        )
     for i, c in enumerate(spec.connections):
-        flat.connections.append((f"{prefix}{c.src}", f"{prefix}{c.dst}", label, f"connections[{i}]",
-                                 lines.line(("connections", i))))
+        flat.connections.append(
+            (
+                f"{prefix}{c.src}",
+                f"{prefix}{c.dst}",
+                label,
+                f"connections[{i}]",
+                lines.line(("connections", i)),
+            )
+        )
     # exposed ports are checked once everything is flat (they may point into nested subsystems)
     for pname, targets in spec.inputs.items():
         for t in [targets] if isinstance(targets, str) else targets:
-            flat.connections.append(("", f"{prefix}{t}", label, f"inputs.{pname}", lines.line(("inputs", pname))))
+            flat.connections.append(
+                ("", f"{prefix}{t}", label, f"inputs.{pname}", lines.line(("inputs", pname)))
+            )
     for pname, s in spec.outputs.items():
-        flat.connections.append((f"{prefix}{s}", "", label, f"outputs.{pname}", lines.line(("outputs", pname))))
+        flat.connections.append(
+            (f"{prefix}{s}", "", label, f"outputs.{pname}", lines.line(("outputs", pname)))
+        )

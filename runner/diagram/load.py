@@ -27,18 +27,24 @@ RECORD_LIMIT_BYTES = 8e9
 """A diagram whose recording would exceed this is rejected at load (set log: or log_every)."""
 
 
-def _read_source(source: str | Path | dict, label: str | None) -> tuple[DiagramSpec, str, YamlLines, Path, str]:
+def _read_source(
+    source: str | Path | dict, label: str | None
+) -> tuple[DiagramSpec, str, YamlLines, Path, str]:
     """(spec, text, lines, file, label) of a path, YAML text or dict."""
     if isinstance(source, dict):
         lbl = label or "<diagram>"
         try:
             text = yaml.safe_dump(plain_data(source), sort_keys=False)
         except (yaml.YAMLError, RecursionError, ValueError) as e:
-            raise DiagramError(f"the diagram holds a value YAML cannot represent ({type(e).__name__})",
-                               file=lbl, suggestion="use numbers, strings, lists and mappings") from None
+            raise DiagramError(
+                f"the diagram holds a value YAML cannot represent ({type(e).__name__})",
+                file=lbl,
+                suggestion="use numbers, strings, lists and mappings",
+            ) from None
         return (*parse(text, lbl), Path.cwd() / "<dict>", lbl)
-    if isinstance(source, Path) or (isinstance(source, str) and "\n" not in source
-                                    and source.endswith((".yaml", ".yml"))):
+    if isinstance(source, Path) or (
+        isinstance(source, str) and "\n" not in source and source.endswith((".yaml", ".yml"))
+    ):
         lbl = label or str(source)
         text = read_text(Path(source), lbl)
         return (*parse(text, lbl), Path(source).resolve(), lbl)
@@ -46,8 +52,9 @@ def _read_source(source: str | Path | dict, label: str | None) -> tuple[DiagramS
     return (*parse(str(source), lbl), Path.cwd() / "<text>", lbl)
 
 
-def _sim_config(spec: DiagramSpec, sets: dict[str, Any], overrides: dict[str, Any], lbl: str,
-                lines: YamlLines) -> SimConfig:
+def _sim_config(
+    spec: DiagramSpec, sets: dict[str, Any], overrides: dict[str, Any], lbl: str, lines: YamlLines
+) -> SimConfig:
     """``sim:`` with ``--set sim.x=`` (taken out of ``sets``) and the t_end/dt/seed overrides."""
     data = spec.sim.model_dump()
     for k in [k for k in sets if k.startswith("sim.")]:
@@ -58,18 +65,29 @@ def _sim_config(spec: DiagramSpec, sets: dict[str, Any], overrides: dict[str, An
     except ValidationError as e:
         raise from_validation(e, data, file=lbl, lines=lines, prefix=("sim",)) from None
     if sim.t_end < sim.dt:
-        raise DiagramError(f"t_end = {sim.t_end} s is shorter than one step dt = {sim.dt} s", file=lbl,
-                           path="sim.t_end", line=lines.line(("sim", "t_end")), suggestion="raise t_end or lower dt")
+        raise DiagramError(
+            f"t_end = {sim.t_end} s is shorter than one step dt = {sim.dt} s",
+            file=lbl,
+            path="sim.t_end",
+            line=lines.line(("sim", "t_end")),
+            suggestion="raise t_end or lower dt",
+        )
     try:
         get_solver(sim.solver)
     except KeyError as e:
-        raise DiagramError(str(e.args[0]), file=lbl, path="sim.solver", line=lines.line(("sim", "solver")),
-                           suggestion="use euler or rk4") from None
+        raise DiagramError(
+            str(e.args[0]),
+            file=lbl,
+            path="sim.solver",
+            line=lines.line(("sim", "solver")),
+            suggestion="use euler or rk4",
+        ) from None
     return sim
 
 
-def _groups(flat: Flat, v: prm.Validated, n_variants: int, sim: SimConfig, aliases: dict[str, str],
-            lbl: str) -> list[StructuralGroup]:
+def _groups(
+    flat: Flat, v: prm.Validated, n_variants: int, sim: SimConfig, aliases: dict[str, str], lbl: str
+) -> list[StructuralGroup]:
     """The structural groups, each with its own blocks and checked connections."""
     groups = []
     for members in prm.group_variants(v, n_variants):
@@ -85,28 +103,48 @@ def _check_record_size(system: System, lines: YamlLines) -> None:
     n_rec = sum(max(1, q.width) for b in system.blocks.values() for q in b.outputs)
     size = rows * n_rec * system.batch * 8
     if size > RECORD_LIMIT_BYTES and system.log is None:
-        raise DiagramError(f"recording every signal would take {size / 1e9:.3g} GB ({rows:.3g} rows x {n_rec} "
-                           f"signals x {system.batch} variants)", file=system.file, path="sim",
-                           line=lines.line(("sim",)),
-                           suggestion="record less: raise sim.log_every, or name the signals to keep in log:")
+        raise DiagramError(
+            f"recording every signal would take {size / 1e9:.3g} GB ({rows:.3g} rows x {n_rec} "
+            f"signals x {system.batch} variants)",
+            file=system.file,
+            path="sim",
+            line=lines.line(("sim",)),
+            suggestion="record less: raise sim.log_every, or name the signals to keep in log:",
+        )
 
 
 def _check_patterns(system: System, lines: YamlLines) -> None:
     """Every ``log:`` and ``views:`` pattern matches a signal (by any of its names)."""
     names = system.signal_names()
     pats = [(p, f"log[{i}]", ("log", i), "log pattern") for i, p in enumerate(system.log or [])]
-    pats += [(p, f"views[{i}].signals[{j}]", ("views", i, "signals", j), f"view {v.name!r}: signal pattern")
-             for i, v in enumerate(system.views or []) for j, p in enumerate(v.signals)]
+    pats += [
+        (p, f"views[{i}].signals[{j}]", ("views", i, "signals", j), f"view {v.name!r}: signal pattern")
+        for i, v in enumerate(system.views or [])
+        for j, p in enumerate(v.signals)
+    ]
     for pat, path, loc, what in pats:
         if not fnmatch.filter(names, pat):
             close = difflib.get_close_matches(pat, names, n=1)
-            raise DiagramError(f"{what} {pat!r} matches no signal", file=system.file, path=path,
-                               line=lines.line(loc), suggestion=f"did you mean '{close[0]}'?" if close else
-                               "patterns are block.port globs, e.g. car.*")
+            raise DiagramError(
+                f"{what} {pat!r} matches no signal",
+                file=system.file,
+                path=path,
+                line=lines.line(loc),
+                suggestion=f"did you mean '{close[0]}'?"
+                if close
+                else "patterns are block.port globs, e.g. car.*",
+            )
 
 
-def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None, t_end: float | None = None,
-         dt: float | None = None, seed: int | None = None, label: str | None = None) -> System:
+def load(
+    source: str | Path | dict,
+    *,
+    sets: dict[str, Any] | None = None,
+    t_end: float | None = None,
+    dt: float | None = None,
+    seed: int | None = None,
+    label: str | None = None,
+) -> System:
     """Load and validate a diagram (a path, YAML text or a dict) into a :class:`System`.
 
     Parameters
@@ -133,11 +171,27 @@ def load(source: str | Path | dict, *, sets: dict[str, Any] | None = None, t_end
     validated = prm.validate_params(flat, variants, from_cli, lbl, lines)
     aliases = resolve_aliases(flat)
     groups = _groups(flat, validated, len(variants), sim, aliases, lbl)
-    system = System(name=spec.name, file=lbl, sim=sim, blocks=groups[0].blocks, connections=groups[0].connections,
-                    variants=variants, block_params=validated.block_params, variant_seeds=seeds,
-                    aliases=aliases, public_names=public_names(aliases), groups=groups, log=spec.log,
-                    views=spec.views, metrics=spec.metrics, recording=spec.recording, sets=given, source=text,
-                    sources=flat.sources, spec=spec)
+    system = System(
+        name=spec.name,
+        file=lbl,
+        sim=sim,
+        blocks=groups[0].blocks,
+        connections=groups[0].connections,
+        variants=variants,
+        block_params=validated.block_params,
+        variant_seeds=seeds,
+        aliases=aliases,
+        public_names=public_names(aliases),
+        groups=groups,
+        log=spec.log,
+        views=spec.views,
+        metrics=spec.metrics,
+        recording=spec.recording,
+        sets=given,
+        source=text,
+        sources=flat.sources,
+        spec=spec,
+    )
     _check_record_size(system, lines)
     for k in range(system.n_groups):
         check_loops(system.group(k))

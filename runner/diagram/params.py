@@ -17,8 +17,16 @@ from .flatten import Flat, FlatBlock
 from .models import MAX_VARIANTS, DiagramSpec, RangeSpec, SimConfig
 from .source import Wording, YamlLines, parse_path, translate
 
-__all__ = ["apply_sets", "sweep_variants", "variant_seeds", "Validated", "validate_params",
-           "group_variants", "build_group", "check_sample_times"]
+__all__ = [
+    "apply_sets",
+    "sweep_variants",
+    "variant_seeds",
+    "Validated",
+    "validate_params",
+    "group_variants",
+    "build_group",
+    "check_sample_times",
+]
 
 
 def apply_sets(flat: Flat, sets: dict[str, Any], lbl: str) -> set[tuple[str, str]]:
@@ -28,9 +36,14 @@ def apply_sets(flat: Flat, sets: dict[str, Any], lbl: str) -> set[tuple[str, str
         blk, _, pname = key.rpartition(".")
         if blk not in flat.blocks:
             close = difflib.get_close_matches(blk, list(flat.blocks), n=1)
-            raise DiagramError(f"--set {key}: no block {blk!r}", file=lbl, path="blocks",
-                               suggestion=f"did you mean '{close[0]}.{pname}'?" if close else
-                               "use --set block.param=value (`blockrun graph` lists the blocks)")
+            raise DiagramError(
+                f"--set {key}: no block {blk!r}",
+                file=lbl,
+                path="blocks",
+                suggestion=f"did you mean '{close[0]}.{pname}'?"
+                if close
+                else "use --set block.param=value (`blockrun graph` lists the blocks)",
+            )
         flat.blocks[blk].params[pname] = value
         from_cli.add((blk, pname))
     return from_cli
@@ -42,10 +55,15 @@ def _swept_values(spec: DiagramSpec, lbl: str, lines: YamlLines, flat: Flat) -> 
         blk, _, pn = k.rpartition(".")
         if k != "sim.seed" and blk not in flat.blocks:
             close = difflib.get_close_matches(blk, list(flat.blocks), n=1)
-            raise DiagramError(f"sweep parameter {k!r} names no block {blk!r}", file=lbl,
-                               path=f"sweep.params.{k}", line=lines.line(("sweep", "params", k)),
-                               suggestion=f"did you mean '{close[0]}.{pn}'?" if close else
-                               "use block.param (dotted into subsystems)")
+            raise DiagramError(
+                f"sweep parameter {k!r} names no block {blk!r}",
+                file=lbl,
+                path=f"sweep.params.{k}",
+                line=lines.line(("sweep", "params", k)),
+                suggestion=f"did you mean '{close[0]}.{pn}'?"
+                if close
+                else "use block.param (dotted into subsystems)",
+            )
         vals = list(np.linspace(v.start, v.stop, v.num)) if isinstance(v, RangeSpec) else list(v)
         names.append(k)
         values.append([float(x) if isinstance(x, np.floating) else x for x in vals])
@@ -60,15 +78,21 @@ def sweep_variants(spec: DiagramSpec, lbl: str, lines: YamlLines, flat: Flat) ->
     at = {"file": lbl, "path": "sweep.params", "line": lines.line(("sweep", "params"))}
     if spec.sweep.mode == "zip":
         if len({len(v) for v in values}) != 1:
-            raise DiagramError("zip sweep lists have different lengths "
-                               f"({', '.join(f'{a}: {len(b)}' for a, b in zip(names, values))})", **at,
-                               suggestion="give every list the same length, or use mode: grid")
+            raise DiagramError(
+                "zip sweep lists have different lengths "
+                f"({', '.join(f'{a}: {len(b)}' for a, b in zip(names, values))})",
+                **at,
+                suggestion="give every list the same length, or use mode: grid",
+            )
         combos = list(zip(*values))
     else:
         total = int(np.prod([len(v) for v in values], dtype=object))
         if total > MAX_VARIANTS:
-            raise DiagramError(f"the sweep grid has {total} variants, more than {MAX_VARIANTS}", **at,
-                               suggestion="sweep fewer values, or use mode: zip")
+            raise DiagramError(
+                f"the sweep grid has {total} variants, more than {MAX_VARIANTS}",
+                **at,
+                suggestion="sweep fewer values, or use mode: zip",
+            )
         combos = list(itertools.product(*values))
     return [dict(zip(names, c)) for c in combos]
 
@@ -79,9 +103,13 @@ def variant_seeds(variants: list[dict[str, Any]], sim: SimConfig, lbl: str, line
     for v in variants:
         sd = v.pop("sim.seed", sim.seed)
         if isinstance(sd, bool) or not isinstance(sd, int) or sd < 0:
-            raise DiagramError(f"sweep values of sim.seed must be non-negative integers (got {sd!r})",
-                               file=lbl, path="sweep.params.sim.seed",
-                               line=lines.line(("sweep", "params", "sim.seed")), suggestion="e.g. sim.seed: [1, 2, 3]")
+            raise DiagramError(
+                f"sweep values of sim.seed must be non-negative integers (got {sd!r})",
+                file=lbl,
+                path="sweep.params.sim.seed",
+                line=lines.line(("sweep", "params", "sim.seed")),
+                suggestion="e.g. sim.seed: [1, 2, 3]",
+            )
         seeds.append(sd)
     return seeds
 
@@ -98,23 +126,45 @@ def _block_class(fb: FlatBlock) -> type[Block]:
     try:
         return get_block_class(fb.type)
     except UnknownBlockType as e:
-        raise DiagramError(str(e).replace(" (`blockrun blocks` lists them)", ""), file=fb.file,
-                           path=f"{fb.yaml_path}.type", line=fb.line,
-                           suggestion="`blockrun blocks` lists the types") from None
+        raise DiagramError(
+            str(e).replace(" (`blockrun blocks` lists them)", ""),
+            file=fb.file,
+            path=f"{fb.yaml_path}.type",
+            line=fb.line,
+            suggestion="`blockrun blocks` lists the types",
+        ) from None
 
 
-def _param_error(e: ValidationError, pdata: dict, fb: FlatBlock, cls: type[Block], vi: int, n_variants: int,
-                 swept: set[str], from_cli: set[tuple[str, str]], flat: Flat, lbl: str,
-                 lines: YamlLines) -> DiagramError:
+def _param_error(
+    e: ValidationError,
+    pdata: dict,
+    fb: FlatBlock,
+    cls: type[Block],
+    vi: int,
+    n_variants: int,
+    swept: set[str],
+    from_cli: set[tuple[str, str]],
+    flat: Flat,
+    lbl: str,
+    lines: YamlLines,
+) -> DiagramError:
     """The DiagramError of a bad parameter, located where its value was set."""
-    wording = Wording(noun="parameter", owner=f"for block type {fb.type}", model=cls.Params,
-                      known_label=f"parameters of {fb.type}", missing_hint="add it under params",
-                      value_hint="`blockrun blocks` shows the allowed values")
+    wording = Wording(
+        noun="parameter",
+        owner=f"for block type {fb.type}",
+        model=cls.Params,
+        known_label=f"parameters of {fb.type}",
+        missing_hint="add it under params",
+        value_hint="`blockrun blocks` shows the allowed values",
+    )
     msg, sugg, loc = translate(e, pdata, wording)
     key = str(loc[0]) if loc else None
     if key is not None and f"{fb.path}.{key}" in swept:  # the bad value came from the sweep
-        where = {"file": lbl, "path": f"sweep.params.{fb.path}.{key}",
-                 "line": lines.line(("sweep", "params", f"{fb.path}.{key}"))}
+        where = {
+            "file": lbl,
+            "path": f"sweep.params.{fb.path}.{key}",
+            "line": lines.line(("sweep", "params", f"{fb.path}.{key}")),
+        }
         if n_variants > 1:
             msg += f" in sweep variant {vi}"
     elif (fb.path, key) in from_cli:
@@ -124,13 +174,17 @@ def _param_error(e: ValidationError, pdata: dict, fb: FlatBlock, cls: type[Block
         where = fb.origins[key]
     else:
         sub = [str(p) for p in loc]
-        where = {"file": fb.file, "path": f"{fb.yaml_path}.params" + "".join(f".{f}" for f in sub),
-                 "line": flat.line_in(fb, parse_path(fb.yaml_path) + ["params", *sub]) or fb.line}
+        where = {
+            "file": fb.file,
+            "path": f"{fb.yaml_path}.params" + "".join(f".{f}" for f in sub),
+            "line": flat.line_in(fb, parse_path(fb.yaml_path) + ["params", *sub]) or fb.line,
+        }
     return DiagramError(msg, suggestion=sugg, **where)
 
 
-def validate_params(flat: Flat, variants: list[dict[str, Any]], from_cli: set[tuple[str, str]], lbl: str,
-                    lines: YamlLines) -> Validated:
+def validate_params(
+    flat: Flat, variants: list[dict[str, Any]], from_cli: set[tuple[str, str]], lbl: str, lines: YamlLines
+) -> Validated:
     """Every block's parameters validated for every variant; a bad value is located where it was set."""
     swept = set(variants[0]) if variants else set()
     out = Validated({}, {})
@@ -143,8 +197,9 @@ def validate_params(flat: Flat, variants: list[dict[str, Any]], from_cli: set[tu
             try:
                 per_variant.append(cls.Params.model_validate(pdata))
             except ValidationError as e:
-                raise _param_error(e, pdata, fb, cls, vi, len(variants), swept, from_cli, flat, lbl,
-                                   lines) from None
+                raise _param_error(
+                    e, pdata, fb, cls, vi, len(variants), swept, from_cli, flat, lbl, lines
+                ) from None
         out.classes[fpath] = cls
         out.block_params[fpath] = per_variant
     return out
@@ -163,8 +218,13 @@ def _instance(cls: type[Block], fb: FlatBlock, params: BlockParams) -> Block:
     try:
         return cls(fb.path, params)
     except (ValueError, TypeError) as e:
-        raise DiagramError(f"{fb.type}: {e}", file=fb.file, path=f"{fb.yaml_path}.params", line=fb.line,
-                           suggestion="fix the parameters") from None
+        raise DiagramError(
+            f"{fb.type}: {e}",
+            file=fb.file,
+            path=f"{fb.yaml_path}.params",
+            line=fb.line,
+            suggestion="fix the parameters",
+        ) from None
 
 
 def build_group(flat: Flat, v: Validated, members: list[int], lbl: str) -> dict[str, Block]:
@@ -183,10 +243,14 @@ def build_group(flat: Flat, v: Validated, members: list[int], lbl: str) -> dict[
             if other == first or _instance(cls, fb, other).structure() == blocks[fpath].structure():
                 continue
             changed = [k for k in cls.Params.model_fields if getattr(other, k) != getattr(first, k)]
-            raise DiagramError(f"sweep variant {vi} changes the structure of {fpath} through "
-                               f"{', '.join(changed)}, which {fb.type} does not declare structural",
-                               file=lbl, path="sweep", suggestion=f"add {changed[0]!r} to `structural` of "
-                               f"the {fb.type} block type (or run the variants apart)")
+            raise DiagramError(
+                f"sweep variant {vi} changes the structure of {fpath} through "
+                f"{', '.join(changed)}, which {fb.type} does not declare structural",
+                file=lbl,
+                path="sweep",
+                suggestion=f"add {changed[0]!r} to `structural` of "
+                f"the {fb.type} block type (or run the variants apart)",
+            )
     return blocks
 
 
@@ -200,5 +264,8 @@ def check_sample_times(flat: Flat, blocks: dict[str, Block], sim: SimConfig) -> 
             fb = flat.blocks[fpath]
             raise DiagramError(
                 f"sample time {b.sample_time:g} s of {fpath} is not a multiple of dt = {sim.dt:g} s",
-                file=fb.file, path=f"{fb.yaml_path}.params", line=fb.line,
-                suggestion=f"use a multiple of dt (e.g. {max(1, round(ratio)) * sim.dt:g}) or change sim.dt")
+                file=fb.file,
+                path=f"{fb.yaml_path}.params",
+                line=fb.line,
+                suggestion=f"use a multiple of dt (e.g. {max(1, round(ratio)) * sim.dt:g}) or change sim.dt",
+            )

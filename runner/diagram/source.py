@@ -15,8 +15,18 @@ from pydantic import BaseModel, ValidationError
 from ..errors import DiagramError
 from .models import DiagramSpec
 
-__all__ = ["YamlLines", "format_path", "parse_path", "read_text", "parse", "plain_data", "Wording",
-           "translate", "from_validation", "parse_value"]
+__all__ = [
+    "YamlLines",
+    "format_path",
+    "parse_path",
+    "read_text",
+    "parse",
+    "plain_data",
+    "Wording",
+    "translate",
+    "from_validation",
+    "parse_value",
+]
 
 
 def format_path(loc) -> str:
@@ -83,12 +93,15 @@ def read_text(path: Path, label: str, *, at: dict | None = None) -> str:
     try:
         raw = path.read_bytes()
     except OSError as e:
-        raise DiagramError(f"cannot read {what} ({e.strerror})", suggestion="check the path", **where) from None
+        raise DiagramError(
+            f"cannot read {what} ({e.strerror})", suggestion="check the path", **where
+        ) from None
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise DiagramError(f"{what} is not UTF-8 text (byte {e.start})", suggestion="save it as UTF-8 YAML",
-                           **where) from None
+        raise DiagramError(
+            f"{what} is not UTF-8 text (byte {e.start})", suggestion="save it as UTF-8 YAML", **where
+        ) from None
 
 
 def parse(text: str, label: str) -> tuple[DiagramSpec, str, YamlLines]:
@@ -98,22 +111,35 @@ def parse(text: str, label: str) -> tuple[DiagramSpec, str, YamlLines]:
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         problem = getattr(e, "problem", None) or str(e).splitlines()[0]
-        raise DiagramError(f"invalid YAML: {problem}", file=label, line=mark.line + 1 if mark else None,
-                           suggestion="fix the YAML syntax") from None
+        raise DiagramError(
+            f"invalid YAML: {problem}",
+            file=label,
+            line=mark.line + 1 if mark else None,
+            suggestion="fix the YAML syntax",
+        ) from None
     except RecursionError:
-        raise DiagramError("the YAML is nested too deeply", file=label,
-                           suggestion="a diagram needs only a few levels of nesting") from None
+        raise DiagramError(
+            "the YAML is nested too deeply",
+            file=label,
+            suggestion="a diagram needs only a few levels of nesting",
+        ) from None
     lines = YamlLines(text)
     if not isinstance(data, dict):
-        raise DiagramError("a diagram must be a mapping with `name`, `blocks` and `connections`",
-                           file=label, suggestion="see diagrams/ for examples")
+        raise DiagramError(
+            "a diagram must be a mapping with `name`, `blocks` and `connections`",
+            file=label,
+            suggestion="see diagrams/ for examples",
+        )
     try:
         spec = DiagramSpec.model_validate(data)
     except ValidationError as e:
         raise from_validation(e, data, file=label, lines=lines) from None
     except RecursionError:
-        raise DiagramError("the diagram is nested too deeply", file=label,
-                           suggestion="a diagram needs only a few levels of nesting") from None
+        raise DiagramError(
+            "the diagram is nested too deeply",
+            file=label,
+            suggestion="a diagram needs only a few levels of nesting",
+        ) from None
     return spec, text, lines
 
 
@@ -206,9 +232,13 @@ def translate(e: ValidationError, data: Any, wording: Wording = PLAIN) -> tuple[
     if err["type"] == "extra_forbidden":
         known = list(wording.model.model_fields) if wording.model is not None and len(loc) == 1 else []
         close = difflib.get_close_matches(key, known, n=1)
-        sugg = (f"did you mean '{close[0]}'?" if close else
-                f"{wording.known_label}: {', '.join(known) or 'none'}" if wording.model is not None and len(loc) == 1
-                else "remove it or check its spelling")
+        sugg = (
+            f"did you mean '{close[0]}'?"
+            if close
+            else f"{wording.known_label}: {', '.join(known) or 'none'}"
+            if wording.model is not None and len(loc) == 1
+            else "remove it or check its spelling"
+        )
         return f"unknown {wording.noun} {key!r}{owner}", sugg, loc
     if err["type"] == "missing":
         noun = "" if wording.noun == "key" else f"{wording.noun} "
@@ -220,8 +250,15 @@ def translate(e: ValidationError, data: Any, wording: Wording = PLAIN) -> tuple[
     return msg, dict(wording.hints).get(top, wording.value_hint), loc
 
 
-def from_validation(e: ValidationError, data: Any, *, file: str, lines: YamlLines, prefix: tuple = (),
-                    wording: Wording = PLAIN) -> DiagramError:
+def from_validation(
+    e: ValidationError,
+    data: Any,
+    *,
+    file: str,
+    lines: YamlLines,
+    prefix: tuple = (),
+    wording: Wording = PLAIN,
+) -> DiagramError:
     """The DiagramError of a validation error of ``data``, found at ``prefix`` in the file."""
     msg, sugg, loc = translate(e, data, wording)
     full = tuple(prefix) + loc

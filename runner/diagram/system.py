@@ -81,9 +81,14 @@ class System:
         pick = list(g.variants)
         whole = StructuralGroup(tuple(range(len(pick))), g.blocks, g.connections)
         return dataclasses.replace(
-            self, blocks=g.blocks, connections=g.connections, groups=[whole],
-            variants=[self.variants[v] for v in pick], variant_seeds=[self.variant_seeds[v] for v in pick],
-            block_params={n: [ps[v] for v in pick] for n, ps in self.block_params.items()})
+            self,
+            blocks=g.blocks,
+            connections=g.connections,
+            groups=[whole],
+            variants=[self.variants[v] for v in pick],
+            variant_seeds=[self.variant_seeds[v] for v in pick],
+            block_params={n: [ps[v] for v in pick] for n, ps in self.block_params.items()},
+        )
 
     def resolve(self, name: str) -> str:
         """The internal ``block.port`` of a signal given by its public or internal name."""

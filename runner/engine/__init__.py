@@ -11,5 +11,13 @@ from .plan import Plan, plan_system
 from .run import install_sigint, run
 from .values import stream_seed
 
-__all__ = ["compile_system", "Compiled", "GroupedCompiled", "run", "install_sigint", "Plan", "plan_system",
-           "stream_seed"]
+__all__ = [
+    "compile_system",
+    "Compiled",
+    "GroupedCompiled",
+    "run",
+    "install_sigint",
+    "Plan",
+    "plan_system",
+    "stream_seed",
+]

@@ -61,8 +61,9 @@ class Compiled:
     @property
     def layout(self) -> list[tuple[str, str, str]]:
         """(block, state, kind) of every state, continuous first."""
-        return ([(s.block, s.state, "continuous") for s in self.plan.continuous]
-                + [(s.block, s.state, "discrete") for s in self.plan.discrete])
+        return [(s.block, s.state, "continuous") for s in self.plan.continuous] + [
+            (s.block, s.state, "discrete") for s in self.plan.discrete
+        ]
 
     @property
     def state_init(self) -> list[Any]:
@@ -121,7 +122,9 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
         return _compile_group(system, scalar=scalar, log=log)
     if scalar:
         raise ValueError("the scalar fast path runs one scenario only")
-    parts = [(g.variants, _compile_group(system.group(k), log=log, group=k)) for k, g in enumerate(system.groups)]
+    parts = [
+        (g.variants, _compile_group(system.group(k), log=log, group=k)) for k, g in enumerate(system.groups)
+    ]
     records: dict[str, Record] = {}
     for _, c in parts:
         for r in c.records:
@@ -129,8 +132,9 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
     return GroupedCompiled(system, parts, list(records.values()))
 
 
-def _compile_group(system: System, *, scalar: bool | None = None, log: list[str] | None = None,
-                   group: int = 0) -> Compiled:
+def _compile_group(
+    system: System, *, scalar: bool | None = None, log: list[str] | None = None, group: int = 0
+) -> Compiled:
     """Plan, bind, emit and compile the loop of a system of one structural group."""
     if scalar is None:
         scalar = system.batch == 1
@@ -143,8 +147,17 @@ def _compile_group(system: System, *, scalar: bool | None = None, log: list[str]
     glb = {"math": math, "np": np, "_E": (), "__name__": "blockrun_loop"}
     glb.update({f"_G_{k}": v for k, v in bindings.items()})
     exec(compile(src.text, f"<blockrun:{system.name}>", "exec"), glb)  # noqa: S102 - our own source
-    comp = Compiled(system=system, plan=plan, values=values, source=src.text, chunk_fn=glb["_chunk"],
-                    final_fn=glb["_final"], bindings=bindings, scalar=scalar, line_origin=src.origin)
+    comp = Compiled(
+        system=system,
+        plan=plan,
+        values=values,
+        source=src.text,
+        chunk_fn=glb["_chunk"],
+        final_fn=glb["_final"],
+        bindings=bindings,
+        scalar=scalar,
+        line_origin=src.origin,
+    )
     _dry_run(comp)
     return comp
 
@@ -165,14 +178,18 @@ def _bindings(plan: Plan, system: System, values: Values) -> dict[str, Any]:
 
 def _check_output(u: Unit, b, y, batch_shape: tuple) -> None:
     if not isinstance(y, (tuple, list)) or len(y) != len(b.outputs):
-        raise SimulationError(f"block {u.block} ({b.type_name}): output must return a tuple of "
-                              f"{len(b.outputs)} values ({', '.join(b.output_names())}), got "
-                              f"{type(y).__name__} of length {len(y) if hasattr(y, '__len__') else '?'}")
+        raise SimulationError(
+            f"block {u.block} ({b.type_name}): output must return a tuple of "
+            f"{len(b.outputs)} values ({', '.join(b.output_names())}), got "
+            f"{type(y).__name__} of length {len(y) if hasattr(y, '__len__') else '?'}"
+        )
     for q, v in zip(b.outputs, y):
         want = batch_shape + q.shape
         if np.shape(v) != want and not (want == () and np.ndim(v) == 0):
             if np.broadcast_shapes(np.shape(v), want) != want:
-                raise SimulationError(f"block {u.block}: output {q.name} has shape {np.shape(v)}, expected {want}")
+                raise SimulationError(
+                    f"block {u.block}: output {q.name} has shape {np.shape(v)}, expected {want}"
+                )
 
 
 def _dry_run(comp: Compiled) -> None:
@@ -188,12 +205,15 @@ def _dry_run(comp: Compiled) -> None:
         uu = tuple(sigval[plan.drivers[(u.block, q.name)]] for q in b.inputs)
         args = (0.0, x, uu, comp.values.namespaces[u.block])
         if b.noise:
-            args += ((0.0,) * len(b.noise) if not batch_shape else tuple(np.zeros(batch_shape) for _ in b.noise),)
+            args += (
+                (0.0,) * len(b.noise) if not batch_shape else tuple(np.zeros(batch_shape) for _ in b.noise),
+            )
         try:
             y = b.output(*args)
         except Exception as e:  # a broken block: say which
-            raise SimulationError(f"block {u.block} ({b.type_name}): output failed at t = 0: "
-                                  f"{type(e).__name__}: {e}") from e
+            raise SimulationError(
+                f"block {u.block} ({b.type_name}): output failed at t = 0: {type(e).__name__}: {e}"
+            ) from e
         _check_output(u, b, y, batch_shape)
         for q, v in zip(b.outputs, y):
             if q.name in u.outputs:
@@ -202,8 +222,10 @@ def _dry_run(comp: Compiled) -> None:
             try:
                 d = b.derivatives(*args[:4])
             except Exception as e:
-                raise SimulationError(f"block {u.block} ({b.type_name}): derivatives failed at t = 0: "
-                                      f"{type(e).__name__}: {e}") from e
+                raise SimulationError(
+                    f"block {u.block} ({b.type_name}): derivatives failed at t = 0: {type(e).__name__}: {e}"
+                ) from e
             if len(d) != len(b.states):
-                raise SimulationError(f"block {u.block}: derivatives returned {len(d)} values for "
-                                      f"{len(b.states)} states")
+                raise SimulationError(
+                    f"block {u.block}: derivatives returned {len(d)} values for {len(b.states)} states"
+                )

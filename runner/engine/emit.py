@@ -67,14 +67,25 @@ class _Writer:
         b = self.system.blocks[n]
         return self._tuple([self.plan.signals[self.plan.drivers[(n, q.name)]] for q in b.inputs])
 
-    def call(self, kind: str, n: str, stage: int, tvar: str, targets: list[str], ind: str,
-             ports: tuple[str, ...] = (), note: str = "") -> None:
+    def call(
+        self,
+        kind: str,
+        n: str,
+        stage: int,
+        tvar: str,
+        targets: list[str],
+        ind: str,
+        ports: tuple[str, ...] = (),
+        note: str = "",
+    ) -> None:
         """``targets = <block n's output|derivatives|update>(...)  # number path (type)``."""
         b, i = self.system.blocks[n], self.plan.index(n)
         extra = f", w{i}" if (b.noise and kind != "D") else ""
         self.origin[len(self.lines) + 1] = (n, kind, ports)
-        self.emit(f"{ind}{', '.join(targets)}, = {kind}{i}({tvar}, {self._x(n, stage)}, {self._u(n)}, P{i}{extra})"
-                  f"  # {note}{n} ({b.type_name})")
+        self.emit(
+            f"{ind}{', '.join(targets)}, = {kind}{i}({tvar}, {self._x(n, stage)}, {self._u(n)}, P{i}{extra})"
+            f"  # {note}{n} ({b.type_name})"
+        )
 
     def unit(self, u: Unit, stage: int, tvar: str, ind: str) -> None:
         names = self.system.blocks[u.block].output_names()
@@ -143,7 +154,9 @@ class _Writer:
         tab, h = self.tab, self.h
         kv = lambda s, v: f"k{s}_{v[1:]}"  # noqa: E731
         for n in cont:
-            self.call("D", n, 0, "t", [kv(0, v) for v in self.plan.state_locals(n)], IND, note="derivatives of ")
+            self.call(
+                "D", n, 0, "t", [kv(0, v) for v in self.plan.state_locals(n)], IND, note="derivatives of "
+            )
         last_c: dict[Unit, float] = {u: 0.0 for u in self.plan.units}
         for s in range(1, tab.stages):
             cs = tab.c[s]
@@ -162,8 +175,15 @@ class _Writer:
                 last_c[u] = cs
                 self.unit(u, s, f"t{s}", IND)
             for n in cont:
-                self.call("D", n, s, f"t{s}", [kv(s, v) for v in self.plan.state_locals(n)], IND,
-                          note="derivatives of ")
+                self.call(
+                    "D",
+                    n,
+                    s,
+                    f"t{s}",
+                    [kv(s, v) for v in self.plan.state_locals(n)],
+                    IND,
+                    note="derivatives of ",
+                )
         for n in cont:
             for v in self.plan.state_locals(n):
                 terms = [f"{tab.b[j] * h!r} * {kv(j, v)}" for j in range(tab.stages) if tab.b[j] != 0.0]
@@ -247,8 +267,14 @@ def _header(plan: Plan, system: System, group: int) -> list[str]:
 
 
 def _footer() -> list[str]:
-    return ["", "", 'if __name__ == "__main__":', "    from runner.engine.standalone import main",
-            "", "    main(globals())"]
+    return [
+        "",
+        "",
+        'if __name__ == "__main__":',
+        "    from runner.engine.standalone import main",
+        "",
+        "    main(globals())",
+    ]
 
 
 def emit_source(plan: Plan, system: System, tab: Tableau, group: int = 0) -> Source:

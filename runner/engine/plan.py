@@ -93,8 +93,10 @@ class Plan:
 def _state_slots(system: System) -> tuple[tuple[StateSlot, ...], tuple[StateSlot, ...]]:
     cont = [StateSlot(n, s, "") for n, b in system.blocks.items() for s in b.states]
     disc = [StateSlot(n, s, "") for n, b in system.blocks.items() for s in b.discrete_states]
-    return (tuple(StateSlot(s.block, s.state, f"x{i}") for i, s in enumerate(cont)),
-            tuple(StateSlot(s.block, s.state, f"d{i}") for i, s in enumerate(disc)))
+    return (
+        tuple(StateSlot(s.block, s.state, f"x{i}") for i, s in enumerate(cont)),
+        tuple(StateSlot(s.block, s.state, f"d{i}") for i, s in enumerate(disc)),
+    )
 
 
 def _stage_needs(system: System, units: list[Unit], signals: dict[Port, str], continuous) -> tuple[set, dict]:
@@ -139,8 +141,11 @@ def _records(system: System, signals: dict[Port, str], log: list[str] | None) ->
 
 def _periods(system: System) -> dict[str, int]:
     h = system.sim.dt
-    return {n: 1 if b.sample_time == EVERY_STEP else int(round(b.sample_time / h))
-            for n, b in system.blocks.items() if b.sample_time is not None}
+    return {
+        n: 1 if b.sample_time == EVERY_STEP else int(round(b.sample_time / h))
+        for n, b in system.blocks.items()
+        if b.sample_time is not None
+    }
 
 
 def plan_system(system: System, *, log: list[str] | None = None) -> Plan:
@@ -155,7 +160,16 @@ def plan_system(system: System, *, log: list[str] | None = None) -> Plan:
         for j in range(len(b.noise)):
             noise.append(NoiseChannel(n, j, f"N{k}"))
             k += 1
-    return Plan(blocks=tuple(system.blocks), units=tuple(units), continuous=continuous, discrete=discrete,
-                signals=signals, drivers=system.driver_of(), stage_units=frozenset(needed),
-                passthrough=passthrough, periods=_periods(system), records=_records(system, signals, log),
-                noise=tuple(noise))
+    return Plan(
+        blocks=tuple(system.blocks),
+        units=tuple(units),
+        continuous=continuous,
+        discrete=discrete,
+        signals=signals,
+        drivers=system.driver_of(),
+        stage_units=frozenset(needed),
+        passthrough=passthrough,
+        periods=_periods(system),
+        records=_records(system, signals, log),
+        noise=tuple(noise),
+    )

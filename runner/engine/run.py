@@ -92,8 +92,10 @@ def _stop_by_exception(comp: Compiled, exc: BaseException, k_stop: int) -> _Stop
     diverged = isinstance(exc, ArithmeticError | ValueError)
     blk, port, what = _where_raised(comp, exc)
     at_port = f", port {port}" if port else ""
-    message = (f"{'diverged' if diverged else 'failed'} at t = {t_stop:.6g} s in block {blk or '?'}{at_port} "
-               f"({type(exc).__name__} in {what}: {exc}); results kept up to the previous step")
+    message = (
+        f"{'diverged' if diverged else 'failed'} at t = {t_stop:.6g} s in block {blk or '?'}{at_port} "
+        f"({type(exc).__name__} in {what}: {exc}); results kept up to the previous step"
+    )
     return _Stop("diverged" if diverged else "failed", message, t_stop, blk, port)
 
 
@@ -104,11 +106,22 @@ def _stop_by_value(comp: Compiled, bad: tuple, k1: int) -> tuple[_Stop, int]:
     var = f" (variant {variant})" if comp.B > 1 else ""
     if row == -1:  # only a state went bad, between records
         stop_t = k1 * dt
-        return _Stop("diverged", f"diverged by t = {stop_t:.6g} s: state {name} of block {blk} became "
-                     f"non-finite{var}", stop_t, blk, port), (k1 - 1) // L + 1
+        return _Stop(
+            "diverged",
+            f"diverged by t = {stop_t:.6g} s: state {name} of block {blk} became non-finite{var}",
+            stop_t,
+            blk,
+            port,
+        ), (k1 - 1) // L + 1
     stop_t = row * L * dt
-    return _Stop("diverged", f"diverged at t = {stop_t:.6g} s: {name} became non-finite in block {blk}{var}; "
-                 "results kept up to the last finite sample", stop_t, blk, port), row
+    return _Stop(
+        "diverged",
+        f"diverged at t = {stop_t:.6g} s: {name} became non-finite in block {blk}{var}; "
+        "results kept up to the last finite sample",
+        stop_t,
+        blk,
+        port,
+    ), row
 
 
 def _loop(comp: Compiled, S, R, recorder, progress, chunk: int) -> tuple[_Stop, int, int, int]:
@@ -138,17 +151,36 @@ def _loop(comp: Compiled, S, R, recorder, progress, chunk: int) -> tuple[_Stop, 
         bad = _first_bad(comp, R, S, (N - 1) // L + 1, T)
         if bad is not None and bad[0] >= 0:
             stop_t = bad[0] * L * comp.system.sim.dt
-            return (_Stop("diverged", f"diverged at t = {stop_t:.6g} s: {bad[1]} became non-finite in block "
-                          f"{bad[2]}", stop_t, bad[2], bad[3]), bad[0], N, rows_sent)
+            return (
+                _Stop(
+                    "diverged",
+                    f"diverged at t = {stop_t:.6g} s: {bad[1]} became non-finite in block {bad[2]}",
+                    stop_t,
+                    bad[2],
+                    bad[3],
+                ),
+                bad[0],
+                N,
+                rows_sent,
+            )
         return _Stop(), T, N, rows_sent
     except KeyboardInterrupt:
         stop_t = k * comp.system.sim.dt
-        return (_Stop("interrupted", f"interrupted at t = {stop_t:.6g} s (step {k})", stop_t),
-                min(T, k // L + 1) if k else 0, k, rows_sent)
+        return (
+            _Stop("interrupted", f"interrupted at t = {stop_t:.6g} s (step {k})", stop_t),
+            min(T, k // L + 1) if k else 0,
+            k,
+            rows_sent,
+        )
 
 
-def run(comp: Compiled | GroupedCompiled, *, recorder=None, progress: Callable[[int, int], None] | None = None,
-        chunk: int | None = None) -> Results:
+def run(
+    comp: Compiled | GroupedCompiled,
+    *,
+    recorder=None,
+    progress: Callable[[int, int], None] | None = None,
+    chunk: int | None = None,
+) -> Results:
     """Run a compiled system; never raises on divergence or Ctrl-C (see ``Results.status``)."""
     if isinstance(comp, GroupedCompiled):
         return _run_groups(comp, recorder=recorder, progress=progress, chunk=chunk)
@@ -173,11 +205,23 @@ def run(comp: Compiled | GroupedCompiled, *, recorder=None, progress: Callable[[
     for r, arr in zip(comp.records, R):
         a = arr[:rows_kept]
         signals[r.name] = a.reshape((rows_kept, 1) + r.shape) if comp.scalar else a
-    res = Results(name=system.name, t=steps * system.sim.dt, signals=signals, variants=system.variants,
-                  seeds=system.variant_seeds, dt=system.sim.dt, steps=steps, status=stop.status,
-                  message=stop.message, stop_time=stop.time, stop_block=stop.block, stop_port=stop.port,
-                  wall_time=wall, n_steps=k if stop.status != "ok" else comp.N,
-                  aliases=_result_aliases(system, comp.records))
+    res = Results(
+        name=system.name,
+        t=steps * system.sim.dt,
+        signals=signals,
+        variants=system.variants,
+        seeds=system.variant_seeds,
+        dt=system.sim.dt,
+        steps=steps,
+        status=stop.status,
+        message=stop.message,
+        stop_time=stop.time,
+        stop_block=stop.block,
+        stop_port=stop.port,
+        wall_time=wall,
+        n_steps=k if stop.status != "ok" else comp.N,
+        aliases=_result_aliases(system, comp.records),
+    )
     if recorder is not None:
         recorder.end(res, rows_sent)
     return res
@@ -192,7 +236,9 @@ def _result_aliases(system: System, records) -> dict[str, str]:
     return out
 
 
-def _merge(comp: GroupedCompiled, parts: list[tuple[tuple[int, ...], Results]], T: int) -> dict[str, np.ndarray]:
+def _merge(
+    comp: GroupedCompiled, parts: list[tuple[tuple[int, ...], Results]], T: int
+) -> dict[str, np.ndarray]:
     """Each group's signals written into the columns of its variants (NaN where a group lacks one)."""
     signals: dict[str, np.ndarray] = {}
     for rec in comp.records:
@@ -214,11 +260,23 @@ def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=No
     T = len(longest.t)
     signals = _merge(comp, parts, T)
     first = next((r for _, r in parts if r.status != "ok"), parts[0][1])
-    res = Results(name=system.name, t=longest.t, signals=signals, variants=system.variants,
-                  seeds=system.variant_seeds, dt=system.sim.dt, steps=longest.steps, status=first.status,
-                  message=first.message, stop_time=first.stop_time, stop_block=first.stop_block,
-                  stop_port=first.stop_port, wall_time=sum(r.wall_time for _, r in parts),
-                  n_steps=min(r.n_steps for _, r in parts), aliases=_result_aliases(system, comp.records))
+    res = Results(
+        name=system.name,
+        t=longest.t,
+        signals=signals,
+        variants=system.variants,
+        seeds=system.variant_seeds,
+        dt=system.sim.dt,
+        steps=longest.steps,
+        status=first.status,
+        message=first.message,
+        stop_time=first.stop_time,
+        stop_block=first.stop_block,
+        stop_port=first.stop_port,
+        wall_time=sum(r.wall_time for _, r in parts),
+        n_steps=min(r.n_steps for _, r in parts),
+        aliases=_result_aliases(system, comp.records),
+    )
     res.meta["structural_groups"] = [list(cols) for cols, _ in parts]
     if recorder is not None:  # the groups ran apart: the recording gets the merged rows at the end
         recorder.begin(comp, [signals[r.name] for r in comp.records])
@@ -230,4 +288,3 @@ def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=No
 def install_sigint() -> None:
     """Make Ctrl-C raise KeyboardInterrupt (the default), even under runners that change it."""
     _signal.signal(_signal.SIGINT, _signal.default_int_handler)
-

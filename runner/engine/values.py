@@ -46,7 +46,8 @@ def _merge_params(block: Block, prepared: list[dict[str, Any]], scalar: bool) ->
         except (TypeError, ValueError):
             raise SimulationError(
                 f"block {block.name}: parameter {key!r} differs across the batch but is not numeric; "
-                f"declare it structural in {type(block).__name__} (or run those variants separately)") from None
+                f"declare it structural in {type(block).__name__} (or run those variants separately)"
+            ) from None
     return SimpleNamespace(**merged)
 
 
@@ -82,10 +83,14 @@ def _initial(b: Block, variants: list[SimpleNamespace]) -> tuple[list[tuple], li
     xi = [b.initial_state(v) for v in variants]
     di = [b.initial_discrete_state(v) for v in variants]
     if any(len(v) != len(b.states) for v in xi):
-        raise SimulationError(f"block {b.name}: initial_state gives {len(xi[0])} values for {len(b.states)} states")
+        raise SimulationError(
+            f"block {b.name}: initial_state gives {len(xi[0])} values for {len(b.states)} states"
+        )
     if any(len(v) != len(b.discrete_states) for v in di):
-        raise SimulationError(f"block {b.name}: initial_discrete_state gives {len(di[0])} values for "
-                              f"{len(b.discrete_states)} discrete states")
+        raise SimulationError(
+            f"block {b.name}: initial_discrete_state gives {len(di[0])} values for "
+            f"{len(b.discrete_states)} discrete states"
+        )
     return xi, di
 
 
@@ -100,8 +105,10 @@ def _noise_streams(system: System) -> list[tuple[str, int, list[tuple[np.random.
             own = getattr(pv, "seed", None)
             key = (own, None if own is not None else system.variant_seeds[vi])
             groups.setdefault(key, []).append(vi)
-        gens = [(np.random.Generator(np.random.PCG64(stream_seed(k[1] or 0, n, k[0]))), cols)
-                for k, cols in groups.items()]
+        gens = [
+            (np.random.Generator(np.random.PCG64(stream_seed(k[1] or 0, n, k[0]))), cols)
+            for k, cols in groups.items()
+        ]
         out.append((n, len(b.noise), gens))
     return out
 
@@ -117,11 +124,13 @@ def bind_values(system: System, plan: Plan, scalar: bool) -> Values:
     state_init = []
     for which, slots in ((0, plan.continuous), (1, plan.discrete)):
         for s in slots:
-            j = (system.blocks[s.block].states if which == 0 else system.blocks[s.block].discrete_states).index(s.state)
+            j = (
+                system.blocks[s.block].states if which == 0 else system.blocks[s.block].discrete_states
+            ).index(s.state)
             state_init.append(_as_state([x[j] for x in initial[s.block][which]], scalar))
     batch_shape = () if scalar else (system.batch,)
     signal_init = []
-    for (n, port) in plan.signals:
+    for n, port in plan.signals:
         shape = batch_shape + system.blocks[n].port(port).shape
         signal_init.append(0.0 if shape == () else np.zeros(shape))
     return Values(namespaces, state_init, signal_init, _noise_streams(system))

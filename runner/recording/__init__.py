@@ -29,6 +29,21 @@ from .reader import Recording, load_recorded, read_recording
 from .viewer import rerun_binary, start_viewer
 from .writer import META_ROOT, PALETTE, NullRecorder, RerunRecorder, entity_path, make_recorder
 
-__all__ = ["RecordingConfig", "make_recorder", "NullRecorder", "RerunRecorder", "entity_path",
-           "recording_config", "read_recording", "load_recorded", "rerun_binary", "start_viewer",
-           "pick_variants", "row_stride", "Recording", "AUTO_RATE_HZ", "PALETTE", "META_ROOT"]
+__all__ = [
+    "RecordingConfig",
+    "make_recorder",
+    "NullRecorder",
+    "RerunRecorder",
+    "entity_path",
+    "recording_config",
+    "read_recording",
+    "load_recorded",
+    "rerun_binary",
+    "start_viewer",
+    "pick_variants",
+    "row_stride",
+    "Recording",
+    "AUTO_RATE_HZ",
+    "PALETTE",
+    "META_ROOT",
+]

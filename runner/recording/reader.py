@@ -36,8 +36,14 @@ class Recording:
     def signal(self, name: str, variant: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """(step, values) of a signal by its public or internal name (of ``variant`` in a batch)."""
         internal = self.meta.get("aliases", {}).get(name, name)
-        public = next((k for k, d in self.meta["signals"].items()
-                       if k == name or f"{d['block']}.{d['port']}" == internal), name)
+        public = next(
+            (
+                k
+                for k, d in self.meta["signals"].items()
+                if k == name or f"{d['block']}.{d['port']}" == internal
+            ),
+            name,
+        )
         ent = self.meta["signals"][public]["entities"][str(variant)]
         steps, _t, vals = self.series[ent]
         return steps, vals
@@ -72,13 +78,21 @@ def read_recording(path: str | Path) -> Recording:
     for ent, ps in parts.items():
         steps = np.concatenate([p[0] for p in ps])
         order = np.argsort(steps, kind="stable")
-        series[ent] = (steps[order], np.concatenate([p[1] for p in ps])[order],
-                       np.concatenate([p[2] for p in ps])[order])
+        series[ent] = (
+            steps[order],
+            np.concatenate([p[1] for p in ps])[order],
+            np.concatenate([p[2] for p in ps])[order],
+        )
     meta_key, diag_key, run_key = (f"/{META_ROOT}/{k}" for k in ("meta", "diagram", "run"))
     if meta_key not in docs:
         raise ValueError(f"{path} is not a blockrun recording (no /{META_ROOT}/meta)")
-    return Recording(path=path, meta=json.loads(docs[meta_key]), diagram=docs.get(diag_key, ""),
-                     run=json.loads(docs[run_key]) if run_key in docs else None, series=series)
+    return Recording(
+        path=path,
+        meta=json.loads(docs[meta_key]),
+        diagram=docs.get(diag_key, ""),
+        run=json.loads(docs[run_key]) if run_key in docs else None,
+        series=series,
+    )
 
 
 def _unpack_sources(meta: dict[str, Any], root: Path) -> Path:
@@ -129,4 +143,3 @@ def load_recorded(path: str | Path, workdir: str | Path | None = None) -> System
             if k not in swept:
                 sets[f"{blk}.{k}"] = v
     return load(main, sets=sets, label=meta["file"])
-

@@ -48,6 +48,7 @@ def _port_open(port: int) -> bool:
     except OSError:
         return False
 
+
 @dataclass
 class _Proc:
     popen: subprocess.Popen
@@ -89,18 +90,31 @@ def start_viewer(mode: str, path: Path, warn: Callable[[str], None]) -> Viewer |
     grpc_port = _free_port()
     log = tempfile.TemporaryFile()
     if mode == "spawn":
-        if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-            warn(f"no display for the native viewer (DISPLAY is not set); open the recording "
-                 f"later with `rerun {path}`")
+        if sys.platform.startswith("linux") and not (
+            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+        ):
+            warn(
+                f"no display for the native viewer (DISPLAY is not set); open the recording "
+                f"later with `rerun {path}`"
+            )
             return None
         cmd = [exe, "--bind", "127.0.0.1", "--port", str(grpc_port), "--expect-data-soon"]
-        popen = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=log,
-                                 start_new_session=True)  # the viewer outlives the run
+        popen = subprocess.Popen(
+            cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=log, start_new_session=True
+        )  # the viewer outlives the run
         ports: tuple[int, ...] = (grpc_port,)
     else:
         web_port = _free_port()
-        cmd = [exe, "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port),
-               "--web-viewer-port", str(web_port)]
+        cmd = [
+            exe,
+            "--serve-web",
+            "--bind",
+            "127.0.0.1",
+            "--port",
+            str(grpc_port),
+            "--web-viewer-port",
+            str(web_port),
+        ]
         popen = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=log)
         ports = (grpc_port, web_port)
     proc = _Proc(popen, log, mode, ports)

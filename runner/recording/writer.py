@@ -33,8 +33,16 @@ __all__ = ["NullRecorder", "RerunRecorder", "make_recorder", "entity_path", "PAL
 
 META_ROOT = "blockrun"
 PALETTE = (  # matplotlib's tab10, in its order: the same colours as blockrun's PNG plots
-    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
-    (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
 )
 
 
@@ -58,12 +66,9 @@ def _escape(part: str) -> str:
     return rr.escape_entity_path_part(part)
 
 
-
 def _safe_name(name: str) -> str:
     out = "".join(c if (c.isalnum() or c in "-_.") else "_" for c in name).strip(".")
     return out or "recording"
-
-
 
 
 def _reason(e: BaseException) -> str:
@@ -125,8 +130,14 @@ class RerunRecorder:
     when ``print_warnings``): the file is still written.
     """
 
-    def __init__(self, system: System, out_dir: str | Path, mode: str = "file",
-                 config: RecordingConfig | None = None, print_warnings: bool = True):
+    def __init__(
+        self,
+        system: System,
+        out_dir: str | Path,
+        mode: str = "file",
+        config: RecordingConfig | None = None,
+        print_warnings: bool = True,
+    ):
         if mode not in ("file", "spawn", "serve"):
             raise ValueError(f"unknown recording mode {mode!r} (file, spawn, serve)")
         import rerun  # noqa: F401, PLC0415 - imported here so that a run's timing excludes it
@@ -269,10 +280,20 @@ class RerunRecorder:
             self._warn("recording.signals selects none of the recorded signals: the recording has no series")
         for i, r in records:
             q = system.blocks[r.block].port(r.port)
-            for v in (self.variants if batch else [None]):
-                self.series.append(_Series(i, r.name, r.block, r.port, v, 0 if v is None else v,
-                                           entity_path(*r.name.rsplit(".", 1), v, digits),
-                                           q.unit if q is not None else None, q.width if q is not None else 1))
+            for v in self.variants if batch else [None]:
+                self.series.append(
+                    _Series(
+                        i,
+                        r.name,
+                        r.block,
+                        r.port,
+                        v,
+                        0 if v is None else v,
+                        entity_path(*r.name.rsplit(".", 1), v, digits),
+                        q.unit if q is not None else None,
+                        q.width if q is not None else 1,
+                    )
+                )
         rows = comp.N // comp.L + 1
         per_row = sum(s.width for s in self.series)
         self.stride = row_stride(cfg, comp.L * system.sim.dt, rows, per_row)
@@ -345,7 +366,9 @@ class RerunRecorder:
                         if s not in members and any(fnmatch.fnmatchcase(n, pat) for n in names):
                             members.append(s)
                 if not members:
-                    self._warn(f"view {view.name!r} shows no recorded signal (check log: and recording.signals)")
+                    self._warn(
+                        f"view {view.name!r} shows no recorded signal (check log: and recording.signals)"
+                    )
                 panels.append((view.name, members))
             return panels
         by_block: dict[str, list[_Series]] = {}
@@ -358,15 +381,20 @@ class RerunRecorder:
 
         panels = self._panels()
         self._colors(panels)
-        views = [rrb.TimeSeriesView(name=name, origin="/", contents=[s.entity for s in members] or [])
-                 for name, members in panels]
+        views = [
+            rrb.TimeSeriesView(name=name, origin="/", contents=[s.entity for s in members] or [])
+            for name, members in panels
+        ]
         if self.system.views:
             body = rrb.Vertical(*views, name="signals") if views else rrb.Vertical(name="signals")
         else:
             body = rrb.Grid(*views, name="signals") if views else rrb.Grid(name="signals")
         doc = rrb.TextDocumentView(origin=f"/{META_ROOT}/diagram", name="diagram")
-        return rrb.Blueprint(rrb.Tabs(body, doc, active_tab=0), rrb.TimePanel(state="expanded", timeline="sim_time"),
-                             rrb.SelectionPanel(state="collapsed"))
+        return rrb.Blueprint(
+            rrb.Tabs(body, doc, active_tab=0),
+            rrb.TimePanel(state="expanded", timeline="sim_time"),
+            rrb.SelectionPanel(state="collapsed"),
+        )
 
     def _colors(self, panels) -> None:
         self._color: dict[str, list[tuple[int, int, int]]] = {}
@@ -391,8 +419,9 @@ class RerunRecorder:
         comp = self._comp
         signals: dict[str, Any] = {}
         for s in self.series:
-            d = signals.setdefault(s.name, {"block": s.block, "port": s.port, "unit": s.unit,
-                                            "width": s.width, "entities": {}})
+            d = signals.setdefault(
+                s.name, {"block": s.block, "port": s.port, "unit": s.unit, "width": s.width, "entities": {}}
+            )
             d["entities"][str(s.variant if s.variant is not None else 0)] = s.entity
         row_dt = comp.L * system.sim.dt
         return {
@@ -422,35 +451,62 @@ class RerunRecorder:
     def _log_static(self, rr) -> None:
         rec = self._rec
         meta = self.meta()
-        rec.log(f"{META_ROOT}/diagram", rr.TextDocument(self.system.source, media_type=rr.MediaType.TEXT),
-                static=True)
-        rec.log(f"{META_ROOT}/meta", rr.TextDocument(json.dumps(meta, indent=1, default=json_default),
-                                                      media_type="application/json"), static=True)
+        rec.log(
+            f"{META_ROOT}/diagram",
+            rr.TextDocument(self.system.source, media_type=rr.MediaType.TEXT),
+            static=True,
+        )
+        rec.log(
+            f"{META_ROOT}/meta",
+            rr.TextDocument(json.dumps(meta, indent=1, default=json_default), media_type="application/json"),
+            static=True,
+        )
         if self.system.batch > 1:
             keys = list(self.system.variants[0]) if self.system.variants else []
             lines = ["| variant | seed | " + " | ".join(keys) + " |", "|" + "---|" * (len(keys) + 2)]
             for v in self.variants:
                 vals = " | ".join(repr(self.system.variants[v][k]) for k in keys)
                 lines.append(f"| v{v} | {self.system.variant_seeds[v]} | {vals} |")
-            rec.log(f"{META_ROOT}/variants", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN),
-                    static=True)
+            rec.log(
+                f"{META_ROOT}/variants",
+                rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN),
+                static=True,
+            )
         for s in self.series:
             label = s.name + (f" v{s.variant}" if s.variant is not None else "")
             unit = f" [{s.unit}]" if s.unit else ""
             names = [f"{label}{unit}"] if s.width == 1 else [f"{label}[{j}]{unit}" for j in range(s.width)]
             rec.log(s.entity, rr.SeriesLines(names=names, colors=self._color[s.entity]), static=True)
-        rec.send_property("blockrun", rr.AnyValues(version=__version__, diagram=self.system.name,
-                                                   seed=int(self.system.sim.seed), batch=int(self.system.batch)))
+        rec.send_property(
+            "blockrun",
+            rr.AnyValues(
+                version=__version__,
+                diagram=self.system.name,
+                seed=int(self.system.sim.seed),
+                batch=int(self.system.batch),
+            ),
+        )
 
     def _log_run(self, res) -> None:
         import rerun as rr  # noqa: PLC0415
 
-        info = {"status": res.status, "message": res.message, "rows": int(len(res.t)),
-                "rows_recorded": self.rows_recorded, "row_stride": self.stride,
-                "n_steps": int(res.n_steps), "wall_time_s": float(res.wall_time),
-                "stop_time": res.stop_time, "stop_block": res.stop_block, "stop_port": res.stop_port}
-        self._rec.log(f"{META_ROOT}/run", rr.TextDocument(json.dumps(info, default=json_default),
-                                                           media_type="application/json"), static=True)
+        info = {
+            "status": res.status,
+            "message": res.message,
+            "rows": int(len(res.t)),
+            "rows_recorded": self.rows_recorded,
+            "row_stride": self.stride,
+            "n_steps": int(res.n_steps),
+            "wall_time_s": float(res.wall_time),
+            "stop_time": res.stop_time,
+            "stop_block": res.stop_block,
+            "stop_port": res.stop_port,
+        }
+        self._rec.log(
+            f"{META_ROOT}/run",
+            rr.TextDocument(json.dumps(info, default=json_default), media_type="application/json"),
+            static=True,
+        )
 
     # -- viewers ------------------------------------------------------------------------------
     def _start_viewer(self) -> str | None:

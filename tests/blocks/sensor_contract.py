@@ -30,7 +30,6 @@ def check_normal(e, mean, std):
     assert lo * std**2 < s2 < hi * std**2
 
 
-
 class SensorContract:
     TYPE: str
     IN: str
@@ -41,13 +40,11 @@ class SensorContract:
         assert s.params.std == self.STD and s.params.bias == 0.0 and s.params.seed is None
         assert s.noise == ("w",) and s.states == () and s.sample_time is None
 
-
     def test_output_is_true_plus_bias_plus_std_w(self):
         s = make(self.TYPE, std=2 * self.STD, bias=0.3 * self.STD)
         for a, w in [(0.0, 0.0), (1.7, 0.0), (-0.4, 1.0), (0.02, -3.2)]:
             (m,) = out(s, 0.0, (), (a,), w=(w,))
             assert m == pytest.approx(a + 0.3 * self.STD + 2 * self.STD * w, rel=1e-14, abs=1e-300)
-
 
     def test_noise_statistics_match_the_parameters(self):
         std, bias, n = 1.5 * self.STD, -0.7 * self.STD, 200_000
@@ -57,14 +54,12 @@ class SensorContract:
         (m,) = out(s, 0.0, (), (a,), w=(rng.standard_normal(n),))  # the batch path, n at once
         check_normal(m - a, bias, std)
 
-
     def test_declared_feedthrough_and_exact_pass_through(self):
         s = make(self.TYPE)
         assert s.feedthrough_of("m") == frozenset([self.IN])
         (m0,) = out(s, 0.0, (), (0.25,), w=(0.8,))
         (m1,) = out(s, 0.0, (), (0.25 + 0.125,), w=(0.8,))
         assert m1 - m0 == pytest.approx(0.125, rel=1e-12)
-
 
     def test_floats_and_batch_arrays_agree(self):
         s = make(self.TYPE, bias=0.1)
@@ -77,24 +72,30 @@ class SensorContract:
         (mr,) = out(s, 0.0, (), as_batch((0.5,), 3), w=as_batch((1.0,), 3))
         assert np.all(mr == out(s, 0.0, (), (0.5,), w=(1.0,))[0])
 
-
-    @pytest.mark.parametrize("bad", [dict(std=-1e-3), dict(std="loud"), dict(seed=-2), dict(bias="x"),
-                                     dict(sigma=0.1)])
+    @pytest.mark.parametrize(
+        "bad", [dict(std=-1e-3), dict(std="loud"), dict(seed=-2), dict(bias="x"), dict(sigma=0.1)]
+    )
     def test_bad_parameters_rejected(self, bad):
         with pytest.raises(ValidationError):
             make(self.TYPE, **bad)
 
-
     def sensed(self, params, t_end=20.0, dt=1e-3, seed=0, second=None):
-        blocks = {"sig": {"type": "sine", "params": {"amplitude": 3 * self.STD, "frequency_hz": 2.0}},
-                  "s": {"type": self.TYPE, "params": params}}
+        blocks = {
+            "sig": {"type": "sine", "params": {"amplitude": 3 * self.STD, "frequency_hz": 2.0}},
+            "s": {"type": self.TYPE, "params": params},
+        }
         conns = [{"from": "sig.y", "to": f"s.{self.IN}"}]
         if second is not None:
             blocks["s2"] = {"type": self.TYPE, "params": second}
             conns.append({"from": "sig.y", "to": f"s2.{self.IN}"})
-        return simulate({"name": "sensor", "sim": {"t_end": t_end, "dt": dt, "seed": seed},
-                         "blocks": blocks, "connections": conns})
-
+        return simulate(
+            {
+                "name": "sensor",
+                "sim": {"t_end": t_end, "dt": dt, "seed": seed},
+                "blocks": blocks,
+                "connections": conns,
+            }
+        )
 
     def test_through_the_runner_one_fresh_draw_per_step_and_seeds(self):
         res = self.sensed({"seed": 4, "bias": 2 * self.STD}, second={"seed": 5})
@@ -114,7 +115,6 @@ class SensorContract:
         # the per-sample std does not depend on the step
         coarse = self.sensed({"seed": 4}, dt=1e-2, t_end=200.0)
         check_normal(coarse["s.m"][:, 0] - coarse["sig.y"][:, 0], 0.0, self.STD)
-
 
     def test_docstring_yaml_example_builds_the_block(self):
         doc = inspect.getdoc(get_block_class(self.TYPE))

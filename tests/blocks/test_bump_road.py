@@ -33,14 +33,18 @@ def zr_of(b, t):
 def test_default_is_one_5_m_bump_of_10_cm_at_54_kmh():
     b = make("bump_road")
     t = np.linspace(0, 2, 2001)
-    np.testing.assert_allclose(zr_of(b, t), reference(t, [(1.0, 1.0 + 5.0 / 15.0, 0.1)]),
-                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(zr_of(b, t), reference(t, [(1.0, 1.0 + 5.0 / 15.0, 0.1)]), rtol=0, atol=1e-15)
     assert out(b, 1.0 + 2.5 / 15.0, (), ())[0] == pytest.approx(0.1, rel=1e-14)  # crest = h
 
 
 def test_several_bumps_lengths_durations_and_heights():
-    b = make("bump_road", v=10.0, h=0.08, length=4.0,
-             bumps=[0.5, {"t1": 1.5, "length": 2.0}, {"t1": 2.2, "duration": 0.25, "h": -0.03}, 3.0])
+    b = make(
+        "bump_road",
+        v=10.0,
+        h=0.08,
+        length=4.0,
+        bumps=[0.5, {"t1": 1.5, "length": 2.0}, {"t1": 2.2, "duration": 0.25, "h": -0.03}, 3.0],
+    )
     ref = [(0.5, 0.9, 0.08), (1.5, 1.7, 0.08), (2.2, 2.45, -0.03), (3.0, 3.4, 0.08)]
     t = np.linspace(0, 4, 40001)
     np.testing.assert_allclose(zr_of(b, t), reference(t, ref), rtol=0, atol=1e-15)
@@ -49,8 +53,9 @@ def test_several_bumps_lengths_durations_and_heights():
 def test_overlapping_bumps_add():
     b = make("bump_road", bumps=[{"t1": 1.0, "duration": 1.0}, {"t1": 1.5, "duration": 1.0}])
     t = np.linspace(0.8, 2.7, 1901)
-    np.testing.assert_allclose(zr_of(b, t), reference(t, [(1.0, 2.0, 0.1), (1.5, 2.5, 0.1)]),
-                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        zr_of(b, t), reference(t, [(1.0, 2.0, 0.1), (1.5, 2.5, 0.1)]), rtol=0, atol=1e-15
+    )
 
 
 @pytest.mark.parametrize("t1,dur", [(1.0, 1.0 / 3.0), (0.0, 0.2), (2.5, 0.7)])
@@ -79,10 +84,20 @@ def test_slope_output_is_the_derivative():
     np.testing.assert_allclose(zd, fd, rtol=0, atol=1e-6)
 
 
-@pytest.mark.parametrize("bad", [dict(v=0.0), dict(length=0.0), dict(length=-1.0),
-                                 dict(bumps=[{"t1": 1.0, "length": 2.0, "duration": 0.2}]),
-                                 dict(bumps=[{"t1": -1.0}]), dict(bumps=[{"t1": 1.0, "duration": 0.0}]),
-                                 dict(bumps=[{"start": 1.0}]), dict(bumps=["soon"]), dict(height=0.1)])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(v=0.0),
+        dict(length=0.0),
+        dict(length=-1.0),
+        dict(bumps=[{"t1": 1.0, "length": 2.0, "duration": 0.2}]),
+        dict(bumps=[{"t1": -1.0}]),
+        dict(bumps=[{"t1": 1.0, "duration": 0.0}]),
+        dict(bumps=[{"start": 1.0}]),
+        dict(bumps=["soon"]),
+        dict(height=0.1),
+    ],
+)
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("bump_road", **bad)
@@ -109,12 +124,20 @@ def test_floats_and_batch_parameters_agree():
 
 
 def test_through_the_runner_with_a_speed_sweep():
-    res = simulate({"name": "bumps", "sim": {"t_end": 3.0, "dt": 1e-3},
-                    "blocks": {"road": {"type": "bump_road", "params": {"bumps": [1.0, 2.0]}}},
-                    "sweep": {"params": {"road.v": [10.0, 20.0]}}})
+    res = simulate(
+        {
+            "name": "bumps",
+            "sim": {"t_end": 3.0, "dt": 1e-3},
+            "blocks": {"road": {"type": "bump_road", "params": {"bumps": [1.0, 2.0]}}},
+            "sweep": {"params": {"road.v": [10.0, 20.0]}},
+        }
+    )
     assert res.status == "ok"
     for j, v in enumerate([10.0, 20.0]):
         d = 5.0 / v
-        np.testing.assert_allclose(res["road.zr"][:, j],
-                                   reference(res.t, [(1.0, 1.0 + d, 0.1), (2.0, 2.0 + d, 0.1)]),
-                                   rtol=0, atol=1e-14)
+        np.testing.assert_allclose(
+            res["road.zr"][:, j],
+            reference(res.t, [(1.0, 1.0 + d, 0.1), (2.0, 2.0 + d, 0.1)]),
+            rtol=0,
+            atol=1e-14,
+        )

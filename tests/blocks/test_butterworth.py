@@ -1,6 +1,5 @@
 """butterworth: order-n low-pass at wc with unit DC gain, x' = wc (A x + B u), y = C x."""
 
-
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -11,11 +10,14 @@ from runner.testing import der, make, namespace, out, x0
 from tests.blocks.test_low_pass import sine_response
 
 
-@pytest.mark.parametrize("order, wc, omegas, t_settle", [
-    (2, 4.0, [2.0, 4.0, 12.0], 6.0),
-    (3, 10.0, [3.0, 10.0, 25.0], 4.0),
-    (1, 1.0, [0.5, 1.0, 3.0], 10.0),
-])
+@pytest.mark.parametrize(
+    "order, wc, omegas, t_settle",
+    [
+        (2, 4.0, [2.0, 4.0, 12.0], 6.0),
+        (3, 10.0, [3.0, 10.0, 25.0], 4.0),
+        (1, 1.0, [0.5, 1.0, 3.0], 10.0),
+    ],
+)
 def test_sine_gain_and_phase_match_freqs(order, wc, omegas, t_settle):
     g = sine_response("butterworth", {"order": order, "wc": wc}, omegas, ["y"], t_settle=t_settle)["y"]
     _, H = signal.freqs(*signal.butter(order, wc, analog=True), worN=omegas)
@@ -37,12 +39,17 @@ def test_second_order_textbook_polynomial():
 
 @pytest.mark.parametrize("order", [1, 2, 4, 6])
 def test_unit_dc_gain(order):
-    res = simulate({
-        "name": "bw_step", "sim": {"t_end": 12.0, "dt": 2e-3},
-        "blocks": {"u": {"type": "constant", "params": {"value": -0.7}},
-                   "f": {"type": "butterworth", "params": {"order": order, "wc": 6.0}}},
-        "connections": [{"from": "u.y", "to": "f.u"}],
-    })
+    res = simulate(
+        {
+            "name": "bw_step",
+            "sim": {"t_end": 12.0, "dt": 2e-3},
+            "blocks": {
+                "u": {"type": "constant", "params": {"value": -0.7}},
+                "f": {"type": "butterworth", "params": {"order": order, "wc": 6.0}},
+            },
+            "connections": [{"from": "u.y", "to": "f.u"}],
+        }
+    )
     assert res["f.y"][-1, 0] == pytest.approx(-0.7, abs=1e-6)
 
 
@@ -82,8 +89,9 @@ def test_floats_and_batch_agree(order):
         assert np.allclose([v[i] for v in dbat], df, rtol=1e-14)
 
 
-@pytest.mark.parametrize("bad", [{"order": 0}, {"order": 9}, {"order": 2.5}, {"wc": 0.0}, {"wc": -4.0},
-                                 {"cutoff": 4.0}])
+@pytest.mark.parametrize(
+    "bad", [{"order": 0}, {"order": 9}, {"order": 2.5}, {"wc": 0.0}, {"wc": -4.0}, {"cutoff": 4.0}]
+)
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("butterworth", **bad)

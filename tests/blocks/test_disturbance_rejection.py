@@ -1,6 +1,5 @@
 """disturbance_rejection: u = (u0 - z3) / b0."""
 
-
 import numpy as np
 import pytest
 from pydantic import ValidationError

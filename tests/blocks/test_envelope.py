@@ -1,6 +1,5 @@
 """envelope: Butterworth of alpha_dot minus a threshold, or the literal integral."""
 
-
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -21,8 +20,7 @@ def test_defaults_are_the_tuned_set():
 @pytest.mark.parametrize("wc, threshold", [(4.0, 1.7), (1.5, 0.0)])
 def test_sine_gain_and_phase_match_freqs(wc, threshold):
     omegas = [0.5 * wc, wc, 3.0 * wc]
-    g = sine_response("envelope", {"wc": wc, "threshold": threshold}, omegas, ["y"],
-                      t_settle=24.0 / wc)["y"]
+    g = sine_response("envelope", {"wc": wc, "threshold": threshold}, omegas, ["y"], t_settle=24.0 / wc)["y"]
     _, H = signal.freqs(*signal.butter(2, wc, analog=True), worN=omegas)
     assert np.allclose(np.abs(g), np.abs(H), rtol=0.01, atol=0)
     assert np.allclose(np.angle(g), np.angle(H), rtol=0.01, atol=0)
@@ -30,24 +28,34 @@ def test_sine_gain_and_phase_match_freqs(wc, threshold):
 
 def test_threshold_is_subtracted():
     # a constant alpha_dot c settles to c - threshold; at t = 0 the output is -threshold
-    res = simulate({
-        "name": "env_dc", "sim": {"t_end": 8.0, "dt": 1e-3},
-        "blocks": {"u": {"type": "constant", "params": {"value": 2.5}},
-                   "env": {"type": "envelope", "params": {"wc": 4.0, "threshold": 1.7}}},
-        "connections": [{"from": "u.y", "to": "env.u"}],
-    })
+    res = simulate(
+        {
+            "name": "env_dc",
+            "sim": {"t_end": 8.0, "dt": 1e-3},
+            "blocks": {
+                "u": {"type": "constant", "params": {"value": 2.5}},
+                "env": {"type": "envelope", "params": {"wc": 4.0, "threshold": 1.7}},
+            },
+            "connections": [{"from": "u.y", "to": "env.u"}],
+        }
+    )
     assert res["env.y"][0, 0] == pytest.approx(-1.7)
     assert res["env.y"][-1, 0] == pytest.approx(2.5 - 1.7, abs=1e-8)
 
 
 def test_integrate_form_is_the_running_integral():
     # alpha_dot = 1 + sin(2 t) >= 0: integral t + (1 - cos 2t) / 2, it only grows
-    res = simulate({
-        "name": "env_int", "sim": {"t_end": 5.0, "dt": 1e-3},
-        "blocks": {"u": {"type": "sine", "params": {"amplitude": 1.0, "frequency_hz": 1 / np.pi, "offset": 1.0}},
-                   "env": {"type": "envelope", "params": {"form": "integrate", "threshold": 0.2}}},
-        "connections": [{"from": "u.y", "to": "env.u"}],
-    })
+    res = simulate(
+        {
+            "name": "env_int",
+            "sim": {"t_end": 5.0, "dt": 1e-3},
+            "blocks": {
+                "u": {"type": "sine", "params": {"amplitude": 1.0, "frequency_hz": 1 / np.pi, "offset": 1.0}},
+                "env": {"type": "envelope", "params": {"form": "integrate", "threshold": 0.2}},
+            },
+            "connections": [{"from": "u.y", "to": "env.u"}],
+        }
+    )
     t = res.t
     assert np.allclose(res["env.y"][:, 0], t + (1 - np.cos(2 * t)) / 2 - 0.2, rtol=0, atol=1e-9)
     assert np.all(np.diff(res["env.y"][:, 0]) >= -1e-12)  # the literal reading latches
@@ -90,8 +98,9 @@ def test_floats_and_batch_agree(form):
     assert np.allclose(y, out(b, 0.0, tuple(x[:, 0]), (0.0,))[0] + p.threshold - thr)
 
 
-@pytest.mark.parametrize("bad", [{"wc": 0.0}, {"order": 0}, {"form": "peak"}, {"threshold": "high"},
-                                 {"rho": 2.0}])
+@pytest.mark.parametrize(
+    "bad", [{"wc": 0.0}, {"order": 0}, {"form": "peak"}, {"threshold": "high"}, {"rho": 2.0}]
+)
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("envelope", **bad)

@@ -93,7 +93,8 @@ def test_hand_computed_derivatives():
     b1, b2, b3 = 60.0, 60.0, 680.0  # 30 w, 15 w^2, 85 w^3
     x, u = (0.15, 0.2, 0.3), (0.1, 2.0)
     assert der(b, 0.0, x, u) == pytest.approx(
-        (0.2 - b1 * 0.05, 0.3 - b2 * 0.22360679774997896 + 0.5 * 2.0, -b3 * 0.47287080450158792))
+        (0.2 - b1 * 0.05, 0.3 - b2 * 0.22360679774997896 + 0.5 * 2.0, -b3 * 0.47287080450158792)
+    )
     # e = -0.004 (inside the zone): fal(e, a) = e / 0.01**(1 - a)
     x = (0.096, 0.2, 0.3)
     d = der(b, 0.0, x, u)
@@ -162,8 +163,19 @@ def test_floats_and_batch_agree(form):
         assert dz2[i] == pytest.approx(b.derivatives(0.0, (0.01, 0.0, 0.1), (0.0, 5.0), pf)[1], rel=1e-14)
 
 
-@pytest.mark.parametrize("bad", [{"w": 0.0}, {"w": -2.0}, {"b0": 0.0}, {"delta": -0.01}, {"beta1": 0.0},
-                                 {"form": "quadratic"}, {"sign": "minus"}, {"alpha1": 1.0}])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"w": 0.0},
+        {"w": -2.0},
+        {"b0": 0.0},
+        {"delta": -0.01},
+        {"beta1": 0.0},
+        {"form": "quadratic"},
+        {"sign": "minus"},
+        {"alpha1": 1.0},
+    ],
+)
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("extended_state_observer", **bad)
@@ -176,10 +188,13 @@ def adrc_diagram(eso_params, t_end, f_offset=1.0, f_amp=1.0, w_c=5.0, b0=B0):
     law) -> disturbance_rejection, with the ESO closing the loop.
     """
     return {
-        "name": "adrc_double_integrator", "sim": {"t_end": t_end, "dt": 1e-3, "solver": "rk4"},
+        "name": "adrc_double_integrator",
+        "sim": {"t_end": t_end, "dt": 1e-3, "solver": "rk4"},
         "blocks": {
-            "f": {"type": "sine", "params": {"amplitude": f_amp, "frequency_hz": 1 / (2 * math.pi),
-                                             "offset": f_offset}},
+            "f": {
+                "type": "sine",
+                "params": {"amplitude": f_amp, "frequency_hz": 1 / (2 * math.pi), "offset": f_offset},
+            },
             "bu": {"type": "gain", "params": {"k": b0}},
             "acc": {"type": "sum", "params": {"signs": "++"}},
             "vel": {"type": "integrator"},
@@ -191,12 +206,20 @@ def adrc_diagram(eso_params, t_end, f_offset=1.0, f_amp=1.0, w_c=5.0, b0=B0):
             "drs": {"type": "disturbance_rejection", "params": {"b0": b0}},
         },
         "connections": [
-            {"from": "drs.u", "to": "bu.u"}, {"from": "bu.y", "to": "acc.u1"}, {"from": "f.y", "to": "acc.u2"},
-            {"from": "acc.y", "to": "vel.u"}, {"from": "vel.y", "to": "y.u"},
-            {"from": "ref.y", "to": "td.v0"}, {"from": "td.v1", "to": "nlsef.v1"}, {"from": "td.v2", "to": "nlsef.v2"},
-            {"from": "y.y", "to": "eso.y"}, {"from": "drs.u", "to": "eso.u"},
-            {"from": "eso.z1", "to": "nlsef.z1"}, {"from": "eso.z2", "to": "nlsef.z2"},
-            {"from": "nlsef.u0", "to": "drs.u0"}, {"from": "eso.z3", "to": "drs.z3"},
+            {"from": "drs.u", "to": "bu.u"},
+            {"from": "bu.y", "to": "acc.u1"},
+            {"from": "f.y", "to": "acc.u2"},
+            {"from": "acc.y", "to": "vel.u"},
+            {"from": "vel.y", "to": "y.u"},
+            {"from": "ref.y", "to": "td.v0"},
+            {"from": "td.v1", "to": "nlsef.v1"},
+            {"from": "td.v2", "to": "nlsef.v2"},
+            {"from": "y.y", "to": "eso.y"},
+            {"from": "drs.u", "to": "eso.u"},
+            {"from": "eso.z1", "to": "nlsef.z1"},
+            {"from": "eso.z2", "to": "nlsef.z2"},
+            {"from": "nlsef.u0", "to": "drs.u0"},
+            {"from": "eso.z3", "to": "drs.z3"},
         ],
     }
 

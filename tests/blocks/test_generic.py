@@ -55,20 +55,23 @@ def test_integrator_and_linear_blocks():
     assert out(ssd, 0, (1.0,), (2.0,)) == (2.0 + 6.0,)
 
 
-@pytest.mark.parametrize("type_name, params", [
-    ("saturation", {"lower": 1.0, "upper": 0.0}),
-    ("sum", {"signs": "+*"}),
-    ("sum", {"signs": ""}),
-    ("mux", {"n": 0}),
-    ("state_space", {"A": [[0, 1]], "B": [[0]], "C": [[1, 0]]}),
-    ("state_space", {"A": [[0]], "B": [[1], [2]], "C": [[1]]}),
-    ("transfer_function", {"num": [1, 2, 3], "den": [1, 2]}),
-    ("transfer_function", {"num": [1], "den": [0, 0]}),
-    ("transfer_function", {"num": [1e308], "den": [1e-308, 1]}),
-    ("sine", {"frequency_hz": -1.0}),
-    ("zero_order_hold", {"sample_time": 0.0}),
-    ("gain", {"k": "big"}),
-])
+@pytest.mark.parametrize(
+    "type_name, params",
+    [
+        ("saturation", {"lower": 1.0, "upper": 0.0}),
+        ("sum", {"signs": "+*"}),
+        ("sum", {"signs": ""}),
+        ("mux", {"n": 0}),
+        ("state_space", {"A": [[0, 1]], "B": [[0]], "C": [[1, 0]]}),
+        ("state_space", {"A": [[0]], "B": [[1], [2]], "C": [[1]]}),
+        ("transfer_function", {"num": [1, 2, 3], "den": [1, 2]}),
+        ("transfer_function", {"num": [1], "den": [0, 0]}),
+        ("transfer_function", {"num": [1e308], "den": [1e-308, 1]}),
+        ("sine", {"frequency_hz": -1.0}),
+        ("zero_order_hold", {"sample_time": 0.0}),
+        ("gain", {"k": "big"}),
+    ],
+)
 def test_bad_parameters_rejected(type_name, params):
     with pytest.raises(ValidationError):
         make(type_name, **params)
@@ -85,12 +88,20 @@ def test_mimo_state_space_per_row_feedthrough_and_lsim():
     assert ss.feedthrough_of("y1") == frozenset() and ss.feedthrough_of("y2") == frozenset({"u"})
     assert ss.outputs[0].width == 2
     # feedback through y1 (no D) is no loop; y = C x + D u checked against lsim
-    d = {"name": "mimo", "sim": {"t_end": 3.0, "dt": 1e-3},
-         "blocks": {"r": {"type": "sine", "params": {"frequency_hz": 0.5}},
-                    "e": {"type": "sum", "params": {"signs": "+-"}},
-                    "p": {"type": "state_space", "params": {"A": A, "B": B, "C": C, "D": D}}},
-         "connections": [{"from": "r.y", "to": "e.u1"}, {"from": "p.y1", "to": "e.u2"},
-                         {"from": "e.y", "to": "p.u"}]}
+    d = {
+        "name": "mimo",
+        "sim": {"t_end": 3.0, "dt": 1e-3},
+        "blocks": {
+            "r": {"type": "sine", "params": {"frequency_hz": 0.5}},
+            "e": {"type": "sum", "params": {"signs": "+-"}},
+            "p": {"type": "state_space", "params": {"A": A, "B": B, "C": C, "D": D}},
+        },
+        "connections": [
+            {"from": "r.y", "to": "e.u1"},
+            {"from": "p.y1", "to": "e.u2"},
+            {"from": "e.y", "to": "p.u"},
+        ],
+    }
     res = simulate(d)
     # closed loop: u = r - x1  ->  x' = (A - B C1) x + B r, outputs x1 and x2 + (r - x1)
     Acl = np.array(A, float) - np.array(B, float) @ np.array([[1.0, 0.0]])

@@ -19,20 +19,28 @@ MS, MUS, KS, CS, KUS = 285.0, 41.0, 17765.0, 535.0, 190125.0
 ALPHA, BETA, GAMMA, TAU, KV, AP, PS = 4.515e13, 1.0, 1.545e9, 1 / 30, 4e-3, 3.35e-4, 10.3425e6
 
 
-def closed_loop(F_ref_block, road_block, t_end, dt=2e-4, loop_params=None, car_params=None,
-                passive=False):
-    blocks = {"fref": F_ref_block, "road": road_block,
-              "car": {"type": "hydraulic_quarter_car", "params": car_params or {}},
-              "loop": {"type": "hydraulic_force_loop", "params": loop_params or {}}}
-    conns = [{"from": "road.zr", "to": "car.zr"}, {"from": "fref.y", "to": "loop.F_ref"},
-             {"from": "car.dP", "to": "loop.dP"}, {"from": "car.zs_dot", "to": "loop.zs_dot"},
-             {"from": "car.zus_dot", "to": "loop.zus_dot"}, {"from": "loop.u", "to": "car.u"}]
+def closed_loop(F_ref_block, road_block, t_end, dt=2e-4, loop_params=None, car_params=None, passive=False):
+    blocks = {
+        "fref": F_ref_block,
+        "road": road_block,
+        "car": {"type": "hydraulic_quarter_car", "params": car_params or {}},
+        "loop": {"type": "hydraulic_force_loop", "params": loop_params or {}},
+    }
+    conns = [
+        {"from": "road.zr", "to": "car.zr"},
+        {"from": "fref.y", "to": "loop.F_ref"},
+        {"from": "car.dP", "to": "loop.dP"},
+        {"from": "car.zs_dot", "to": "loop.zs_dot"},
+        {"from": "car.zus_dot", "to": "loop.zus_dot"},
+        {"from": "loop.u", "to": "car.u"},
+    ]
     if passive:
         blocks["ref"] = {"type": "quarter_car"}
         blocks["zero"] = {"type": "constant"}
         conns += [{"from": "road.zr", "to": "ref.zr"}, {"from": "zero.y", "to": "ref.u"}]
-    res = simulate({"name": "force_loop", "sim": {"t_end": t_end, "dt": dt}, "blocks": blocks,
-                    "connections": conns})
+    res = simulate(
+        {"name": "force_loop", "sim": {"t_end": t_end, "dt": dt}, "blocks": blocks, "connections": conns}
+    )
     assert res.status == "ok", res.message
     return res
 
@@ -83,10 +91,13 @@ def test_lead_cancels_the_valve_lag():
     dt, n = 1e-5, 1000
     z, x6 = 0.0, 0.0
     for k in range(1, n + 1):  # loop state and spool only: the rest stays at rest in this check
+
         def f(z, x6):
             u = loop.output(0.0, (z,), (F, 0.0, 0.0, 0.0), pl)[0]
-            return loop.derivatives(0.0, (z,), (F, 0.0, 0.0, 0.0), pl)[0], \
-                car.derivatives(0.0, (0, 0, 0, 0, 0.0, x6), (0.0, u), pc)[5]
+            return loop.derivatives(0.0, (z,), (F, 0.0, 0.0, 0.0), pl)[0], car.derivatives(
+                0.0, (0, 0, 0, 0, 0.0, x6), (0.0, u), pc
+            )[5]
+
         a1 = f(z, x6)
         a2 = f(z + dt / 2 * a1[0], x6 + dt / 2 * a1[1])
         a3 = f(z + dt / 2 * a2[0], x6 + dt / 2 * a2[1])
@@ -158,8 +169,14 @@ def closed_loop_jacobian(loop_params):
 
 
 def test_linearised_closed_loop_keeps_the_passive_modes_and_damps_the_force_loop():
-    A = np.array([[0, 1, 0, 0], [-KS / MS, -CS / MS, KS / MS, CS / MS], [0, 0, 0, 1],
-                  [KS / MUS, CS / MUS, -(KS + KUS) / MUS, -CS / MUS]])
+    A = np.array(
+        [
+            [0, 1, 0, 0],
+            [-KS / MS, -CS / MS, KS / MS, CS / MS],
+            [0, 0, 0, 1],
+            [KS / MUS, CS / MUS, -(KS + KUS) / MUS, -CS / MUS],
+        ]
+    )
     passive = np.sort(np.abs(np.linalg.eigvals(A)))[::2]  # 7.6, 71 rad/s
     ev = np.linalg.eigvals(closed_loop_jacobian({}))
     assert np.all(ev.real < 0)
@@ -180,9 +197,20 @@ def test_linearised_closed_loop_keeps_the_passive_modes_and_damps_the_force_loop
 
 
 # -- declarations ---------------------------------------------------------------------------
-@pytest.mark.parametrize("bad", [dict(Kf=-1e-5), dict(tau_c=0.0), dict(v_floor=0.0), dict(v_floor=2.0),
-                                 dict(u_max=0.0), dict(tau=0.0), dict(Ps=-1.0), dict(Ap=-1.0),
-                                 dict(gain=1.0)])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(Kf=-1e-5),
+        dict(tau_c=0.0),
+        dict(v_floor=0.0),
+        dict(v_floor=2.0),
+        dict(u_max=0.0),
+        dict(tau=0.0),
+        dict(Ps=-1.0),
+        dict(Ap=-1.0),
+        dict(gain=1.0),
+    ],
+)
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("hydraulic_force_loop", **bad)
@@ -195,8 +223,12 @@ def test_declared_feedthrough_holds_numerically(kw):
     names = loop.input_names()
     for _ in range(5):
         x = (float(rng.normal(0, 0.5)),)
-        u = (float(rng.normal(0, 500)), float(rng.normal(0, 2e6)), float(rng.normal(0, 0.3)),
-             float(rng.normal(0, 0.3)))
+        u = (
+            float(rng.normal(0, 500)),
+            float(rng.normal(0, 2e6)),
+            float(rng.normal(0, 0.3)),
+            float(rng.normal(0, 0.3)),
+        )
         y0 = out(loop, 0.0, x, u)
         for i, name in enumerate(names):
             up = list(u)
@@ -226,8 +258,9 @@ def test_floats_and_batch_arrays_agree():
     rng = np.random.default_rng(10)
     B = 9
     Z = rng.normal(0, 0.5, B)
-    U = np.column_stack([rng.normal(0, 500, B), rng.normal(0, 5e6, B), rng.normal(0, 0.3, B),
-                         rng.normal(0, 0.3, B)])
+    U = np.column_stack(
+        [rng.normal(0, 500, B), rng.normal(0, 5e6, B), rng.normal(0, 0.3, B), rng.normal(0, 0.3, B)]
+    )
     U[0, 1] = 3 * PS  # beyond the supply pressure
     yb, db = out(loop, 0.0, (Z,), tuple(U.T)), der(loop, 0.0, (Z,), tuple(U.T))
     for k in range(B):

@@ -76,19 +76,28 @@ def test_pressure_equation_at_a_hand_computed_point():
     assert d[4] == pytest.approx(want, rel=1e-12)
     x = (0.0, 0.0, 0.0, 0.0, 3e6, -1e-3)  # spool the other way: the root sees Ps + dP
     assert der(car, 0.0, x, (0.0, 0.0))[4] == pytest.approx(
-        -BETA * 3e6 - GAMMA * 1e-3 * math.sqrt(PS + 3e6), rel=1e-12)
+        -BETA * 3e6 - GAMMA * 1e-3 * math.sqrt(PS + 3e6), rel=1e-12
+    )
     x = (0.0, 0.0, 0.0, 0.0, 1.5 * PS, 1e-3)  # beyond the supply pressure the flow reverses
     assert der(car, 0.0, x, (0.0, 0.0))[4] == pytest.approx(
-        -BETA * 1.5 * PS - GAMMA * 1e-3 * math.sqrt(0.5 * PS), rel=1e-12)
+        -BETA * 1.5 * PS - GAMMA * 1e-3 * math.sqrt(0.5 * PS), rel=1e-12
+    )
 
 
 def test_spool_follows_a_step_as_a_first_order_lag_with_time_constant_tau():
     U, dt = 0.25, 1.0 / 1200.0  # tau = 40 dt
-    res = simulate({"name": "valve", "sim": {"t_end": 0.5, "dt": dt},
-                    "blocks": {"road": {"type": "constant"},
-                               "u": {"type": "step", "params": {"t0": 0.0, "after": U}},
-                               "car": {"type": "hydraulic_quarter_car"}},
-                    "connections": [{"from": "road.y", "to": "car.zr"}, {"from": "u.y", "to": "car.u"}]})
+    res = simulate(
+        {
+            "name": "valve",
+            "sim": {"t_end": 0.5, "dt": dt},
+            "blocks": {
+                "road": {"type": "constant"},
+                "u": {"type": "step", "params": {"t0": 0.0, "after": U}},
+                "car": {"type": "hydraulic_quarter_car"},
+            },
+            "connections": [{"from": "road.y", "to": "car.zr"}, {"from": "u.y", "to": "car.u"}],
+        }
+    )
     assert res.status == "ok"
     x_sp = res["car.x_sp"][:, 0]
     exact = KV * U * (1 - np.exp(-res.t / TAU))
@@ -114,15 +123,20 @@ def test_without_piston_area_it_is_the_passive_car():
         yh, yl = out(hyd, 0.0, xh, (zr, u)), out(lin, 0.0, x, (zr, 0.0))
         assert yh[:9] == pytest.approx(yl, rel=1e-14) and yh[11] == 0.0
     # whole runs on a bump, the valve driven hard: identical motion
-    blocks = {"road": {"type": "bump_road", "params": {"bumps": [0.5]}},
-              "u": {"type": "sine", "params": {"amplitude": 2.0, "frequency_hz": 3.0}},
-              "zero": {"type": "constant"},
-              "hyd": {"type": "hydraulic_quarter_car", "params": {"Ap": 0.0}},
-              "lin": {"type": "quarter_car"}}
-    conns = [{"from": "road.zr", "to": "hyd.zr"}, {"from": "road.zr", "to": "lin.zr"},
-             {"from": "u.y", "to": "hyd.u"}, {"from": "zero.y", "to": "lin.u"}]
-    res = simulate({"name": "ap0", "sim": {"t_end": 2.0, "dt": 1e-3}, "blocks": blocks,
-                    "connections": conns})
+    blocks = {
+        "road": {"type": "bump_road", "params": {"bumps": [0.5]}},
+        "u": {"type": "sine", "params": {"amplitude": 2.0, "frequency_hz": 3.0}},
+        "zero": {"type": "constant"},
+        "hyd": {"type": "hydraulic_quarter_car", "params": {"Ap": 0.0}},
+        "lin": {"type": "quarter_car"},
+    }
+    conns = [
+        {"from": "road.zr", "to": "hyd.zr"},
+        {"from": "road.zr", "to": "lin.zr"},
+        {"from": "u.y", "to": "hyd.u"},
+        {"from": "zero.y", "to": "lin.u"},
+    ]
+    res = simulate({"name": "ap0", "sim": {"t_end": 2.0, "dt": 1e-3}, "blocks": blocks, "connections": conns})
     for name in ("zs", "zus", "zs_ddot", "deflection", "tire_force"):
         np.testing.assert_allclose(res[f"hyd.{name}"], res[f"lin.{name}"], rtol=1e-12, atol=1e-15)
     assert np.max(np.abs(res["lin.zs"])) > 0.05  # the bump did move the car
@@ -162,8 +176,10 @@ def test_linearised_rest_is_stable():
 # -- the root term --------------------------------------------------------------------------
 def dense_grid():
     x6 = np.array([-1e-2, -1e-5, -1e-12, -0.0, 0.0, 1e-12, 1e-5, 1e-2])
-    x5 = np.r_[np.linspace(-3 * PS, 3 * PS, 601), [PS, -PS, PS * (1 + 1e-12), PS * (1 - 1e-12),
-                                                     -PS * (1 + 1e-12), 1e12, -1e12]]
+    x5 = np.r_[
+        np.linspace(-3 * PS, 3 * PS, 601),
+        [PS, -PS, PS * (1 + 1e-12), PS * (1 - 1e-12), -PS * (1 + 1e-12), 1e12, -1e12],
+    ]
     return np.array([(a, b) for a in x5 for b in x6])
 
 
@@ -182,8 +198,7 @@ def test_root_term_never_nan_on_a_dense_grid_of_signs():
 
 
 @settings(max_examples=300, deadline=None)
-@given(dP=st.floats(-1e9, 1e9), x_sp=st.floats(-0.05, 0.05), Ps=st.floats(1e3, 1e8),
-       u=st.floats(-100, 100))
+@given(dP=st.floats(-1e9, 1e9), x_sp=st.floats(-0.05, 0.05), Ps=st.floats(1e3, 1e8), u=st.floats(-100, 100))
 def test_root_term_never_nan_for_any_sign(dP, x_sp, Ps, u):
     car = make("hydraulic_quarter_car", Ps=Ps)
     d = der(car, 0.0, (0.0, 0.1, 0.0, -0.1, dP, x_sp), (0.0, u))
@@ -194,9 +209,21 @@ def test_root_term_never_nan_for_any_sign(dP, x_sp, Ps, u):
 
 
 # -- declarations ---------------------------------------------------------------------------
-@pytest.mark.parametrize("bad", [dict(tau=0.0), dict(Kv=0.0), dict(Ap=-1e-4), dict(Ps=0.0),
-                                 dict(alpha_h=-1.0), dict(gamma_h=0.0), dict(beta_h=-1.0),
-                                 dict(ms=0.0), dict(Cus=10.0), dict(Pr=1e5)])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(tau=0.0),
+        dict(Kv=0.0),
+        dict(Ap=-1e-4),
+        dict(Ps=0.0),
+        dict(alpha_h=-1.0),
+        dict(gamma_h=0.0),
+        dict(beta_h=-1.0),
+        dict(ms=0.0),
+        dict(Cus=10.0),
+        dict(Pr=1e5),
+    ],
+)
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("hydraulic_quarter_car", **bad)

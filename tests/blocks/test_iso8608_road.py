@@ -51,19 +51,37 @@ def test_roughness_given_directly_and_the_paper_default():
     assert make("iso8608_road").params.intensity == 0.5  # tuned default; the paper preset is 1
 
 
-@pytest.mark.parametrize("bad", [dict(road_class="Z"), dict(road_class="C", Gq=1e-4), dict(Gq=0.0),
-                                 dict(Gq=-1e-4), dict(v=0.0), dict(v=-3.0), dict(n0=0.0),
-                                 dict(n00=-0.01), dict(intensity=-1.0), dict(seed=-1),
-                                 dict(speed=15.0)])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(road_class="Z"),
+        dict(road_class="C", Gq=1e-4),
+        dict(Gq=0.0),
+        dict(Gq=-1e-4),
+        dict(v=0.0),
+        dict(v=-3.0),
+        dict(n0=0.0),
+        dict(n00=-0.01),
+        dict(intensity=-1.0),
+        dict(seed=-1),
+        dict(speed=15.0),
+    ],
+)
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("iso8608_road", **bad)
 
 
 # -- the discretisation ---------------------------------------------------------------------
-@pytest.mark.parametrize("kw,dt", [(dict(road_class="C"), 1e-3), (dict(road_class="A", v=30.0), 2e-4),
-                                   (dict(Gq=512e-6, intensity=1.0), 5e-3),
-                                   (dict(road_class="E", v=5.0, n00=0.02, n0=0.2), 1e-2)])
+@pytest.mark.parametrize(
+    "kw,dt",
+    [
+        (dict(road_class="C"), 1e-3),
+        (dict(road_class="A", v=30.0), 2e-4),
+        (dict(Gq=512e-6, intensity=1.0), 5e-3),
+        (dict(road_class="E", v=5.0, n00=0.02, n0=0.2), 1e-2),
+    ],
+)
 def test_ou_step_is_the_exact_discretisation(kw, dt):
     road = make("iso8608_road", **kw)
     p = namespace(road, dt)
@@ -74,8 +92,9 @@ def test_ou_step_is_the_exact_discretisation(kw, dt):
     for q, w in [(0.0, 1.0), (0.01, 0.0), (-0.003, -2.5)]:
         (q1,) = upd(road, 0.0, (q,), (), w=(w,), dt=dt)
         assert q1 == pytest.approx(phi * q + math.sqrt(qd) * w, rel=1e-10, abs=1e-16)
-    assert p.variance == pytest.approx(math.pi * prm.intensity * prm.gq * prm.n0**2 * prm.v
-                                       / (prm.n00 * prm.v), rel=1e-12)
+    assert p.variance == pytest.approx(
+        math.pi * prm.intensity * prm.gq * prm.n0**2 * prm.v / (prm.n00 * prm.v), rel=1e-12
+    )
 
 
 def test_random_walk_without_the_low_frequency_corner():
@@ -133,7 +152,7 @@ def test_welch_psd_matches_iso_8608_at_speed(long_run):
     Gq, v, n0, f0, intensity = 256e-6, 15.0, 0.1, 0.011 * 15.0, 0.5
     P = []
     for g in range(0, X.shape[0], 16):  # in groups, to keep the segment FFTs small
-        f, Pg = ss.welch(X[g:g + 16], fs=1 / dt, nperseg=8192, axis=-1)
+        f, Pg = ss.welch(X[g : g + 16], fs=1 / dt, nperseg=8192, axis=-1)
         P.append(Pg)
     P = np.concatenate(P).mean(axis=0)
     band = (f >= 0.5) & (f <= 10.0)
@@ -159,8 +178,11 @@ def test_variance_matches_the_ou_formula(long_run):
 
 # -- through the runner ---------------------------------------------------------------------
 def road_diagram(params, t_end=2.0, dt=1e-3, seed=1):
-    return {"name": "road", "sim": {"t_end": t_end, "dt": dt, "seed": seed},
-            "blocks": {"road": {"type": "iso8608_road", "params": params}}}
+    return {
+        "name": "road",
+        "sim": {"t_end": t_end, "dt": dt, "seed": seed},
+        "blocks": {"road": {"type": "iso8608_road", "params": params}},
+    }
 
 
 def test_seeding_through_the_runner():

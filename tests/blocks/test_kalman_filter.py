@@ -1,6 +1,5 @@
 """kalman_filter: convergence to the true states, the Riccati gain, covariance, noise rejection."""
 
-
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -71,8 +70,14 @@ def test_noise_free_sinusoids_converge_to_true_states():
     err = np.abs(est - truth)[-2000:]
     # the accelerations are held over a sample, so the estimate lags by about Ts / 2: allow each
     # component Ts times the largest rate of its true value (zs' for zs, zs'' for zs', ...)
-    rates = np.array([np.max(np.abs(truth[:, 1])), np.max(np.abs(zs_dd)),
-                      np.max(np.abs(truth[:, 3])), np.max(np.abs(zus_dd))])
+    rates = np.array(
+        [
+            np.max(np.abs(truth[:, 1])),
+            np.max(np.abs(zs_dd)),
+            np.max(np.abs(truth[:, 3])),
+            np.max(np.abs(zus_dd)),
+        ]
+    )
     assert np.all(np.max(err, axis=0) < TS * rates)
     assert np.max(np.abs(est - truth)[:10], axis=0)[1] > 0.3  # starting from far away
     # zs - zus is measured: its estimate is far better than either position
@@ -198,13 +203,19 @@ def test_floats_and_batch_agree():
 
 def diagram(t_end, dt, **kf):
     return {
-        "name": "kf_engine", "sim": {"t_end": t_end, "dt": dt, "solver": "rk4"},
-        "blocks": {"a1": {"type": "sine", "params": {"amplitude": 3.0, "frequency_hz": 1.0}},
-                   "a2": {"type": "constant", "params": {"value": 0.0}},
-                   "d": {"type": "sine", "params": {"amplitude": -3.0 / (2 * np.pi) ** 2, "frequency_hz": 1.0}},
-                   "kf": {"type": "kalman_filter", "params": kf}},
-        "connections": [{"from": "a1.y", "to": "kf.m1"}, {"from": "a2.y", "to": "kf.m2"},
-                        {"from": "d.y", "to": "kf.m3"}],
+        "name": "kf_engine",
+        "sim": {"t_end": t_end, "dt": dt, "solver": "rk4"},
+        "blocks": {
+            "a1": {"type": "sine", "params": {"amplitude": 3.0, "frequency_hz": 1.0}},
+            "a2": {"type": "constant", "params": {"value": 0.0}},
+            "d": {"type": "sine", "params": {"amplitude": -3.0 / (2 * np.pi) ** 2, "frequency_hz": 1.0}},
+            "kf": {"type": "kalman_filter", "params": kf},
+        },
+        "connections": [
+            {"from": "a1.y", "to": "kf.m1"},
+            {"from": "a2.y", "to": "kf.m2"},
+            {"from": "d.y", "to": "kf.m3"},
+        ],
     }
 
 
@@ -231,8 +242,18 @@ def test_in_a_diagram_held_between_hits_and_batch_matches_scalar():
         assert np.allclose(rb["kf.zus"][:, i], rs["kf.zus"][:, 0], rtol=1e-10, atol=1e-15)
 
 
-@pytest.mark.parametrize("bad", [{"sample_time": 0.0}, {"sigma_acc_s": 0.0}, {"sigma_acc_us": -1.0},
-                                 {"sigma_defl": 0.0}, {"sigma_pseudo": -0.1}, {"p0": 0.0}, {"Q": 1.0}])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"sample_time": 0.0},
+        {"sigma_acc_s": 0.0},
+        {"sigma_acc_us": -1.0},
+        {"sigma_defl": 0.0},
+        {"sigma_pseudo": -0.1},
+        {"p0": 0.0},
+        {"Q": 1.0},
+    ],
+)
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("kalman_filter", **bad)

@@ -1,6 +1,5 @@
 """low_pass: T_{K,w}(s) = K / (tau s + 1), with y_dot = (K u - y) / tau."""
 
-
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -17,12 +16,15 @@ def sine_response(block, params, omegas, ports, t_settle, dt=1e-3):
     two periods after ``t_settle`` (for the input sin(w t) the output is Im(H(jw) e^{jwt})).
     """
     t_end = t_settle + 2 * 2 * np.pi / min(omegas)
-    res = simulate({
-        "name": "sine_response", "sim": {"t_end": float(np.ceil(t_end)), "dt": dt, "solver": "rk4"},
-        "blocks": {"src": {"type": "sine"}, "blk": {"type": block, "params": params}},
-        "connections": [{"from": "src.y", "to": "blk.u"}],
-        "sweep": {"mode": "zip", "params": {"src.frequency_hz": [w / (2 * np.pi) for w in omegas]}},
-    })
+    res = simulate(
+        {
+            "name": "sine_response",
+            "sim": {"t_end": float(np.ceil(t_end)), "dt": dt, "solver": "rk4"},
+            "blocks": {"src": {"type": "sine"}, "blk": {"type": block, "params": params}},
+            "connections": [{"from": "src.y", "to": "blk.u"}],
+            "sweep": {"mode": "zip", "params": {"src.frequency_hz": [w / (2 * np.pi) for w in omegas]}},
+        }
+    )
     assert res.ok, res.message
     gains = {}
     for port in ports:
@@ -52,12 +54,17 @@ def test_sine_gain_and_phase_match_freqs():
 
 
 def test_step_response_is_analytic():
-    res = simulate({
-        "name": "lp_step", "sim": {"t_end": 0.5, "dt": 1e-3},
-        "blocks": {"u": {"type": "constant", "params": {"value": 2.0}},
-                   "lp": {"type": "low_pass", "params": {"K": 0.5, "tau": 0.2}}},
-        "connections": [{"from": "u.y", "to": "lp.u"}],
-    })
+    res = simulate(
+        {
+            "name": "lp_step",
+            "sim": {"t_end": 0.5, "dt": 1e-3},
+            "blocks": {
+                "u": {"type": "constant", "params": {"value": 2.0}},
+                "lp": {"type": "low_pass", "params": {"K": 0.5, "tau": 0.2}},
+            },
+            "connections": [{"from": "u.y", "to": "lp.u"}],
+        }
+    )
     y_ref = 0.5 * 2.0 * (1 - np.exp(-res.t / 0.2))
     assert np.allclose(res["lp.y"][:, 0], y_ref, rtol=0, atol=1e-9)
     assert np.allclose(res["lp.y_dot"][:, 0], 0.5 * 2.0 / 0.2 * np.exp(-res.t / 0.2), rtol=0, atol=1e-8)

@@ -1,6 +1,5 @@
 """mit_rule: alpha_dot = rho sqrt(|T(f) T(f')|) and the paper's other readings."""
 
-
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -36,7 +35,7 @@ def test_abs_form_is_never_negative():
     tf, tfd = rng.normal(size=(2, 200))
     y = ad(b, tf, tfd)
     assert np.all(y >= 0) and np.all(np.isfinite(y))
-    assert np.allclose(y ** 2, 4.0 * np.abs(tf * tfd))
+    assert np.allclose(y**2, 4.0 * np.abs(tf * tfd))
 
 
 def test_feedthrough_both_inputs():
@@ -75,17 +74,26 @@ def test_adaptation_chain_in_a_diagram_gives_the_analytic_mean():
     T = abs(0.1 / (0.1 * 1j * w + 1))
     mean_sqrt_sin = quad(lambda x: np.sqrt(np.sin(x)), 0, np.pi)[0] / np.pi
     want = rho * T * A * np.sqrt(w / 2) * mean_sqrt_sin - thr
-    res = simulate({
-        "name": "adaptation_chain", "sim": {"t_end": 8.0, "dt": 1e-3},
-        "blocks": {"f": {"type": "sine", "params": {"amplitude": A, "frequency_hz": w / (2 * np.pi)}},
-                   "lpf": {"type": "low_pass", "params": {"K": 0.1, "tau": 0.1}},
-                   "mit": {"type": "mit_rule", "params": {"rho": rho}},
-                   "env": {"type": "envelope", "params": {"wc": 4.0, "threshold": thr}},
-                   "sat": {"type": "saturation", "params": {"lower": 0.0, "upper": 1.0}}},
-        "connections": [{"from": "f.y", "to": "lpf.u"}, {"from": "lpf.y", "to": "mit.Tf"},
-                        {"from": "lpf.y_dot", "to": "mit.Tf_dot"}, {"from": "mit.alpha_dot", "to": "env.u"},
-                        {"from": "env.y", "to": "sat.u"}],
-    })
+    res = simulate(
+        {
+            "name": "adaptation_chain",
+            "sim": {"t_end": 8.0, "dt": 1e-3},
+            "blocks": {
+                "f": {"type": "sine", "params": {"amplitude": A, "frequency_hz": w / (2 * np.pi)}},
+                "lpf": {"type": "low_pass", "params": {"K": 0.1, "tau": 0.1}},
+                "mit": {"type": "mit_rule", "params": {"rho": rho}},
+                "env": {"type": "envelope", "params": {"wc": 4.0, "threshold": thr}},
+                "sat": {"type": "saturation", "params": {"lower": 0.0, "upper": 1.0}},
+            },
+            "connections": [
+                {"from": "f.y", "to": "lpf.u"},
+                {"from": "lpf.y", "to": "mit.Tf"},
+                {"from": "lpf.y_dot", "to": "mit.Tf_dot"},
+                {"from": "mit.alpha_dot", "to": "env.u"},
+                {"from": "env.y", "to": "sat.u"},
+            ],
+        }
+    )
     assert res.ok, res.message
     m = (res.t >= 6.0) & (res.t < 6.0 + 4 * np.pi / w)  # four ripple periods (pi / w each)
     assert np.mean(res["env.y"][m, 0]) == pytest.approx(want, rel=0.01)

@@ -1,6 +1,5 @@
 """nlsef: u0 = kp fal(e1, gamma1, eta) + kd fal(e2, gamma2, eta); Han's continuous fal."""
 
-
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -96,8 +95,19 @@ def test_floats_and_batch_agree():
     assert np.allclose(y, np.array([1.0, 2.0, 3.0]) * 0.5**0.75)
 
 
-@pytest.mark.parametrize("bad", [{"w": 0.0}, {"kp": -1.0}, {"kd": 0.0}, {"gamma1": 0.0}, {"gamma2": -1.0},
-                                 {"eta": -0.1}, {"form": "paper"}, {"beta1": 1.0}])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"w": 0.0},
+        {"kp": -1.0},
+        {"kd": 0.0},
+        {"gamma1": 0.0},
+        {"gamma2": -1.0},
+        {"eta": -0.1},
+        {"form": "paper"},
+        {"beta1": 1.0},
+    ],
+)
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("nlsef", **bad)

@@ -18,16 +18,29 @@ from runner.api import simulate
 from runner.testing import as_batch, der, make, namespace, out
 
 MS, MUS, KS, CS, KUS = 285.0, 41.0, 17765.0, 535.0, 190125.0
-OUT_NAMES = ("zs", "zs_dot", "zus", "zus_dot", "zs_ddot", "zus_ddot", "deflection",
-             "deflection_rate", "tire_force")
+OUT_NAMES = (
+    "zs",
+    "zs_dot",
+    "zus",
+    "zus_dot",
+    "zs_ddot",
+    "zus_ddot",
+    "deflection",
+    "deflection_rate",
+    "tire_force",
+)
 
 
 def paper_matrices(ms=MS, mus=MUS, Ks=KS, Cs=CS, Kus=KUS):
     """x = (zs, zs', zus, zus'), inputs (zr, u), from the paper's equations by hand."""
-    A = np.array([[0, 1, 0, 0],
-                  [-Ks / ms, -Cs / ms, Ks / ms, Cs / ms],
-                  [0, 0, 0, 1],
-                  [Ks / mus, Cs / mus, -(Ks + Kus) / mus, -Cs / mus]])
+    A = np.array(
+        [
+            [0, 1, 0, 0],
+            [-Ks / ms, -Cs / ms, Ks / ms, Cs / ms],
+            [0, 0, 0, 1],
+            [Ks / mus, Cs / mus, -(Ks + Kus) / mus, -Cs / mus],
+        ]
+    )
     B = np.array([[0, 0], [0, 1 / ms], [0, 0], [Kus / mus, -1 / mus]])
     return A, B
 
@@ -73,9 +86,20 @@ def test_tyre_damping_uses_the_extra_input():
 
 
 # -- declarations ---------------------------------------------------------------------------
-@pytest.mark.parametrize("bad", [dict(ms=0.0), dict(mus=-1.0), dict(Ks=0.0), dict(Cs=-1.0),
-                                 dict(Kus=0.0), dict(Cus=-5.0), dict(Cus=100.0),
-                                 dict(mass=1.0), dict(ms="heavy")])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(ms=0.0),
+        dict(mus=-1.0),
+        dict(Ks=0.0),
+        dict(Cs=-1.0),
+        dict(Kus=0.0),
+        dict(Cus=-5.0),
+        dict(Cus=100.0),
+        dict(mass=1.0),
+        dict(ms="heavy"),
+    ],
+)
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("quarter_car", **bad)
@@ -120,16 +144,16 @@ def test_floats_and_batch_arrays_agree():
         np.testing.assert_allclose([a[k] for a in db], df, rtol=1e-14, atol=0)
     # as_batch: the same scenario repeated
     xb, ub = as_batch((0.01, 0.0, 0.0, 0.0), B), as_batch((0.0, 10.0), B)
-    np.testing.assert_array_equal(np.array(out(car, 0.0, xb, ub))[:, 0],
-                                  out(car, 0.0, (0.01, 0.0, 0.0, 0.0), (0.0, 10.0)))
+    np.testing.assert_array_equal(
+        np.array(out(car, 0.0, xb, ub))[:, 0], out(car, 0.0, (0.01, 0.0, 0.0, 0.0), (0.0, 10.0))
+    )
 
 
 # -- modes and equilibria -------------------------------------------------------------------
 def test_natural_frequencies_from_a_finite_difference_jacobian():
     car = make("quarter_car")
     p = namespace(car)
-    J = fd_jacobian(lambda x: car.derivatives(0.0, tuple(x), (0.0, 0.0), p), np.zeros(4),
-                    [1e-4] * 4)
+    J = fd_jacobian(lambda x: car.derivatives(0.0, tuple(x), (0.0, 0.0), p), np.zeros(4), [1e-4] * 4)
     A, _ = paper_matrices()
     np.testing.assert_allclose(J, A, rtol=1e-8, atol=1e-8)
     wn = np.sort(np.abs(np.linalg.eigvals(J))[::2]) / (2 * math.pi)
@@ -150,11 +174,18 @@ def test_static_equilibrium_under_a_constant_actuator_force(F):
     car = make("quarter_car")
     xe = (F / KS, 0.0, 0.0, 0.0)
     assert der(car, 0.0, xe, (0.0, F)) == pytest.approx((0.0,) * 4, abs=1e-12)
-    res = simulate({"name": "static", "sim": {"t_end": 20.0, "dt": 2e-3},
-                    "blocks": {"road": {"type": "constant", "params": {"value": 0.0}},
-                               "f": {"type": "step", "params": {"t0": 0.0, "after": F}},
-                               "car": {"type": "quarter_car"}},
-                    "connections": [{"from": "road.y", "to": "car.zr"}, {"from": "f.y", "to": "car.u"}]})
+    res = simulate(
+        {
+            "name": "static",
+            "sim": {"t_end": 20.0, "dt": 2e-3},
+            "blocks": {
+                "road": {"type": "constant", "params": {"value": 0.0}},
+                "f": {"type": "step", "params": {"t0": 0.0, "after": F}},
+                "car": {"type": "quarter_car"},
+            },
+            "connections": [{"from": "road.y", "to": "car.zr"}, {"from": "f.y", "to": "car.u"}],
+        }
+    )
     assert res.status == "ok"
     assert res["car.zs"][-1, 0] == pytest.approx(F / KS, rel=1e-4)
     assert res["car.zus"][-1, 0] == pytest.approx(0.0, abs=1e-6 * abs(F / KS))
@@ -182,19 +213,31 @@ def test_matches_lsim_of_the_paper_state_space_on_a_random_input():
     fz, fu = rng.uniform(0.3, 15, n), rng.uniform(0.3, 15, n)
     az, au = rng.uniform(0.002, 0.01, n), rng.uniform(50, 300, n)
     pz, pu = rng.uniform(0, 2 * math.pi, n), rng.uniform(0, 2 * math.pi, n)
-    blocks = {"car": {"type": "quarter_car"},
-              "zr": {"type": "sum", "params": {"signs": "+" * n}},
-              "u": {"type": "sum", "params": {"signs": "+" * n}}}
+    blocks = {
+        "car": {"type": "quarter_car"},
+        "zr": {"type": "sum", "params": {"signs": "+" * n}},
+        "u": {"type": "sum", "params": {"signs": "+" * n}},
+    }
     conns = [{"from": "zr.y", "to": "car.zr"}, {"from": "u.y", "to": "car.u"}]
     for i in range(n):
-        blocks[f"sz{i}"] = {"type": "sine", "params": {"amplitude": float(az[i]),
-                                                        "frequency_hz": float(fz[i]), "phase": float(pz[i])}}
-        blocks[f"su{i}"] = {"type": "sine", "params": {"amplitude": float(au[i]),
-                                                        "frequency_hz": float(fu[i]), "phase": float(pu[i])}}
+        blocks[f"sz{i}"] = {
+            "type": "sine",
+            "params": {"amplitude": float(az[i]), "frequency_hz": float(fz[i]), "phase": float(pz[i])},
+        }
+        blocks[f"su{i}"] = {
+            "type": "sine",
+            "params": {"amplitude": float(au[i]), "frequency_hz": float(fu[i]), "phase": float(pu[i])},
+        }
         conns += [{"from": f"sz{i}.y", "to": f"zr.u{i + 1}"}, {"from": f"su{i}.y", "to": f"u.u{i + 1}"}]
     T, dt = 5.0, 1e-3
-    res = simulate({"name": "lsim", "sim": {"t_end": T, "dt": dt, "solver": "rk4"},
-                    "blocks": blocks, "connections": conns})
+    res = simulate(
+        {
+            "name": "lsim",
+            "sim": {"t_end": T, "dt": dt, "solver": "rk4"},
+            "blocks": blocks,
+            "connections": conns,
+        }
+    )
     assert res.status == "ok"
     # the reference on a 10x finer grid (lsim interpolates the input linearly)
     tf = np.linspace(0, T, int(round(T / dt)) * 10 + 1)
@@ -231,13 +274,20 @@ def lyapunov_rms(Gq, v=15.0, n0=0.1, n00=0.011, intensity=0.5):
 
 def test_passive_car_on_the_iso_road_matches_the_lyapunov_rms():
     B, T, dt, skip = 128, 30.0, 1e-3, 5.0
-    res = simulate({"name": "passive_iso", "sim": {"t_end": T, "dt": dt, "seed": 7},
-                    "blocks": {"road": {"type": "iso8608_road", "params": {"road_class": "C"}},
-                               "u0": {"type": "constant", "params": {"value": 0.0}},
-                               "car": {"type": "quarter_car"}},
-                    "connections": [{"from": "road.zr", "to": "car.zr"}, {"from": "u0.y", "to": "car.u"}],
-                    "log": ["car.zs_ddot", "car.deflection"],
-                    "sweep": {"params": {"sim.seed": list(range(100, 100 + B))}}})
+    res = simulate(
+        {
+            "name": "passive_iso",
+            "sim": {"t_end": T, "dt": dt, "seed": 7},
+            "blocks": {
+                "road": {"type": "iso8608_road", "params": {"road_class": "C"}},
+                "u0": {"type": "constant", "params": {"value": 0.0}},
+                "car": {"type": "quarter_car"},
+            },
+            "connections": [{"from": "road.zr", "to": "car.zr"}, {"from": "u0.y", "to": "car.u"}],
+            "log": ["car.zs_ddot", "car.deflection"],
+            "sweep": {"params": {"sim.seed": list(range(100, 100 + B))}},
+        }
+    )
     assert res.status == "ok"
     k = int(skip / dt)
     acc, dfl = res["car.zs_ddot"][k:], res["car.deflection"][k:]

@@ -28,8 +28,9 @@ def settle_time(v, target, h, tol=1e-9):
     return 0.0 if off.size == 0 else (off[-1] + 1) * h
 
 
-@pytest.mark.parametrize("step, r, h", [(1.0, 100.0, 1e-3), (0.25, 100.0, 1e-3), (-2.0, 50.0, 1e-3),
-                                         (0.01, 400.0, 1e-3)])
+@pytest.mark.parametrize(
+    "step, r, h", [(1.0, 100.0, 1e-3), (0.25, 100.0, 1e-3), (-2.0, 50.0, 1e-3), (0.01, 400.0, 1e-3)]
+)
 def test_step_whole_number_of_steps_lands_exactly(step, r, h):
     # the continuous time-optimal move (accelerate at r, then brake at r) takes 2 sqrt(|step| / r);
     # these cases make that a whole number of steps
@@ -39,7 +40,7 @@ def test_step_whole_number_of_steps_lands_exactly(step, r, h):
     assert np.max(np.sign(step) * (v1 - step)) <= 1e-6  # no overshoot
     ts = settle_time(v1, step, h)
     assert t_opt - 2 * h <= ts <= t_opt + 3 * h  # no faster than the acceleration limit allows
-    assert np.all(np.abs(v2[int(round(ts / h)):]) < 1e-9)  # and stays at rest
+    assert np.all(np.abs(v2[int(round(ts / h)) :]) < 1e-9)  # and stays at rest
     assert np.max(np.abs(np.diff(v2))) <= r * h * (1 + 1e-12)  # |v2 change| <= r h0 per step
 
 
@@ -125,8 +126,9 @@ def test_floats_and_batch_agree():
         assert [np.shape(v) for v in ob] == [(4,), (4,)]
 
 
-@pytest.mark.parametrize("bad", [{"r": 0.0}, {"r": -1.0}, {"h": 0.0}, {"h0": -1e-3}, {"form": "tanh"},
-                                 {"gain": 1.0}])
+@pytest.mark.parametrize(
+    "bad", [{"r": 0.0}, {"r": -1.0}, {"h": 0.0}, {"h0": -1e-3}, {"form": "tanh"}, {"gain": 1.0}]
+)
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("tracking_differentiator", **bad)
@@ -135,12 +137,17 @@ def test_bad_parameters_rejected(bad):
 def test_in_a_diagram_with_its_own_step():
     # h = 1 ms inside a 0.2 ms run: v1 changes only at the TD's hits and follows the step in the
     # time-optimal 2 sqrt(step / r)
-    res = simulate({
-        "name": "td_step", "sim": {"t_end": 1.0, "dt": 2e-4},
-        "blocks": {"ref": {"type": "step", "params": {"t0": 0.1, "before": 0.0, "after": 0.5}},
-                   "td": {"type": "tracking_differentiator", "params": {"r": 50.0, "h": 1e-3}}},
-        "connections": [{"from": "ref.y", "to": "td.v0"}],
-    })
+    res = simulate(
+        {
+            "name": "td_step",
+            "sim": {"t_end": 1.0, "dt": 2e-4},
+            "blocks": {
+                "ref": {"type": "step", "params": {"t0": 0.1, "before": 0.0, "after": 0.5}},
+                "td": {"type": "tracking_differentiator", "params": {"r": 50.0, "h": 1e-3}},
+            },
+            "connections": [{"from": "ref.y", "to": "td.v0"}],
+        }
+    )
     assert res.ok, res.message
     v1 = res["td.v1"][:, 0]
     assert np.all((np.nonzero(np.diff(v1))[0] + 1) % 5 == 0)

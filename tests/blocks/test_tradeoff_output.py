@@ -1,6 +1,5 @@
 """tradeoff_output: y = zs - alpha zus."""
 
-
 import numpy as np
 import pytest
 from pydantic import ValidationError
