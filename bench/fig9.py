@@ -51,7 +51,7 @@ def blockrun_once(out_dir: Path, record: bool = True):
     t2 = time.perf_counter()
     from runner.report import after_run
 
-    after_run(system, res, out_dir, plots=True)
+    after_run(system, res, out_dir, Path(out_dir) / "results.npz", plots=True)
     t3 = time.perf_counter()
     rec_path = getattr(recorder, "path", None)
     return (
