@@ -323,3 +323,25 @@ def test_each_sweep_variant_equals_its_single_run(type_name, name, first, second
                 atol=1e-12,
                 err_msg=f"{type_name}: sweep over {name}, variant {i} ({name} = {value!r}), signal {sig}",
             )
+
+
+@pytest.mark.parametrize("type_name", PUBLIC)
+def test_non_structural_parameters_keep_the_structure(type_name):
+    """Changing a parameter not declared structural leaves ports, states, sample time and
+    feedthrough as they are (else one compiled batch could not serve both values)."""
+    cls = registry()[type_name]
+    base = dict(EXAMPLES.get(type_name, {}))
+    first = cls("blk", cls.Params(**base))
+    structural = cls.structural_params()
+    checked = 0
+    for name, f in cls.Params.model_fields.items():
+        if name in structural:
+            continue
+        for v in _candidates(f.annotation, base.get(name, getattr(first.params, name))):
+            try:
+                other = cls("blk", cls.Params(**{**base, name: v}))
+            except (ValidationError, ValueError, TypeError):
+                continue
+            assert other.structure() == first.structure(), f"{type_name}.{name} = {v!r} changes the structure"
+            checked += 1
+    assert checked or not (set(cls.Params.model_fields) - structural)

@@ -488,3 +488,29 @@ def test_exception_in_a_block_names_block_port_and_time():
     assert res.stop_time == pytest.approx(0.89)
     assert "t = 0.89 s in block o, port y" in res.message and "OverflowError" in res.message
     assert len(res.t) == 89 and np.all(np.isfinite(res["o.y"]))
+
+
+def test_plan_of_the_mass_spring_damper():
+    """The frozen Plan of m x'' + c x' + k x = F, read off the diagram by hand."""
+    import dataclasses
+
+    from runner.engine import plan_system
+
+    d = msd_diagram({"type": "step", "params": {}})
+    d["blocks"]["zoh"] = {"type": "zero_order_hold", "params": {"sample_time": 0.005}}
+    d["connections"].append({"from": "x.y", "to": "zoh.u"})
+    plan = plan_system(load(d), log=["x.y", "zoh.y"])
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        plan.units = ()
+    assert [(s.block, s.state) for s in plan.continuous] == [("v", "x"), ("x", "x")]
+    assert plan.discrete == ()
+    order = [u.block for u in plan.units]
+    # integrator outputs are states: they come first; sum needs force, c, k; inv_m needs sum
+    assert order.index("v") < order.index("c") < order.index("sum") < order.index("inv_m")
+    assert order.index("x") < order.index("k") < order.index("sum")
+    # the later RK stages recompute what reaches v' and x' directly: inv_m, sum, and what feeds
+    # sum (force, c, k); v.y and x.y are copied from the stage state; zoh reaches no derivative
+    assert {u.block for u in plan.stage_units} == {"inv_m", "sum", "force", "c", "k"}
+    assert plan.passthrough == {plan.signals[("v", "y")]: "x0", plan.signals[("x", "y")]: "x1"}
+    assert plan.periods == {"zoh": 5}  # 5 ms / 1 ms
+    assert [r.name for r in plan.records] == ["x.y", "zoh.y"] and plan.noise == ()
