@@ -162,13 +162,13 @@ class Block:
         return (0.0,) * len(self.discrete_states)
 
     # -- behaviour ------------------------------------------------------------------------
-    def output(self, t, x, u, p):  # pragma: no cover - every block overrides
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:  # pragma: no cover
         raise NotImplementedError
 
-    def derivatives(self, t, x, u, p):
+    def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         raise NotImplementedError(f"{type(self).__name__} declares states but no derivatives")
 
-    def update(self, t, x, u, p):
+    def update(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         raise NotImplementedError(f"{type(self).__name__} declares discrete states but no update")
 
     # -- helpers used by the runner -------------------------------------------------------
@@ -270,6 +270,7 @@ class Block:
             inst = None
         src = inst if inst is not None else cls
         params = []
+        structural = cls.structural_params()
         for fname, f in cls.Params.model_fields.items():
             extra = f.json_schema_extra if isinstance(f.json_schema_extra, dict) else {}
             cons = {}
@@ -287,6 +288,7 @@ class Block:
                     "required": f.is_required(),
                     "unit": extra.get("unit", "-"),
                     "description": f.description or "",
+                    "structural": fname in structural,
                     **({"constraints": cons} if cons else {}),
                 }
             )

@@ -193,7 +193,8 @@ def cmd_blocks(args) -> int:
             dflt = "required" if p["required"] else f"= {p['default']!r}"
             unit = f" [{p['unit']}]" if p["unit"] and p["unit"] != "-" else ""
             desc_ = f"  {p['description']}" if p["description"] else ""
-            print(f"    {p['name']}{unit} {dflt}{desc_}")
+            mark = " (structural)" if p.get("structural") else ""
+            print(f"    {p['name']}{unit} {dflt}{mark}{desc_}")
     return 0
 
 

@@ -42,8 +42,8 @@ def binding_names(plan: Plan, system: System) -> list[str]:
 class _Writer:
     """Writes the loop line by line, remembering which call each line holds."""
 
-    def __init__(self, plan: Plan, system: System, tab: Tableau):
-        self.plan, self.system, self.tab = plan, system, tab
+    def __init__(self, plan: Plan, system: System, tableau: Tableau):
+        self.plan, self.system, self.tableau = plan, system, tableau
         self.h, self.L = system.sim.dt, system.sim.log_every
         self.lines: list[str] = []
         self.origin: dict[int, tuple[str, str, tuple[str, ...]]] = {}
@@ -147,47 +147,51 @@ class _Writer:
                 self.emit(f"{IND}    {commit}")
 
     def stages(self) -> None:
-        """The Runge-Kutta stages of the continuous states, then the step itself."""
-        cont = [n for n in self.plan.blocks if self.system.blocks[n].states]
-        if not cont:
+        """The Runge-Kutta stages of the continuous states, then the step itself.
+
+        Stage ``s`` evaluates at ``t_s = t + c_s h`` from ``y = x + h sum_j a_sj k_j``; the step is
+        ``x = x + h sum_j b_j k_j``. ``k<s>_<i>`` holds the slope of state ``x<i>`` at stage ``s``.
+        """
+        with_states = [n for n in self.plan.blocks if self.system.blocks[n].states]
+        if not with_states:
             return
-        tab, h = self.tab, self.h
-        kv = lambda s, v: f"k{s}_{v[1:]}"  # noqa: E731
-        for n in cont:
-            self.call(
-                "D", n, 0, "t", [kv(0, v) for v in self.plan.state_locals(n)], IND, note="derivatives of "
-            )
-        last_c: dict[Unit, float] = {u: 0.0 for u in self.plan.units}
-        for s in range(1, tab.stages):
-            cs = tab.c[s]
-            self.emit(f"{IND}t{s} = t + {cs * h!r}")
-            for n in cont:
+        tableau, h = self.tableau, self.h
+
+        def slope(stage: int, state_local: str) -> str:
+            return f"k{stage}_{state_local[1:]}"
+
+        def derivatives(stage: int, time_local: str) -> None:
+            for n in with_states:
+                slopes = [slope(stage, v) for v in self.plan.state_locals(n)]
+                self.call("D", n, stage, time_local, slopes, IND, note="derivatives of ")
+
+        derivatives(0, "t")
+        last_time: dict[Unit, float] = {u: 0.0 for u in self.plan.units}
+        for stage in range(1, tableau.stages):
+            c_stage = tableau.c[stage]
+            self.emit(f"{IND}t{stage} = t + {c_stage * h!r}")
+            for n in with_states:
                 for v in self.plan.state_locals(n):
-                    terms = [f"{tab.a[s][j] * h!r} * {kv(j, v)}" for j in range(s) if tab.a[s][j] != 0.0]
-                    self.emit(f"{IND}y{v[1:]} = {v}" + "".join(f" + {tm}" for tm in terms))
-            for sv, xv in self.plan.passthrough.items():
-                self.emit(f"{IND}{sv} = y{xv[1:]}")
+                    row = tableau.a[stage]
+                    terms = [f"{row[j] * h!r} * {slope(j, v)}" for j in range(stage) if row[j] != 0.0]
+                    self.emit(f"{IND}y{v[1:]} = {v}" + "".join(f" + {term}" for term in terms))
+            for signal_local, state_local in self.plan.passthrough.items():
+                self.emit(f"{IND}{signal_local} = y{state_local[1:]}")
             for u in self.plan.units:
                 if u not in self.plan.stage_units or u.block in self.plan.periods:
                     continue
-                if self.system.blocks[u.block].time_only and last_c[u] == cs:
+                if self.system.blocks[u.block].time_only and last_time[u] == c_stage:
                     continue  # a function of t alone, already evaluated at this t
-                last_c[u] = cs
-                self.unit(u, s, f"t{s}", IND)
-            for n in cont:
-                self.call(
-                    "D",
-                    n,
-                    s,
-                    f"t{s}",
-                    [kv(s, v) for v in self.plan.state_locals(n)],
-                    IND,
-                    note="derivatives of ",
-                )
-        for n in cont:
+                last_time[u] = c_stage
+                self.unit(u, stage, f"t{stage}", IND)
+            derivatives(stage, f"t{stage}")
+        for n in with_states:
             for v in self.plan.state_locals(n):
-                terms = [f"{tab.b[j] * h!r} * {kv(j, v)}" for j in range(tab.stages) if tab.b[j] != 0.0]
-                self.emit(f"{IND}{v} = {v}" + "".join(f" + {tm}" for tm in terms))
+                weights = tableau.b
+                terms = [
+                    f"{weights[j] * h!r} * {slope(j, v)}" for j in range(tableau.stages) if weights[j] != 0.0
+                ]
+                self.emit(f"{IND}{v} = {v}" + "".join(f" + {term}" for term in terms))
 
     # -- the two functions -------------------------------------------------------------------------
     def save_state(self, ind: str) -> None:
@@ -277,9 +281,9 @@ def _footer() -> list[str]:
     ]
 
 
-def emit_source(plan: Plan, system: System, tab: Tableau, group: int = 0) -> Source:
+def emit_source(plan: Plan, system: System, tableau: Tableau, group: int = 0) -> Source:
     """The module text of ``plan``'s loop: ``_chunk`` and ``_final``, a header and a ``__main__``."""
-    w = _Writer(plan, system, tab)
+    w = _Writer(plan, system, tableau)
     w.lines.extend(_header(plan, system, group))
     bindings = binding_names(plan, system)
     w.chunk(bindings)
