@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 
 import numpy as np
+import pytest
 
 from runner.api import simulate
 from runner.diagram import load
@@ -98,3 +99,51 @@ def test_summary_says_how_many_structural_groups_ran(tmp_path):
 def test_non_structural_sweep_is_one_group():
     system = load(_swept(ESO, "eso.b0", [0.02, 0.03]))
     assert system.n_groups == 1
+
+
+def test_structural_groups_are_recorded_in_the_order_of_the_variants(tmp_path):
+    """The groups run apart; the recording holds each variant's own series, bit for bit."""
+    pytest.importorskip("rerun")
+    from runner.engine import compile_system, run
+    from runner.recording import make_recorder, read_recording
+
+    system = load(_swept(ESO, "eso.form", ["nonlinear", "linear"]))
+    recorder = make_recorder(system, tmp_path, mode="file")
+    res = run(compile_system(system), recorder=recorder)
+    assert recorder.error is None, recorder.error
+    rec = read_recording(recorder.path)
+    for vi in (0, 1):
+        steps, vals = rec.signal("eso.z3", variant=vi)
+        np.testing.assert_array_equal(vals.reshape(-1), res["eso.z3"][steps, vi])
+
+
+def test_a_structure_change_through_an_undeclared_parameter_is_a_diagram_error():
+    """A block whose configure reads a parameter it does not declare structural is caught."""
+    from runner.block import Block, BlockParams, Port, param, register
+    from runner.errors import DiagramError
+
+    @register("_test_undeclared_width")
+    class _Undeclared(Block):
+        """y = sum of n inputs, n not declared structural (a bug the loader must name)."""
+
+        class Params(BlockParams):
+            n: int = param(2, "-", "number of inputs", ge=1)
+
+        outputs = (Port("y"),)
+
+        def configure(self, params):
+            self.inputs = tuple(Port(f"u{i + 1}") for i in range(params.n))
+
+        def output(self, t, x, u, p):
+            return (sum(u),)
+
+    d = {
+        "name": "undeclared",
+        "sim": {"t_end": 0.1, "dt": 0.01},
+        "blocks": {"c": {"type": "constant"}, "s": {"type": "_test_undeclared_width"}},
+        "connections": [{"from": "c.y", "to": "s.u1"}, {"from": "c.y", "to": "s.u2"}],
+        "sweep": {"params": {"s.n": [2, 3]}},
+    }
+    with pytest.raises(DiagramError, match="does not declare structural") as ei:
+        load(d)
+    assert "'n'" in str(ei.value) and ei.value.path == "sweep"
