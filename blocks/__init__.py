@@ -1,4 +1,8 @@
-"""Built-in block types. Importing this package registers every module in it."""
+"""Built-in block types: the library blockrun installs under the ``blockrun.blocks`` entry point.
+
+Importing this package imports every module in it: the block types register by name, and
+``quarter_car_report`` registers the paper's post-run report and the ``metrics:`` section.
+"""
 
 import importlib
 import pkgutil
