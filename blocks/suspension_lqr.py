@@ -152,15 +152,27 @@ def stationary_rms(A_cl, G, C_out) -> np.ndarray:
 
 
 def closed_loop_rms(K, car=None, road=None) -> dict[str, float]:
-    """RMS of MEASURES under u = -K x (K of shape (1, 5); zeros = the passive car)."""
+    """RMS of MEASURES and of the Wk-weighted body acceleration under u = -K x.
+
+    ``K`` has shape (1, 5); zeros give the passive car. ``rms_acc_wk`` (m/s^2) is ISO 2631-1's
+    a_w: the Wk filter of :mod:`blocks.comfort` (8 states) appended to the loop, driven by zs''.
+    """
+    from blocks.comfort import wk_filter_ss
+
     A, Bu, G, Cz, Dz = augmented_plant(car, road)
     K = np.atleast_2d(np.asarray(K, dtype=float))
-    rms = stationary_rms(A - Bu @ K, G, Cz - Dz @ K)
-    return dict(zip(MEASURES, (float(v) for v in rms)))
+    A_cl, C_cl = A - Bu @ K, Cz - Dz @ K
+    Aw, Bw, Cw, _ = wk_filter_ss()
+    n, m = A.shape[0], Aw.shape[0]
+    A_big = np.block([[A_cl, np.zeros((n, m))], [Bw @ C_cl[0:1], Aw]])
+    G_big = np.vstack([G, np.zeros((m, 1))])
+    C_big = np.vstack([np.hstack([C_cl, np.zeros((3, m))]), np.hstack([np.zeros((1, n)), Cw])])
+    rms = stationary_rms(A_big, G_big, C_big)
+    return dict(zip(MEASURES + ("rms_acc_wk",), (float(v) for v in rms)))
 
 
 def passive_rms(car=None, road=None) -> dict[str, float]:
-    """Stationary RMS body acceleration, deflection and tyre force of the passive car (u = 0)."""
+    """Stationary RMS body acceleration, deflection, tyre force (and Wk acceleration), passive car."""
     return closed_loop_rms(np.zeros((1, 5)), car, road)
 
 
@@ -221,7 +233,7 @@ def hrovat_front(w_defl=None, w_tyre: float = 0.0, car=None, road=None) -> dict[
     Returns
     -------
     dict
-        ``w_defl``, ``rms_acc``, ``rms_defl``, ``rms_tyre``, ``cost`` (J of each optimum) and
+        ``w_defl``, ``rms_acc``, ``rms_defl``, ``rms_tyre``, ``rms_acc_wk``, ``cost`` (J of each optimum) and
         ``passive_cost`` (J of the passive car at the same weights): arrays, one entry per weight;
         ``passive``: the passive RMS values (dict of floats).
     """
@@ -232,11 +244,11 @@ def hrovat_front(w_defl=None, w_tyre: float = 0.0, car=None, road=None) -> dict[
     for wd in w:
         K, _, cost = lqr_gain(float(wd), w_tyre, 0.0, car, rf)
         rms = closed_loop_rms(K, car, rf)
-        rows.append((rms["rms_acc"], rms["rms_defl"], rms["rms_tyre"], cost,
+        rows.append((rms["rms_acc"], rms["rms_defl"], rms["rms_tyre"], rms["rms_acc_wk"], cost,
                      weighted_cost(passive, float(wd), w_tyre, passive)))
     arr = np.array(rows)
     return {"w_defl": w, "rms_acc": arr[:, 0], "rms_defl": arr[:, 1], "rms_tyre": arr[:, 2],
-            "cost": arr[:, 3], "passive_cost": arr[:, 4], "passive": passive}
+            "rms_acc_wk": arr[:, 3], "cost": arr[:, 4], "passive_cost": arr[:, 5], "passive": passive}
 
 
 def closed_loop_ss(K, car=None):

@@ -84,6 +84,20 @@ def test_passive_rms_matches_the_frequency_domain_integral(passive):
         assert passive[name] == pytest.approx(math.sqrt(var), rel=1e-6), name
 
 
+def test_passive_wk_weighted_rms_matches_the_frequency_domain_integral(passive):
+    """a_w: the Lyapunov answer with the 8-state Wk realisation appended, against the integral of
+    |Wk(f)|^2 |H_acc(f)|^2 S(f) with Wk from ISO 2631-1's formulas (blocks.comfort.wk_weighting)."""
+    from blocks.comfort import wk_weighting
+
+    def integrand(f):
+        return abs(wk_weighting(f) * hand_transfer(2j * math.pi * f)[0]) ** 2 * road_psd(f)
+    edges = [0.0, 0.4, 1.0, 2.0, 4.0, 9.0, 14.0, 30.0, 100.0, 1000.0]
+    var = sum(integrate.quad(integrand, a, b, limit=400, epsrel=1e-11)[0] for a, b in zip(edges[:-1], edges[1:]))
+    var += integrate.quad(integrand, edges[-1], np.inf, limit=400)[0]
+    assert passive["rms_acc_wk"] == pytest.approx(math.sqrt(var), rel=1e-6)
+    assert 0.4 * passive["rms_acc"] < passive["rms_acc_wk"] < passive["rms_acc"]
+
+
 def test_passive_rms_matches_a_long_simulation_of_the_blockrun_diagram(passive):
     """256 roads x 25 s (after 5 s of settling) of the iso8608_road + quarter_car diagram, RK4 1 ms."""
     B, T, dt, skip = 256, 30.0, 1e-3, 5.0
