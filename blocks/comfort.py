@@ -24,13 +24,13 @@ a diagram.
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
 from runner.block import Block, BlockParams, Port, param, register
 
-__all__ = ["WK_PARAMETERS", "WkFilter", "wk_sections", "wk_weighting", "wk_filter_ss", "apply_wk"]
+__all__ = ["WK_PARAMETERS", "WkFilter", "apply_wk", "wk_filter_ss", "wk_sections", "wk_weighting"]
 
 SQRT1_2 = 1.0 / math.sqrt(2.0)
 
@@ -182,7 +182,7 @@ def apply_wk(a, dt: float, **over: float) -> np.ndarray:
     return y.reshape(a.shape)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _pattern() -> tuple[tuple[tuple[int, int], ...], tuple[int, ...], tuple[int, ...]]:
     """Entries of A, B, C that can be non-zero: non-zero at the Wk values or at a generic point."""
     generic = {k: v * (1.0 + 0.1 * math.sqrt(i + 2)) for i, (k, v) in enumerate(WK_PARAMETERS.items())}

@@ -39,9 +39,22 @@ from blocks.quarter_car import QuarterCarParams
 from blocks.road import Iso8608Road
 
 __all__ = [
-    "OUTPUTS", "MEASURES", "RoadFilter", "road_filter", "quarter_car_ss", "augmented_plant",
-    "stationary_rms", "passive_rms", "lqr_problem", "lqr_gain", "closed_loop_rms", "hrovat_front",
-    "closed_loop_ss", "transmissibility", "passive_transmissibility",
+    "MEASURES",
+    "OUTPUTS",
+    "RoadFilter",
+    "augmented_plant",
+    "closed_loop_rms",
+    "closed_loop_ss",
+    "hrovat_front",
+    "lqr_gain",
+    "lqr_problem",
+    "passive_rms",
+    "passive_transmissibility",
+    "quarter_car_ss",
+    "road_filter",
+    "stationary_rms",
+    "transmissibility",
+    "weighted_cost",
 ]
 
 OUTPUTS = ("zs_ddot", "deflection", "tire_force", "zs")

@@ -18,12 +18,17 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from blocks.suspension_lqr import (  # noqa: E402
-    closed_loop_rms, closed_loop_ss, hrovat_front, lqr_gain, passive_rms,
-    passive_transmissibility, transmissibility,
+from blocks.suspension_lqr import (
+    closed_loop_rms,
+    closed_loop_ss,
+    hrovat_front,
+    lqr_gain,
+    passive_rms,
+    passive_transmissibility,
+    transmissibility,
 )
 
 TYRE_WEIGHTS = (0.0, 1.0)

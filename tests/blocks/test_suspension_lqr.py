@@ -20,9 +20,20 @@ import pytest
 from scipy import integrate
 
 from blocks.suspension_lqr import (
-    MEASURES, OUTPUTS, augmented_plant, closed_loop_rms, closed_loop_ss, hrovat_front, lqr_gain,
-    lqr_problem, passive_rms, passive_transmissibility, quarter_car_ss, road_filter,
-    transmissibility, weighted_cost,
+    MEASURES,
+    OUTPUTS,
+    augmented_plant,
+    closed_loop_rms,
+    closed_loop_ss,
+    hrovat_front,
+    lqr_gain,
+    lqr_problem,
+    passive_rms,
+    passive_transmissibility,
+    quarter_car_ss,
+    road_filter,
+    transmissibility,
+    weighted_cost,
 )
 from runner.api import simulate
 
@@ -76,7 +87,7 @@ def test_the_road_filter_reads_the_road_block(passive):
 def test_passive_rms_matches_the_frequency_domain_integral(passive):
     edges = [0.0, 0.5, 1.0, 2.0, 5.0, 9.0, 14.0, 30.0, 100.0, 1000.0]
     for j, name in enumerate(MEASURES):
-        def integrand(f):
+        def integrand(f, j=j):
             return abs(hand_transfer(2j * math.pi * f)[j]) ** 2 * road_psd(f)
         var = sum(integrate.quad(integrand, a, b, limit=400, epsrel=1e-11)[0]
                   for a, b in zip(edges[:-1], edges[1:]))

@@ -22,7 +22,13 @@ import pytest
 import scipy.signal as ss
 from pydantic import ValidationError
 
-from blocks.comfort import WK_PARAMETERS, apply_wk, wk_filter_ss, wk_sections, wk_weighting
+from blocks.comfort import (
+    WK_PARAMETERS,
+    apply_wk,
+    wk_filter_ss,
+    wk_sections,
+    wk_weighting,
+)
 from runner.api import simulate
 from runner.testing import as_batch, der, make, namespace, out
 
