@@ -47,6 +47,7 @@ __all__ = [
     "closed_loop_ss",
     "hrovat_front",
     "lqr_gain",
+    "lqr_wk",
     "lqr_problem",
     "passive_rms",
     "passive_transmissibility",
@@ -55,6 +56,7 @@ __all__ = [
     "stationary_rms",
     "transmissibility",
     "weighted_cost",
+    "wk_augmented_plant",
 ]
 
 OUTPUTS = ("zs_ddot", "deflection", "tire_force", "zs")
@@ -310,3 +312,50 @@ def transmissibility(A, B, C, D, f, names=OUTPUTS) -> dict[str, np.ndarray]:
 def passive_transmissibility(f, car=None) -> dict[str, np.ndarray]:
     """Transmissibility of the passive car (u = 0): zr -> OUTPUTS."""
     return transmissibility(*closed_loop_ss(np.zeros((1, 5)), car), f)
+
+
+def wk_augmented_plant(car=None, road=None):
+    """Plant + road + the Wk filter on zs'': (A, Bu, G, C) with 13 states, C rows (a_w, defl, tyre, zs'').
+
+    The filter states are part of the state the LQR feeds back (a dynamic controller in the car's
+    terms). Only the last row (unweighted zs'') reads u; its D is ``augmented_plant``'s Dz[0].
+    """
+    from blocks.comfort import wk_filter_ss
+
+    A, Bu, G, Cz, Dz = augmented_plant(car, road)
+    Aw, Bw, Cw, _ = wk_filter_ss()
+    n, m = A.shape[0], Aw.shape[0]
+    A_big = np.block([[A, np.zeros((n, m))], [Bw @ Cz[0:1], Aw]])
+    B_big = np.vstack([Bu, Bw @ Dz[0:1]])
+    G_big = np.vstack([G, np.zeros((m, 1))])
+    C_big = np.vstack([np.hstack([np.zeros((1, n)), Cw]), np.hstack([Cz[1:3], np.zeros((2, m))]),
+                       np.hstack([Cz[0:1], np.zeros((1, m))])])
+    return A_big, B_big, G_big, C_big, Dz[0:1]
+
+
+def lqr_wk(w_defl: float, w_tyre: float = 0.0, r_force: float = 1e-4, car=None, road=None):
+    """LQR on ISO 2631-1 comfort: J = a_w^2 / a_w,p^2 + w_defl (...) + w_tyre (...) + r_force E[u^2] / tyre_p^2.
+
+    a_w is the Wk-weighted body acceleration (no direct term in u), so a force penalty
+    ``r_force`` > 0 is needed. Returns K of shape (1, 13), the cost J without the force term,
+    the RMS dict (``rms_acc_wk``, ``rms_defl``, ``rms_tyre``, ``rms_acc``, ``rms_force`` in N)
+    and the problem (A, B, Q, R, P, G) for checks; tr(G' P G) is J plus the force term.
+    """
+    from scipy.linalg import solve_continuous_are
+
+    if r_force <= 0 or w_defl < 0 or w_tyre < 0:
+        raise ValueError("lqr_wk needs r_force > 0 and weights >= 0")
+    A, B, G, C, d_acc = wk_augmented_plant(car, road)
+    p = passive_rms(car, road)
+    W = np.diag([1.0 / p["rms_acc_wk"] ** 2, w_defl / p["rms_defl"] ** 2, w_tyre / p["rms_tyre"] ** 2])
+    Q = C[:3].T @ W @ C[:3]
+    R = np.array([[r_force / p["rms_tyre"] ** 2]])
+    P = solve_continuous_are(A, B, Q, R)
+    K = np.linalg.solve(R, B.T @ P)
+    C_cl = np.vstack([C[:3], C[3:4] - d_acc @ K, -K])  # ..., zs'' (reads u), u itself
+    rms = stationary_rms(A - B @ K, G, C_cl)
+    out = {"rms_acc_wk": float(rms[0]), "rms_defl": float(rms[1]), "rms_tyre": float(rms[2]),
+           "rms_acc": float(rms[3]), "rms_force": float(rms[4])}
+    cost = (out["rms_acc_wk"] ** 2 / p["rms_acc_wk"] ** 2 + w_defl * out["rms_defl"] ** 2 / p["rms_defl"] ** 2
+            + w_tyre * out["rms_tyre"] ** 2 / p["rms_tyre"] ** 2)
+    return K, cost, out, (A, B, Q, R, P, G)

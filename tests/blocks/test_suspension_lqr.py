@@ -249,3 +249,32 @@ def test_quarter_car_ss_matches_the_block_dynamics():
         np.testing.assert_allclose(C @ x + D @ u, [y[n] for n in OUTPUTS], rtol=1e-12, atol=1e-9)
     with pytest.raises(ValueError, match="1 input"):
         transmissibility(A, B, C, D, [1.0])
+
+
+# -- the LQR on ISO 2631-1 comfort (Wk-weighted acceleration) ----------------------------------
+@pytest.mark.parametrize("w_defl, w_tyre, r_force", [(0.1, 0.0, 1e-2), (1.0, 1.0, 1e-3), (10.0, 0.0, 1e-2)])
+def test_wk_lqr_matches_control_lqr_and_its_own_cost(passive, w_defl, w_tyre, r_force):
+    from blocks.suspension_lqr import lqr_wk
+
+    K, cost, rms, (A, B, Q, R, P, G) = lqr_wk(w_defl, w_tyre, r_force)
+    Kc, Pc, _ = control.lqr(A, B, Q, R)
+    np.testing.assert_allclose(K, Kc, rtol=1e-6, atol=1e-8 * np.max(np.abs(Kc)))
+    np.testing.assert_allclose(P, Pc, rtol=1e-6, atol=1e-8 * np.max(np.abs(Pc)))
+    # tr(G'PG) is the optimum's cost including the force penalty, evaluated by Lyapunov
+    force_term = r_force * rms["rms_force"] ** 2 / passive["rms_tyre"] ** 2
+    assert float((G.T @ P @ G)[0, 0]) == pytest.approx(cost + force_term, rel=1e-7)
+    # never worse than passive in the same (Wk) cost: passive has J = 1 + w_defl + w_tyre, no force
+    assert cost + force_term <= 1 + w_defl + w_tyre
+
+
+def test_wk_lqr_beats_the_unweighted_lqr_front_in_a_w_at_equal_deflection():
+    """The unweighted LQR is one of the feedbacks the Wk-LQR chooses from (its gains on the Wk
+    filter states being 0), so at the Wk-LQR's deflection the unweighted front has a higher a_w."""
+    from blocks.suspension_lqr import lqr_wk
+
+    front = hrovat_front(np.logspace(-3, 3, 121))
+    order = np.argsort(front["rms_defl"])
+    for w_defl in (0.1, 1.0, 10.0):
+        _, _, wk, _ = lqr_wk(w_defl, 0.0, 1e-4)
+        aw_plain = np.interp(wk["rms_defl"], front["rms_defl"][order], front["rms_acc_wk"][order])
+        assert wk["rms_acc_wk"] < aw_plain, (w_defl, wk, aw_plain)
