@@ -26,6 +26,7 @@ from blocks.suspension_lqr import (
     closed_loop_ss,
     hrovat_front,
     lqr_gain,
+    lqr_wk,
     passive_rms,
     passive_transmissibility,
     transmissibility,
@@ -35,7 +36,13 @@ TYRE_WEIGHTS = (0.0, 1.0)
 EXAMPLE = (1.0, 1.0)  # (w_defl, w_tyre) of the LQR car drawn on the transmissibility plot
 
 
-def front_figure(fronts, passive, path: Path) -> None:
+def wk_front(w_defl=np.logspace(-3, 3, 61), r_force=1e-2) -> dict:
+    """The LQR on the Wk-weighted acceleration (tyre weight 0) over the deflection weight."""
+    rows = [lqr_wk(float(w), 0.0, r_force)[2] for w in w_defl]
+    return {k: np.array([r[k] for r in rows]) for k in rows[0]} | {"w_defl": w_defl, "r_force": r_force}
+
+
+def front_figure(fronts, wk, passive, path: Path) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
     pairs = (("rms_defl", 1e3, "RMS suspension deflection (mm)"),
              ("rms_tyre", 1.0, "RMS dynamic tyre force (N)"))
@@ -49,7 +56,10 @@ def front_figure(fronts, passive, path: Path) -> None:
     ax = axes[2]
     for wt, fr in fronts.items():
         ax.plot(fr["rms_defl"] * 1e3, fr["rms_acc_wk"], "-", label=f"LQR front, tyre weight {wt:g}")
+    ax.plot(wk["rms_defl"] * 1e3, wk["rms_acc_wk"], "C2-.",
+            label=f"LQR on a$_w$ (Wk), tyre weight 0, force weight {wk['r_force']:g}")
     ax.plot(passive["rms_defl"] * 1e3, passive["rms_acc_wk"], "ks", ms=8, label="passive")
+    ax.legend(loc="upper right", fontsize=8)
     ax.set_xlabel("RMS suspension deflection (mm)")
     ax.set_ylabel("ISO 2631-1 a$_w$ (Wk-weighted RMS, m/s$^2$)")
     ax.grid(True, alpha=0.3)
@@ -94,7 +104,7 @@ def transmissibility_figure(path: Path) -> dict:
     return {"f_peak_zs": float(f[i_body]), "peak_zs": float(passive["zs"][i_body])}
 
 
-def report(fronts, passive, trans) -> None:
+def report(fronts, wk, passive, trans) -> None:
     print("passive:", ", ".join(f"{k} = {v:.4g}" for k, v in passive.items()))
     for wt, fr in fronts.items():
         print(f"LQR front, tyre weight {wt:g}: w_defl {fr['w_defl'][0]:g} .. {fr['w_defl'][-1]:g}")
@@ -111,6 +121,11 @@ def report(fronts, passive, trans) -> None:
         tyre = np.interp(passive["rms_defl"], d, fr["rms_tyre"][order])
         print(f"  at the passive deflection: rms_acc {acc:.4g} m/s^2 ({acc / passive['rms_acc'] - 1:+.1%}), "
               f"rms_tyre {tyre:.4g} N ({tyre / passive['rms_tyre'] - 1:+.1%})")
+    order = np.argsort(wk["rms_defl"])
+    aw = np.interp(passive["rms_defl"], wk["rms_defl"][order], wk["rms_acc_wk"][order])
+    print(f"LQR on a_w (force weight {wk['r_force']:g}): rms_acc_wk {wk['rms_acc_wk'].min():.4g} .. "
+          f"{wk['rms_acc_wk'].max():.4g}; at the passive deflection a_w {aw:.4g} m/s^2 "
+          f"({aw / passive['rms_acc_wk'] - 1:+.1%})")
     K, _, _ = lqr_gain(*EXAMPLE)
     ex = closed_loop_rms(K)
     print(f"example LQR (w_defl {EXAMPLE[0]:g}, w_tyre {EXAMPLE[1]:g}): "
@@ -126,9 +141,10 @@ def main(argv=None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     passive = passive_rms()
     fronts = {wt: hrovat_front(np.logspace(-4, 3, 99), w_tyre=wt) for wt in TYRE_WEIGHTS}
-    front_figure(fronts, passive, out / "tradeoff_lqr_front.png")
+    wk = wk_front()
+    front_figure(fronts, wk, passive, out / "tradeoff_lqr_front.png")
     trans = transmissibility_figure(out / "transmissibility_passive.png")
-    report(fronts, passive, trans)
+    report(fronts, wk, passive, trans)
     print(f"wrote {out / 'tradeoff_lqr_front.png'} and {out / 'transmissibility_passive.png'}")
 
 
