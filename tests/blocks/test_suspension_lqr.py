@@ -126,6 +126,28 @@ def test_passive_rms_matches_a_long_simulation_of_the_blockrun_diagram(passive):
         assert got == pytest.approx(passive[name], rel=0.03), name
 
 
+def test_passive_a_w_matches_a_simulation_with_the_wk_filter_block(passive):
+    """ISO 2631-1 a_w on 64 roads x 15 s: a wk_filter block on the body acceleration, and apply_wk
+    on the recorded acceleration (the study's way), against the Lyapunov answer."""
+    from blocks.comfort import apply_wk
+
+    B, T, dt, skip = 64, 20.0, 1e-3, 5.0
+    res = simulate({"name": "passive_iso_wk", "sim": {"t_end": T, "dt": dt, "seed": 4},
+                    "blocks": {"road": {"type": "iso8608_road"},
+                               "u0": {"type": "constant", "params": {"value": 0.0}},
+                               "car": {"type": "quarter_car"}, "wk": {"type": "wk_filter"}},
+                    "connections": [{"from": "road.zr", "to": "car.zr"}, {"from": "u0.y", "to": "car.u"},
+                                    {"from": "car.zs_ddot", "to": "wk.u"}],
+                    "log": ["car.zs_ddot", "wk.y"],
+                    "sweep": {"params": {"sim.seed": list(range(700, 700 + B))}}})
+    assert res.status == "ok"
+    k = int(skip / dt)
+    aw_block = np.sqrt(np.mean(res["wk.y"][k:] ** 2))
+    assert aw_block == pytest.approx(passive["rms_acc_wk"], rel=0.03)
+    aw_post = np.sqrt(np.mean(apply_wk(res["car.zs_ddot"], dt)[k:] ** 2))
+    assert aw_post == pytest.approx(aw_block, rel=2e-3)
+
+
 # -- the LQR ----------------------------------------------------------------------------------
 @pytest.mark.parametrize("w_defl, w_tyre, r_force", [(0.05, 0.0, 0.0), (1.0, 0.0, 0.0), (30.0, 0.0, 0.0),
                                                       (1.0, 1.0, 0.0), (2.0, 0.5, 0.1)])
