@@ -36,8 +36,9 @@ TYRE_WEIGHTS = (0.0, 1.0)
 EXAMPLE = (1.0, 1.0)  # (w_defl, w_tyre) of the LQR car drawn on the transmissibility plot
 
 
-def wk_front(w_defl=np.logspace(-3, 3, 61), r_force=1e-2) -> dict:
+def wk_front(w_defl=None, r_force=1e-2) -> dict:
     """The LQR on the Wk-weighted acceleration (tyre weight 0) over the deflection weight."""
+    w_defl = np.logspace(-3, 3, 61) if w_defl is None else np.asarray(w_defl, dtype=float)
     rows = [lqr_wk(float(w), 0.0, r_force)[2] for w in w_defl]
     return {k: np.array([r[k] for r in rows]) for k in rows[0]} | {"w_defl": w_defl, "r_force": r_force}
 

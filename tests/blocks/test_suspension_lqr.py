@@ -12,6 +12,7 @@
   the two equations in the Laplace domain.
 """
 
+import itertools
 import math
 
 import control
@@ -90,7 +91,7 @@ def test_passive_rms_matches_the_frequency_domain_integral(passive):
         def integrand(f, j=j):
             return abs(hand_transfer(2j * math.pi * f)[j]) ** 2 * road_psd(f)
         var = sum(integrate.quad(integrand, a, b, limit=400, epsrel=1e-11)[0]
-                  for a, b in zip(edges[:-1], edges[1:]))
+                  for a, b in itertools.pairwise(edges))
         var += integrate.quad(integrand, edges[-1], np.inf, limit=400, epsrel=1e-11)[0]
         assert passive[name] == pytest.approx(math.sqrt(var), rel=1e-6), name
 
@@ -103,7 +104,7 @@ def test_passive_wk_weighted_rms_matches_the_frequency_domain_integral(passive):
     def integrand(f):
         return abs(wk_weighting(f) * hand_transfer(2j * math.pi * f)[0]) ** 2 * road_psd(f)
     edges = [0.0, 0.4, 1.0, 2.0, 4.0, 9.0, 14.0, 30.0, 100.0, 1000.0]
-    var = sum(integrate.quad(integrand, a, b, limit=400, epsrel=1e-11)[0] for a, b in zip(edges[:-1], edges[1:]))
+    var = sum(integrate.quad(integrand, a, b, limit=400, epsrel=1e-11)[0] for a, b in itertools.pairwise(edges))
     var += integrate.quad(integrand, edges[-1], np.inf, limit=400)[0]
     assert passive["rms_acc_wk"] == pytest.approx(math.sqrt(var), rel=1e-6)
     assert 0.4 * passive["rms_acc"] < passive["rms_acc_wk"] < passive["rms_acc"]

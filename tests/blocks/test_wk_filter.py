@@ -168,8 +168,7 @@ def test_float_and_batch_agree_with_parameters_varying_across_the_batch():
                                der(blocks[1], 0.0, tuple(xs[0]), (us[0],)), rtol=1e-13)
 
 
-@pytest.mark.parametrize("bad", [dict(f1=0.0), dict(Q4=-0.63), dict(f6=-1.0), dict(Wk=1.0),
-                                 dict(f5="low")])
+@pytest.mark.parametrize("bad", [{"f1": 0.0}, {"Q4": -0.63}, {"f6": -1.0}, {"Wk": 1.0}, {"f5": "low"}])
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("wk_filter", **bad)
@@ -187,7 +186,7 @@ def test_block_in_a_diagram_matches_lsim():
     res = simulate({"name": "wk_lsim", "sim": {"t_end": T, "dt": dt, "solver": "rk4"},
                     "blocks": blocks, "connections": conns})
     assert res.status == "ok"
-    tf = np.linspace(0.0, T, int(round(T / dt)) * 10 + 1)
+    tf = np.linspace(0.0, T, round(T / dt) * 10 + 1)
     u = sum(a * np.sin(2 * math.pi * f * tf + ph) for f, a, ph in zip(freqs, amps, phases))
     _, y, _ = ss.lsim(wk_filter_ss(), u, tf)
     got = res["wk.y"][:, 0]
