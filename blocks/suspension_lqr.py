@@ -23,6 +23,10 @@ is K = R^-1 (B' P + N') with P from the continuous algebraic Riccati equation (s
 closed loop's stationary covariance X from A_cl X + X A_cl' + G G' = 0 (Lyapunov), and every RMS
 is sqrt(c X c'). The passive car is K = 0, so LQR's cost is never above it.
 
+:func:`lqr_wk` is the same problem with ISO 2631-1 comfort: the Wk filter of
+:mod:`blocks.comfort` appended to the plant (13 states) and a_w in place of zs'' in J (it needs a
+small force weight, since a_w does not read u directly).
+
 python-control is imported only where it is used (:func:`transmissibility`): state-space systems
 ``control.ss`` and ``control.frequency_response`` give the Bode magnitudes of the body
 acceleration, deflection, tyre force and body displacement over the road input zr.
