@@ -5,10 +5,10 @@ These carry no units (``unit=None`` ports accept any signal), like Simulink's li
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
-from pydantic import field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 from scipy import signal as _sig
 
 from runner import ops
@@ -98,10 +98,11 @@ class Sum(Block):
     class Params(BlockParams):
         signs: str = param("++", "-", "one '+' or '-' per input; the number of inputs", min_length=1)
 
-        @field_validator("signs")
+        @field_validator("signs", mode="before", json_schema_input_type=Annotated[
+            str, Field(min_length=1, pattern=r"^[+-]+$")])
         @classmethod
-        def _signs(cls, v: str) -> str:
-            if set(v) - {"+", "-"}:
+        def _signs(cls, v: Any) -> Any:
+            if isinstance(v, str) and set(v) - {"+", "-"}:
                 raise ValueError("signs must contain only '+' and '-'")
             return v
 

@@ -6,9 +6,9 @@ Both are source blocks: they have no input and drive a car's ``zr`` input.
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from runner import ops
 from runner.block import EVERY_STEP, Block, BlockParams, Port, param, register
@@ -97,7 +97,8 @@ class Iso8608Road(Block):
                                  ge=0)
         seed: int | None = param(None, "-", "seed of this block's noise stream", ge=0)
 
-        @field_validator("road_class", mode="before")
+        @field_validator("road_class", mode="before", json_schema_input_type=Literal[
+            "A", "B", "C", "D", "E", "F", "G", "H", "a", "b", "c", "d", "e", "f", "g", "h"] | None)
         @classmethod
         def _upper(cls, v):
             return v.upper() if isinstance(v, str) else v
@@ -159,6 +160,9 @@ class Bump(BlockParams):
         return self
 
 
+_T1 = Annotated[float, Field(ge=0)]  # a bump given by its start time alone (s)
+
+
 @register("bump_road")
 class BumpRoad(Block):
     """A train of (1 - cos) bumps, the paper's road shock (paper, section 5.2).
@@ -200,7 +204,8 @@ class BumpRoad(Block):
         length: float = param(5.0, "m", "default bump length", gt=0)
         v: float = param(15.0, "m/s", "vehicle speed", gt=0)
 
-        @field_validator("bumps", mode="before")
+        # the schema (`blockrun schema`) shows the shorthand this validator accepts
+        @field_validator("bumps", mode="before", json_schema_input_type=_T1 | list[_T1 | Bump])
         @classmethod
         def _times(cls, v):
             if isinstance(v, (int, float)):

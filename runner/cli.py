@@ -22,7 +22,7 @@ from typing import Any
 from . import __version__
 from .errors import BlockrunError, DiagramError
 
-SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers")
+SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "schema", "draw")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -58,12 +58,17 @@ def build_parser() -> argparse.ArgumentParser:
     _common(v)
     b = sub.add_parser("blocks", help="list every block type with ports, units and parameters")
     b.add_argument("--json", action="store_true", help="machine-readable output")
+    b.add_argument("--markdown", action="store_true", help="the block reference (docs/blocks.md)")
     _common(b)
     gr = sub.add_parser("graph", help="print the execution order and the state layout")
     _diagram_args(gr)
     _common(gr)
     gr.add_argument("--code", action="store_true", help="also print the generated step loop")
     sub.add_parser("solvers", help="list the integrators")
+    from . import draw, schema  # editor help and pictures (issue 12)
+
+    schema.add_subcommand(sub)
+    draw.add_subcommand(sub)
     return ap
 
 
@@ -100,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
             raise DiagramError(f"cannot import block module: {e}", file="<command line>",
                                suggestion="check --blocks and that the module is on PYTHONPATH") from None
         return {"run": cmd_run, "validate": cmd_validate, "blocks": cmd_blocks, "graph": cmd_graph,
-                "solvers": cmd_solvers}[args.cmd](args)
+                "solvers": cmd_solvers, "schema": _run_schema, "draw": _run_draw}[args.cmd](args)
     except DiagramError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -135,8 +140,25 @@ def cmd_solvers(args) -> int:
     return 0
 
 
+def _run_schema(args) -> int:
+    from .schema import run_subcommand
+
+    return run_subcommand(args)
+
+
+def _run_draw(args) -> int:
+    from .draw import run_subcommand
+
+    return run_subcommand(args)
+
+
 def cmd_blocks(args) -> int:
     from .block import registry
+
+    if args.markdown:
+        from .blockdoc import run_subcommand
+
+        return run_subcommand(args)
 
     desc = [cls.describe() for cls in registry().values()]
     if args.json:

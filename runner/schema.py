@@ -1,0 +1,344 @@
+"""JSON Schemas (draft-07) of diagram and study files, for editors and for checking files by hand.
+
+The diagram schema is built from the pydantic models of :mod:`runner.diagram` and from the block
+registry (plug-in blocks included): ``type`` is an enum of the registered names, and each type's
+``params`` are its parameter model with types, ``enum``\\ s for ``Literal``\\ s, ranges, units and
+defaults (the units, ranges and defaults also written into the descriptions, which editors show on
+hover). Connection endpoints are ``block.port`` patterns. yaml-language-server reads the schema
+from a modeline on the first line of a diagram::
+
+    # yaml-language-server: $schema=schema/diagram.schema.json
+
+What a schema cannot check (it sees one file and no block's ports): whether an endpoint names a
+block and port of the diagram, algebraic loops, widths and units of connected ports, the files of
+subsystems and the overrides into them, the values of a sweep against the swept parameter, and
+cross-field rules of a block's parameters (``lower <= upper``, a proper transfer function). The
+loader (``blockrun validate``) checks all of them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from .block import registry
+from .diagram import ConnectionSpec, DiagramSpec, SimConfig, SweepSpec, ViewSpec
+
+__all__ = ["DRAFT", "diagram_schema", "study_schema", "schema_text", "add_subcommand",
+           "run_subcommand", "SCHEMA_DIR"]
+
+DRAFT = "http://json-schema.org/draft-07/schema#"
+SCHEMA_DIR = Path("diagrams") / "schema"
+"""Where the shipped schema files live, relative to the repository root."""
+
+NAME_PATTERN = r"^[A-Za-z0-9_]+$"
+ENDPOINT_PATTERN = r"^[A-Za-z0-9_]+(\.[A-Za-z0-9_]+)+$"
+DOTTED_PATTERN = r"^[A-Za-z0-9_]+(\.[A-Za-z0-9_]+)+$"
+FLOAT_MAX = sys.float_info.max  # a finite bound: rejects .inf where the loader does
+
+
+# ---------------------------------------------------------------------------------------------
+# pydantic (JSON Schema 2020-12 flavour) -> draft-07
+# ---------------------------------------------------------------------------------------------
+
+
+def _to_draft07(node: Any) -> Any:
+    """Rewrite what pydantic emits for 2020-12 into draft-07: ``prefixItems``, ``$ref`` siblings."""
+    if isinstance(node, list):
+        return [_to_draft07(e) for e in node]
+    if not isinstance(node, dict):
+        return node
+    out = {k: _to_draft07(v) for k, v in node.items()}
+    if "prefixItems" in out:  # a fixed-length tuple
+        out["items"] = out.pop("prefixItems")
+        out.setdefault("additionalItems", False)
+    if "$ref" in out and len(out) > 1:  # draft-07 ignores every keyword beside $ref
+        ref = out.pop("$ref")
+        out = {"allOf": [{"$ref": ref}], **out}
+    out.pop("title", None)
+    return out
+
+
+def _model_schema(model, prefix: str, definitions: dict[str, Any]) -> dict[str, Any]:
+    """``model``'s validation schema with its nested models moved into ``definitions``."""
+    raw = model.model_json_schema(mode="validation", ref_template=f"#/definitions/{prefix}{{model}}")
+    for name, sub in raw.pop("$defs", {}).items():
+        definitions[f"{prefix}{name}"] = _to_draft07(sub)
+    return _to_draft07(raw)
+
+
+def _range_text(prop: dict[str, Any]) -> str:
+    words = []
+    for key, sym in (("exclusiveMinimum", ">"), ("minimum", ">="), ("exclusiveMaximum", "<"),
+                     ("maximum", "<=")):
+        for member in [prop, *prop.get("anyOf", [])]:
+            if key in member and member[key] != FLOAT_MAX:
+                words.append(f"{sym} {member[key]:g}")
+    return ", ".join(words)
+
+
+def _describe_params(schema: dict[str, Any]) -> dict[str, Any]:
+    """Fold unit, range and default of each parameter into its description (editors show it)."""
+    for name, prop in schema.get("properties", {}).items():
+        unit = prop.pop("unit", None)
+        parts = [prop.get("description", "") or name]
+        if unit and unit != "-":
+            parts[0] += f" [{unit}]"
+        rng = _range_text(prop)
+        if rng:
+            parts.append(f"range {rng}")
+        if "default" in prop:
+            parts.append(f"default {json.dumps(prop['default'])}")
+        elif name in schema.get("required", []):
+            parts.append("required")
+        prop["description"] = "; ".join(parts)
+        if unit is not None:
+            prop["x-unit"] = unit
+    return schema
+
+
+# ---------------------------------------------------------------------------------------------
+# The pieces of a diagram
+# ---------------------------------------------------------------------------------------------
+
+
+def _block_types(definitions: dict[str, Any]) -> tuple[list[str], list[dict[str, Any]]]:
+    """(type names, one if/then rule per type giving its params schema)."""
+    names, rules = [], []
+    for type_name, cls in registry().items():
+        key = f"params.{type_name}"
+        params = _describe_params(_model_schema(cls.Params, f"{key}.", definitions))
+        doc = (cls.__doc__ or "").strip().splitlines()
+        params["description"] = f"parameters of {type_name}" + (f": {doc[0]}" if doc else "")
+        definitions[key] = params
+        names.append(type_name)
+        rules.append({"if": {"properties": {"type": {"const": type_name}}, "required": ["type"]},
+                      "then": {"properties": {"params": {"$ref": f"#/definitions/{key}"},
+                                              "file": False}}})
+    rules.append({
+        "if": {"properties": {"type": {"const": "subsystem"}}, "required": ["type"]},
+        "then": {"required": ["file"], "properties": {"params": {
+            "type": "object", "description": "overrides of the subsystem's parameters: block.param: value",
+            "propertyNames": {"type": "string", "pattern": DOTTED_PATTERN}}}},
+    })
+    return names, rules
+
+
+def _block_schema(definitions: dict[str, Any]) -> dict[str, Any]:
+    names, rules = _block_types(definitions)
+    return {
+        "type": "object",
+        "description": "a block: {type: <block type>, params: {...}}, or a subsystem: "
+                       "{type: subsystem, file: <path relative to this file>, params: {block.param: value}}",
+        "properties": {
+            "type": {"enum": names + ["subsystem"], "description": "a block type (`blockrun blocks`) or subsystem"},
+            "params": {"type": "object", "description": "parameters (`blockrun blocks` lists them)"},
+            "file": {"type": "string", "description": "subsystems only: the YAML file, relative to this one"},
+        },
+        "required": ["type"],
+        "additionalProperties": False,
+        "allOf": rules,
+    }
+
+
+def _connection_schema() -> dict[str, Any]:
+    endpoint = {"type": "string", "pattern": ENDPOINT_PATTERN}
+    return {
+        "type": "object",
+        "description": ConnectionSpec.__doc__ or "a signal: from an output to an input",
+        "properties": {"from": {**endpoint, "description": "an output, block.port (e.g. car.zs)"},
+                       "to": {**endpoint, "description": "an input, block.port (e.g. kf.m3)"}},
+        "required": ["from", "to"],
+        "additionalProperties": False,
+    }
+
+
+def _sweep_schema(definitions: dict[str, Any]) -> dict[str, Any]:
+    schema = _model_schema(SweepSpec, "sweep.", definitions)
+    values = schema["properties"]["params"]["additionalProperties"]
+    for member in values.get("anyOf", []):
+        if member.get("type") == "array":
+            member["minItems"] = 1
+    schema["properties"]["params"].update({
+        "minProperties": 1,
+        "propertyNames": {"type": "string", "pattern": DOTTED_PATTERN},
+        "patternProperties": {r"^sim\.seed$": {
+            "type": "array", "minItems": 1, "items": {"type": "integer", "minimum": 0},
+            "description": "one seed per variant"}},
+    })
+    schema["properties"]["params"]["description"] = (
+        "block.param (dotted into subsystems) or sim.seed: a list of values or {start, stop, num}")
+    return schema
+
+
+def _finite(schema: dict[str, Any]) -> dict[str, Any]:
+    """Bound every number of a model that forbids inf (``allow_inf_nan=False``)."""
+    for prop in schema.get("properties", {}).values():
+        for member in [prop, *prop.get("anyOf", [])]:
+            if member.get("type") == "number":
+                member.setdefault("maximum", FLOAT_MAX)
+                member.setdefault("minimum", -FLOAT_MAX)
+    return schema
+
+
+def _section(module: str, model: str, prefix: str, definitions: dict[str, Any]) -> dict[str, Any]:
+    """The schema of a section validated by its own module (``metrics:``, ``recording:``)."""
+    import importlib
+
+    try:
+        cls = getattr(importlib.import_module(module), model)
+    except (ImportError, AttributeError):  # the module moved: accept any mapping
+        return {"type": "object"}
+    return _model_schema(cls, prefix, definitions)
+
+
+def _nullable(schema: dict[str, Any]) -> dict[str, Any]:
+    return {"anyOf": [schema, {"type": "null"}]}
+
+
+def _sim_schema(definitions: dict[str, Any]) -> dict[str, Any]:
+    sim = _finite(_model_schema(SimConfig, "sim.", definitions))
+    from .solvers import solvers  # noqa: PLC0415
+
+    sim["properties"]["solver"]["enum"] = list(solvers())
+    return _describe_params(sim)
+
+
+def diagram_schema() -> dict[str, Any]:
+    """The JSON Schema (draft-07) of a diagram file, for the block types registered now.
+
+    Returns
+    -------
+    dict
+        A schema; ``json.dumps`` it. Plug-in block types are in it when their modules were
+        imported first (``runner.block.load_plugins``).
+    """
+    definitions: dict[str, Any] = {}
+    base = _model_schema(DiagramSpec, "diagram.", definitions)
+    props = base["properties"]
+    definitions["block"] = _block_schema(definitions)
+    definitions["connection"] = _connection_schema()
+    props["sim"] = _sim_schema(definitions)
+    props["blocks"] = {"type": "object", "description": "name: block (names are letters, digits, _)",
+                       "propertyNames": {"type": "string", "pattern": NAME_PATTERN},
+                       "additionalProperties": {"$ref": "#/definitions/block"}}
+    props["connections"] = {"type": "array", "items": {"$ref": "#/definitions/connection"},
+                            "description": "signals, each {from: block.port, to: block.port}"}
+    props["inputs"] = {"type": "object", "description": "subsystem files: exposed input: block.port or a list",
+                       "additionalProperties": {"anyOf": [
+                           {"type": "string", "pattern": ENDPOINT_PATTERN},
+                           {"type": "array", "items": {"type": "string", "pattern": ENDPOINT_PATTERN}}]}}
+    props["outputs"] = {"type": "object", "description": "subsystem files: exposed output: block.port",
+                        "additionalProperties": {"type": "string", "pattern": ENDPOINT_PATTERN}}
+    props["sweep"] = _nullable(_sweep_schema(definitions))
+    props["views"] = _nullable({"type": "array", "items": _model_schema(ViewSpec, "view.", definitions)})
+    props["metrics"] = _nullable(_section("runner.report", "MetricsSpec", "metrics.", definitions))
+    props["recording"] = _nullable(_section("runner.recording", "RecordingConfig", "recording.", definitions))
+    props["log"]["description"] = "block.port globs of the signals to record, e.g. [car.*, ctrl.alpha]"
+    for key in ("name", "description"):
+        props[key]["type"] = "string"
+    return {
+        "$schema": DRAFT,
+        "$id": "https://blockrun.invalid/schema/diagram.schema.json",
+        "title": "blockrun diagram",
+        "description": "A blockrun block diagram (generated by `blockrun schema`; do not edit).",
+        "type": "object",
+        "properties": props,
+        "required": base.get("required", ["name", "blocks"]),
+        "additionalProperties": False,
+        "definitions": dict(sorted(definitions.items())),
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# Study files
+# ---------------------------------------------------------------------------------------------
+
+
+def study_schema() -> dict[str, Any]:
+    """The JSON Schema (draft-07) of a study file (``blockrun study``).
+
+    Written from the study file's agreed shape, not from a model: ``name``, ``diagram``,
+    ``seeds: {train: [a, b], test: [a, b]}``, ``variants: {name: {block.param: value or
+    [values]}}``, ``windows: {name: [t0, t1] or "bumps"}``, ``measures: [...]`` and
+    ``objective: {window.measure: weight}``.
+    """
+    seed_range = {"type": "array", "items": [{"type": "integer", "minimum": 0}] * 2,
+                  "minItems": 2, "additionalItems": False,
+                  "description": "[a, b]: the range of seeds"}
+    window = {"anyOf": [
+        {"type": "array", "items": [{"type": "number"}, {"type": "number"}], "minItems": 2,
+         "additionalItems": False, "description": "[t0, t1] in s"},
+        {"const": "bumps", "description": "while the diagram's bumps pass"}]}
+    override = {"type": "object", "minProperties": 1,
+                "propertyNames": {"type": "string", "pattern": DOTTED_PATTERN},
+                "description": "block.param: value (an override) or block.param: [values] (one variant each)"}
+    return {
+        "$schema": DRAFT,
+        "$id": "https://blockrun.invalid/schema/study.schema.json",
+        "title": "blockrun study",
+        "description": "A study: variants of a diagram run on training and test seeds and scored "
+                       "(generated by `blockrun schema --study`; do not edit).",
+        "type": "object",
+        "properties": {
+            "name": {"type": "string", "description": "the study's name"},
+            "description": {"type": "string"},
+            "diagram": {"type": "string", "description": "the diagram file, relative to this one"},
+            "seeds": {"type": "object", "properties": {"train": seed_range, "test": seed_range},
+                      "additionalProperties": False, "description": "seed ranges for training and testing"},
+            "variants": {"type": "object", "propertyNames": {"type": "string", "pattern": NAME_PATTERN},
+                         "additionalProperties": override, "description": "name: the variant's parameters"},
+            "windows": {"type": "object", "propertyNames": {"type": "string", "pattern": NAME_PATTERN},
+                        "additionalProperties": window, "description": "name: a time window"},
+            "measures": {"type": "array", "items": {"type": "string"}, "minItems": 1, "uniqueItems": True,
+                         "description": "measures computed in every window (e.g. acc_rms, defl_rms)"},
+            "objective": {"type": "object", "minProperties": 1,
+                          "propertyNames": {"type": "string", "pattern": r"^[A-Za-z0-9_]+\.[A-Za-z0-9_]+$"},
+                          "additionalProperties": {"type": "number"},
+                          "description": "window.measure: weight; the study minimises the weighted sum"},
+        },
+        "required": ["name", "diagram"],
+        "additionalProperties": False,
+    }
+
+
+def schema_text(schema: dict[str, Any]) -> str:
+    """The file text of a schema: sorted, indented JSON with a final newline (stable for diffs)."""
+    return json.dumps(schema, indent=1, sort_keys=False, ensure_ascii=False) + "\n"
+
+
+# ---------------------------------------------------------------------------------------------
+# blockrun schema [-o FILE] [--study]
+# ---------------------------------------------------------------------------------------------
+
+
+def add_subcommand(subparsers) -> argparse.ArgumentParser:
+    """Register ``blockrun schema`` on an argparse subparsers object."""
+    p = subparsers.add_parser("schema", help="write the JSON Schema of diagram (or study) files")
+    p.add_argument("-o", "--output", metavar="FILE", help="write to FILE (default: print)")
+    p.add_argument("--study", action="store_true", help="the schema of study files instead")
+    p.add_argument("--blocks", action="append", default=[], metavar="MODULE",
+                   help="import block types from this Python module (repeatable)")
+    return p
+
+
+def run_subcommand(args) -> int:
+    """Run ``blockrun schema`` (plug-in modules are imported by the caller first)."""
+    text = schema_text(study_schema() if args.study else diagram_schema())
+    if not args.output:
+        sys.stdout.write(text)
+        return 0
+    out = Path(args.output)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text, encoding="utf-8")
+    except OSError as e:
+        print(f"error: {args.output}: cannot write the schema ({e.strerror}); check the path",
+              file=sys.stderr)
+        return 2
+    print(f"wrote {out}")
+    return 0
