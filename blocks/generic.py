@@ -318,7 +318,12 @@ class StateSpace(_Linear):
 
 @register("transfer_function")
 class TransferFunction(_Linear):
-    """Y(s)/U(s) = num(s) / den(s) (SISO, proper), realised in controllable canonical form."""
+    """Y(s)/U(s) = num(s) / den(s) (SISO, proper), realised in controllable canonical form.
+
+    .. code-block:: yaml
+
+        plant: {type: transfer_function, params: {num: [1.0], den: [1.0, 2.0, 1.0]}}
+    """
 
     class Params(BlockParams):
         num: list[float] = param(..., "-", "numerator coefficients, highest power first", min_length=1)

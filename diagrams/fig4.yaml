@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/diagram.schema.json
 # Fig. 4 of the paper: the ESO's estimate of the total disturbance f against the amplitude of the
 # road disturbance, for the closed loop regulating the body position (alpha held at 0).
 # The road disturbance is the paper's (1 - cos) bump (5 m long at 54 km/h, starting at 1 s) with

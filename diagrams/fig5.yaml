@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/diagram.schema.json
 # Fig. 5 of the paper: the adaptive ADRC (subsystems/adaptive_adrc.yaml) closing the loop around
 # the linear quarter car on the random road plus bumps (as in fig9_linear.yaml, without the passive
 # baseline). It is the source of diagrams/fig5.svg:

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/diagram.schema.json
 # Fig. 7 of the paper: the ISO 8608 random road (comfort test), linear quarter car.
 # One run gives both of the paper's lines: the passive car (u = 0, blue) and the adaptive ADRC
 # car (red) on the same road. Tuned preset; the printed numbers are in paper/fig7.yaml.

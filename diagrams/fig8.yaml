@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/diagram.schema.json
 # Fig. 8 of the paper: a sequence of road bumps (handling test), linear quarter car.
 # Bumps h = 0.1 m, 5 m long at 54 km/h (1/3 s each), starting at 1, 4 and 7 s. Passive car (blue)
 # and adaptive ADRC car (red) on the same road. Tuned preset; printed numbers in paper/fig8.yaml.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/diagram.schema.json
 # Fig. 9 of the paper: the random road plus bumps, on the nonlinear electro-hydraulic quarter car.
 # ISO 8608 road (54 km/h) with 0.1 m bumps (5 m long) starting at 7, 9 and 11 s; 20 s in all.
 # The controlled car is hydraulic: the ADRC output is a force command that an inner force loop

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/diagram.schema.json
 # Fig. 9's road (random road plus 0.1 m bumps at 7, 9, 11 s, 20 s) on the LINEAR quarter car,
 # so the adaptation can be compared with fig9.yaml without the hydraulic actuator.
 # Passive car (blue) and adaptive ADRC car (red, force u applied directly). Tuned preset.

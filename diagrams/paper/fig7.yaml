@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schema/diagram.schema.json
 # diagrams/fig7.yaml (the tuned preset, where the figure is described) with the paper's numbers.
 # The printed numbers (b0 = 0.15, w = 0.5 rad/s, rho = 200, no envelope threshold,
 # road noise of unit intensity) with only the fixes the equations need to be well defined (the

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schema/diagram.schema.json
 # The whole adaptive controller of the paper's Fig. 5 as one subsystem (tuned preset).
 #
 #   sensors -> Kalman filter -> y = zs - alpha zus -> ESO --+--> NLSEF -> DRS -> u
