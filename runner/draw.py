@@ -252,24 +252,29 @@ def _q(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def _rec(text: str) -> str:
-    """Text inside a record label (the label is written as a DOT string, unescaped)."""
-    return re.sub(r'([{}|<>"\\ ])', r"\\\1", text)
+def _h(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace('"', "&quot;")
 
 
-def _record(box: Box) -> str:
-    ins = "|".join(f"<i_{p}> {_rec(p)}" for p in box.inputs)
-    outs = "|".join(f"<o_{p}> {_rec(p)}" for p in box.outputs)
-    title = f"{_rec(box.name)}\\n{_rec(box.type)}"
-    cells = ([f"{{{ins}}}"] if ins else []) + [title] + ([f"{{{outs}}}"] if outs else [])
-    return "{" + "|".join(cells) + "}"
+def _port_table(ports: list[str], prefix: str) -> str:
+    rows = "".join(f'<tr><td port="{prefix}{_h(p)}">{_h(p)}</td></tr>' for p in ports)
+    return f'<td><table border="0" cellborder="1" cellspacing="0" cellpadding="2">{rows}</table></td>'
+
+
+def _html_label(box: Box) -> str:
+    """An HTML-like label: input cells on the left, name and type, output cells on the right."""
+    title = f'<td cellpadding="4"><b>{_h(box.name)}</b><br/><i>{_h(box.type)}</i></td>'
+    cells = (_port_table(box.inputs, "i_") if box.inputs else "") + title + (
+        _port_table(box.outputs, "o_") if box.outputs else "")
+    return (f'<<table border="1" cellborder="0" cellspacing="0" cellpadding="0" bgcolor="#f4f6fa">'
+            f"<tr>{cells}</tr></table>>")
 
 
 def to_dot(pic: Picture) -> str:
-    """Graphviz DOT text: record boxes with port cells, subsystems as clusters, rankdir LR."""
+    """Graphviz DOT text: boxes with port cells (HTML-like labels), subsystems as clusters, rankdir LR."""
     lines = [f"digraph {_q(pic.name)} {{",
              "  rankdir=LR; newrank=true; nodesep=0.25; ranksep=0.6;",
-             '  node [shape=record, fontname="Helvetica", fontsize=10, style=filled, fillcolor="#f4f6fa"];',
+             '  node [shape=plain, fontname="Helvetica", fontsize=10];',
              '  edge [fontname="Helvetica", fontsize=8, arrowsize=0.6];']
     tree: dict[str, list[str]] = {}
     for bid, box in pic.boxes.items():
@@ -277,7 +282,7 @@ def to_dot(pic: Picture) -> str:
 
     def emit(group: str, indent: str) -> None:
         for bid in tree.get(group, []):
-            lines.append(f'{indent}{_q(bid)} [label="{_record(pic.boxes[bid])}"];')
+            lines.append(f"{indent}{_q(bid)} [label={_html_label(pic.boxes[bid])}];")
         for sub in [g for g in pic.groups if g.rpartition(".")[0] == group and g != group]:
             lines.append(f"{indent}subgraph {_q('cluster_' + sub)} {{")
             lines.append(f'{indent}  label={_q(pic.groups[sub])}; style=rounded; color="#7a8699"; fontsize=10;')
@@ -471,17 +476,22 @@ def render(pic: Picture, path: str | Path, engine: str = "auto") -> str:
     if fmt not in ("svg", "png"):
         raise ValueError(f"cannot draw to {path.name}: use .svg, .png, .dot or .mmd")
     use_dot = engine == "graphviz" or (engine == "auto" and shutil.which("dot"))
+    note = ""
     if use_dot:
-        out = subprocess.run(["dot", f"-T{fmt}"], input=dot_text.encode("utf-8"), capture_output=True,
-                             timeout=120, check=True).stdout
-        if fmt == "svg":
-            out = _stamp_svg(out.decode("utf-8"), dot_hash(dot_text)).encode("utf-8")
-        path.write_bytes(out)
-        return "graphviz"
+        done = subprocess.run(["dot", f"-T{fmt}"], input=dot_text.encode("utf-8"), capture_output=True,
+                              timeout=120)
+        if done.returncode == 0:
+            out = done.stdout
+            if fmt == "svg":
+                out = _stamp_svg(out.decode("utf-8"), dot_hash(dot_text)).encode("utf-8")
+            path.write_bytes(out)
+            return "graphviz"
+        err = done.stderr.decode("utf-8", "replace").strip().splitlines()
+        note = f" (Graphviz failed: {err[-1] if err else done.returncode})"
     _draw_matplotlib(pic, path, fmt)
     if fmt == "svg":
         path.write_text(_stamp_svg(path.read_text(encoding="utf-8"), dot_hash(dot_text)), encoding="utf-8")
-    return "matplotlib"
+    return "matplotlib" + note
 
 
 # ---------------------------------------------------------------------------------------------

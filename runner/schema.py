@@ -28,7 +28,7 @@ from typing import Any
 from .block import registry
 from .diagram import ConnectionSpec, DiagramSpec, SimConfig, SweepSpec, ViewSpec
 
-__all__ = ["DRAFT", "diagram_schema", "study_schema", "schema_text", "add_subcommand",
+__all__ = ["DRAFT", "diagram_schema", "study_schema", "schema_text", "builtin_types", "add_subcommand",
            "run_subcommand", "SCHEMA_DIR"]
 
 DRAFT = "http://json-schema.org/draft-07/schema#"
@@ -44,6 +44,11 @@ FLOAT_MAX = sys.float_info.max  # a finite bound: rejects .inf where the loader 
 # ---------------------------------------------------------------------------------------------
 # pydantic (JSON Schema 2020-12 flavour) -> draft-07
 # ---------------------------------------------------------------------------------------------
+
+
+def builtin_types() -> dict[str, type]:
+    """The block types shipped in the ``blocks`` package (what the committed schema lists)."""
+    return {n: c for n, c in registry().items() if c.__module__.split(".")[0] == "blocks"}
 
 
 def _to_draft07(node: Any) -> Any:
@@ -106,10 +111,10 @@ def _describe_params(schema: dict[str, Any]) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 
 
-def _block_types(definitions: dict[str, Any]) -> tuple[list[str], list[dict[str, Any]]]:
+def _block_types(definitions: dict[str, Any], types: dict[str, type]) -> tuple[list[str], list[dict[str, Any]]]:
     """(type names, one if/then rule per type giving its params schema)."""
     names, rules = [], []
-    for type_name, cls in registry().items():
+    for type_name, cls in sorted(types.items()):
         key = f"params.{type_name}"
         params = _describe_params(_model_schema(cls.Params, f"{key}.", definitions))
         doc = (cls.__doc__ or "").strip().splitlines()
@@ -118,7 +123,7 @@ def _block_types(definitions: dict[str, Any]) -> tuple[list[str], list[dict[str,
         names.append(type_name)
         rules.append({"if": {"properties": {"type": {"const": type_name}}, "required": ["type"]},
                       "then": {"properties": {"params": {"$ref": f"#/definitions/{key}"},
-                                              "file": False}}})
+                                              "file": {"not": {}, "description": "only subsystems have a file"}}}})
     rules.append({
         "if": {"properties": {"type": {"const": "subsystem"}}, "required": ["type"]},
         "then": {"required": ["file"], "properties": {"params": {
@@ -128,8 +133,8 @@ def _block_types(definitions: dict[str, Any]) -> tuple[list[str], list[dict[str,
     return names, rules
 
 
-def _block_schema(definitions: dict[str, Any]) -> dict[str, Any]:
-    names, rules = _block_types(definitions)
+def _block_schema(definitions: dict[str, Any], types: dict[str, type]) -> dict[str, Any]:
+    names, rules = _block_types(definitions, types)
     return {
         "type": "object",
         "description": "a block: {type: <block type>, params: {...}}, or a subsystem: "
@@ -208,8 +213,14 @@ def _sim_schema(definitions: dict[str, Any]) -> dict[str, Any]:
     return _describe_params(sim)
 
 
-def diagram_schema() -> dict[str, Any]:
-    """The JSON Schema (draft-07) of a diagram file, for the block types registered now.
+def diagram_schema(types: dict[str, type] | None = None) -> dict[str, Any]:
+    """The JSON Schema (draft-07) of a diagram file.
+
+    Parameters
+    ----------
+    types : {name: Block subclass}, optional
+        The block types the schema knows; default: every type registered now
+        (:func:`runner.block.registry`).
 
     Returns
     -------
@@ -220,7 +231,7 @@ def diagram_schema() -> dict[str, Any]:
     definitions: dict[str, Any] = {}
     base = _model_schema(DiagramSpec, "diagram.", definitions)
     props = base["properties"]
-    definitions["block"] = _block_schema(definitions)
+    definitions["block"] = _block_schema(definitions, registry() if types is None else types)
     definitions["connection"] = _connection_schema()
     props["sim"] = _sim_schema(definitions)
     props["blocks"] = {"type": "object", "description": "name: block (names are letters, digits, _)",
