@@ -389,6 +389,7 @@ def _draw_matplotlib(pic: Picture, path: Path, fmt: str) -> None:
     from matplotlib.patches import FancyBboxPatch, Rectangle
 
     matplotlib.rcParams["svg.hashsalt"] = "blockrun"
+    matplotlib.rcParams["svg.fonttype"] = "none"  # text stays text: names are searchable
     rects = layout(pic)
     xmax = max((x + w for x, _, w, _ in rects.values()), default=1.0)
     ymax = max((y + h for _, y, _, h in rects.values()), default=1.0)
