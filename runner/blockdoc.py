@@ -22,11 +22,17 @@ from pydantic import BaseModel
 
 from .block import registry
 
-__all__ = ["reference_markdown", "block_section", "docstring_parts", "example_yaml", "run_subcommand",
-           "DOC_PATH"]
+__all__ = [
+    "DOC_PATH",
+    "block_section",
+    "docstring_parts",
+    "example_yaml",
+    "reference_markdown",
+    "run_subcommand",
+]
 
 DOC_PATH = Path("docs") / "blocks.md"
-_SECTION = re.compile(r"^([A-Z][A-Za-z ]+)\n-{3,}\s*$", re.M)
+_SECTION = re.compile(r"^([A-Z][A-Za-z ]+)\n-{3,}\s*$", re.MULTILINE)
 
 
 def docstring_parts(doc: str) -> tuple[str, str, dict[str, str]]:
@@ -131,7 +137,7 @@ def _ports(cls) -> list[tuple[str, Any]]:
 
 def block_section(name: str, cls) -> str:
     """The Markdown section of one block type."""
-    summary, body, sections = docstring_parts(inspect.getdoc(cls) or "")
+    summary, body, _sections = docstring_parts(inspect.getdoc(cls) or "")
     desc = cls.describe()
     out = [f"## `{name}`", "", summary or "(no description)", ""]
     body = _without_code_blocks(body)
@@ -166,10 +172,10 @@ def reference_markdown() -> str:
     """The whole block reference (the registered types, sorted by name)."""
     types = registry()
     head = ["# Block reference", "",
-            "Generated from the block registry by `blockrun blocks --markdown` (do not edit; "
-            "`tests/test_blockdoc.py` checks that it is current). Units are SI; `-` is "
-            "dimensionless, `any` accepts any signal. A block is declared in a diagram as "
-            "`name: {type: TYPE, params: {...}}`.", "",
+            ("Generated from the block registry by `blockrun blocks --markdown` (do not edit; "
+             "`tests/test_blockdoc.py` checks that it is current). Units are SI; `-` is "
+             "dimensionless, `any` accepts any signal. A block is declared in a diagram as "
+             "`name: {type: TYPE, params: {...}}`."), "",
             " ".join(f"[`{n}`](#{n})" for n in types), ""]
     return "\n".join(head + [block_section(n, c) for n, c in types.items()]).rstrip("\n") + "\n"
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import math
 import re
 import shutil
 import subprocess
@@ -29,9 +28,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Box", "Wire", "Picture", "picture", "to_dot", "to_mermaid", "render", "layout",
-           "dot_hash", "picture_hash", "log_graph", "graph_view", "GRAPH_ENTITY",
-           "add_subcommand", "run_subcommand"]
+__all__ = [
+    "GRAPH_ENTITY",
+    "Box",
+    "Picture",
+    "Wire",
+    "add_subcommand",
+    "dot_hash",
+    "graph_view",
+    "layout",
+    "log_graph",
+    "picture",
+    "picture_hash",
+    "render",
+    "run_subcommand",
+    "to_dot",
+    "to_mermaid",
+]
 
 GRAPH_ENTITY = "blockrun/graph"
 """Entity path of the diagram's graph in a recording (beside ``/blockrun/diagram``)."""
@@ -208,8 +221,8 @@ def _back_edges(boxes: dict[str, Box], wires: list[Wire]) -> set[tuple[str, str]
             succ[w.src].append(w.dst)
         has_in.add(w.dst)
     by_pos = sorted(boxes, key=lambda b: boxes[b].position)
-    for b in succ:
-        succ[b].sort(key=lambda d: boxes[d].position)
+    for targets in succ.values():
+        targets.sort(key=lambda d: boxes[d].position)
     state: dict[str, int] = {}  # 1 on the stack, 2 done
     back: set[tuple[str, str]] = set()
     for root in [b for b in by_pos if b not in has_in] + by_pos:
@@ -480,7 +493,7 @@ def render(pic: Picture, path: str | Path, engine: str = "auto") -> str:
     note = ""
     if use_dot:
         done = subprocess.run(["dot", f"-T{fmt}"], input=dot_text.encode("utf-8"), capture_output=True,
-                              timeout=120)
+                              timeout=120, check=False)
         if done.returncode == 0:
             out = done.stdout
             if fmt == "svg":

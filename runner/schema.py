@@ -19,7 +19,6 @@ loader (``blockrun validate``) checks all of them.
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import sys
 from pathlib import Path
@@ -28,8 +27,16 @@ from typing import Any
 from .block import registry
 from .diagram import ConnectionSpec, DiagramSpec, SimConfig, SweepSpec, ViewSpec
 
-__all__ = ["DRAFT", "diagram_schema", "study_schema", "schema_text", "builtin_types", "add_subcommand",
-           "run_subcommand", "SCHEMA_DIR"]
+__all__ = [
+    "DRAFT",
+    "SCHEMA_DIR",
+    "add_subcommand",
+    "builtin_types",
+    "diagram_schema",
+    "run_subcommand",
+    "schema_text",
+    "study_schema",
+]
 
 DRAFT = "http://json-schema.org/draft-07/schema#"
 SCHEMA_DIR = Path("diagrams") / "schema"
@@ -207,7 +214,7 @@ def _nullable(schema: dict[str, Any]) -> dict[str, Any]:
 
 def _sim_schema(definitions: dict[str, Any]) -> dict[str, Any]:
     sim = _finite(_model_schema(SimConfig, "sim.", definitions))
-    from .solvers import solvers  # noqa: PLC0415
+    from .solvers import solvers
 
     sim["properties"]["solver"]["enum"] = list(solvers())
     return _describe_params(sim)

@@ -48,7 +48,7 @@ def test_section_has_equation_ports_params_and_a_valid_example(name):
         assert re.search(rf"\| `{q['name']}` \| (in|out) \| {re.escape(q['unit'] or 'any')} \|", section)
     for p in d["params"]:
         assert re.search(rf"\| `{p['name']}` \| .* \| {re.escape(p['unit'])} \|", section)
-    example = re.search(r"```yaml\n(.*?)```", section, re.S).group(1)
+    example = re.search(r"```yaml\n(.*?)```", section, re.DOTALL).group(1)
     blocks = yaml.safe_load(example)
     specs = [b for b in blocks.values() if isinstance(b, dict) and b.get("type") == name]
     assert specs, example

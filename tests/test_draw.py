@@ -16,8 +16,7 @@ import pytest
 
 from runner.cli import main
 from runner.diagram import load
-from runner.draw import (GRAPH_ENTITY, dot_hash, graph_view, log_graph, picture, picture_hash, render,
-                         to_dot, to_mermaid)
+from runner.draw import GRAPH_ENTITY, dot_hash, graph_view, log_graph, picture, picture_hash, render, to_dot, to_mermaid
 
 ROOT = Path(__file__).resolve().parents[1]
 DIAGRAMS = ROOT / "diagrams"
@@ -66,7 +65,7 @@ def test_dot_has_every_block_port_and_connection(fig5):
             assert f'port="i_{p}"' in dot
         for p in blk.output_names():
             assert f'port="o_{p}"' in dot
-    edges = re.findall(r'^  "([^"]+)":"o_([^"]+)":e -> "([^"]+)":"i_([^"]+)":w', dot, re.M)
+    edges = re.findall(r'^  "([^"]+)":"o_([^"]+)":e -> "([^"]+)":"i_([^"]+)":w', dot, re.MULTILINE)
     assert sorted(edges) == sorted((c.src_block, c.src_port, c.dst_block, c.dst_port) for c in fig5.connections)
     assert 'subgraph "cluster_ctrl"' in dot and "subsystems/adaptive_adrc.yaml" in dot
 

@@ -52,7 +52,7 @@ def test_multirate_matches_exact_discretisation():
     t, y, ys, u = res.t, res["plant.y"][:, 0], res["sensor.y"][:, 0], res["hold.y"][:, 0]
     period, tau, gain = 0.05, 0.5, 0.1
     a = math.exp(-period / tau)
-    n = int(round(20.0 / period)) + 2  # 20 s: past the run, for the convergence check
+    n = round(20.0 / period) + 2  # 20 s: past the run, for the convergence check
     yk, xk = np.zeros(n), np.zeros(n)
     for k in range(n - 1):  # y at the hits under a held u; x the integral controller's state
         yk[k + 1] = a * yk[k] + (1.0 - a) * xk[k]
