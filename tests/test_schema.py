@@ -10,6 +10,7 @@ problem a schema of one file cannot see (the schema must then accept them, so th
 from __future__ import annotations
 
 import copy
+import functools
 import json
 import os
 import sys
@@ -18,6 +19,8 @@ from pathlib import Path
 import jsonschema
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from runner.block import registry
 from runner.cli import main
@@ -70,9 +73,14 @@ NOT_YAML = {  # the schema sees parsed data; the editor's YAML parser reports th
 }
 
 
+@functools.lru_cache(maxsize=1)
+def _shared_validator() -> jsonschema.Draft7Validator:
+    return jsonschema.Draft7Validator(diagram_schema(builtin_types()))
+
+
 @pytest.fixture(scope="module")
 def validator() -> jsonschema.Draft7Validator:
-    return jsonschema.Draft7Validator(diagram_schema(builtin_types()))
+    return _shared_validator()
 
 
 def _header(file: Path) -> dict[str, str]:
@@ -230,6 +238,27 @@ def test_edit_fails_in_schema_and_loader(name, base, validator, tmp_path):
     assert err is not None and err.path.startswith(where.split("[")[0].rsplit(".", 1)[0])
 
 
+ACCEPTED = {  # edits the loader accepts through a before-validator: the schema must accept them too
+    "lower-case road class": (["blocks", "iso", "params", "road_class"], "c"),
+    "one bump time": (["blocks", "bumps", "params", "bumps"], 7.0),
+    "sweep of seeds": (["sweep"], {"params": {"sim.seed": [1, 2]}}),
+    "range sweep": (["sweep"], {"mode": "zip", "params": {"bumps.h": {"start": 0.05, "stop": 0.1, "num": 2}}}),
+}
+
+
+@pytest.mark.parametrize("name", list(ACCEPTED))
+def test_edit_passes_schema_and_loader(name, base, validator, tmp_path):
+    path, value = ACCEPTED[name]
+    data = _edit(base, path, value)
+    if path[0] == "blocks" and path[-1] == "road_class":
+        data["blocks"]["iso"]["params"].pop("Gq")  # road_class and Gq are exclusive
+    assert not _paths(validator, data)
+    sub = DIAGRAMS / "subsystems"
+    (tmp_path / "subsystems").mkdir()
+    (tmp_path / "subsystems" / "adaptive_adrc.yaml").write_text((sub / "adaptive_adrc.yaml").read_text())
+    assert _loader_rejects(data, tmp_path) is None
+
+
 BUMPS_VALUES = [  # the shorthand of plain numbers, its mixtures and mistakes
     2.0, 0, [2.0, 4.0], [2.0, {"t1": 6.0, "length": 3.0, "h": 0.05}], [{"t1": 1.0, "duration": 0.2}], [],
     -1.0, [2.0, -4.0], ["2.0x"], [{"length": 3.0}], [{"t1": 1.0, "len": 3.0}], [{"t1": 1.0, "length": -3.0}],
@@ -340,3 +369,53 @@ def test_study_schema(edit, ok):
     v = jsonschema.Draft7Validator(study_schema())
     data = STUDY if edit is None else _edit(STUDY, *edit)
     assert (not list(v.iter_errors(data))) == ok
+
+
+# -- schema and parameter models agree on values drawn at random ---------------------------------
+
+_ANY = st.recursive(
+    st.none() | st.integers(-3000, 3000) | st.floats(-1e6, 1e6, allow_nan=False)
+    | st.text(alphabet="abcxyzABCH+-*", max_size=4),
+    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.sampled_from(["t1", "length", "h", "q"]),
+                                                                 inner, max_size=3),
+    max_leaves=6)
+_LIKELY = (st.sampled_from([0, 1, 2, 0.5, 3.0, 0.01, 0.05, -0.5, "++", "+-", "+-+", "C", "c", "Z", [1.0, 2.0],
+                            [{"t1": 1.0, "length": 2.0}], None])
+           | st.floats(0.0, 100.0) | st.integers(1, 5))
+_VALUES = st.one_of(_LIKELY, _LIKELY, _LIKELY, _ANY)  # mostly plausible values, so both verdicts occur
+# types whose parameter rules a schema can hold in full (no cross-field validators)
+_FUZZED = ["gain", "mux", "step", "sum", "iso8608_road", "accelerometer", "bump_road", "constant",
+           "unit_delay", "zero_order_hold", "integrator", "demux"]
+
+
+def _params_of(type_name: str):
+    names = [*registry()[type_name].Params.model_fields, "Pss"]  # its own parameters and a typo
+    return st.tuples(st.just(type_name), st.dictionaries(st.sampled_from(names), _VALUES, max_size=3))
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(case=st.sampled_from(_FUZZED).flatmap(_params_of))
+def test_random_parameters_agree_with_the_model(case):
+    """No booleans and no numbers written as strings: there the schema is stricter on purpose
+    (see test_known_divergences)."""
+    type_name, params = case
+    data = {"name": "f", "blocks": {"b": {"type": type_name, "params": params}}}
+    by_schema = not list(_shared_validator().iter_errors(data))
+    cls = registry()[type_name]
+    try:
+        cls.Params.model_validate(params)
+        by_model = True
+    except ValueError:  # pydantic's ValidationError
+        by_model = False
+    assert by_schema == by_model, (type_name, params)
+
+
+def test_known_divergences(validator):
+    """The loader (pydantic, lax mode) turns "1.5" and true into numbers; the schema does not,
+    so an editor flags them. (PyYAML also reads an unquoted 1e-3 as a string, which the loader
+    converts; yaml-language-server reads YAML 1.2, where 1e-3 is a number.)"""
+    gain = registry()["gain"].Params
+    for value in ("1.5", True):
+        assert gain.model_validate({"k": value}).k == float(value)
+        data = {"name": "d", "blocks": {"g": {"type": "gain", "params": {"k": value}}}}
+        assert list(validator.iter_errors(data))
