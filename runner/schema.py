@@ -14,6 +14,12 @@ block and port of the diagram, algebraic loops, widths and units of connected po
 subsystems and the overrides into them, the values of a sweep against the swept parameter, and
 cross-field rules of a block's parameters (``lower <= upper``, a proper transfer function). The
 loader (``blockrun validate``) checks all of them.
+
+Where the loader is more lenient the schema is stricter on purpose: pydantic's lax mode reads the
+string ``"1.5"`` and ``true`` as numbers, the schema wants a number; block names and endpoints
+are ASCII letters, digits and ``_`` (the loader also takes other Unicode letters). Values a
+block's before-validator converts are described by its ``json_schema_input_type`` (the bump
+road's plain start times, a lower-case ISO road class).
 """
 
 from __future__ import annotations
