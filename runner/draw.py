@@ -145,6 +145,21 @@ def _positions(system) -> dict[str, int]:
     return pos
 
 
+def _entry_positions(system, pos: dict[str, int]) -> dict[str, int]:
+    """Per top-level subsystem: the first position of a member driven from outside it (where the
+    subsystem's inputs enter the execution order), else of any member."""
+    out: dict[str, int] = {}
+    for c in system.connections:
+        sub = c.dst_block.split(".", 1)[0]
+        if "." in c.dst_block and c.src_block.split(".", 1)[0] != sub:
+            out[sub] = min(out.get(sub, pos[c.dst_block]), pos[c.dst_block])
+    for name in system.blocks:
+        sub = name.split(".", 1)[0]
+        if "." in name and sub not in out:
+            out[sub] = min(pos[n] for n in system.blocks if n.startswith(sub + "."))
+    return out
+
+
 def _collapsed_id(block: str, collapse: bool) -> str:
     return block.split(".", 1)[0] if collapse else block
 
@@ -166,11 +181,11 @@ def picture(system, collapse: bool = False, layers: str = "execution") -> Pictur
     pos = _positions(system)
     exp_in, exp_out = (_exposed_inputs(system), _exposed_outputs(system)) if collapse else ({}, {})
     boxes: dict[str, Box] = {}
+    entry = _entry_positions(system, pos) if collapse else {}
     for name, blk in system.blocks.items():
         bid = _collapsed_id(name, collapse)
         if bid != name:
-            box = boxes.setdefault(bid, Box(bid, "subsystem", [], [], pos[name]))
-            box.position = min(box.position, pos[name])
+            boxes.setdefault(bid, Box(bid, "subsystem", [], [], entry.get(bid, pos[name])))
         else:
             boxes[bid] = Box(bid, blk.type_name, list(blk.input_names()), list(blk.output_names()), pos[name])
     wires: list[Wire] = []

@@ -175,3 +175,30 @@ def test_graph_goes_into_a_recording(fig5, tmp_path):
         if "ViewBlueprint:class_identifier" in rb.schema.names:
             kinds |= {v for row in rb.column("ViewBlueprint:class_identifier").to_pylist() for v in row}
     assert "Graph" in kinds
+
+
+RUNNABLE = [f for f in sorted(DIAGRAMS.rglob("*.yaml")) if "subsystems" not in f.parts]
+
+
+@pytest.mark.parametrize("file", RUNNABLE, ids=lambda p: str(p.relative_to(DIAGRAMS)))
+def test_every_shipped_diagram_draws(file):
+    system = load(file)
+    top = [c for c in system.connections if c.src_block.split(".")[0] != c.dst_block.split(".")[0]
+           or "." not in c.src_block + c.dst_block]  # what stays when subsystems are one box
+    for collapse in (False, True):
+        for layers in ("execution", "flow"):
+            pic = picture(system, collapse=collapse, layers=layers)
+            assert len(pic.wires) == (len(top) if collapse else len(system.connections))
+            for w in pic.wires:  # every wire ends on a port its boxes show
+                assert w.src_port in pic.boxes[w.src].outputs and w.dst_port in pic.boxes[w.dst].inputs
+                assert w.feedback or pic.boxes[w.src].layer < pic.boxes[w.dst].layer
+
+
+@pytest.mark.skipif(not HAS_DOT, reason="Graphviz's dot program is not installed")
+@pytest.mark.parametrize("file", RUNNABLE, ids=lambda p: str(p.relative_to(DIAGRAMS)))
+def test_graphviz_accepts_every_dot(file, tmp_path):
+    import subprocess
+
+    dot = to_dot(picture(load(file)))
+    done = subprocess.run(["dot", "-Tsvg"], input=dot.encode(), capture_output=True, timeout=120, check=False)
+    assert done.returncode == 0 and not done.stderr, done.stderr.decode()
