@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import math
 from types import SimpleNamespace
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from runner import ops
 from runner.block import EVERY_STEP, Block, BlockParams, Port, Signals, param, register
@@ -99,7 +99,8 @@ class Iso8608Road(Block):
         intensity: float = param(0.5, "-", "two-sided PSD of w (0.5 matches ISO; paper preset 1)", ge=0)
         seed: int | None = param(None, "-", "seed of this block's noise stream", ge=0)
 
-        @field_validator("road_class", mode="before")
+        @field_validator("road_class", mode="before", json_schema_input_type=Literal[
+            "A", "B", "C", "D", "E", "F", "G", "H", "a", "b", "c", "d", "e", "f", "g", "h"] | None)
         @classmethod
         def _upper(cls, v):
             return v.upper() if isinstance(v, str) else v
@@ -169,6 +170,9 @@ class Bump(BlockParams):
         return self
 
 
+_T1 = Annotated[float, Field(ge=0)]  # a bump given by its start time alone (s)
+
+
 @register("bump_road")
 class BumpRoad(Block):
     """A train of (1 - cos) bumps, the paper's road shock (paper, section 5.2).
@@ -210,7 +214,8 @@ class BumpRoad(Block):
         length: float = param(5.0, "m", "default bump length", gt=0)
         v: float = param(15.0, "m/s", "vehicle speed", gt=0)
 
-        @field_validator("bumps", mode="before")
+        # the schema (`blockrun schema`) shows the shorthand this validator accepts
+        @field_validator("bumps", mode="before", json_schema_input_type=_T1 | list[_T1 | Bump])
         @classmethod
         def _times(cls, v):
             if isinstance(v, (int, float)):

@@ -21,7 +21,7 @@ from typing import Any
 from . import __version__
 from .errors import BlockrunError, DiagramError
 
-SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers")
+SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "schema", "draw")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -67,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     _common(v)
     b = sub.add_parser("blocks", help="list every block type with ports, units and parameters")
     b.add_argument("--json", action="store_true", help="machine-readable output")
+    b.add_argument("--markdown", action="store_true", help="the block reference (docs/blocks.md)")
     _common(b)
     gr = sub.add_parser("graph", help="print the execution order and the state layout")
     _diagram_args(gr)
@@ -77,6 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="also print the generated step loop (the whole output is then a Python module)",
     )
     sub.add_parser("solvers", help="list the integrators")
+    from . import draw, schema  # editor help and pictures (issue 12)
+
+    schema.add_subcommand(sub)
+    draw.add_subcommand(sub)
     return ap
 
 
@@ -124,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
             "blocks": cmd_blocks,
             "graph": cmd_graph,
             "solvers": cmd_solvers,
+            "schema": _run_schema,
+            "draw": _run_draw,
         }[args.cmd](args)
     except DiagramError as e:
         print(f"error: {e}", file=sys.stderr)
@@ -167,8 +174,25 @@ def cmd_solvers(args) -> int:
     return 0
 
 
+def _run_schema(args) -> int:
+    from .schema import run_subcommand
+
+    return run_subcommand(args)
+
+
+def _run_draw(args) -> int:
+    from .draw import run_subcommand
+
+    return run_subcommand(args)
+
+
 def cmd_blocks(args) -> int:
     from .block import registry
+
+    if args.markdown:
+        from .blockdoc import run_subcommand
+
+        return run_subcommand(args)
 
     desc = [cls.describe() for cls in registry().values()]
     if args.json:
