@@ -243,7 +243,7 @@ def _check_section(system: System, lines) -> None:
             )
 
 
-register_section("metrics", _check_section)
+register_section("metrics", _check_section, MetricsSpec)
 
 
 # ---------------------------------------------------------------------------------------------

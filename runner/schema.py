@@ -203,15 +203,18 @@ def _finite(schema: dict[str, Any]) -> dict[str, Any]:
     return schema
 
 
-def _section(module: str, model: str, prefix: str, definitions: dict[str, Any]) -> dict[str, Any]:
-    """The schema of a section validated by its own module (``metrics:``, ``recording:``)."""
-    import importlib
+def _section(name: str, definitions: dict[str, Any]) -> dict[str, Any]:
+    """The schema of a section validated by its own module (``metrics:``, ``recording:``).
 
-    try:
-        cls = getattr(importlib.import_module(module), model)
-    except (ImportError, AttributeError):  # the module moved: accept any mapping
+    The owners register their models with :func:`runner.diagram.sections.register_section`; a
+    section whose owner declares no model accepts any mapping.
+    """
+    from .diagram.sections import section_models
+
+    cls = section_models().get(name)
+    if cls is None:
         return {"type": "object"}
-    return _model_schema(cls, prefix, definitions)
+    return _model_schema(cls, f"{name}.", definitions)
 
 
 def _nullable(schema: dict[str, Any]) -> dict[str, Any]:
@@ -260,8 +263,8 @@ def diagram_schema(types: dict[str, type] | None = None) -> dict[str, Any]:
                         "additionalProperties": {"type": "string", "pattern": ENDPOINT_PATTERN}}
     props["sweep"] = _nullable(_sweep_schema(definitions))
     props["views"] = _nullable({"type": "array", "items": _model_schema(ViewSpec, "view.", definitions)})
-    props["metrics"] = _nullable(_section("runner.report", "MetricsSpec", "metrics.", definitions))
-    props["recording"] = _nullable(_section("runner.recording", "RecordingConfig", "recording.", definitions))
+    props["metrics"] = _nullable(_section("metrics", definitions))
+    props["recording"] = _nullable(_section("recording", definitions))
     props["log"]["description"] = "block.port globs of the signals to record, e.g. [car.*, ctrl.alpha]"
     for key in ("name", "description"):
         props[key]["type"] = "string"

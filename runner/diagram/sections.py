@@ -12,19 +12,29 @@ from typing import Callable
 
 from .source import YamlLines
 
-__all__ = ["register_section", "check_sections"]
+__all__ = ["register_section", "check_sections", "section_models"]
 
 SectionCheck = Callable[..., None]  # (system, lines) -> None; raises DiagramError
 _CHECKS: dict[str, SectionCheck] = {}
+_MODELS: dict[str, type] = {}
 _loaded = False
 
 
-def register_section(name: str, check: SectionCheck) -> None:
+def register_section(name: str, check: SectionCheck, model: type | None = None) -> None:
     """Register ``check(system, lines)`` to validate section ``name``; it raises DiagramError on problems.
 
-    ``lines.line(("recording", "rate_hz"))`` gives the line number of a YAML path.
+    ``lines.line(("recording", "rate_hz"))`` gives the line number of a YAML path. ``model``, the
+    section's pydantic model, lets ``blockrun schema`` describe the section to editors.
     """
     _CHECKS[name] = check
+    if model is not None:
+        _MODELS[name] = model
+
+
+def section_models() -> dict[str, type]:
+    """The pydantic model of every registered section that declares one (for the JSON Schema)."""
+    _load_owners()
+    return dict(_MODELS)
 
 
 def _load_owners() -> None:

@@ -119,7 +119,7 @@ def _check_section(system: System, lines) -> None:
             )
 
 
-register_section("recording", _check_section)
+register_section("recording", _check_section, RecordingConfig)
 
 
 # ---------------------------------------------------------------------------------------------
