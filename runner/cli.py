@@ -21,7 +21,7 @@ from typing import Any
 from . import __version__
 from .errors import BlockrunError, DiagramError
 
-SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "schema", "draw")
+SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "schema", "draw", "study")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -82,6 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     schema.add_subcommand(sub)
     draw.add_subcommand(sub)
+    from .study.cli import add_subcommand as add_study
+
+    add_study(sub)
     return ap
 
 
@@ -123,6 +126,10 @@ def main(argv: list[str] | None = None) -> int:
                 file="<command line>",
                 suggestion="check --blocks and that the module is on PYTHONPATH",
             ) from None
+        if args.cmd == "study":
+            from .study.cli import run_subcommand as run_study
+
+            return run_study(args)
         return {
             "run": cmd_run,
             "validate": cmd_validate,
