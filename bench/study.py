@@ -59,8 +59,10 @@ def batch_costs(study: Path, sizes: list[int], t_end: float) -> None:
         task = plan.tasks[0]
         r = run_chunk(task)
         steps = round(plan.sim["t_end"] / plan.sim["dt"])
-        print(f"  one batch of {n:3d} seeds: {r['wall']:6.2f} s, {1e6 * r['wall'] / steps:7.0f} us/step, "
-              f"{1e6 * r['wall'] / steps / n:6.1f} us per step and scenario")
+        print(
+            f"  one batch of {n:3d} seeds: {r['wall']:6.2f} s, {1e6 * r['wall'] / steps:7.0f} us/step, "
+            f"{1e6 * r['wall'] / steps / n:6.1f} us per step and scenario"
+        )
 
 
 def main() -> None:
@@ -79,18 +81,30 @@ def main() -> None:
         if args.sizes:
             batch_costs(study, [int(s) for s in args.sizes.split(",")], args.t_end)
         t0 = time.perf_counter()
-        out = run_study(study, Path(tmp) / "out", seeds=args.seeds, workers=args.workers,
-                        scheduler=args.scheduler, chunk=args.chunk, t_end=args.t_end, plots=False)
+        out = run_study(
+            study,
+            Path(tmp) / "out",
+            seeds=args.seeds,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            chunk=args.chunk,
+            t_end=args.t_end,
+            plots=False,
+        )
         wall = time.perf_counter() - t0
         data = out["data"]
         n_runs = len(data["seeds"]) * len(data["variants"])
         steps = round(data["sim"]["t_end"] / data["sim"]["dt"])
         per = wall / (n_runs * steps)
         where = args.scheduler or f"{args.workers} worker process(es)"
-        print(f"study {data['study']}: {len(data['variants'])} variants x {len(data['seeds'])} seeds = {n_runs} runs "
-              f"of {steps} steps, chunks of {args.chunk}, {where}: {wall:.1f} s wall")
+        print(
+            f"study {data['study']}: {len(data['variants'])} variants x {len(data['seeds'])} seeds = {n_runs} runs "
+            f"of {steps} steps, chunks of {args.chunk}, {where}: {wall:.1f} s wall"
+        )
         print(f"  {1e6 * per:.1f} us per step and run (wall, all workers together)")
-        print(f"  at that rate 600 runs x 100 000 steps (the issue's target) take {600 * 100_000 * per / 60:.1f} min")
+        print(
+            f"  at that rate 600 runs x 100 000 steps (the issue's target) take {600 * 100_000 * per / 60:.1f} min"
+        )
 
 
 if __name__ == "__main__":

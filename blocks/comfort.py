@@ -36,9 +36,17 @@ SQRT1_2 = 1.0 / math.sqrt(2.0)
 
 # ISO 2631-1:1997 Table A.2 / ISO 8041-1:2017 Table 3, weighting Wk (Hz and -).
 WK_PARAMETERS: dict[str, float] = {
-    "f1": 0.4, "Q1": SQRT1_2, "f2": 100.0, "Q2": SQRT1_2,
-    "f3": 12.5, "f4": 12.5, "Q4": 0.63,
-    "f5": 2.37, "Q5": 0.91, "f6": 3.35, "Q6": 0.91,
+    "f1": 0.4,
+    "Q1": SQRT1_2,
+    "f2": 100.0,
+    "Q2": SQRT1_2,
+    "f3": 12.5,
+    "f4": 12.5,
+    "Q4": 0.63,
+    "f5": 2.37,
+    "Q5": 0.91,
+    "f6": 3.35,
+    "Q6": 0.91,
     "K": 1.0,
 }
 
@@ -94,7 +102,11 @@ def wk_weighting(f, **over: float) -> np.ndarray:
         hh = np.where(p == 0, 0.0, 1.0 / (1.0 + w1 / (v["Q1"] * p) + (w1 / p) ** 2))
     hl = 1.0 / (1.0 + p / (v["Q2"] * w2) + (p / w2) ** 2)
     ht = (1.0 + p / w3) / (1.0 + p / (v["Q4"] * w4) + (p / w4) ** 2)
-    hs = (1.0 + p / (v["Q5"] * w5) + (p / w5) ** 2) / (1.0 + p / (v["Q6"] * w6) + (p / w6) ** 2) * (w5 / w6) ** 2
+    hs = (
+        (1.0 + p / (v["Q5"] * w5) + (p / w5) ** 2)
+        / (1.0 + p / (v["Q6"] * w6) + (p / w6) ** 2)
+        * (w5 / w6) ** 2
+    )
     return v["K"] * hh * hl * ht * hs
 
 
@@ -169,7 +181,7 @@ def apply_wk(a, dt: float, **over: float) -> np.ndarray:
     M = np.zeros((n + 2, n + 2))
     M[:n, :n], M[:n, n], M[n, n + 1] = A, B[:, 0], 1.0 / dt
     E = expm(M * dt)
-    phi, g0, g1 = E[:n, :n], E[:n, n:n + 1], E[:n, n + 1:n + 2]
+    phi, g0, g1 = E[:n, :n], E[:n, n : n + 1], E[:n, n + 1 : n + 2]
     u = a.reshape(a.shape[0], -1)
     du = np.diff(u, axis=0)
     x = np.zeros((n, u.shape[1]))
@@ -278,9 +290,11 @@ class WkFilter(Block):
         a_nz, b_nz, c_nz = _pattern()
         if np.any(D != 0.0):  # pragma: no cover - the Wk cascade is strictly proper
             raise ValueError("wk_filter: the realisation has a direct term")
-        return {"a": tuple(float(A[i, j]) for i, j in a_nz),
-                "b": tuple(float(B[i, 0]) for i in b_nz),
-                "c": tuple(float(C[0, j]) for j in c_nz)}
+        return {
+            "a": tuple(float(A[i, j]) for i, j in a_nz),
+            "b": tuple(float(B[i, 0]) for i in b_nz),
+            "c": tuple(float(C[0, j]) for j in c_nz),
+        }
 
     @staticmethod
     def _coef(v):

@@ -131,10 +131,14 @@ def quarter_car_ss(car=None):
     """
     c = _car(car)
     ms, mus, Ks, Cs, Kus = c.ms, c.mus, c.Ks, c.Cs, c.Kus
-    A = np.array([[0.0, 1.0, 0.0, 0.0],
-                  [-Ks / ms, -Cs / ms, Ks / ms, Cs / ms],
-                  [0.0, 0.0, 0.0, 1.0],
-                  [Ks / mus, Cs / mus, -(Ks + Kus) / mus, -Cs / mus]])
+    A = np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-Ks / ms, -Cs / ms, Ks / ms, Cs / ms],
+            [0.0, 0.0, 0.0, 1.0],
+            [Ks / mus, Cs / mus, -(Ks + Kus) / mus, -Cs / mus],
+        ]
+    )
     B = np.array([[0.0, 0.0], [0.0, 1.0 / ms], [0.0, 0.0], [Kus / mus, -1.0 / mus]])
     C = np.vstack([A[1], [1.0, 0.0, -1.0, 0.0], [0.0, 0.0, Kus, 0.0], [1.0, 0.0, 0.0, 0.0]])
     D = np.array([B[1], [0.0, 0.0], [-Kus, 0.0], [0.0, 0.0]])
@@ -235,8 +239,11 @@ def lqr_gain(w_defl: float, w_tyre: float = 0.0, r_force: float = 0.0, car=None,
 
 def weighted_cost(rms: dict[str, float], w_defl: float, w_tyre: float, passive: dict[str, float]) -> float:
     """J of a set of RMS values (no force penalty), relative to ``passive`` (whose J = 1 + w's)."""
-    return (rms["rms_acc"] ** 2 / passive["rms_acc"] ** 2 + w_defl * rms["rms_defl"] ** 2 / passive["rms_defl"] ** 2
-            + w_tyre * rms["rms_tyre"] ** 2 / passive["rms_tyre"] ** 2)
+    return (
+        rms["rms_acc"] ** 2 / passive["rms_acc"] ** 2
+        + w_defl * rms["rms_defl"] ** 2 / passive["rms_defl"] ** 2
+        + w_tyre * rms["rms_tyre"] ** 2 / passive["rms_tyre"] ** 2
+    )
 
 
 def hrovat_front(w_defl=None, w_tyre: float = 0.0, car=None, road=None) -> dict[str, np.ndarray]:
@@ -263,11 +270,27 @@ def hrovat_front(w_defl=None, w_tyre: float = 0.0, car=None, road=None) -> dict[
     for wd in w:
         K, _, cost = lqr_gain(float(wd), w_tyre, 0.0, car, rf)
         rms = closed_loop_rms(K, car, rf)
-        rows.append((rms["rms_acc"], rms["rms_defl"], rms["rms_tyre"], rms["rms_acc_wk"], cost,
-                     weighted_cost(passive, float(wd), w_tyre, passive)))
+        rows.append(
+            (
+                rms["rms_acc"],
+                rms["rms_defl"],
+                rms["rms_tyre"],
+                rms["rms_acc_wk"],
+                cost,
+                weighted_cost(passive, float(wd), w_tyre, passive),
+            )
+        )
     arr = np.array(rows)
-    return {"w_defl": w, "rms_acc": arr[:, 0], "rms_defl": arr[:, 1], "rms_tyre": arr[:, 2],
-            "rms_acc_wk": arr[:, 3], "cost": arr[:, 4], "passive_cost": arr[:, 5], "passive": passive}
+    return {
+        "w_defl": w,
+        "rms_acc": arr[:, 0],
+        "rms_defl": arr[:, 1],
+        "rms_tyre": arr[:, 2],
+        "rms_acc_wk": arr[:, 3],
+        "cost": arr[:, 4],
+        "passive_cost": arr[:, 5],
+        "passive": passive,
+    }
 
 
 def closed_loop_ss(K, car=None):
@@ -332,8 +355,13 @@ def wk_augmented_plant(car=None, road=None):
     A_big = np.block([[A, np.zeros((n, m))], [Bw @ Cz[0:1], Aw]])
     B_big = np.vstack([Bu, Bw @ Dz[0:1]])
     G_big = np.vstack([G, np.zeros((m, 1))])
-    C_big = np.vstack([np.hstack([np.zeros((1, n)), Cw]), np.hstack([Cz[1:3], np.zeros((2, m))]),
-                       np.hstack([Cz[0:1], np.zeros((1, m))])])
+    C_big = np.vstack(
+        [
+            np.hstack([np.zeros((1, n)), Cw]),
+            np.hstack([Cz[1:3], np.zeros((2, m))]),
+            np.hstack([Cz[0:1], np.zeros((1, m))]),
+        ]
+    )
     return A_big, B_big, G_big, C_big, Dz[0:1]
 
 
@@ -358,8 +386,16 @@ def lqr_wk(w_defl: float, w_tyre: float = 0.0, r_force: float = 1e-4, car=None, 
     K = np.linalg.solve(R, B.T @ P)
     C_cl = np.vstack([C[:3], C[3:4] - d_acc @ K, -K])  # ..., zs'' (reads u), u itself
     rms = stationary_rms(A - B @ K, G, C_cl)
-    out = {"rms_acc_wk": float(rms[0]), "rms_defl": float(rms[1]), "rms_tyre": float(rms[2]),
-           "rms_acc": float(rms[3]), "rms_force": float(rms[4])}
-    cost = (out["rms_acc_wk"] ** 2 / p["rms_acc_wk"] ** 2 + w_defl * out["rms_defl"] ** 2 / p["rms_defl"] ** 2
-            + w_tyre * out["rms_tyre"] ** 2 / p["rms_tyre"] ** 2)
+    out = {
+        "rms_acc_wk": float(rms[0]),
+        "rms_defl": float(rms[1]),
+        "rms_tyre": float(rms[2]),
+        "rms_acc": float(rms[3]),
+        "rms_force": float(rms[4]),
+    }
+    cost = (
+        out["rms_acc_wk"] ** 2 / p["rms_acc_wk"] ** 2
+        + w_defl * out["rms_defl"] ** 2 / p["rms_defl"] ** 2
+        + w_tyre * out["rms_tyre"] ** 2 / p["rms_tyre"] ** 2
+    )
     return K, cost, out, (A, B, Q, R, P, G)

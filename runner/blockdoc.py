@@ -39,11 +39,11 @@ def docstring_parts(doc: str) -> tuple[str, str, dict[str, str]]:
     """(summary line, description before the first section, {section title: body})."""
     doc = inspect.cleandoc(doc or "")
     matches = list(_SECTION.finditer(doc))
-    head = doc[:matches[0].start()] if matches else doc
+    head = doc[: matches[0].start()] if matches else doc
     sections = {}
     for i, m in enumerate(matches):
         end = matches[i + 1].start() if i + 1 < len(matches) else len(doc)
-        sections[m.group(1).strip()] = doc[m.end():end].strip("\n")
+        sections[m.group(1).strip()] = doc[m.end() : end].strip("\n")
     summary, _, rest = head.strip().partition("\n")
     return summary.strip(), rest.strip("\n"), sections
 
@@ -56,7 +56,7 @@ def _code_blocks(text: str) -> list[str]:
         if line.strip() == ".. code-block:: yaml":
             indent = len(line) - len(line.lstrip())
             body = []
-            for nxt in lines[i + 1:]:
+            for nxt in lines[i + 1 :]:
                 if nxt.strip() and len(nxt) - len(nxt.lstrip()) <= indent:
                     break
                 body.append(nxt)
@@ -85,7 +85,9 @@ def example_yaml(cls) -> str:
     if found:
         return found[0]
     desc = cls.describe()
-    params = {p["name"]: p["default"] for p in desc["params"] if not p["required"] and p["default"] is not None}
+    params = {
+        p["name"]: p["default"] for p in desc["params"] if not p["required"] and p["default"] is not None
+    }
     spec: dict[str, Any] = {"type": desc["type"]}
     if params:
         spec["params"] = params
@@ -146,21 +148,32 @@ def block_section(name: str, cls) -> str:
     ports = _ports(cls)
     if ports:
         out += ["| port | direction | unit | width | description |", "|---|---|---|---|---|"]
-        out += [f"| `{q.name}` | {d} | {q.unit or 'any'} | {q.width} | {_cell(q.description)} |" for d, q in ports]
+        out += [
+            f"| `{q.name}` | {d} | {q.unit or 'any'} | {q.width} | {_cell(q.description)} |" for d, q in ports
+        ]
         out.append("")
     states = [f"`{s}`" for s in desc["states"]] + [f"`{s}` (discrete)" for s in desc["discrete_states"]]
     if states:
         out += [f"States: {', '.join(states)}.", ""]
     if desc["noise"]:
-        out += [f"Noise: {', '.join(desc['noise'])} (one standard normal per step, from the block's own stream).", ""]
+        out += [
+            f"Noise: {', '.join(desc['noise'])} (one standard normal per step, from the block's own stream).",
+            "",
+        ]
     if desc["params"]:
         out += ["| parameter | type | unit | range | default | description |", "|---|---|---|---|---|---|"]
         fields = cls.Params.model_fields
         for p in desc["params"]:
             f = fields[p["name"]]
-            default = "required" if p["required"] else f"`{_cell(_default_text(f.get_default(call_default_factory=True)))}`"
-            out.append(f"| `{p['name']}` | {_type_text(f.annotation)} | {p['unit']} | {_range(p.get('constraints', {}))} "
-                       f"| {default} | {_cell(p['description'])} |")
+            default = (
+                "required"
+                if p["required"]
+                else f"`{_cell(_default_text(f.get_default(call_default_factory=True)))}`"
+            )
+            out.append(
+                f"| `{p['name']}` | {_type_text(f.annotation)} | {p['unit']} | {_range(p.get('constraints', {}))} "
+                f"| {default} | {_cell(p['description'])} |"
+            )
         out.append("")
     else:
         out += ["No parameters.", ""]
@@ -171,12 +184,19 @@ def block_section(name: str, cls) -> str:
 def reference_markdown() -> str:
     """The whole block reference (the registered types, sorted by name)."""
     types = registry()
-    head = ["# Block reference", "",
-            ("Generated from the block registry by `blockrun blocks --markdown` (do not edit; "
-             "`tests/test_blockdoc.py` checks that it is current). Units are SI; `-` is "
-             "dimensionless, `any` accepts any signal. A block is declared in a diagram as "
-             "`name: {type: TYPE, params: {...}}`."), "",
-            " ".join(f"[`{n}`](#{n})" for n in types), ""]
+    head = [
+        "# Block reference",
+        "",
+        (
+            "Generated from the block registry by `blockrun blocks --markdown` (do not edit; "
+            "`tests/test_blockdoc.py` checks that it is current). Units are SI; `-` is "
+            "dimensionless, `any` accepts any signal. A block is declared in a diagram as "
+            "`name: {type: TYPE, params: {...}}`."
+        ),
+        "",
+        " ".join(f"[`{n}`](#{n})" for n in types),
+        "",
+    ]
     return "\n".join(head + [block_section(n, c) for n, c in types.items()]).rstrip("\n") + "\n"
 
 

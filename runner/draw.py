@@ -292,18 +292,25 @@ def _port_table(ports: list[str], prefix: str) -> str:
 def _html_label(box: Box) -> str:
     """An HTML-like label: input cells on the left, name and type, output cells on the right."""
     title = f'<td cellpadding="4"><b>{_h(box.name)}</b><br/><i>{_h(box.type)}</i></td>'
-    cells = (_port_table(box.inputs, "i_") if box.inputs else "") + title + (
-        _port_table(box.outputs, "o_") if box.outputs else "")
-    return (f'<<table border="1" cellborder="0" cellspacing="0" cellpadding="0" bgcolor="#f4f6fa">'
-            f"<tr>{cells}</tr></table>>")
+    cells = (
+        (_port_table(box.inputs, "i_") if box.inputs else "")
+        + title
+        + (_port_table(box.outputs, "o_") if box.outputs else "")
+    )
+    return (
+        f'<<table border="1" cellborder="0" cellspacing="0" cellpadding="0" bgcolor="#f4f6fa">'
+        f"<tr>{cells}</tr></table>>"
+    )
 
 
 def to_dot(pic: Picture) -> str:
     """Graphviz DOT text: boxes with port cells (HTML-like labels), subsystems as clusters, rankdir LR."""
-    lines = [f"digraph {_q(pic.name)} {{",
-             "  rankdir=LR; newrank=true; nodesep=0.25; ranksep=0.6;",
-             '  node [shape=plain, fontname="Helvetica", fontsize=10];',
-             '  edge [fontname="Helvetica", fontsize=8, arrowsize=0.6];']
+    lines = [
+        f"digraph {_q(pic.name)} {{",
+        "  rankdir=LR; newrank=true; nodesep=0.25; ranksep=0.6;",
+        '  node [shape=plain, fontname="Helvetica", fontsize=10];',
+        '  edge [fontname="Helvetica", fontsize=8, arrowsize=0.6];',
+    ]
     tree: dict[str, list[str]] = {}
     for bid, box in pic.boxes.items():
         tree.setdefault(box.group if box.group in pic.groups else "", []).append(bid)
@@ -313,7 +320,9 @@ def to_dot(pic: Picture) -> str:
             lines.append(f"{indent}{_q(bid)} [label={_html_label(pic.boxes[bid])}];")
         for sub in [g for g in pic.groups if g.rpartition(".")[0] == group and g != group]:
             lines.append(f"{indent}subgraph {_q('cluster_' + sub)} {{")
-            lines.append(f'{indent}  label={_q(pic.groups[sub])}; style=rounded; color="#7a8699"; fontsize=10;')
+            lines.append(
+                f'{indent}  label={_q(pic.groups[sub])}; style=rounded; color="#7a8699"; fontsize=10;'
+            )
             emit(sub, indent + "  ")
             lines.append(f"{indent}}}")
 
@@ -322,7 +331,9 @@ def to_dot(pic: Picture) -> str:
         attrs = f"label={_q(w.src_port)}"
         if w.feedback:
             attrs += ', constraint=false, style=dashed, color="#3b6db3"'
-        lines.append(f"  {_q(w.src)}:{_q('o_' + w.src_port)}:e -> {_q(w.dst)}:{_q('i_' + w.dst_port)}:w [{attrs}];")
+        lines.append(
+            f"  {_q(w.src)}:{_q('o_' + w.src_port)}:e -> {_q(w.dst)}:{_q('i_' + w.dst_port)}:w [{attrs}];"
+        )
     lines.append("}")
     return "\n".join(lines) + "\n"
 
@@ -424,7 +435,9 @@ def _draw_matplotlib(pic: Picture, path: Path, fmt: str) -> None:
     n_back = sum(w.feedback for w in pic.wires)
     fig, ax = plt.subplots(figsize=(max(6.0, xmax * 1.1), max(3.0, (ymax + 0.3 * n_back) * 0.9)))
     for g, label in pic.groups.items():
-        members = [rects[b] for b, box in pic.boxes.items() if box.group == g or box.group.startswith(g + ".")]
+        members = [
+            rects[b] for b, box in pic.boxes.items() if box.group == g or box.group.startswith(g + ".")
+        ]
         if members:
             x0 = min(r[0] for r in members) - 0.2
             y0 = min(r[1] for r in members) - 0.25
@@ -434,14 +447,22 @@ def _draw_matplotlib(pic: Picture, path: Path, fmt: str) -> None:
             ax.text(x0 + 0.05, y0 + 0.05, label, fontsize=6, va="top", color="#4a5568")
     for bid, (x, y, w, h) in rects.items():
         box = pic.boxes[bid]
-        ax.add_patch(FancyBboxPatch((x, y), w, h, boxstyle="round,pad=0.02", fc="#f4f6fa", ec="#2d3748", lw=0.8))
+        ax.add_patch(
+            FancyBboxPatch((x, y), w, h, boxstyle="round,pad=0.02", fc="#f4f6fa", ec="#2d3748", lw=0.8)
+        )
         ax.text(x + w / 2, y + 0.14, box.name, ha="center", va="center", fontsize=7, weight="bold")
         ax.text(x + w / 2, y + 0.32, box.type, ha="center", va="center", fontsize=5.5, style="italic")
         for side, ports in (("in", box.inputs), ("out", box.outputs)):
             for p in ports:
                 px, py = _port_xy((x, y, w, h), ports, p, side)
-                ax.text(px + (0.05 if side == "in" else -0.05), py, p, fontsize=5,
-                        ha="left" if side == "in" else "right", va="center")
+                ax.text(
+                    px + (0.05 if side == "in" else -0.05),
+                    py,
+                    p,
+                    fontsize=5,
+                    ha="left" if side == "in" else "right",
+                    va="center",
+                )
     _draw_wires(ax, pic, rects, ymax)
     ax.set_xlim(-0.4, xmax + 0.4)
     ax.set_ylim(ymax + 0.35 * (n_back + 1), -0.5)
@@ -461,16 +482,36 @@ def _draw_wires(ax, pic: Picture, rects, ymax: float) -> None:
         if w.feedback:  # out to the right, down below everything, back left, up into the input
             lane += 1
             yl = ymax + 0.3 * lane
-            xs = [x1, x1 + 0.15 + 0.03 * lane, x1 + 0.15 + 0.03 * lane, x2 - 0.15 - 0.03 * lane,
-                  x2 - 0.15 - 0.03 * lane, x2]
+            xs = [
+                x1,
+                x1 + 0.15 + 0.03 * lane,
+                x1 + 0.15 + 0.03 * lane,
+                x2 - 0.15 - 0.03 * lane,
+                x2 - 0.15 - 0.03 * lane,
+                x2,
+            ]
             ys = [y1, y1, yl, yl, y2, y2]
             ax.plot(xs[:-1], ys[:-1], color="#3b6db3", lw=0.6, ls="--")
-            ax.annotate("", xy=(x2, y2), xytext=(xs[-2], ys[-2]),
-                        arrowprops={"arrowstyle": "-|>", "color": "#3b6db3", "lw": 0.6, "mutation_scale": 6})
+            ax.annotate(
+                "",
+                xy=(x2, y2),
+                xytext=(xs[-2], ys[-2]),
+                arrowprops={"arrowstyle": "-|>", "color": "#3b6db3", "lw": 0.6, "mutation_scale": 6},
+            )
         else:
-            ax.annotate("", xy=(x2, y2), xytext=(x1, y1),
-                        arrowprops={"arrowstyle": "-|>", "color": "#2d3748", "lw": 0.6, "mutation_scale": 6,
-                                    "shrinkA": 0, "shrinkB": 0})
+            ax.annotate(
+                "",
+                xy=(x2, y2),
+                xytext=(x1, y1),
+                arrowprops={
+                    "arrowstyle": "-|>",
+                    "color": "#2d3748",
+                    "lw": 0.6,
+                    "mutation_scale": 6,
+                    "shrinkA": 0,
+                    "shrinkB": 0,
+                },
+            )
         ax.text(x1 + 0.04, y1 - 0.05, w.src_port, fontsize=4.5, color="#555555", ha="left", va="bottom")
 
 
@@ -482,7 +523,7 @@ def _draw_wires(ax, pic: Picture, rects, ymax: float) -> None:
 def _stamp_svg(svg: str, digest: str) -> str:
     comment = f"<!-- {HASH_MARK}{digest} (blockrun draw) -->\n"
     m = re.search(r"<svg\b", svg)
-    return svg[:m.start()] + comment + svg[m.start():] if m else comment + svg
+    return svg[: m.start()] + comment + svg[m.start() :] if m else comment + svg
 
 
 def render(pic: Picture, path: str | Path, engine: str = "auto") -> str:
@@ -507,8 +548,9 @@ def render(pic: Picture, path: str | Path, engine: str = "auto") -> str:
     use_dot = engine == "graphviz" or (engine == "auto" and shutil.which("dot"))
     note = ""
     if use_dot:
-        done = subprocess.run(["dot", f"-T{fmt}"], input=dot_text.encode("utf-8"), capture_output=True,
-                              timeout=120, check=False)
+        done = subprocess.run(
+            ["dot", f"-T{fmt}"], input=dot_text.encode("utf-8"), capture_output=True, timeout=120, check=False
+        )
         if done.returncode == 0:
             out = done.stdout
             if fmt == "svg":
@@ -540,7 +582,9 @@ def graph_archetypes(system, collapse: bool = False) -> tuple[Any, Any]:
     rects = layout(pic)
     ids = list(pic.boxes)
     scale = 100.0
-    positions = [((rects[b][0] + rects[b][2] / 2) * scale, (rects[b][1] + rects[b][3] / 2) * scale) for b in ids]
+    positions = [
+        ((rects[b][0] + rects[b][2] / 2) * scale, (rects[b][1] + rects[b][3] / 2) * scale) for b in ids
+    ]
     labels = [f"{pic.boxes[b].name} ({pic.boxes[b].type})" for b in ids]
     nodes = rr.GraphNodes(node_ids=ids, labels=labels, positions=positions, show_labels=True)
     pairs = list(dict.fromkeys((w.src, w.dst) for w in pic.wires))
@@ -570,15 +614,29 @@ def add_subcommand(subparsers) -> argparse.ArgumentParser:
     """Register ``blockrun draw`` on an argparse subparsers object."""
     p = subparsers.add_parser("draw", help="draw a diagram (SVG, PNG, DOT or Mermaid)")
     p.add_argument("diagram", help="the diagram YAML file")
-    p.add_argument("-o", "--output", metavar="FILE",
-                   help="FILE.svg, .png, .dot or .mmd (default: print the DOT text)")
+    p.add_argument(
+        "-o", "--output", metavar="FILE", help="FILE.svg, .png, .dot or .mmd (default: print the DOT text)"
+    )
     p.add_argument("--collapse", action="store_true", help="draw each subsystem as one box")
-    p.add_argument("--layers", choices=("execution", "flow"), default="execution",
-                   help="columns from the execution order (default) or from the signal flow")
-    p.add_argument("--engine", choices=("auto", "graphviz", "matplotlib"), default="auto",
-                   help="SVG/PNG renderer (auto: Graphviz's dot if installed, else matplotlib)")
-    p.add_argument("--blocks", action="append", default=[], metavar="MODULE",
-                   help="import block types from this Python module (repeatable)")
+    p.add_argument(
+        "--layers",
+        choices=("execution", "flow"),
+        default="execution",
+        help="columns from the execution order (default) or from the signal flow",
+    )
+    p.add_argument(
+        "--engine",
+        choices=("auto", "graphviz", "matplotlib"),
+        default="auto",
+        help="SVG/PNG renderer (auto: Graphviz's dot if installed, else matplotlib)",
+    )
+    p.add_argument(
+        "--blocks",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import block types from this Python module (repeatable)",
+    )
     return p
 
 
@@ -593,12 +651,18 @@ def run_subcommand(args) -> int:
         return 0
     suffix = Path(args.output).suffix.lower()
     if suffix not in (".svg", ".png", ".dot", ".gv", ".mmd"):
-        print(f"error: {args.output}: cannot draw to {suffix or 'a file without suffix'}; "
-              "use .svg, .png, .dot or .mmd", file=sys.stderr)
+        print(
+            f"error: {args.output}: cannot draw to {suffix or 'a file without suffix'}; "
+            "use .svg, .png, .dot or .mmd",
+            file=sys.stderr,
+        )
         return 2
     if args.engine == "graphviz" and not shutil.which("dot"):
-        print("error: --engine graphviz: Graphviz's dot program is not installed; "
-              "install graphviz or use --engine matplotlib", file=sys.stderr)
+        print(
+            "error: --engine graphviz: Graphviz's dot program is not installed; "
+            "install graphviz or use --engine matplotlib",
+            file=sys.stderr,
+        )
         return 2
     try:
         engine = render(pic, args.output, engine=args.engine)

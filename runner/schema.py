@@ -91,8 +91,12 @@ def _model_schema(model, prefix: str, definitions: dict[str, Any]) -> dict[str, 
 
 def _range_text(prop: dict[str, Any]) -> str:
     words = []
-    for key, sym in (("exclusiveMinimum", ">"), ("minimum", ">="), ("exclusiveMaximum", "<"),
-                     ("maximum", "<=")):
+    for key, sym in (
+        ("exclusiveMinimum", ">"),
+        ("minimum", ">="),
+        ("exclusiveMaximum", "<"),
+        ("maximum", "<="),
+    ):
         for member in [prop, *prop.get("anyOf", [])]:
             if key in member and member[key] != FLOAT_MAX:
                 words.append(f"{sym} {member[key]:g}")
@@ -124,7 +128,9 @@ def _describe_params(schema: dict[str, Any]) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 
 
-def _block_types(definitions: dict[str, Any], types: dict[str, type]) -> tuple[list[str], list[dict[str, Any]]]:
+def _block_types(
+    definitions: dict[str, Any], types: dict[str, type]
+) -> tuple[list[str], list[dict[str, Any]]]:
     """(type names, one if/then rule per type giving its params schema)."""
     names, rules = [], []
     for type_name, cls in sorted(types.items()):
@@ -134,15 +140,32 @@ def _block_types(definitions: dict[str, Any], types: dict[str, type]) -> tuple[l
         params["description"] = f"parameters of {type_name}" + (f": {doc[0]}" if doc else "")
         definitions[key] = params
         names.append(type_name)
-        rules.append({"if": {"properties": {"type": {"const": type_name}}, "required": ["type"]},
-                      "then": {"properties": {"params": {"$ref": f"#/definitions/{key}"},
-                                              "file": {"not": {}, "description": "only subsystems have a file"}}}})
-    rules.append({
-        "if": {"properties": {"type": {"const": "subsystem"}}, "required": ["type"]},
-        "then": {"required": ["file"], "properties": {"params": {
-            "type": "object", "description": "overrides of the subsystem's parameters: block.param: value",
-            "propertyNames": {"type": "string", "pattern": DOTTED_PATTERN}}}},
-    })
+        rules.append(
+            {
+                "if": {"properties": {"type": {"const": type_name}}, "required": ["type"]},
+                "then": {
+                    "properties": {
+                        "params": {"$ref": f"#/definitions/{key}"},
+                        "file": {"not": {}, "description": "only subsystems have a file"},
+                    }
+                },
+            }
+        )
+    rules.append(
+        {
+            "if": {"properties": {"type": {"const": "subsystem"}}, "required": ["type"]},
+            "then": {
+                "required": ["file"],
+                "properties": {
+                    "params": {
+                        "type": "object",
+                        "description": "overrides of the subsystem's parameters: block.param: value",
+                        "propertyNames": {"type": "string", "pattern": DOTTED_PATTERN},
+                    }
+                },
+            },
+        }
+    )
     return names, rules
 
 
@@ -151,9 +174,12 @@ def _block_schema(definitions: dict[str, Any], types: dict[str, type]) -> dict[s
     return {
         "type": "object",
         "description": "a block: {type: <block type>, params: {...}}, or a subsystem: "
-                       "{type: subsystem, file: <path relative to this file>, params: {block.param: value}}",
+        "{type: subsystem, file: <path relative to this file>, params: {block.param: value}}",
         "properties": {
-            "type": {"enum": names + ["subsystem"], "description": "a block type (`blockrun blocks`) or subsystem"},
+            "type": {
+                "enum": names + ["subsystem"],
+                "description": "a block type (`blockrun blocks`) or subsystem",
+            },
             "params": {"type": "object", "description": "parameters (`blockrun blocks` lists them)"},
             "file": {"type": "string", "description": "subsystems only: the YAML file, relative to this one"},
         },
@@ -168,8 +194,10 @@ def _connection_schema() -> dict[str, Any]:
     return {
         "type": "object",
         "description": ConnectionSpec.__doc__ or "a signal: from an output to an input",
-        "properties": {"from": {**endpoint, "description": "an output, block.port (e.g. car.zs)"},
-                       "to": {**endpoint, "description": "an input, block.port (e.g. kf.m3)"}},
+        "properties": {
+            "from": {**endpoint, "description": "an output, block.port (e.g. car.zs)"},
+            "to": {**endpoint, "description": "an input, block.port (e.g. kf.m3)"},
+        },
         "required": ["from", "to"],
         "additionalProperties": False,
     }
@@ -181,15 +209,23 @@ def _sweep_schema(definitions: dict[str, Any]) -> dict[str, Any]:
     for member in values.get("anyOf", []):
         if member.get("type") == "array":
             member["minItems"] = 1
-    schema["properties"]["params"].update({
-        "minProperties": 1,
-        "propertyNames": {"type": "string", "pattern": DOTTED_PATTERN},
-        "patternProperties": {r"^sim\.seed$": {
-            "type": "array", "minItems": 1, "items": {"type": "integer", "minimum": 0},
-            "description": "one seed per variant"}},
-    })
+    schema["properties"]["params"].update(
+        {
+            "minProperties": 1,
+            "propertyNames": {"type": "string", "pattern": DOTTED_PATTERN},
+            "patternProperties": {
+                r"^sim\.seed$": {
+                    "type": "array",
+                    "minItems": 1,
+                    "items": {"type": "integer", "minimum": 0},
+                    "description": "one seed per variant",
+                }
+            },
+        }
+    )
     schema["properties"]["params"]["description"] = (
-        "block.param (dotted into subsystems) or sim.seed: a list of values or {start, stop, num}")
+        "block.param (dotted into subsystems) or sim.seed: a list of values or {start, stop, num}"
+    )
     return schema
 
 
@@ -250,17 +286,32 @@ def diagram_schema(types: dict[str, type] | None = None) -> dict[str, Any]:
     definitions["block"] = _block_schema(definitions, registry() if types is None else types)
     definitions["connection"] = _connection_schema()
     props["sim"] = _sim_schema(definitions)
-    props["blocks"] = {"type": "object", "description": "name: block (names are letters, digits, _)",
-                       "propertyNames": {"type": "string", "pattern": NAME_PATTERN},
-                       "additionalProperties": {"$ref": "#/definitions/block"}}
-    props["connections"] = {"type": "array", "items": {"$ref": "#/definitions/connection"},
-                            "description": "signals, each {from: block.port, to: block.port}"}
-    props["inputs"] = {"type": "object", "description": "subsystem files: exposed input: block.port or a list",
-                       "additionalProperties": {"anyOf": [
-                           {"type": "string", "pattern": ENDPOINT_PATTERN},
-                           {"type": "array", "items": {"type": "string", "pattern": ENDPOINT_PATTERN}}]}}
-    props["outputs"] = {"type": "object", "description": "subsystem files: exposed output: block.port",
-                        "additionalProperties": {"type": "string", "pattern": ENDPOINT_PATTERN}}
+    props["blocks"] = {
+        "type": "object",
+        "description": "name: block (names are letters, digits, _)",
+        "propertyNames": {"type": "string", "pattern": NAME_PATTERN},
+        "additionalProperties": {"$ref": "#/definitions/block"},
+    }
+    props["connections"] = {
+        "type": "array",
+        "items": {"$ref": "#/definitions/connection"},
+        "description": "signals, each {from: block.port, to: block.port}",
+    }
+    props["inputs"] = {
+        "type": "object",
+        "description": "subsystem files: exposed input: block.port or a list",
+        "additionalProperties": {
+            "anyOf": [
+                {"type": "string", "pattern": ENDPOINT_PATTERN},
+                {"type": "array", "items": {"type": "string", "pattern": ENDPOINT_PATTERN}},
+            ]
+        },
+    }
+    props["outputs"] = {
+        "type": "object",
+        "description": "subsystem files: exposed output: block.port",
+        "additionalProperties": {"type": "string", "pattern": ENDPOINT_PATTERN},
+    }
     props["sweep"] = _nullable(_sweep_schema(definitions))
     props["views"] = _nullable({"type": "array", "items": _model_schema(ViewSpec, "view.", definitions)})
     props["metrics"] = _nullable(_section("metrics", definitions))
@@ -293,38 +344,73 @@ def study_schema() -> dict[str, Any]:
     [values]}}``, ``windows: {name: [t0, t1] or "bumps"}``, ``measures: [...]`` and
     ``objective: {window.measure: weight}``.
     """
-    seed_range = {"type": "array", "items": [{"type": "integer", "minimum": 0}] * 2,
-                  "minItems": 2, "additionalItems": False,
-                  "description": "[a, b]: the range of seeds"}
-    window = {"anyOf": [
-        {"type": "array", "items": [{"type": "number"}, {"type": "number"}], "minItems": 2,
-         "additionalItems": False, "description": "[t0, t1] in s"},
-        {"const": "bumps", "description": "while the diagram's bumps pass"}]}
-    override = {"type": "object", "minProperties": 1,
-                "propertyNames": {"type": "string", "pattern": DOTTED_PATTERN},
-                "description": "block.param: value (an override) or block.param: [values] (one variant each)"}
+    seed_range = {
+        "type": "array",
+        "items": [{"type": "integer", "minimum": 0}] * 2,
+        "minItems": 2,
+        "additionalItems": False,
+        "description": "[a, b]: the range of seeds",
+    }
+    window = {
+        "anyOf": [
+            {
+                "type": "array",
+                "items": [{"type": "number"}, {"type": "number"}],
+                "minItems": 2,
+                "additionalItems": False,
+                "description": "[t0, t1] in s",
+            },
+            {"const": "bumps", "description": "while the diagram's bumps pass"},
+        ]
+    }
+    override = {
+        "type": "object",
+        "minProperties": 1,
+        "propertyNames": {"type": "string", "pattern": DOTTED_PATTERN},
+        "description": "block.param: value (an override) or block.param: [values] (one variant each)",
+    }
     return {
         "$schema": DRAFT,
         "title": "blockrun study",
         "description": "A study: variants of a diagram run on training and test seeds and scored "
-                       "(generated by `blockrun schema --study`; do not edit).",
+        "(generated by `blockrun schema --study`; do not edit).",
         "type": "object",
         "properties": {
             "name": {"type": "string", "description": "the study's name"},
             "description": {"type": "string"},
             "diagram": {"type": "string", "description": "the diagram file, relative to this one"},
-            "seeds": {"type": "object", "properties": {"train": seed_range, "test": seed_range},
-                      "additionalProperties": False, "description": "seed ranges for training and testing"},
-            "variants": {"type": "object", "propertyNames": {"type": "string", "pattern": NAME_PATTERN},
-                         "additionalProperties": override, "description": "name: the variant's parameters"},
-            "windows": {"type": "object", "propertyNames": {"type": "string", "pattern": NAME_PATTERN},
-                        "additionalProperties": window, "description": "name: a time window"},
-            "measures": {"type": "array", "items": {"type": "string"}, "minItems": 1, "uniqueItems": True,
-                         "description": "measures computed in every window (e.g. acc_rms, defl_rms)"},
-            "objective": {"type": "object", "minProperties": 1,
-                          "propertyNames": {"type": "string", "pattern": r"^[A-Za-z0-9_]+\.[A-Za-z0-9_]+$"},
-                          "additionalProperties": {"type": "number"},
-                          "description": "window.measure: weight; the study minimises the weighted sum"},
+            "seeds": {
+                "type": "object",
+                "properties": {"train": seed_range, "test": seed_range},
+                "additionalProperties": False,
+                "description": "seed ranges for training and testing",
+            },
+            "variants": {
+                "type": "object",
+                "propertyNames": {"type": "string", "pattern": NAME_PATTERN},
+                "additionalProperties": override,
+                "description": "name: the variant's parameters",
+            },
+            "windows": {
+                "type": "object",
+                "propertyNames": {"type": "string", "pattern": NAME_PATTERN},
+                "additionalProperties": window,
+                "description": "name: a time window",
+            },
+            "measures": {
+                "type": "array",
+                "items": {"type": "string"},
+                "minItems": 1,
+                "uniqueItems": True,
+                "description": "measures computed in every window (e.g. acc_rms, defl_rms)",
+            },
+            "objective": {
+                "type": "object",
+                "minProperties": 1,
+                "propertyNames": {"type": "string", "pattern": r"^[A-Za-z0-9_]+\.[A-Za-z0-9_]+$"},
+                "additionalProperties": {"type": "number"},
+                "description": "window.measure: weight; the study minimises the weighted sum",
+            },
         },
         "required": ["name", "diagram"],
         "additionalProperties": False,
@@ -346,8 +432,13 @@ def add_subcommand(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("schema", help="write the JSON Schema of diagram (or study) files")
     p.add_argument("-o", "--output", metavar="FILE", help="write to FILE (default: print)")
     p.add_argument("--study", action="store_true", help="the schema of study files instead")
-    p.add_argument("--blocks", action="append", default=[], metavar="MODULE",
-                   help="import block types from this Python module (repeatable)")
+    p.add_argument(
+        "--blocks",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import block types from this Python module (repeatable)",
+    )
     return p
 
 
@@ -362,8 +453,9 @@ def run_subcommand(args) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(text, encoding="utf-8")
     except OSError as e:
-        print(f"error: {args.output}: cannot write the schema ({e.strerror}); check the path",
-              file=sys.stderr)
+        print(
+            f"error: {args.output}: cannot write the schema ({e.strerror}); check the path", file=sys.stderr
+        )
         return 2
     print(f"wrote {out}")
     return 0

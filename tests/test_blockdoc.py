@@ -28,8 +28,9 @@ def _builtin_reference() -> str:
 
 
 def test_committed_reference_is_current():
-    assert DOC.read_text(encoding="utf-8") == _builtin_reference(), \
+    assert DOC.read_text(encoding="utf-8") == _builtin_reference(), (
         "run: blockrun blocks --markdown > docs/blocks.md"
+    )
 
 
 def test_cli_prints_it(capsys):

@@ -16,7 +16,17 @@ import pytest
 
 from runner.cli import main
 from runner.diagram import load
-from runner.draw import GRAPH_ENTITY, dot_hash, graph_view, log_graph, picture, picture_hash, render, to_dot, to_mermaid
+from runner.draw import (
+    GRAPH_ENTITY,
+    dot_hash,
+    graph_view,
+    log_graph,
+    picture,
+    picture_hash,
+    render,
+    to_dot,
+    to_mermaid,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 DIAGRAMS = ROOT / "diagrams"
@@ -37,14 +47,28 @@ def fig5():
 def test_execution_layers_and_feedback(msd):
     pic = picture(msd)
     assert {b: box.layer for b, box in pic.boxes.items()} == {
-        "force": 0, "v": 0, "x": 1, "c": 1, "k": 2, "sum": 3, "inv_m": 4}
+        "force": 0,
+        "v": 0,
+        "x": 1,
+        "c": 1,
+        "k": 2,
+        "sum": 3,
+        "inv_m": 4,
+    }
     assert {(w.src, w.dst) for w in pic.wires if w.feedback} == {("inv_m", "v")}
 
 
 def test_flow_layers_and_feedback(msd):
     pic = picture(msd, layers="flow")
     assert {b: box.layer for b, box in pic.boxes.items()} == {
-        "force": 0, "sum": 1, "inv_m": 2, "v": 3, "x": 4, "c": 4, "k": 5}
+        "force": 0,
+        "sum": 1,
+        "inv_m": 2,
+        "v": 3,
+        "x": 4,
+        "c": 4,
+        "k": 5,
+    }
     assert {(w.src, w.dst) for w in pic.wires if w.feedback} == {("k", "sum"), ("c", "sum")}
 
 
@@ -66,7 +90,9 @@ def test_dot_has_every_block_port_and_connection(fig5):
         for p in blk.output_names():
             assert f'port="o_{p}"' in dot
     edges = re.findall(r'^  "([^"]+)":"o_([^"]+)":e -> "([^"]+)":"i_([^"]+)":w', dot, re.MULTILINE)
-    assert sorted(edges) == sorted((c.src_block, c.src_port, c.dst_block, c.dst_port) for c in fig5.connections)
+    assert sorted(edges) == sorted(
+        (c.src_block, c.src_port, c.dst_block, c.dst_port) for c in fig5.connections
+    )
     assert 'subgraph "cluster_ctrl"' in dot and "subsystems/adaptive_adrc.yaml" in dot
 
 
@@ -77,9 +103,15 @@ def test_collapsed_subsystem_shows_its_exposed_ports(fig5):
     assert ctrl.type == "subsystem"
     assert set(ctrl.inputs) == {"zs_ddot", "zus_ddot", "deflection"} and ctrl.outputs == ["u"]
     got = {(w.src, w.src_port, w.dst, w.dst_port) for w in pic.wires}
-    assert got == {("iso", "zr", "road", "u1"), ("bumps", "zr", "road", "u2"), ("road", "y", "car", "zr"),
-                   ("ctrl", "u", "car", "u"), ("car", "zs_ddot", "ctrl", "zs_ddot"),
-                   ("car", "zus_ddot", "ctrl", "zus_ddot"), ("car", "deflection", "ctrl", "deflection")}
+    assert got == {
+        ("iso", "zr", "road", "u1"),
+        ("bumps", "zr", "road", "u2"),
+        ("road", "y", "car", "zr"),
+        ("ctrl", "u", "car", "u"),
+        ("car", "zs_ddot", "ctrl", "zs_ddot"),
+        ("car", "zus_ddot", "ctrl", "zus_ddot"),
+        ("car", "deflection", "ctrl", "deflection"),
+    }
     assert "cluster" not in to_dot(pic)
 
 
@@ -92,8 +124,9 @@ def test_mermaid(fig5):
 
 def _current(svg: Path, system, layers: str) -> None:
     text = svg.read_text(encoding="utf-8")
-    assert picture_hash(text) == dot_hash(to_dot(picture(system, layers=layers))), \
+    assert picture_hash(text) == dot_hash(to_dot(picture(system, layers=layers))), (
         f"{svg} is out of date: run blockrun draw (see the diagram's header)"
+    )
     for name in system.blocks:
         assert f">{name.rsplit('.', 1)[-1]}<" in text
 
@@ -121,7 +154,9 @@ def test_matplotlib_picture_without_graphviz(msd, tmp_path, suffix):
             assert f">{name}<" in text
 
 
-@pytest.mark.skipif(not HAS_DOT, reason="Graphviz's dot program is not installed (the matplotlib test covers the fallback)")
+@pytest.mark.skipif(
+    not HAS_DOT, reason="Graphviz's dot program is not installed (the matplotlib test covers the fallback)"
+)
 def test_graphviz_picture(fig5, tmp_path):
     out = tmp_path / "fig5.png"
     assert render(picture(fig5, collapse=True), out) == "graphviz"
@@ -183,8 +218,11 @@ RUNNABLE = [f for f in sorted(DIAGRAMS.rglob("*.yaml")) if "subsystems" not in f
 @pytest.mark.parametrize("file", RUNNABLE, ids=lambda p: str(p.relative_to(DIAGRAMS)))
 def test_every_shipped_diagram_draws(file):
     system = load(file)
-    top = [c for c in system.connections if c.src_block.split(".")[0] != c.dst_block.split(".")[0]
-           or "." not in c.src_block + c.dst_block]  # what stays when subsystems are one box
+    top = [
+        c
+        for c in system.connections
+        if c.src_block.split(".")[0] != c.dst_block.split(".")[0] or "." not in c.src_block + c.dst_block
+    ]  # what stays when subsystems are one box
     for collapse in (False, True):
         for layers in ("execution", "flow"):
             pic = picture(system, collapse=collapse, layers=layers)

@@ -22,8 +22,11 @@ def test_mass_spring_damper_matches_closed_form():
     wn = math.sqrt(k / m)
     zeta = c / (2.0 * math.sqrt(k * m))
     wd = wn * math.sqrt(1.0 - zeta**2)
-    exact = force / k * (1.0 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1.0 - zeta**2)
-                                                          * np.sin(wd * t)))
+    exact = (
+        force
+        / k
+        * (1.0 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1.0 - zeta**2) * np.sin(wd * t)))
+    )
     assert np.max(np.abs(x - exact)) < 1e-9  # RK4 at 1 ms: global error ~ (wn dt)^4
     assert abs(res["v.y"][-1, 0] - np.gradient(exact, t)[-1]) < 1e-4
 
@@ -39,8 +42,16 @@ def _pid_loop(t, s):
 def test_pid_loop_matches_solve_ivp_and_settles():
     res = simulate(EXAMPLES / "pid_tf.yaml")
     t, y, u = res.t, res["plant.y"][:, 0], res["sat.y"][:, 0]
-    ref = solve_ivp(_pid_loop, (0.0, t[-1]), [0.0, 0.0, 0.0, 0.0], t_eval=t, method="LSODA",
-                    rtol=1e-11, atol=1e-12, max_step=0.01)
+    ref = solve_ivp(
+        _pid_loop,
+        (0.0, t[-1]),
+        [0.0, 0.0, 0.0, 0.0],
+        t_eval=t,
+        method="LSODA",
+        rtol=1e-11,
+        atol=1e-12,
+        max_step=0.01,
+    )
     assert np.max(np.abs(y - ref.y[0])) < 1e-6
     assert np.any(u >= 5.0) and np.all(np.abs(u) <= 5.0)  # the limit is reached and holds
     assert abs(y[-1] - 1.0) < 1e-3  # integral action: no steady-state error

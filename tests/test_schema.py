@@ -69,7 +69,9 @@ NOT_EXPRESSIBLE = {
     "sub_unknown_output": _OTHER_FILE,
 }
 NOT_YAML = {  # the schema sees parsed data; the editor's YAML parser reports these itself
-    "not_utf8": "not UTF-8 text", "python_tag": "a YAML tag safe_load refuses", "yaml_syntax": "a syntax error",
+    "not_utf8": "not UTF-8 text",
+    "python_tag": "a YAML tag safe_load refuses",
+    "yaml_syntax": "a syntax error",
 }
 
 
@@ -139,10 +141,12 @@ def _loader_rejects(data, tmp_path: Path) -> DiagramError | None:
 
 
 def test_committed_schemas_are_current():
-    assert SCHEMA_FILE.read_text(encoding="utf-8") == schema_text(diagram_schema(builtin_types())), \
+    assert SCHEMA_FILE.read_text(encoding="utf-8") == schema_text(diagram_schema(builtin_types())), (
         "run: blockrun schema -o diagrams/schema/diagram.schema.json"
-    assert STUDY_FILE.read_text(encoding="utf-8") == schema_text(study_schema()), \
+    )
+    assert STUDY_FILE.read_text(encoding="utf-8") == schema_text(study_schema()), (
         "run: blockrun schema --study -o diagrams/schema/study.schema.json"
+    )
 
 
 def test_schemas_are_draft07():
@@ -192,7 +196,9 @@ def test_parameter_descriptions_carry_units_ranges_defaults(validator):
         if unit != "-":
             assert f"[{unit}]" in desc
         assert f"default {json.dumps(field.default)}" in desc
-    assert "range > 0" in validator.schema["definitions"]["params.bump_road"]["properties"]["v"]["description"]
+    assert (
+        "range > 0" in validator.schema["definitions"]["params.bump_road"]["properties"]["v"]["description"]
+    )
 
 
 @pytest.fixture
@@ -220,8 +226,11 @@ EDITS = {  # name: (YAML path, value, the path an error must name)
     "negative bump time": (["blocks", "bumps", "params", "bumps"], [7.0, -1.0], "blocks.bumps.params.bumps"),
     "file on a block": (["blocks", "car", "file"], "x.yaml", "blocks.car.file"),
     "bad endpoint": (["connections", 0, "from"], "iso", "connections[0].from"),
-    "bad metrics stat": (["metrics", "stats"], {"s": {"signal": "car.zs", "stat": "median"}},
-                         "metrics.stats.s.stat"),
+    "bad metrics stat": (
+        ["metrics", "stats"],
+        {"s": {"signal": "car.zs", "stat": "median"}},
+        "metrics.stats.s.stat",
+    ),
     "bad recording rate": (["recording"], {"rate_hz": "fast"}, "recording.rate_hz"),
 }
 
@@ -242,7 +251,10 @@ ACCEPTED = {  # edits the loader accepts through a before-validator: the schema 
     "lower-case road class": (["blocks", "iso", "params", "road_class"], "c"),
     "one bump time": (["blocks", "bumps", "params", "bumps"], 7.0),
     "sweep of seeds": (["sweep"], {"params": {"sim.seed": [1, 2]}}),
-    "range sweep": (["sweep"], {"mode": "zip", "params": {"bumps.h": {"start": 0.05, "stop": 0.1, "num": 2}}}),
+    "range sweep": (
+        ["sweep"],
+        {"mode": "zip", "params": {"bumps.h": {"start": 0.05, "stop": 0.1, "num": 2}}},
+    ),
 }
 
 
@@ -260,16 +272,31 @@ def test_edit_passes_schema_and_loader(name, base, validator, tmp_path):
 
 
 BUMPS_VALUES = [  # the shorthand of plain numbers, its mixtures and mistakes
-    2.0, 0, [2.0, 4.0], [2.0, {"t1": 6.0, "length": 3.0, "h": 0.05}], [{"t1": 1.0, "duration": 0.2}], [],
-    -1.0, [2.0, -4.0], ["2.0x"], [{"length": 3.0}], [{"t1": 1.0, "len": 3.0}], [{"t1": 1.0, "length": -3.0}],
-    [True], {"t1": 1.0}, "soon",
+    2.0,
+    0,
+    [2.0, 4.0],
+    [2.0, {"t1": 6.0, "length": 3.0, "h": 0.05}],
+    [{"t1": 1.0, "duration": 0.2}],
+    [],
+    -1.0,
+    [2.0, -4.0],
+    ["2.0x"],
+    [{"length": 3.0}],
+    [{"t1": 1.0, "len": 3.0}],
+    [{"t1": 1.0, "length": -3.0}],
+    [True],
+    {"t1": 1.0},
+    "soon",
 ]
 
 
 @pytest.mark.parametrize("bumps", BUMPS_VALUES, ids=repr)
 def test_bump_shorthand_agrees_with_loader(bumps, validator, tmp_path):
-    data = {"name": "b", "sim": {"t_end": 0.01, "dt": 0.001},
-            "blocks": {"r": {"type": "bump_road", "params": {"bumps": bumps}}}}
+    data = {
+        "name": "b",
+        "sim": {"t_end": 0.01, "dt": 0.001},
+        "blocks": {"r": {"type": "bump_road", "params": {"bumps": bumps}}},
+    }
     by_schema = not list(validator.iter_errors(data))
     by_loader = _loader_rejects(data, tmp_path) is None
     assert by_schema == by_loader
@@ -297,7 +324,8 @@ def test_plugin_blocks_are_in_the_schema(tmp_path, monkeypatch, capsys):
         "    inputs = (Port('u'),)\n"
         "    outputs = (Port('y'),)\n"
         "    def output(self, t, x, u, p):\n"
-        "        return (p.c * u[0] ** 3,)\n")
+        "        return (p.c * u[0] ** 3,)\n"
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     assert main(["schema", "--blocks", "editor_schema_plugin"]) == 0
     schema = json.loads(capsys.readouterr().out)
@@ -337,15 +365,18 @@ def test_schema_agrees_with_loader_on_corpus(file, validator):
     assert found, f"{file.stem}: the loader rejects it ({head.get('problem')}), the schema accepts it"
     expected = "" if expected == "-" else expected
     # the schema names the loader's path, or a place inside the value there
-    assert any(f == expected or f.startswith((expected + ".", expected + "[")) for f in found), \
-        (expected, sorted(found))
+    assert any(f == expected or f.startswith((expected + ".", expected + "[")) for f in found), (
+        expected,
+        sorted(found),
+    )
 
 
 # -- the study schema ---------------------------------------------------------------------------
 
 
 STUDY = {
-    "name": "b0_study", "diagram": "../fig7.yaml",
+    "name": "b0_study",
+    "diagram": "../fig7.yaml",
     "seeds": {"train": [1, 5], "test": [6, 10]},
     "variants": {"tuned": {"ctrl.eso.b0": 0.0279}, "grid": {"ctrl.eso.w": [2.0, 3.0, 4.0]}},
     "windows": {"plain": [0.0, 7.0], "bumps": "bumps"},
@@ -354,17 +385,20 @@ STUDY = {
 }
 
 
-@pytest.mark.parametrize("edit,ok", [
-    (None, True),
-    ((["seeds", "train"], [1]), False),
-    ((["seeds", "train"], [1, -2]), False),
-    ((["windows", "late"], "after"), False),
-    ((["windows", "late"], [1.0, 2.0, 3.0]), False),
-    ((["variants", "bad"], {"b0": 1.0}), False),
-    ((["objective", "acc_rms"], 1.0), False),
-    ((["objective", "plain.acc_rms"], "high"), False),
-    ((["measure"], ["acc_rms"]), False),
-])
+@pytest.mark.parametrize(
+    "edit,ok",
+    [
+        (None, True),
+        ((["seeds", "train"], [1]), False),
+        ((["seeds", "train"], [1, -2]), False),
+        ((["windows", "late"], "after"), False),
+        ((["windows", "late"], [1.0, 2.0, 3.0]), False),
+        ((["variants", "bad"], {"b0": 1.0}), False),
+        ((["objective", "acc_rms"], 1.0), False),
+        ((["objective", "plain.acc_rms"], "high"), False),
+        ((["measure"], ["acc_rms"]), False),
+    ],
+)
 def test_study_schema(edit, ok):
     v = jsonschema.Draft7Validator(study_schema())
     data = STUDY if edit is None else _edit(STUDY, *edit)
@@ -374,18 +408,57 @@ def test_study_schema(edit, ok):
 # -- schema and parameter models agree on values drawn at random ---------------------------------
 
 _ANY = st.recursive(
-    st.none() | st.integers(-3000, 3000) | st.floats(-1e6, 1e6, allow_nan=False)
+    st.none()
+    | st.integers(-3000, 3000)
+    | st.floats(-1e6, 1e6, allow_nan=False)
     | st.text(alphabet="abcxyzABCH+-*", max_size=4),
-    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.sampled_from(["t1", "length", "h", "q"]),
-                                                                 inner, max_size=3),
-    max_leaves=6)
-_LIKELY = (st.sampled_from([0, 1, 2, 0.5, 3.0, 0.01, 0.05, -0.5, "++", "+-", "+-+", "C", "c", "Z", [1.0, 2.0],
-                            [{"t1": 1.0, "length": 2.0}], None])
-           | st.floats(0.0, 100.0) | st.integers(1, 5))
+    lambda inner: (
+        st.lists(inner, max_size=3)
+        | st.dictionaries(st.sampled_from(["t1", "length", "h", "q"]), inner, max_size=3)
+    ),
+    max_leaves=6,
+)
+_LIKELY = (
+    st.sampled_from(
+        [
+            0,
+            1,
+            2,
+            0.5,
+            3.0,
+            0.01,
+            0.05,
+            -0.5,
+            "++",
+            "+-",
+            "+-+",
+            "C",
+            "c",
+            "Z",
+            [1.0, 2.0],
+            [{"t1": 1.0, "length": 2.0}],
+            None,
+        ]
+    )
+    | st.floats(0.0, 100.0)
+    | st.integers(1, 5)
+)
 _VALUES = st.one_of(_LIKELY, _LIKELY, _LIKELY, _ANY)  # mostly plausible values, so both verdicts occur
 # types whose parameter rules a schema can hold in full (no cross-field validators)
-_FUZZED = ["gain", "mux", "step", "sum", "iso8608_road", "accelerometer", "bump_road", "constant",
-           "unit_delay", "zero_order_hold", "integrator", "demux"]
+_FUZZED = [
+    "gain",
+    "mux",
+    "step",
+    "sum",
+    "iso8608_road",
+    "accelerometer",
+    "bump_road",
+    "constant",
+    "unit_delay",
+    "zero_order_hold",
+    "integrator",
+    "demux",
+]
 
 
 def _params_of(type_name: str):

@@ -42,8 +42,14 @@ def write(tmp_path: Path, text: str, name: str = "s.yaml") -> Path:
 def test_shipped_studies_expand_to_adaptive_and_five_fixed_alphas():
     for f in ("tradeoff_fig9.yaml", "tradeoff_fig9_linear.yaml"):
         st = load_study(STUDIES / f)
-        assert [v.name for v in st.variants] == ["adaptive", "alpha_0", "alpha_0.25", "alpha_0.5",
-                                                  "alpha_0.75", "alpha_1"]
+        assert [v.name for v in st.variants] == [
+            "adaptive",
+            "alpha_0",
+            "alpha_0.25",
+            "alpha_0.5",
+            "alpha_0.75",
+            "alpha_1",
+        ]
         v = st.variants[2]
         assert v.sets["ctrl.sat.lower"] == v.sets["ctrl.sat.upper"] == 0.25
         # the seed varies the sensor noise too: every variant unpins the three sensor seeds
@@ -63,28 +69,40 @@ def test_plan_cuts_seeds_into_fixed_chunks_per_variant(tmp_path):
     # the bump window comes from the bump block: first start (7 s) to the end of the last
     # bump (11 s + 5 m / 15 m/s)
     assert plan.windows["adaptive"]["bumps"] == (7.0, 11.0 + 5.0 / 15.0)
-    assert plan.tasks[0].log == sorted(["car.zs_ddot", "car.deflection", "car.tire_force",
-                                        "passive.zs_ddot", "passive.deflection", "passive.tire_force"])
+    assert plan.tasks[0].log == sorted(
+        [
+            "car.zs_ddot",
+            "car.deflection",
+            "car.tire_force",
+            "passive.zs_ddot",
+            "passive.deflection",
+            "passive.tire_force",
+        ]
+    )
 
 
 def test_bump_window_of_explicit_bumps():
     from blocks.road import BumpRoad
 
-    p = BumpRoad.Params.model_validate({"bumps": [2.0, {"t1": 5.0, "duration": 0.5}, {"t1": 3.0, "length": 30.0}],
-                                        "v": 10.0, "length": 4.0})
+    p = BumpRoad.Params.model_validate(
+        {"bumps": [2.0, {"t1": 5.0, "duration": 0.5}, {"t1": 3.0, "length": 30.0}], "v": 10.0, "length": 4.0}
+    )
     assert bump_window(p) == (2.0, 6.0)  # 2 + 0.4, 5 + 0.5, 3 + 3.0
 
 
-@pytest.mark.parametrize("patch, where, words", [
-    ("mesures: [rms_acc]\n", "s.yaml:11: mesures:", "unknown key"),
-    ("", "s.yaml:9: measures[1]:", "unknown measure 'rms_deflection'; did you mean 'rms_defl'"),
-    ("", "objective.bumps.rms_tyree:", "no window.measure"),
-    ("", "variants.alpha:", "unknown parameter 'lowr'"),
-    ("", "variants.alpha.fixed_alph:", "neither a diagram parameter"),
-    ("", "seeds.test", "must not exceed"),
-    ("", "windows.plain", "must start at t >= 0"),
-    ("", "windows.bumps:", "no bump_road block"),
-])
+@pytest.mark.parametrize(
+    "patch, where, words",
+    [
+        ("mesures: [rms_acc]\n", "s.yaml:11: mesures:", "unknown key"),
+        ("", "s.yaml:9: measures[1]:", "unknown measure 'rms_deflection'; did you mean 'rms_defl'"),
+        ("", "objective.bumps.rms_tyree:", "no window.measure"),
+        ("", "variants.alpha:", "unknown parameter 'lowr'"),
+        ("", "variants.alpha.fixed_alph:", "neither a diagram parameter"),
+        ("", "seeds.test", "must not exceed"),
+        ("", "windows.plain", "must start at t >= 0"),
+        ("", "windows.bumps:", "no bump_road block"),
+    ],
+)
 def test_bad_study_is_one_line_with_file_line_path_and_exit_2(tmp_path, capsys, patch, where, words):
     text = BASE
     if "measures[1]" in where:
@@ -142,10 +160,18 @@ def test_measures_of_sines_in_windows():
     dt = 1e-3
     t = np.arange(0, 4.0 + dt / 2, dt)
     A, f = 0.3, 2.0  # whole periods in each window: RMS A / sqrt(2), peak A
-    sig = {"acc": A * np.sin(2 * np.pi * f * t), "defl": np.where(t < 2.0, 0.01, -0.05) + 0 * t,
-           "tyre": 100.0 + 0 * t, "alpha": np.clip(t - 3.0, 0.0, 1.0)}
-    v = measure_values(t, sig, ["rms_acc", "rms_defl", "peak_defl", "rms_tyre", "mean_alpha", "max_alpha"],
-                       {"a": (0.0, 1.5), "b": (2.0, 4.0)})
+    sig = {
+        "acc": A * np.sin(2 * np.pi * f * t),
+        "defl": np.where(t < 2.0, 0.01, -0.05) + 0 * t,
+        "tyre": 100.0 + 0 * t,
+        "alpha": np.clip(t - 3.0, 0.0, 1.0),
+    }
+    v = measure_values(
+        t,
+        sig,
+        ["rms_acc", "rms_defl", "peak_defl", "rms_tyre", "mean_alpha", "max_alpha"],
+        {"a": (0.0, 1.5), "b": (2.0, 4.0)},
+    )
     assert v["a.rms_acc"] == pytest.approx(A / math.sqrt(2), rel=1e-3)
     assert v["all.rms_acc"] == pytest.approx(A / math.sqrt(2), rel=1e-3)
     assert v["a.peak_defl"] == 0.01 and v["b.peak_defl"] == 0.05 and v["all.peak_defl"] == 0.05
@@ -183,7 +209,7 @@ def test_paired_counts_failures_as_losses_and_uses_the_exact_sign_test():
     # wins: seeds 0, 1, 5 (other failed), 7, 8, 9; losses: 2, 3 (ref failed); ties: 4 (equal), 6 (both failed)
     assert (c["wins"], c["losses"], c["ties"], c["n"]) == (6, 2, 2, 10)
     n, k = 8, 2  # two-sided exact binomial test, p = 1/2: 2 P(X <= 2)
-    p = 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n
+    p = 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2**n
     assert c["p_sign"] == pytest.approx(p, rel=1e-12)
 
 

@@ -37,8 +37,9 @@ def test_dask_cluster_gives_the_numbers_of_one_process_even_when_a_worker_dies(t
     run_study(st, tmp_path / "ref", **kw)
     marker = tmp_path / "died"
     monkeypatch.setenv(DIE_ONCE_ENV, str(marker))  # inherited by the worker processes
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster:
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
         out = run_study(st, tmp_path / "dask", scheduler=cluster.scheduler_address, **kw)
     assert marker.exists()  # one worker did die
     assert (tmp_path / "dask" / "study.json").read_bytes() == (tmp_path / "ref" / "study.json").read_bytes()

@@ -39,7 +39,9 @@ chunk: {chunk}
 """
 
 
-def study_file(tmp_path: Path, diagram: str = "fig9_linear.yaml", chunk: int = 3, name: str = "s.yaml") -> Path:
+def study_file(
+    tmp_path: Path, diagram: str = "fig9_linear.yaml", chunk: int = 3, name: str = "s.yaml"
+) -> Path:
     p = tmp_path / name
     p.write_text(STUDY.format(diagram=ROOT / "diagrams" / diagram, chunk=chunk))
     return p
@@ -66,10 +68,15 @@ def test_every_number_equals_the_single_run_of_that_seed_and_variant(tmp_path, d
         for i, seed in enumerate(data["seeds"]):
             res, metrics = single_run(tmp_path, ROOT / "diagrams" / diagram, seed, sets)
             t = res.t
-            car = {"acc": res["car.zs_ddot"][:, 0], "defl": res["car.deflection"][:, 0],
-                   "tyre": res["car.tire_force"][:, 0], "alpha": res["ctrl.sat.y"][:, 0]}  # ctrl.alpha (npz keeps no aliases)
-            mine = measure_values(t, car, ["rms_acc", "rms_defl", "peak_defl", "rms_tyre", "max_alpha"],
-                                  {"plain": (0.0, 0.25)})
+            car = {
+                "acc": res["car.zs_ddot"][:, 0],
+                "defl": res["car.deflection"][:, 0],
+                "tyre": res["car.tire_force"][:, 0],
+                "alpha": res["ctrl.sat.y"][:, 0],
+            }  # ctrl.alpha (npz keeps no aliases)
+            mine = measure_values(
+                t, car, ["rms_acc", "rms_defl", "peak_defl", "rms_tyre", "max_alpha"], {"plain": (0.0, 0.25)}
+            )
             for k, val in mine.items():
                 assert data["measures"][v][k][i] == val, (v, seed, k)
             # and the whole-run measures as runner/report.py prints them for that run
@@ -80,9 +87,11 @@ def test_every_number_equals_the_single_run_of_that_seed_and_variant(tmp_path, d
             assert data["measures"][v]["all.rms_tyre"][i] == m["car"]["tire_rms"]
             assert data["passive"]["all.rms_acc"][i] == m["passive"]["acc_rms"]
             assert data["passive"]["all.rms_tyre"][i] == m["passive"]["tire_rms"]
-            o = (data["measures"][v]["plain.rms_acc"][i] / data["passive"]["plain.rms_acc"][i]
-                 + data["measures"][v]["all.peak_defl"][i] / data["passive"]["all.peak_defl"][i]
-                 + 0.5 * data["measures"][v]["all.rms_tyre"][i] / data["passive"]["all.rms_tyre"][i])
+            o = (
+                data["measures"][v]["plain.rms_acc"][i] / data["passive"]["plain.rms_acc"][i]
+                + data["measures"][v]["all.peak_defl"][i] / data["passive"]["all.peak_defl"][i]
+                + 0.5 * data["measures"][v]["all.rms_tyre"][i] / data["passive"]["all.rms_tyre"][i]
+            )
             assert data["objective"][v][i] == pytest.approx(o, rel=1e-15)
     # fixed alpha really is fixed; the adaptive one (low threshold) moves; seeds differ in noise
     assert data["measures"]["alpha_1"]["all.max_alpha"] == [1.0] * 2
@@ -230,4 +239,6 @@ objective: {{all.rms_acc: 1.0}}
     for i, s in enumerate(data["seeds"]):
         res = simulate(load(ESCAPE, seed=s, t_end=0.2, sets={"noise.std": 1.0, "iso.Gq": 2.0e-3}))
         car, base = res["car.zs_ddot"][:, 0], res["passive.zs_ddot"][:, 0]
-        assert data["objective"]["rough"][i] == float(np.sqrt(np.mean(car * car))) / float(np.sqrt(np.mean(base * base)))
+        assert data["objective"]["rough"][i] == float(np.sqrt(np.mean(car * car))) / float(
+            np.sqrt(np.mean(base * base))
+        )

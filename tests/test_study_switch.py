@@ -14,10 +14,15 @@ from runner.study.cli import run_study
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SINE = {"name": "sw", "sim": {"t_end": 0.2, "dt": 0.01},
-        "blocks": {"s": {"type": "sine", "params": {"amplitude": 2.0, "frequency_hz": 3.0}},
-                   "sw": {"type": "fixed_switch"}},
-        "connections": [{"from": "s.y", "to": "sw.u"}]}
+SINE = {
+    "name": "sw",
+    "sim": {"t_end": 0.2, "dt": 0.01},
+    "blocks": {
+        "s": {"type": "sine", "params": {"amplitude": 2.0, "frequency_hz": 3.0}},
+        "sw": {"type": "fixed_switch"},
+    },
+    "connections": [{"from": "s.y", "to": "sw.u"}],
+}
 
 
 def test_fixed_switch_passes_or_holds_also_within_one_batch():
@@ -63,8 +68,11 @@ measures: [rms_acc, peak_defl, rms_tyre, mean_alpha]
 def test_the_clean_switch_gives_the_numbers_of_the_saturation_trick(tmp_path):
     kw = {"t_end": 0.3, "dt": 0.001, "plots": False}
     trick = tmp_path / "trick.yaml"
-    trick.write_text(STUDY.format(diagram=ROOT / "diagrams" / "fig9_linear.yaml",
-                                  targets="[ctrl.sat.lower, ctrl.sat.upper]"))
+    trick.write_text(
+        STUDY.format(
+            diagram=ROOT / "diagrams" / "fig9_linear.yaml", targets="[ctrl.sat.lower, ctrl.sat.upper]"
+        )
+    )
     clean = tmp_path / "clean.yaml"
     clean.write_text(STUDY.format(diagram=edited_copy(tmp_path), targets="[ctrl.alpha_sw.fixed]"))
     a = run_study(trick, tmp_path / "a", **kw)["data"]

@@ -76,7 +76,9 @@ def _failure_of(task: ChunkTask, seed: int, res) -> dict[str, Any]:
 
 
 def _failure(res, signal: str | None = None) -> dict[str, Any]:
-    sig = signal or (f"{res.stop_block}.{res.stop_port}" if res.stop_block and res.stop_port else res.stop_block)
+    sig = signal or (
+        f"{res.stop_block}.{res.stop_port}" if res.stop_block and res.stop_port else res.stop_block
+    )
     return {"status": res.status, "time": res.stop_time, "signal": sig, "message": res.message}
 
 
@@ -87,9 +89,16 @@ def _engine_status(res, n: int) -> list[dict | None] | None:
         out = []
         for s in per:
             st = s if isinstance(s, dict) else {"status": s}
-            out.append(None if st.get("status", "ok") == "ok" else
-                       {"status": st.get("status"), "time": st.get("time"),
-                        "signal": st.get("signal") or st.get("block"), "message": st.get("message", "")})
+            out.append(
+                None
+                if st.get("status", "ok") == "ok"
+                else {
+                    "status": st.get("status"),
+                    "time": st.get("time"),
+                    "signal": st.get("signal") or st.get("block"),
+                    "message": st.get("message", ""),
+                }
+            )
         return out
     if res.status == "ok":
         return [None] * n
@@ -102,8 +111,12 @@ def _limit_failure(task: ChunkTask, t: np.ndarray, res, i: int) -> dict | None:
         over = ~(a <= lim)
         if over.any():
             k = int(np.argmax(over))
-            return {"status": "limit", "time": float(t[k]), "signal": sig,
-                    "message": f"|{sig}| = {a[k]:.4g} passes the limit {lim:g} at t = {t[k]:.6g} s"}
+            return {
+                "status": "limit",
+                "time": float(t[k]),
+                "signal": sig,
+                "message": f"|{sig}| = {a[k]:.4g} passes the limit {lim:g} at t = {t[k]:.6g} s",
+            }
     return None
 
 
@@ -114,8 +127,11 @@ def _measure(task: ChunkTask, res, i: int) -> dict[str, Any]:
         return bad
     car = {role: res[sig][:, i] for role, sig in task.car.items()}
     base = {role: res[sig][:, i] for role, sig in task.passive.items()}
-    return {"status": "ok", "values": measure_values(t, car, list(task.measures), task.windows),
-            "passive": measure_values(t, base, list(task.measures), task.windows)}
+    return {
+        "status": "ok",
+        "values": measure_values(t, car, list(task.measures), task.windows),
+        "passive": measure_values(t, base, list(task.measures), task.windows),
+    }
 
 
 def _run_seeds(task: ChunkTask, seeds: list[int], outcomes: dict[int, dict], batches: list[int]) -> None:
@@ -132,7 +148,7 @@ def _run_seeds(task: ChunkTask, seeds: list[int], outcomes: dict[int, dict], bat
         if m and int(m.group(1)) < len(seeds):
             k = int(m.group(1))
             outcomes[seeds[k]] = _failure_of(task, seeds[k], res)
-            rest = seeds[:k] + seeds[k + 1:]
+            rest = seeds[:k] + seeds[k + 1 :]
             _run_seeds(task, rest, outcomes, batches)
         else:
             half = len(seeds) // 2
@@ -160,6 +176,12 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
     outcomes: dict[int, dict] = {}
     batches: list[int] = []
     _run_seeds(task, list(task.seeds), outcomes, batches)
-    return {"key": task.key, "variant": task.variant, "index": task.index, "seeds": list(task.seeds),
-            "outcomes": [outcomes[s] for s in task.seeds], "batches": batches,
-            "wall": time.perf_counter() - t0}
+    return {
+        "key": task.key,
+        "variant": task.variant,
+        "index": task.index,
+        "seeds": list(task.seeds),
+        "outcomes": [outcomes[s] for s in task.seeds],
+        "batches": batches,
+        "wall": time.perf_counter() - t0,
+    }

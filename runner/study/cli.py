@@ -27,15 +27,22 @@ def add_subcommand(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--train", action="store_true", help="run the train seeds instead of the test seeds")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", type=int, default=1, metavar="N", help="local worker processes (default 1)")
-    g.add_argument("--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
+    g.add_argument(
+        "--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786"
+    )
     p.add_argument("--resume", action="store_true", help="keep the chunks already saved in the output folder")
     p.add_argument("--chunk", type=int, metavar="K", help="seeds per chunk (default: the file's chunk, 50)")
     p.add_argument("--t-end", type=float, help="end time of every run [s]")
     p.add_argument("--dt", type=float, help="step [s]")
     p.add_argument("--no-plots", action="store_true", help="do not write front.png")
     p.add_argument("--quiet", "-q", action="store_true", help="print only errors")
-    p.add_argument("--blocks", action="append", default=[], metavar="MODULE",
-                   help="import block types from this Python module (repeatable)")
+    p.add_argument(
+        "--blocks",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import block types from this Python module (repeatable)",
+    )
     return p
 
 
@@ -43,22 +50,41 @@ def _check_args(args) -> None:
     from ..errors import DiagramError
 
     if args.workers is not None and args.workers < 1:
-        raise DiagramError(f"--workers {args.workers}: need at least 1", file="<command line>",
-                           suggestion="e.g. --workers 2")
+        raise DiagramError(
+            f"--workers {args.workers}: need at least 1", file="<command line>", suggestion="e.g. --workers 2"
+        )
     if args.chunk is not None and args.chunk < 1:
-        raise DiagramError(f"--chunk {args.chunk}: need at least 1 seed per chunk", file="<command line>",
-                           suggestion="e.g. --chunk 20")
+        raise DiagramError(
+            f"--chunk {args.chunk}: need at least 1 seed per chunk",
+            file="<command line>",
+            suggestion="e.g. --chunk 20",
+        )
     for name in ("t_end", "dt"):
         v = getattr(args, name)
         if v is not None and not v > 0:
-            raise DiagramError(f"--{name.replace('_', '-')} {v}: must be positive", file="<command line>",
-                               suggestion="give a time in s")
+            raise DiagramError(
+                f"--{name.replace('_', '-')} {v}: must be positive",
+                file="<command line>",
+                suggestion="give a time in s",
+            )
 
 
-def run_study(study_file: str | Path, out: str | Path | None = None, *, seeds: str | None = None,
-              train: bool = False, workers: int = 1, scheduler: str | None = None, resume: bool = False,
-              chunk: int | None = None, t_end: float | None = None, dt: float | None = None,
-              plots: bool = True, plugins: tuple[str, ...] = (), log=None) -> dict:
+def run_study(
+    study_file: str | Path,
+    out: str | Path | None = None,
+    *,
+    seeds: str | None = None,
+    train: bool = False,
+    workers: int = 1,
+    scheduler: str | None = None,
+    resume: bool = False,
+    chunk: int | None = None,
+    t_end: float | None = None,
+    dt: float | None = None,
+    plots: bool = True,
+    plugins: tuple[str, ...] = (),
+    log=None,
+) -> dict:
     """Run a study and write its outputs; return ``{"data", "table", "files", "wall"}``."""
     from .execute import ChunkStore, run_tasks
     from .plan import make_plan
@@ -73,10 +99,13 @@ def run_study(study_file: str | Path, out: str | Path | None = None, *, seeds: s
     out_dir.mkdir(parents=True, exist_ok=True)
     if log:
         n_runs = len(seed_list) * len(study.variants)
-        log(f"{study.name}: {len(study.variants)} variants x {len(seed_list)} seeds = {n_runs} runs "
-            f"in {len(plan.tasks)} chunks, " + (f"on {scheduler}" if scheduler else f"{workers} worker(s)"))
-    results = run_tasks(plan.tasks, ChunkStore(out_dir), workers=workers, scheduler=scheduler,
-                        resume=resume, log=log)
+        log(
+            f"{study.name}: {len(study.variants)} variants x {len(seed_list)} seeds = {n_runs} runs "
+            f"in {len(plan.tasks)} chunks, " + (f"on {scheduler}" if scheduler else f"{workers} worker(s)")
+        )
+    results = run_tasks(
+        plan.tasks, ChunkStore(out_dir), workers=workers, scheduler=scheduler, resume=resume, log=log
+    )
     data = assemble(plan, results)
     tab = table_data(data, study.spec.reference)
     table = format_table(data, tab)
@@ -104,9 +133,21 @@ def run_subcommand(args) -> int:
     from ..block import load_plugins
 
     load_plugins(args.blocks or [])
-    out = run_study(args.study, args.out, seeds=args.seeds, train=args.train, workers=args.workers or 1,
-                    scheduler=args.scheduler, resume=args.resume, chunk=args.chunk, t_end=args.t_end,
-                    dt=args.dt, plots=not args.no_plots, plugins=tuple(args.blocks or []), log=log)
+    out = run_study(
+        args.study,
+        args.out,
+        seeds=args.seeds,
+        train=args.train,
+        workers=args.workers or 1,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        chunk=args.chunk,
+        t_end=args.t_end,
+        dt=args.dt,
+        plots=not args.no_plots,
+        plugins=tuple(args.blocks or []),
+        log=log,
+    )
     if not args.quiet:
         print(out["table"])
         for f in out["files"]:

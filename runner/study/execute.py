@@ -88,8 +88,10 @@ def _run_pool(todo: list[ChunkTask], workers: int, on_result: Callable) -> None:
         for t in pending:
             attempts[t.file_name] += 1
             if attempts[t.file_name] > MAX_ATTEMPTS:
-                raise StudyRunError(f"chunk {t.variant} #{t.index} (seeds {t.seeds[0]}-{t.seeds[-1]}): "
-                                    f"its worker died {MAX_ATTEMPTS} times; see the worker's output")
+                raise StudyRunError(
+                    f"chunk {t.variant} #{t.index} (seeds {t.seeds[0]}-{t.seeds[-1]}): "
+                    f"its worker died {MAX_ATTEMPTS} times; see the worker's output"
+                )
         retry: list[ChunkTask] = []
         with ProcessPoolExecutor(max_workers=workers) as ex:
             futs = {ex.submit(run_chunk, t): t for t in pending}
@@ -130,6 +132,7 @@ def _run_dask(todo: list[ChunkTask], address: str, on_result: Callable) -> None:
         raise StudyRunError(f"cannot reach the Dask scheduler at {address}: {e}") from None
     attempts: Counter = Counter()
     try:
+
         def submit(t: ChunkTask):
             attempts[t.file_name] += 1
             key = f"blockrun-study-{t.key}-{t.variant}-{t.index}-{attempts[t.file_name]}"
@@ -150,15 +153,23 @@ def _run_dask(todo: list[ChunkTask], address: str, on_result: Callable) -> None:
                     futs[g.key] = t
                     pending.add(g)
                     continue
-                raise StudyRunError(f"chunk {t.variant} #{t.index} failed on the cluster: "
-                                    f"{type(exc).__name__}: {exc}")
+                raise StudyRunError(
+                    f"chunk {t.variant} #{t.index} failed on the cluster: {type(exc).__name__}: {exc}"
+                )
             on_result(t, f.result())
     finally:
         client.close()
 
 
-def run_tasks(tasks: list[ChunkTask], store: ChunkStore, *, workers: int = 1, scheduler: str | None = None,
-              resume: bool = False, log: Callable[[str], None] | None = None) -> dict[str, dict[str, Any]]:
+def run_tasks(
+    tasks: list[ChunkTask],
+    store: ChunkStore,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    resume: bool = False,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, dict[str, Any]]:
     """Run (or, with ``resume``, reuse) every chunk; return ``{file_name: result}``.
 
     Results are saved as they arrive. ``workers`` > 1 uses local processes; ``scheduler`` a
@@ -183,8 +194,10 @@ def run_tasks(tasks: list[ChunkTask], store: ChunkStore, *, workers: int = 1, sc
         if log:
             n_bad = sum(o["status"] != "ok" for o in r["outcomes"])
             bad = f", {n_bad} failed" if n_bad else ""
-            log(f"  [{len(results):3d}/{n_total}] {t.variant} seeds {t.seeds[0]}-{t.seeds[-1]}: "
-                f"{r['wall']:.1f} s{bad}  ({time.perf_counter() - t0:.0f} s elapsed)")
+            log(
+                f"  [{len(results):3d}/{n_total}] {t.variant} seeds {t.seeds[0]}-{t.seeds[-1]}: "
+                f"{r['wall']:.1f} s{bad}  ({time.perf_counter() - t0:.0f} s elapsed)"
+            )
 
     if not todo:
         return results

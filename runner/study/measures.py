@@ -84,7 +84,7 @@ def _foh(A, B, C, D, dt: float):
     M = np.zeros((n + 2, n + 2))
     M[:n, :n], M[:n, n], M[n, n + 1] = A, B[:, 0], 1.0 / dt
     E = expm(M * dt)
-    phi, g0, g1 = E[:n, :n], E[:n, n:n + 1], E[:n, n + 1:n + 2]
+    phi, g0, g1 = E[:n, :n], E[:n, n : n + 1], E[:n, n + 1 : n + 2]
     return phi, phi @ g1 + g0 - g1, C, D + C @ g1, g1
 
 
@@ -96,8 +96,9 @@ def _wk_modes(dt: float) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
     polynomial form loses the slow poles near z = 1 at small dt), z_i[0] = s_i u[0] (the filter
     at rest: x(0) = 0).
     """
-    from blocks.comfort import wk_filter_ss
     from scipy import signal
+
+    from blocks.comfort import wk_filter_ss
 
     sys = wk_filter_ss()
     if hasattr(sys, "to_ss"):
@@ -130,7 +131,7 @@ def wk_weighted(a: np.ndarray, dt: float) -> np.ndarray:
     y = d * u
     for p_i, r_i, s_i in zip(lam, res, start):
         y = y + signal.lfilter([0.0, r_i], [1.0, -p_i], u, axis=0).real
-        free += (s_i * p_i ** k).real
+        free += (s_i * p_i**k).real
     return y + (free if u.ndim == 1 else free[:, None]) * u[0]
 
 
@@ -138,8 +139,11 @@ def bump_window(params) -> tuple[float, float]:
     """(first bump start, last bump end) of a ``bump_road`` block's validated parameters."""
     spans = []
     for b in params.bumps:
-        dur = b.duration if b.duration is not None else (
-            b.length if b.length is not None else params.length) / params.v
+        dur = (
+            b.duration
+            if b.duration is not None
+            else (b.length if b.length is not None else params.length) / params.v
+        )
         spans.append((float(b.t1), float(b.t1) + dur))
     return min(s for s, _ in spans), max(e for _, e in spans)
 
@@ -166,8 +170,12 @@ def _stat(a: np.ndarray, stat: str) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def measure_values(t: np.ndarray, signals: dict[str, np.ndarray], measures: list[str],
-                   windows: dict[str, tuple[float, float]]) -> dict[str, float | None]:
+def measure_values(
+    t: np.ndarray,
+    signals: dict[str, np.ndarray],
+    measures: list[str],
+    windows: dict[str, tuple[float, float]],
+) -> dict[str, float | None]:
     """``{"window.measure": value}`` of one run (one car).
 
     Parameters
@@ -206,8 +214,9 @@ def measure_values(t: np.ndarray, signals: dict[str, np.ndarray], measures: list
     return {f"{w}.{m}": out[f"{w}.{m}"] for w in wins for m in measures if f"{w}.{m}" in out}
 
 
-def objective(values: dict[str, float | None], passive: dict[str, float | None],
-              weights: dict[str, float]) -> float | None:
+def objective(
+    values: dict[str, float | None], passive: dict[str, float | None], weights: dict[str, float]
+) -> float | None:
     """Sum of weight x value / passive value over the terms; None if any term is missing."""
     total = 0.0
     for key, w in weights.items():
@@ -224,7 +233,11 @@ def check_wk(measures: list[str], file: str, line: Any) -> None:
         return
     why = wk_available()
     if why is not None:
-        raise DiagramError(f"measure rms_acc_wk needs the wk_filter block's filter: {why}", file=file,
-                           path="measures", line=line,
-                           suggestion="install the blockrun version with blocks/comfort.py, or remove "
-                           "rms_acc_wk from measures and objective")
+        raise DiagramError(
+            f"measure rms_acc_wk needs the wk_filter block's filter: {why}",
+            file=file,
+            path="measures",
+            line=line,
+            suggestion="install the blockrun version with blocks/comfort.py, or remove "
+            "rms_acc_wk from measures and objective",
+        )

@@ -75,8 +75,12 @@ def _load_variant(study: Study, v: Variant, t_end, dt):
         return load(study.diagram_path, sets=v.sets, t_end=t_end, dt=dt, label=study.diagram_label)
     except DiagramError as e:
         where = f"{e.file}: {e.path}" if e.path else e.file
-        raise _err(study, f"variant {v.name}: {e.message} (in {where})", ("variants", v.family),
-                   e.suggestion or "fix the override") from None
+        raise _err(
+            study,
+            f"variant {v.name}: {e.message} (in {where})",
+            ("variants", v.family),
+            e.suggestion or "fix the override",
+        ) from None
 
 
 def _drives_zero(system, car: str) -> bool:
@@ -90,12 +94,18 @@ def _cars(study: Study, system) -> tuple[str, str]:
     """(controlled car, passive car): the study's names, else the diagram's metrics, else guessed."""
     spec, metrics = study.spec, system.metrics or {}
     cars = [n for n, b in system.blocks.items() if b.type_name in CAR_TYPES]
-    base = spec.baseline or metrics.get("baseline") or next((c for c in cars if _drives_zero(system, c)), None)
+    base = (
+        spec.baseline or metrics.get("baseline") or next((c for c in cars if _drives_zero(system, c)), None)
+    )
     car = spec.car or (metrics.get("cars") or [None])[0] or next((c for c in cars if c != base), None)
     for role, name, key in (("passive", base, "baseline"), ("controlled", car, "car")):
         if name is None or name not in cars:
-            raise _err(study, f"the {role} car {name!r} is no quarter car of {study.diagram_label}",
-                       (key,), f"name it with {key}: (cars: {', '.join(cars) or 'none'})")
+            raise _err(
+                study,
+                f"the {role} car {name!r} is no quarter car of {study.diagram_label}",
+                (key,),
+                f"name it with {key}: (cars: {', '.join(cars) or 'none'})",
+            )
     return car, base
 
 
@@ -116,9 +126,12 @@ def _windows(study: Study, system, v: Variant) -> dict[str, tuple[float, float]]
         blocks = [n for n, b in system.blocks.items() if b.type_name == "bump_road"]
         block = w if w in blocks else (blocks[0] if w == "bumps" and len(blocks) == 1 else None)
         if block is None:
-            raise _err(study, f"window {name}: {w!r} is no bump_road block of {study.diagram_label}",
-                       ("windows", name), f"bump_road blocks: {', '.join(blocks) or 'none'}; "
-                       "or give [t0, t1]")
+            raise _err(
+                study,
+                f"window {name}: {w!r} is no bump_road block of {study.diagram_label}",
+                ("windows", name),
+                f"bump_road blocks: {', '.join(blocks) or 'none'}; or give [t0, t1]",
+            )
         out[name] = bump_window(system.block_params[block][0])
     return out
 
@@ -130,28 +143,53 @@ def _signals(study: Study, system, car: str, base: str) -> tuple[dict, dict]:
     if "alpha" in roles:
         alpha = _alpha_signal(study, system)
         if alpha is None:
-            raise _err(study, "an alpha measure is asked for, but the diagram has no alpha signal",
-                       ("alpha",), "name it with alpha: (e.g. ctrl.alpha)")
+            raise _err(
+                study,
+                "an alpha measure is asked for, but the diagram has no alpha signal",
+                ("alpha",),
+                "name it with alpha: (e.g. ctrl.alpha)",
+            )
         car_sig["alpha"] = alpha
     names = {f"{b}.{q.name}" for b, blk in system.blocks.items() for q in blk.outputs} | set(system.aliases)
     for sig in list(car_sig.values()) + list(study.spec.limits):
         if sig not in names:
             where = ("limits", sig) if sig in study.spec.limits else ("alpha",)
-            raise _err(study, f"signal {sig!r} is no output of {study.diagram_label}", where,
-                       "use block.port (or a subsystem output)")
+            raise _err(
+                study,
+                f"signal {sig!r} is no output of {study.diagram_label}",
+                where,
+                "use block.port (or a subsystem output)",
+            )
     return car_sig, base_sig
 
 
 def _fingerprint(study: Study, system, v: Variant, seeds, t_end, dt, windows, plugins, signals) -> str:
-    data = {"version": __version__, "signals": signals, "sources": sorted(system.sources.values()), "sets": v.sets, "seeds": list(seeds),
-            "t_end": t_end, "dt": dt, "measures": study.spec.measures, "windows": windows,
-            "limits": study.spec.limits, "plugins": list(plugins)}
+    data = {
+        "version": __version__,
+        "signals": signals,
+        "sources": sorted(system.sources.values()),
+        "sets": v.sets,
+        "seeds": list(seeds),
+        "t_end": t_end,
+        "dt": dt,
+        "measures": study.spec.measures,
+        "windows": windows,
+        "limits": study.spec.limits,
+        "plugins": list(plugins),
+    }
     blob = json.dumps(data, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:20]
 
 
-def make_plan(study: Study, seeds: list[int], *, t_end: float | None = None, dt: float | None = None,
-              chunk: int | None = None, plugins: tuple[str, ...] = ()) -> Plan:
+def make_plan(
+    study: Study,
+    seeds: list[int],
+    *,
+    t_end: float | None = None,
+    dt: float | None = None,
+    chunk: int | None = None,
+    plugins: tuple[str, ...] = (),
+) -> Plan:
     """Check every variant against the diagram and cut the seeds into chunks.
 
     Raises DiagramError (exit 2) for a bad override, car, window, signal or a diagram that
@@ -166,19 +204,39 @@ def make_plan(study: Study, seeds: list[int], *, t_end: float | None = None, dt:
     for v in study.variants:
         system = _load_variant(study, v, t_end, dt)
         if system.spec is not None and system.spec.sweep is not None:
-            raise _err(study, f"the diagram {study.diagram_label} has a sweep: section", ("diagram",),
-                       "a study sweeps the seeds itself: use a diagram without sweep:")
+            raise _err(
+                study,
+                f"the diagram {study.diagram_label} has a sweep: section",
+                ("diagram",),
+                "a study sweeps the seeds itself: use a diagram without sweep:",
+            )
         plan.sim = {"t_end": system.sim.t_end, "dt": system.sim.dt, "solver": system.sim.solver}
         car, base = _cars(study, system)
         car_sig, base_sig = _signals(study, system, car, base)
         wins = _windows(study, system, v)
         plan.windows[v.name] = wins
         for i in range(0, len(seeds), size):
-            block = tuple(seeds[i:i + size])
+            block = tuple(seeds[i : i + size])
             key = _fingerprint(study, system, v, block, t_end, dt, wins, plugins, [car_sig, base_sig])
-            plan.tasks.append(ChunkTask(key, v.name, i // size, str(study.diagram_path), study.diagram_label,
-                                        dict(v.sets), block, t_end, dt, car_sig, base_sig,
-                                        tuple(spec.measures), wins, dict(spec.limits), tuple(plugins)))
+            plan.tasks.append(
+                ChunkTask(
+                    key,
+                    v.name,
+                    i // size,
+                    str(study.diagram_path),
+                    study.diagram_label,
+                    dict(v.sets),
+                    block,
+                    t_end,
+                    dt,
+                    car_sig,
+                    base_sig,
+                    tuple(spec.measures),
+                    wins,
+                    dict(spec.limits),
+                    tuple(plugins),
+                )
+            )
     return plan
 
 

@@ -49,8 +49,9 @@ def _ordered_window(v: tuple[float, float]) -> tuple[float, float]:
     return v
 
 
-SeedRange = Annotated[tuple[Annotated[int, Field(ge=0)], Annotated[int, Field(ge=0)]],
-                      AfterValidator(_ordered_pair)]
+SeedRange = Annotated[
+    tuple[Annotated[int, Field(ge=0)], Annotated[int, Field(ge=0)]], AfterValidator(_ordered_pair)
+]
 Window = Annotated[tuple[float, float], AfterValidator(_ordered_window)]
 
 
@@ -130,9 +131,13 @@ class Study:
         """The run seeds: an inclusive range from the file (``test``/``train``) or ``override``."""
         rng = override or getattr(self.spec.seeds, which)
         if rng is None:
-            raise DiagramError(f"the study has no seeds.{which} range", file=self.file,
-                               path="seeds", line=self.lines.line(("seeds",)),
-                               suggestion=f"add seeds.{which}: [first, last] or give --seeds A:B")
+            raise DiagramError(
+                f"the study has no seeds.{which} range",
+                file=self.file,
+                path="seeds",
+                line=self.lines.line(("seeds",)),
+                suggestion=f"add seeds.{which}: [first, last] or give --seeds A:B",
+            )
         return list(range(int(rng[0]), int(rng[1]) + 1))
 
     def window_keys(self) -> list[str]:
@@ -182,8 +187,11 @@ def parse_seed_range(text: str) -> tuple[int, int]:
     """``--seeds A:B`` (inclusive) or ``--seeds A`` -> (A, B); a DiagramError otherwise."""
     m = re.fullmatch(r"\s*(\d+)\s*(?::\s*(\d+)\s*)?", text or "")
     if not m or (m.group(2) is not None and int(m.group(2)) < int(m.group(1))):
-        raise DiagramError(f"--seeds {text!r} is not an inclusive range A:B with A <= B",
-                           file="<command line>", suggestion="e.g. --seeds 1000:1099")
+        raise DiagramError(
+            f"--seeds {text!r} is not an inclusive range A:B with A <= B",
+            file="<command line>",
+            suggestion="e.g. --seeds 1000:1099",
+        )
     lo = int(m.group(1))
     return lo, int(m.group(2)) if m.group(2) is not None else lo
 
@@ -191,20 +199,37 @@ def parse_seed_range(text: str) -> tuple[int, int]:
 def _from_validation(e: ValidationError, label: str, lines: _Lines) -> DiagramError:
     errs = e.errors()
     err = max(errs, key=lambda x: (len(x["loc"]), -errs.index(x)))
-    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and (
-        p.startswith(("tuple[", "list[", "dict[")) or p in ("str", "[key]", "function-after"))))
+    loc = tuple(
+        p
+        for p in err["loc"]
+        if not (
+            isinstance(p, str)
+            and (p.startswith(("tuple[", "list[", "dict[")) or p in ("str", "[key]", "function-after"))
+        )
+    )
     if err["type"] == "extra_forbidden":
         known = ", ".join(StudySpec.model_fields) if len(loc) == 1 else "see runner/study/spec.py"
-        return DiagramError(f"unknown key {loc[-1]!r}", file=label, path=_path(loc),
-                            line=lines.line(loc), suggestion=f"known keys: {known}")
+        return DiagramError(
+            f"unknown key {loc[-1]!r}",
+            file=label,
+            path=_path(loc),
+            line=lines.line(loc),
+            suggestion=f"known keys: {known}",
+        )
     if err["type"] == "missing":
-        return DiagramError(f"{loc[-1]!r} is required", file=label, path=_path(loc),
-                            line=lines.line(loc), suggestion="add it")
+        return DiagramError(
+            f"{loc[-1]!r} is required", file=label, path=_path(loc), line=lines.line(loc), suggestion="add it"
+        )
     msg = err["msg"].removeprefix("Value error, ")
     if "input" in err and not isinstance(err["input"], (dict, list)):
         msg += f" (got {err['input']!r})"
-    return DiagramError(msg, file=label, path=_path(loc), line=lines.line(loc),
-                        suggestion="fix the value (see runner/study/spec.py for the schema)")
+    return DiagramError(
+        msg,
+        file=label,
+        path=_path(loc),
+        line=lines.line(loc),
+        suggestion="fix the value (see runner/study/spec.py for the schema)",
+    )
 
 
 def _value_name(v: Any) -> str:
@@ -219,14 +244,23 @@ def _expand(spec: StudySpec, label: str, lines: _Lines) -> list[Variant]:
     for fam, settings in spec.variants.items():
         line = lines.line(("variants", fam))
         if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.\-]*", fam):
-            raise DiagramError(f"variant name {fam!r} must be letters, digits, '_', '.', '-'",
-                               file=label, path=f"variants.{fam}", line=line, suggestion="rename it")
+            raise DiagramError(
+                f"variant name {fam!r} must be letters, digits, '_', '.', '-'",
+                file=label,
+                path=f"variants.{fam}",
+                line=line,
+                suggestion="rename it",
+            )
         listed = [k for k, v in settings.items() if isinstance(v, list)]
         for k in listed:
             if not settings[k]:
-                raise DiagramError(f"variant {fam}: the list of {k} is empty", file=label,
-                                   path=f"variants.{fam}.{k}", line=lines.line(("variants", fam, k)),
-                                   suggestion="give at least one value (a list parameter: [[...]])")
+                raise DiagramError(
+                    f"variant {fam}: the list of {k} is empty",
+                    file=label,
+                    path=f"variants.{fam}.{k}",
+                    line=lines.line(("variants", fam, k)),
+                    suggestion="give at least one value (a list parameter: [[...]])",
+                )
         combos = itertools.product(*(settings[k] for k in listed)) if listed else [()]
         for combo in combos:
             s = dict(settings)
@@ -237,8 +271,13 @@ def _expand(spec: StudySpec, label: str, lines: _Lines) -> list[Variant]:
     names = [v.name for v in out]
     for v in out:
         if names.count(v.name) > 1:
-            raise DiagramError(f"two variants are named {v.name!r}", file=label, path=f"variants.{v.family}",
-                               line=v.line, suggestion="rename one of them")
+            raise DiagramError(
+                f"two variants are named {v.name!r}",
+                file=label,
+                path=f"variants.{v.family}",
+                line=v.line,
+                suggestion="rename one of them",
+            )
     return out
 
 
@@ -253,11 +292,16 @@ def _diagram_sets(spec: StudySpec, v: Variant, label: str, lines: _Lines) -> dic
             sets[k] = val
         else:
             close = difflib.get_close_matches(k, list(spec.switch), n=1)
-            raise DiagramError(f"variant {v.family}: {k!r} is neither a diagram parameter (block.param) "
-                               "nor a name under switch:", file=label, path=f"variants.{v.family}.{k}",
-                               line=lines.line(("variants", v.family, k)),
-                               suggestion=f"did you mean '{close[0]}'?" if close else
-                               f"add switch: {{{k}: [block.param, ...]}} or write block.param")
+            raise DiagramError(
+                f"variant {v.family}: {k!r} is neither a diagram parameter (block.param) "
+                "nor a name under switch:",
+                file=label,
+                path=f"variants.{v.family}.{k}",
+                line=lines.line(("variants", v.family, k)),
+                suggestion=f"did you mean '{close[0]}'?"
+                if close
+                else f"add switch: {{{k}: [block.param, ...]}} or write block.param",
+            )
     return sets
 
 
@@ -268,31 +312,47 @@ def _check_names(spec: StudySpec, label: str, lines: _Lines, variants: list[Vari
     for i, m in enumerate(spec.measures):
         if m not in MEASURES:
             close = difflib.get_close_matches(m, list(MEASURES), n=1)
-            raise err(f"unknown measure {m!r}", ("measures", i),
-                      f"did you mean '{close[0]}'?" if close else f"known: {', '.join(MEASURES)}")
+            raise err(
+                f"unknown measure {m!r}",
+                ("measures", i),
+                f"did you mean '{close[0]}'?" if close else f"known: {', '.join(MEASURES)}",
+            )
     if WINDOW_ALL in spec.windows:
-        raise err(f"window name {WINDOW_ALL!r} is reserved for the whole run", ("windows", WINDOW_ALL),
-                  "rename it")
+        raise err(
+            f"window name {WINDOW_ALL!r} is reserved for the whole run", ("windows", WINDOW_ALL), "rename it"
+        )
     wins = list(spec.windows) + [WINDOW_ALL]
     for key in spec.objective:
         w, _, m = key.partition(".")
         if w not in wins or m not in spec.measures:
-            raise err(f"objective term {key!r} is no window.measure of this study", ("objective", key),
-                      f"windows: {', '.join(wins)}; measures: {', '.join(spec.measures)}")
+            raise err(
+                f"objective term {key!r} is no window.measure of this study",
+                ("objective", key),
+                f"windows: {', '.join(wins)}; measures: {', '.join(spec.measures)}",
+            )
         if MEASURES[m].role == "alpha":
-            raise err(f"objective term {key!r}: {m} has no passive value to divide by", ("objective", key),
-                      "use a car measure (rms_acc, rms_defl, ...)")
+            raise err(
+                f"objective term {key!r}: {m} has no passive value to divide by",
+                ("objective", key),
+                "use a car measure (rms_acc, rms_defl, ...)",
+            )
     for axis in ("comfort", "deflection", "tyre"):
         key = getattr(spec.front, axis)
         if key is not None and key not in [f"{w}.{m}" for w in wins for m in spec.measures]:
-            raise err(f"front.{axis} {key!r} is no window.measure of this study", ("front", axis),
-                      "use window.measure, e.g. plain.rms_acc")
+            raise err(
+                f"front.{axis} {key!r} is no window.measure of this study",
+                ("front", axis),
+                "use window.measure, e.g. plain.rms_acc",
+            )
     for name, targets in spec.switch.items():
         if not targets:
             raise err(f"switch {name!r} maps to no parameter", ("switch", name), "list block.param names")
     if spec.reference not in [v.name for v in variants]:
-        raise err(f"reference variant {spec.reference!r} is not among the variants", ("reference",),
-                  f"variants: {', '.join(v.name for v in variants)}")
+        raise err(
+            f"reference variant {spec.reference!r} is not among the variants",
+            ("reference",),
+            f"variants: {', '.join(v.name for v in variants)}",
+        )
 
 
 def load_study(path: str | Path, label: str | None = None) -> Study:
@@ -302,21 +362,32 @@ def load_study(path: str | Path, label: str | None = None) -> Study:
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as e:
-        raise DiagramError(f"cannot read the study file ({e.strerror})", file=label,
-                           suggestion="check the path") from None
+        raise DiagramError(
+            f"cannot read the study file ({e.strerror})", file=label, suggestion="check the path"
+        ) from None
     except UnicodeDecodeError as e:
-        raise DiagramError(f"the study file is not UTF-8 text (byte {e.start})", file=label,
-                           suggestion="save it as UTF-8 YAML") from None
+        raise DiagramError(
+            f"the study file is not UTF-8 text (byte {e.start})",
+            file=label,
+            suggestion="save it as UTF-8 YAML",
+        ) from None
     lines = _Lines(text)
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
-        raise DiagramError(f"invalid YAML: {getattr(e, 'problem', None) or e}", file=label,
-                           line=mark.line + 1 if mark else None, suggestion="fix the YAML syntax") from None
+        raise DiagramError(
+            f"invalid YAML: {getattr(e, 'problem', None) or e}",
+            file=label,
+            line=mark.line + 1 if mark else None,
+            suggestion="fix the YAML syntax",
+        ) from None
     if not isinstance(data, dict):
-        raise DiagramError("a study must be a mapping with name, diagram, seeds, variants, measures",
-                           file=label, suggestion="see diagrams/studies/ for examples")
+        raise DiagramError(
+            "a study must be a mapping with name, diagram, seeds, variants, measures",
+            file=label,
+            suggestion="see diagrams/studies/ for examples",
+        )
     try:
         spec = StudySpec.model_validate(data)
     except ValidationError as e:

@@ -50,7 +50,9 @@ def assemble(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
         for seed, out in zip(r["seeds"], r["outcomes"]):
             i = pos[seed]
             if out["status"] != "ok":
-                failed[t.variant][str(seed)] = {k: out.get(k) for k in ("status", "time", "signal", "message")}
+                failed[t.variant][str(seed)] = {
+                    k: out.get(k) for k in ("status", "time", "signal", "message")
+                }
                 continue
             for k in keys:
                 measures[t.variant][k][i] = out["values"].get(k)
@@ -73,9 +75,17 @@ def assemble(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
         "objective": objectives,
         "failed": {v: f for v, f in failed.items() if f},
         "objective_terms": dict(weights),
-    } | ({"notes": [f"variant {v} changes the passive car's numbers (it overrides the road or the passive "
-                      "car): its objective uses its own passive run, the table's ratios the first variant's"
-                      for v in odd_passive]} if odd_passive else {})
+    } | (
+        {
+            "notes": [
+                f"variant {v} changes the passive car's numbers (it overrides the road or the passive "
+                "car): its objective uses its own passive run, the table's ratios the first variant's"
+                for v in odd_passive
+            ]
+        }
+        if odd_passive
+        else {}
+    )
 
 
 def ratios(data: dict[str, Any], variant: str, key: str) -> list[float | None]:
@@ -125,8 +135,10 @@ def paired(ref: list[float | None], other: list[float | None]) -> dict[str, Any]
 def table_data(data: dict[str, Any], reference: str) -> dict[str, Any]:
     """The numbers of the table: ratio statistics per variant and key, paired comparisons."""
     keys = [k for k in next(iter(data["measures"].values())) if k in data["passive"]]
-    stats_ = {v: {k: dict(zip(("mean", "low", "high", "n"), mean_ci(ratios(data, v, k)))) for k in keys}
-              for v in data["measures"]}
+    stats_ = {
+        v: {k: dict(zip(("mean", "low", "high", "n"), mean_ci(ratios(data, v, k)))) for k in keys}
+        for v in data["measures"]
+    }
     for v, obj in data["objective"].items():
         stats_[v]["objective"] = dict(zip(("mean", "low", "high", "n"), mean_ci(obj)))
     comp = {}
@@ -152,19 +164,31 @@ def format_table(data: dict[str, Any], tab: dict[str, Any]) -> str:
     """The print-ready table (ratios to passive, then the paired comparisons)."""
     variants = list(data["measures"])
     n = len(data["seeds"])
-    lines = [(f"study {data['study']}: {data['diagram']}, {len(variants)} variants x {n} seeds "
-              f"({data['seeds'][0]}-{data['seeds'][-1]})"),
-             "  ratio to passive on the same road: mean [95 % interval of the mean] over seeds"]
-    rows = tab["keys"] + (["objective"] if any(any(v is not None for v in o) for o in data["objective"].values())
-                          else [])
+    lines = [
+        (
+            f"study {data['study']}: {data['diagram']}, {len(variants)} variants x {n} seeds "
+            f"({data['seeds'][0]}-{data['seeds'][-1]})"
+        ),
+        "  ratio to passive on the same road: mean [95 % interval of the mean] over seeds",
+    ]
+    rows = tab["keys"] + (
+        ["objective"] if any(any(v is not None for v in o) for o in data["objective"].values()) else []
+    )
     width = max(26, *(len(_cell(tab["ratios"][v][k])) + 2 for v in variants for k in rows))
     lines.append(f"  {'':20s}" + "".join(f"{v:>{width}s}" for v in variants))
     for k in rows:
         lines.append(f"  {k:20s}" + "".join(f"{_cell(tab['ratios'][v][k]):>{width}s}" for v in variants))
     for v, f in data.get("failed", {}).items():
-        lines.append(f"  {v}: failed on {len(f)} seed(s): " + ", ".join(
-            f"{s} ({o['status']} at t = {o['time']:.3g} s, {o['signal']})" if o.get("time") is not None
-            else f"{s} ({o['status']})" for s, o in list(f.items())[:5]) + (" ..." if len(f) > 5 else ""))
+        lines.append(
+            f"  {v}: failed on {len(f)} seed(s): "
+            + ", ".join(
+                f"{s} ({o['status']} at t = {o['time']:.3g} s, {o['signal']})"
+                if o.get("time") is not None
+                else f"{s} ({o['status']})"
+                for s, o in list(f.items())[:5]
+            )
+            + (" ..." if len(f) > 5 else "")
+        )
     if tab["paired"]:
         ref = tab["reference"]
         terms = [k for k in data.get("objective_terms", []) if k in tab["keys"]]
@@ -194,9 +218,11 @@ def _axes_keys(plan: Plan, keys: list[str]) -> dict[str, str | None]:
                     return k
         return None
 
-    return {"comfort": pick(front.comfort, ["rms_acc_wk", "rms_acc"]),
-            "deflection": pick(front.deflection, ["peak_defl", "rms_defl"]),
-            "tyre": pick(front.tyre, ["rms_tyre"])}
+    return {
+        "comfort": pick(front.comfort, ["rms_acc_wk", "rms_acc"]),
+        "deflection": pick(front.deflection, ["peak_defl", "rms_defl"]),
+        "tyre": pick(front.tyre, ["rms_tyre"]),
+    }
 
 
 def write_plots(plan: Plan, data: dict[str, Any], out_dir: str | Path) -> list[Path]:
@@ -236,11 +262,23 @@ def write_plots(plan: Plan, data: dict[str, Any], out_dir: str | Path) -> list[P
                 if mx is None or my is None:
                     continue
                 pts.append((mx, my))
-                ax.errorbar(mx, my, xerr=None if lx is None else [[mx - lx], [hx - mx]],
-                            yerr=None if ly is None else [[my - ly], [hy - my]], fmt="o", color=color,
-                            ms=5, capsize=2)
-                ax.annotate(v.name if len(vs) == 1 else f"{v.value:g}" if isinstance(v.value, float) else v.name,
-                            (mx, my), textcoords="offset points", xytext=(4, 4), fontsize=7)
+                ax.errorbar(
+                    mx,
+                    my,
+                    xerr=None if lx is None else [[mx - lx], [hx - mx]],
+                    yerr=None if ly is None else [[my - ly], [hy - my]],
+                    fmt="o",
+                    color=color,
+                    ms=5,
+                    capsize=2,
+                )
+                ax.annotate(
+                    v.name if len(vs) == 1 else f"{v.value:g}" if isinstance(v.value, float) else v.name,
+                    (mx, my),
+                    textcoords="offset points",
+                    xytext=(4, 4),
+                    fontsize=7,
+                )
             if len(pts) > 1:
                 ax.plot(*zip(*pts), "-", color=color, lw=1, label=f"{fam} (fixed)")
             elif pts:
@@ -250,8 +288,10 @@ def write_plots(plan: Plan, data: dict[str, Any], out_dir: str | Path) -> list[P
         ax.set_ylabel(f"{yk} / passive")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"{data['study']}: {len(data['seeds'])} seeds, mean and 95 % interval; dots: single seeds",
-                 fontsize=10)
+    fig.suptitle(
+        f"{data['study']}: {len(data['seeds'])} seeds, mean and 95 % interval; dots: single seeds",
+        fontsize=10,
+    )
     fig.tight_layout()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -88,10 +88,13 @@ def test_the_road_filter_reads_the_road_block(passive):
 def test_passive_rms_matches_the_frequency_domain_integral(passive):
     edges = [0.0, 0.5, 1.0, 2.0, 5.0, 9.0, 14.0, 30.0, 100.0, 1000.0]
     for j, name in enumerate(MEASURES):
+
         def integrand(f, j=j):
             return abs(hand_transfer(2j * math.pi * f)[j]) ** 2 * road_psd(f)
-        var = sum(integrate.quad(integrand, a, b, limit=400, epsrel=1e-11)[0]
-                  for a, b in itertools.pairwise(edges))
+
+        var = sum(
+            integrate.quad(integrand, a, b, limit=400, epsrel=1e-11)[0] for a, b in itertools.pairwise(edges)
+        )
         var += integrate.quad(integrand, edges[-1], np.inf, limit=400, epsrel=1e-11)[0]
         assert passive[name] == pytest.approx(math.sqrt(var), rel=1e-6), name
 
@@ -103,8 +106,11 @@ def test_passive_wk_weighted_rms_matches_the_frequency_domain_integral(passive):
 
     def integrand(f):
         return abs(wk_weighting(f) * hand_transfer(2j * math.pi * f)[0]) ** 2 * road_psd(f)
+
     edges = [0.0, 0.4, 1.0, 2.0, 4.0, 9.0, 14.0, 30.0, 100.0, 1000.0]
-    var = sum(integrate.quad(integrand, a, b, limit=400, epsrel=1e-11)[0] for a, b in itertools.pairwise(edges))
+    var = sum(
+        integrate.quad(integrand, a, b, limit=400, epsrel=1e-11)[0] for a, b in itertools.pairwise(edges)
+    )
     var += integrate.quad(integrand, edges[-1], np.inf, limit=400)[0]
     assert passive["rms_acc_wk"] == pytest.approx(math.sqrt(var), rel=1e-6)
     assert 0.4 * passive["rms_acc"] < passive["rms_acc_wk"] < passive["rms_acc"]
@@ -113,13 +119,20 @@ def test_passive_wk_weighted_rms_matches_the_frequency_domain_integral(passive):
 def test_passive_rms_matches_a_long_simulation_of_the_blockrun_diagram(passive):
     """256 roads x 25 s (after 5 s of settling) of the iso8608_road + quarter_car diagram, RK4 1 ms."""
     B, T, dt, skip = 256, 30.0, 1e-3, 5.0
-    res = simulate({"name": "passive_iso_lqr", "sim": {"t_end": T, "dt": dt, "seed": 3},
-                    "blocks": {"road": {"type": "iso8608_road"},
-                               "u0": {"type": "constant", "params": {"value": 0.0}},
-                               "car": {"type": "quarter_car"}},
-                    "connections": [{"from": "road.zr", "to": "car.zr"}, {"from": "u0.y", "to": "car.u"}],
-                    "log": ["car.zs_ddot", "car.deflection", "car.tire_force"],
-                    "sweep": {"params": {"sim.seed": list(range(500, 500 + B))}}})
+    res = simulate(
+        {
+            "name": "passive_iso_lqr",
+            "sim": {"t_end": T, "dt": dt, "seed": 3},
+            "blocks": {
+                "road": {"type": "iso8608_road"},
+                "u0": {"type": "constant", "params": {"value": 0.0}},
+                "car": {"type": "quarter_car"},
+            },
+            "connections": [{"from": "road.zr", "to": "car.zr"}, {"from": "u0.y", "to": "car.u"}],
+            "log": ["car.zs_ddot", "car.deflection", "car.tire_force"],
+            "sweep": {"params": {"sim.seed": list(range(500, 500 + B))}},
+        }
+    )
     assert res.status == "ok"
     k = int(skip / dt)
     for sig, name in zip(("car.zs_ddot", "car.deflection", "car.tire_force"), MEASURES):
@@ -133,14 +146,25 @@ def test_passive_a_w_matches_a_simulation_with_the_wk_filter_block(passive):
     from blocks.comfort import apply_wk
 
     B, T, dt, skip = 64, 20.0, 1e-3, 5.0
-    res = simulate({"name": "passive_iso_wk", "sim": {"t_end": T, "dt": dt, "seed": 4},
-                    "blocks": {"road": {"type": "iso8608_road"},
-                               "u0": {"type": "constant", "params": {"value": 0.0}},
-                               "car": {"type": "quarter_car"}, "wk": {"type": "wk_filter"}},
-                    "connections": [{"from": "road.zr", "to": "car.zr"}, {"from": "u0.y", "to": "car.u"},
-                                    {"from": "car.zs_ddot", "to": "wk.u"}],
-                    "log": ["car.zs_ddot", "wk.y"],
-                    "sweep": {"params": {"sim.seed": list(range(700, 700 + B))}}})
+    res = simulate(
+        {
+            "name": "passive_iso_wk",
+            "sim": {"t_end": T, "dt": dt, "seed": 4},
+            "blocks": {
+                "road": {"type": "iso8608_road"},
+                "u0": {"type": "constant", "params": {"value": 0.0}},
+                "car": {"type": "quarter_car"},
+                "wk": {"type": "wk_filter"},
+            },
+            "connections": [
+                {"from": "road.zr", "to": "car.zr"},
+                {"from": "u0.y", "to": "car.u"},
+                {"from": "car.zs_ddot", "to": "wk.u"},
+            ],
+            "log": ["car.zs_ddot", "wk.y"],
+            "sweep": {"params": {"sim.seed": list(range(700, 700 + B))}},
+        }
+    )
     assert res.status == "ok"
     k = int(skip / dt)
     aw_block = np.sqrt(np.mean(res["wk.y"][k:] ** 2))
@@ -150,8 +174,10 @@ def test_passive_a_w_matches_a_simulation_with_the_wk_filter_block(passive):
 
 
 # -- the LQR ----------------------------------------------------------------------------------
-@pytest.mark.parametrize("w_defl, w_tyre, r_force", [(0.05, 0.0, 0.0), (1.0, 0.0, 0.0), (30.0, 0.0, 0.0),
-                                                      (1.0, 1.0, 0.0), (2.0, 0.5, 0.1)])
+@pytest.mark.parametrize(
+    "w_defl, w_tyre, r_force",
+    [(0.05, 0.0, 0.0), (1.0, 0.0, 0.0), (30.0, 0.0, 0.0), (1.0, 1.0, 0.0), (2.0, 0.5, 0.1)],
+)
 def test_riccati_solution_and_gain_match_control_lqr(w_defl, w_tyre, r_force):
     K, P, _ = lqr_gain(w_defl, w_tyre, r_force)
     A, B, Q, R, N = lqr_problem(w_defl, w_tyre, r_force)
@@ -204,16 +230,26 @@ def test_lqr_closed_loop_rms_matches_a_simulation_with_gain_blocks():
     K, _, _ = lqr_gain(1.0, 1.0)
     want = closed_loop_rms(K)
     sources = ("car.zs", "car.zs_dot", "car.zus", "car.zus_dot", "road.zr")
-    blocks = {"road": {"type": "iso8608_road"}, "car": {"type": "quarter_car"},
-              "u": {"type": "sum", "params": {"signs": "-----"}}}
+    blocks = {
+        "road": {"type": "iso8608_road"},
+        "car": {"type": "quarter_car"},
+        "u": {"type": "sum", "params": {"signs": "-----"}},
+    }
     conns = [{"from": "road.zr", "to": "car.zr"}, {"from": "u.y", "to": "car.u"}]
     for i, src in enumerate(sources):
         blocks[f"k{i}"] = {"type": "gain", "params": {"k": float(K[0, i])}}
         conns += [{"from": src, "to": f"k{i}.u"}, {"from": f"k{i}.y", "to": f"u.u{i + 1}"}]
     B, T, dt, skip = 128, 30.0, 1e-3, 5.0
-    res = simulate({"name": "lqr_iso", "sim": {"t_end": T, "dt": dt, "seed": 9}, "blocks": blocks,
-                    "connections": conns, "log": ["car.zs_ddot", "car.deflection", "car.tire_force"],
-                    "sweep": {"params": {"sim.seed": list(range(900, 900 + B))}}})
+    res = simulate(
+        {
+            "name": "lqr_iso",
+            "sim": {"t_end": T, "dt": dt, "seed": 9},
+            "blocks": blocks,
+            "connections": conns,
+            "log": ["car.zs_ddot", "car.deflection", "car.tire_force"],
+            "sweep": {"params": {"sim.seed": list(range(900, 900 + B))}},
+        }
+    )
     assert res.status == "ok"
     k = int(skip / dt)
     for sig, name in zip(("car.zs_ddot", "car.deflection", "car.tire_force"), MEASURES):
@@ -249,8 +285,12 @@ def test_controlled_transmissibility_matches_a_laplace_domain_solve():
         ks = KS + CS * s
         # [ms s^2 + ks + (k1 + k2 s), -ks + (k3 + k4 s)] [zs]   [-k5]
         # [-ks - (k1 + k2 s), mus s^2 + ks + Kus - (k3 + k4 s)] [zus] = [Kus + k5]   (zr = 1)
-        M = np.array([[MS * s**2 + ks + k1 + k2 * s, -ks + k3 + k4 * s],
-                      [-ks - k1 - k2 * s, MUS * s**2 + ks + KUS - k3 - k4 * s]])
+        M = np.array(
+            [
+                [MS * s**2 + ks + k1 + k2 * s, -ks + k3 + k4 * s],
+                [-ks - k1 - k2 * s, MUS * s**2 + ks + KUS - k3 - k4 * s],
+            ]
+        )
         zs, zus = np.linalg.solve(M, np.array([-k5, KUS + k5]))
         want = (s**2 * zs, zs - zus, KUS * (zus - 1.0), zs)
         for j, name in enumerate(OUTPUTS):

@@ -36,25 +36,163 @@ BANDS = np.arange(-10, 27)  # one-third-octave band numbers, exact centre 10^(n/
 
 # ISO 8041-1:2017 Table B.8 (Wk), n = -10..26: weighting factor, 4 significant figures.
 ANNEX_B_FACTOR = [
-    0.03121, 0.04931, 0.07756, 0.1207, 0.1832, 0.2644, 0.3504, 0.4188, 0.4588, 0.4767,
-    0.4825, 0.4846, 0.4935, 0.5308, 0.6335, 0.8071, 0.9648, 1.039, 1.054, 1.037,
-    0.9884, 0.8989, 0.7743, 0.6373, 0.5103, 0.4031, 0.316, 0.2451, 0.1857, 0.1339,
-    0.08873, 0.05311, 0.02922, 0.01528, 0.007795, 0.003935, 0.001978,
+    0.03121,
+    0.04931,
+    0.07756,
+    0.1207,
+    0.1832,
+    0.2644,
+    0.3504,
+    0.4188,
+    0.4588,
+    0.4767,
+    0.4825,
+    0.4846,
+    0.4935,
+    0.5308,
+    0.6335,
+    0.8071,
+    0.9648,
+    1.039,
+    1.054,
+    1.037,
+    0.9884,
+    0.8989,
+    0.7743,
+    0.6373,
+    0.5103,
+    0.4031,
+    0.316,
+    0.2451,
+    0.1857,
+    0.1339,
+    0.08873,
+    0.05311,
+    0.02922,
+    0.01528,
+    0.007795,
+    0.003935,
+    0.001978,
 ]
 # ... and phase in degrees (one continuous branch from near +180 at low frequency).
 ANNEX_B_PHASE_DEG = [
-    159.8, 154.3, 147.1, 137.7, 125.4, 109.9, 92.2, 74.54, 59.44, 47.96,
-    40.06, 35.55, 34.48, 36.45, 37.98, 32.73, 20.35, 6.309, -6.841, -19.73,
-    -33.3, -47.62, -61.84, -75.03, -87.02, -98.35, -109.9, -122.7, -137.6, -155.2,
-    -174.8, -194.1, -210.7, -224.0, -234.2, -241.9, -247.9,
+    159.8,
+    154.3,
+    147.1,
+    137.7,
+    125.4,
+    109.9,
+    92.2,
+    74.54,
+    59.44,
+    47.96,
+    40.06,
+    35.55,
+    34.48,
+    36.45,
+    37.98,
+    32.73,
+    20.35,
+    6.309,
+    -6.841,
+    -19.73,
+    -33.3,
+    -47.62,
+    -61.84,
+    -75.03,
+    -87.02,
+    -98.35,
+    -109.9,
+    -122.7,
+    -137.6,
+    -155.2,
+    -174.8,
+    -194.1,
+    -210.7,
+    -224.0,
+    -234.2,
+    -241.9,
+    -247.9,
 ]
 # ISO 2631-1:1997 Table 3, Wk factor x 1000 at the nominal frequencies.
-NOMINAL_HZ = [0.1, 0.125, 0.16, 0.2, 0.25, 0.315, 0.4, 0.5, 0.63, 0.8, 1, 1.25, 1.6, 2, 2.5, 3.15,
-              4, 5, 6.3, 8, 10, 12.5, 16, 20, 25, 31.5, 40, 50, 63, 80, 100, 125, 160, 200, 250,
-              315, 400]
-TABLE3_WK_X1000 = [31.2, 48.6, 79.0, 121, 182, 263, 352, 418, 459, 477, 482, 484, 494, 531, 631,
-                   804, 967, 1039, 1054, 1036, 988, 902, 768, 636, 513, 405, 314, 246, 186, 132,
-                   88.7, 54.0, 28.5, 15.2, 7.90, 3.98, 1.95]
+NOMINAL_HZ = [
+    0.1,
+    0.125,
+    0.16,
+    0.2,
+    0.25,
+    0.315,
+    0.4,
+    0.5,
+    0.63,
+    0.8,
+    1,
+    1.25,
+    1.6,
+    2,
+    2.5,
+    3.15,
+    4,
+    5,
+    6.3,
+    8,
+    10,
+    12.5,
+    16,
+    20,
+    25,
+    31.5,
+    40,
+    50,
+    63,
+    80,
+    100,
+    125,
+    160,
+    200,
+    250,
+    315,
+    400,
+]
+TABLE3_WK_X1000 = [
+    31.2,
+    48.6,
+    79.0,
+    121,
+    182,
+    263,
+    352,
+    418,
+    459,
+    477,
+    482,
+    484,
+    494,
+    531,
+    631,
+    804,
+    967,
+    1039,
+    1054,
+    1036,
+    988,
+    902,
+    768,
+    636,
+    513,
+    405,
+    314,
+    246,
+    186,
+    132,
+    88.7,
+    54.0,
+    28.5,
+    15.2,
+    7.90,
+    3.98,
+    1.95,
+]
 
 
 def half_unit(value, sig):
@@ -103,7 +241,7 @@ def test_within_the_iso8041_class_tolerances_everywhere():
     f = np.logspace(-0.6, 2.2, 400)
     ref = np.exp(np.interp(np.log(f), np.log(f_ref), np.log(ANNEX_B_FACTOR)))
     ratio = np.abs(wk_weighting(f)) / ref
-    inner = (f >= 10 ** -0.2) & (f <= 10 ** 1.8)
+    inner = (f >= 10**-0.2) & (f <= 10**1.8)
     assert np.all((ratio[inner] <= 1.12) & (ratio[inner] >= 0.89))
     assert np.all((ratio <= 1.26) & (ratio >= 0.79))
 
@@ -142,8 +280,9 @@ def test_block_declares_no_feedthrough_and_eight_states():
     assert out(b, 0.0, x, (1.0,), p=p) == out(b, 0.0, x, (-5.0,), p=p)
     # derivatives are A x + B u with the realisation's matrices
     A, B, C, _ = wk_filter_ss()
-    np.testing.assert_allclose(der(b, 0.0, x, (0.7,), p=p), A @ np.array(x) + B[:, 0] * 0.7,
-                               rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        der(b, 0.0, x, (0.7,), p=p), A @ np.array(x) + B[:, 0] * 0.7, rtol=1e-12, atol=1e-12
+    )
     assert out(b, 0.0, x, (0.0,), p=p)[0] == pytest.approx(float(C[0] @ np.array(x)), rel=1e-12)
 
 
@@ -160,12 +299,14 @@ def test_float_and_batch_agree_with_parameters_varying_across_the_batch():
     db = der(blocks[0], 0.0, tuple(xs.T), (us,), p=merged)
     yb = out(blocks[0], 0.0, tuple(xs.T), (us,), p=merged)
     for k in range(3):
-        np.testing.assert_allclose([d[k] for d in db], der(blocks[k], 0.0, tuple(xs[k]), (us[k],), p=ps[k]),
-                                   rtol=1e-13)
+        np.testing.assert_allclose(
+            [d[k] for d in db], der(blocks[k], 0.0, tuple(xs[k]), (us[k],), p=ps[k]), rtol=1e-13
+        )
         assert yb[0][k] == pytest.approx(out(blocks[k], 0.0, tuple(xs[k]), (us[k],), p=ps[k])[0], rel=1e-13)
     xb, ub = as_batch(tuple(xs[0]), 3), as_batch((us[0],), 3)
-    np.testing.assert_allclose(np.asarray(der(blocks[1], 0.0, xb, ub))[:, 0],
-                               der(blocks[1], 0.0, tuple(xs[0]), (us[0],)), rtol=1e-13)
+    np.testing.assert_allclose(
+        np.asarray(der(blocks[1], 0.0, xb, ub))[:, 0], der(blocks[1], 0.0, tuple(xs[0]), (us[0],)), rtol=1e-13
+    )
 
 
 @pytest.mark.parametrize("bad", [{"f1": 0.0}, {"Q4": -0.63}, {"f6": -1.0}, {"Wk": 1.0}, {"f5": "low"}])
@@ -183,8 +324,14 @@ def test_block_in_a_diagram_matches_lsim():
         blocks[f"s{i}"] = {"type": "sine", "params": {"amplitude": a, "frequency_hz": f, "phase": ph}}
         conns.append({"from": f"s{i}.y", "to": f"sum.u{i + 1}"})
     T, dt = 8.0, 2e-4
-    res = simulate({"name": "wk_lsim", "sim": {"t_end": T, "dt": dt, "solver": "rk4"},
-                    "blocks": blocks, "connections": conns})
+    res = simulate(
+        {
+            "name": "wk_lsim",
+            "sim": {"t_end": T, "dt": dt, "solver": "rk4"},
+            "blocks": blocks,
+            "connections": conns,
+        }
+    )
     assert res.status == "ok"
     tf = np.linspace(0.0, T, round(T / dt) * 10 + 1)
     u = sum(a * np.sin(2 * math.pi * f * tf + ph) for f, a, ph in zip(freqs, amps, phases))
@@ -212,4 +359,3 @@ def test_apply_wk_equals_lsim_on_samples_and_works_on_columns():
         _, ref, _ = ss.lsim(wk_filter_ss(), a[:, j], t)
         np.testing.assert_allclose(y[:, j], ref, rtol=0, atol=1e-9 * np.max(np.abs(ref)))
     np.testing.assert_allclose(apply_wk(a[:, 0], dt), y[:, 0], rtol=1e-12, atol=1e-15)  # 1-D = column
-
