@@ -236,7 +236,7 @@ class FolderLock:
                 os.close(fd)
                 raise OutputFolderError(f"{printable(self.folder)} is in use by another run ({holder})",
                                         file=str(self.folder),
-                                        suggestion="wait for it to finish, or choose another folder with --out") from None
+                                        suggestion="wait for it to finish, or choose another --out") from None
             try:  # the previous holder may have removed the file between our open and our flock
                 same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
             except FileNotFoundError:
@@ -538,10 +538,16 @@ class OutputFolder:
         journal = {"manifest": manifest, "tmp": {n: s.tmp.name for n, s in self._staged.items()},
                    "remove": sorted(remove), "move": sorted(move)}
         _write_json_atomic(self.path / PENDING, journal)
-        _hook("journal")
-        _apply(self.path, journal)
-        self.committed, self.manifest = True, manifest
+        # from here on the journal owns the temporaries: the commit is decided, and a run killed
+        # in the renames below is completed by the next one (recover)
         self._staged.clear()
+        self.committed, self.manifest = True, manifest
+        _hook("journal")
+        try:
+            _apply(self.path, journal)
+        except KeyboardInterrupt:  # a late Ctrl-C: finish the renames (microseconds), then report it
+            _apply(self.path, journal)
+            raise
         return manifest
 
     def _stale(self, old: dict | None, new: set[str]) -> tuple[set[str], set[str]]:
@@ -577,7 +583,7 @@ def _apply(folder: Path, journal: dict) -> None:
     _fsync_dir(folder)
     _hook("manifest")
     _write_json_atomic(folder / MANIFEST, journal["manifest"])
-    (folder / PENDING).unlink()
+    (folder / PENDING).unlink(missing_ok=True)
     _fsync_dir(folder)
 
 

@@ -150,6 +150,17 @@ def _show(x: float) -> str:
     return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
 
 
+def _check_text_number(value: Any, ann: Any) -> None:
+    """A string that a number field would read as NaN or inf ("nan", "-inf") is refused too."""
+    if isinstance(value, str) and _takes_number(ann) and not _takes(ann, str):
+        try:
+            x = float(value.strip())
+        except ValueError:
+            return
+        if not math.isfinite(x):
+            check_finite(x)
+
+
 def check_matrix(value: Any, name: str = "the matrix") -> list[list[Any]]:
     """``value`` if it is a list of rows of equal length; else ValueError in the project's words.
 
@@ -212,6 +223,7 @@ class StrictParams(BaseModel):
         check_no_bool(value, field.annotation)
         if not field_allows_nonfinite(field):
             check_finite(value)
+            _check_text_number(value, field.annotation)
         if _is_matrix(field.annotation) and isinstance(value, (list, tuple)) and value \
                 and all(isinstance(r, (list, tuple)) for r in value):
             try:
