@@ -42,7 +42,8 @@ def run_child(*args: str) -> subprocess.CompletedProcess:
 
 def wait_for(proc: subprocess.Popen, word: str) -> None:
     line = proc.stdout.readline()
-    assert line.startswith(word), f"child said {line!r}; stderr: {proc.stderr.read() if proc.poll() is not None else ''}"
+    err = proc.stderr.read() if proc.poll() is not None else ""
+    assert line.startswith(word), f"child said {line!r}; stderr: {err}"
 
 
 def expected(tag: str, size: int = 200_000) -> dict[str, str]:

@@ -266,7 +266,8 @@ def test_alias_bomb_is_bounded():
 def test_parse_file_in_a_fresh_process_reads_a_fifo_quickly(tmp_path):
     fifo = tmp_path / "f.yaml"
     os.mkfifo(fifo)
-    code = f"from runner.yamlio import parse_file\ntry:\n    parse_file({str(fifo)!r})\nexcept Exception as e:\n    print(e)\n"
+    code = (f"from runner.yamlio import parse_file\ntry:\n    parse_file({str(fifo)!r})\n"
+            "except Exception as e:\n    print(e)\n")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30,
                        cwd=Path(__file__).parent.parent)
     assert "FIFO" in p.stdout, p.stdout + p.stderr
