@@ -141,7 +141,9 @@ def test_diagram_limits_replace_block_bounds():
 def test_limits_section_validation():
     spec = LimitsSpec.model_validate({"car.*": [-0.3, 0.3], "p.dP": [-1e7, math.inf]})
     assert spec.root["p.dP"] == (-1e7, math.inf)
-    for bad in ({"a": [1.0, 0.0]}, {"a": [0.0, math.nan]}, {"a": [1.0]}, {"a": "x"}, {"a": [0, 1, 2]}, {"a": [False, True]}):
+    bad_sections = ({"a": [1.0, 0.0]}, {"a": [0.0, math.nan]}, {"a": [1.0]}, {"a": "x"}, {"a": [0, 1, 2]},
+                    {"a": [False, True]})
+    for bad in bad_sections:
         with pytest.raises(ValidationError):
             LimitsSpec.model_validate(bad)
     assert check_limits_section({"car.*": (0, 1), "nope.*": (0, 1)}, ["car.zs"]) == [
