@@ -64,7 +64,7 @@ def test_guarded_returns_the_commands_exit_code_when_nothing_breaks(capsys):
 
 def test_the_real_blocks_listing_guarded_into_head(tmp_path):
     """`blockrun blocks | head -1` as the wiring will run it: guarded(runner.cli.main, argv)."""
-    script = tmp_path / "blocks.py"
+    script = tmp_path / "list_types_guarded.py"  # not blocks.py: it would shadow the blocks package
     script.write_text("import sys\nfrom runner.cli import main\nfrom runner.pipes import guarded\n"
                       "sys.exit(guarded(main, ['blocks']))\n")
     for _ in range(12):
