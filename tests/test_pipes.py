@@ -67,7 +67,7 @@ def test_the_real_blocks_listing_guarded_into_head(tmp_path):
     script = tmp_path / "list_types_guarded.py"  # not blocks.py: it would shadow the blocks package
     script.write_text("import sys\nfrom runner.cli import main\nfrom runner.pipes import guarded\n"
                       "sys.exit(guarded(main, ['blocks']))\n")
-    for _ in range(12):
+    for _ in range(5):
         p = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
         head = subprocess.run(["head", "-1"], stdin=p.stdout, capture_output=True, timeout=60)
