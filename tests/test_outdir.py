@@ -339,3 +339,27 @@ def test_an_injected_enospc_leaves_the_earlier_run(tmp_path, monkeypatch):
     assert info.value.errno == errno.ENOSPC
     assert "no space left" in outdir.os_error_message(info.value, tmp_path / "metrics.json")
     assert {n: sha(tmp_path / n) for n in visible(tmp_path)} == before and hidden(tmp_path) == set()
+
+
+def test_a_rerun_file_sink_into_a_reserved_name_verifies_after_the_commit(tmp_path):
+    """The .rrd path: rerun writes the temporary, the commit renames it; the footer survives."""
+    import subprocess
+    import uuid
+
+    rr = pytest.importorskip("rerun")
+    from runner.view import rerun_binary
+
+    with OutputFolder(tmp_path) as out:
+        tmp = out.reserve("run.rrd")
+        rec = rr.RecordingStream("blockrun", recording_id=str(uuid.uuid4()))
+        rec.save(str(tmp))
+        rec.send_columns("car/zs", indexes=[rr.TimeColumn("step", sequence=np.arange(100))],
+                         columns=rr.Scalars.columns(scalars=np.cos(np.arange(100) / 9.0)))
+        rec.disconnect()  # flushes and closes the file sink: the file is complete
+        assert not (tmp_path / "run.rrd").exists()
+        out.done("run.rrd")
+        out.commit()
+    p = subprocess.run([rerun_binary(), "rrd", "verify", str(tmp_path / "run.rrd")], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert verify(tmp_path) == []
