@@ -384,8 +384,9 @@ class OutputFolder:
     need_bytes : the space the run will need (the recorded arrays), checked before the run
     stale : ``"remove"`` (default) or ``"move"``: what becomes of the files of the earlier run
         (as its manifest lists them) that this run does not write. Files in a folder without a
-        manifest that look like blockrun's (results.npz, metrics.json, PNGs, .rrd) are always
-        moved to ``earlier-run/``, never deleted.
+        manifest that look like blockrun's (results.npz, metrics.json, PNGs, .rrd) are moved to
+        ``earlier-run/``, never deleted, and only when the folder holds a results.npz (a folder of
+        today's blockrun; a PNG of the user's in ``--out .`` stays where it is).
     """
 
     def __init__(self, path: str | Path, *, command: list[str] | None = None,
@@ -556,7 +557,9 @@ class OutputFolder:
             listed = {n for n in old["files"] if _plain_file_name(n) and n not in new}
             listed = {n for n in listed if (self.path / n).is_file()}
             return (listed, set()) if self.stale == "remove" else (set(), listed)
-        legacy = set()
+        legacy: set[str] = set()
+        if not (self.path / "results.npz").is_file():  # not a folder of an earlier blockrun run
+            return set(), legacy
         for p in self.path.iterdir():
             if p.is_file() and _plain_file_name(p.name) and p.name not in new and \
                     any(fnmatch.fnmatchcase(p.name, pat) for pat in OUTPUT_PATTERNS):

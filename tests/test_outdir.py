@@ -254,6 +254,12 @@ def test_a_folder_of_todays_blockrun_is_moved_aside_not_deleted(tmp_path):
     assert visible(tmp_path) == {"results.npz", "metrics.json", MANIFEST, "README.txt", MOVED_DIR}
 
 
+def test_a_users_folder_without_results_is_left_alone(tmp_path):
+    (tmp_path / "holiday.png").write_bytes(b"mine")
+    man = run_once(tmp_path, "A", plots=False, rrd=False)
+    assert man["moved_aside"] == [] and (tmp_path / "holiday.png").read_bytes() == b"mine"
+
+
 def test_a_hostile_manifest_removes_nothing_outside(tmp_path):
     folder = tmp_path / "run"
     folder.mkdir()
