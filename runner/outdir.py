@@ -146,24 +146,30 @@ def resolve_out_dir(base: str | Path, name: str, explicit_out: str | Path | None
 # ---------------------------------------------------------------------------------------------
 
 
-def os_error_message(e: OSError, path: str | Path) -> str:
-    """One line for an OSError on ``path``: the problem in words and what to do."""
-    p = printable(path)
-    reason = e.strerror or str(e)
+def _os_problem(e: OSError) -> tuple[str, str]:
+    """(problem, what to do) of an OSError on a path, worded to follow the path."""
+    reason = printable(e.strerror or str(e))
+    other = "choose another folder with --out"
     if e.errno == errno.EROFS:
-        return f"{p} is on a read-only file system; choose another folder with --out"
+        return "is on a read-only file system", other
     if e.errno in (errno.ENOSPC, errno.EDQUOT):
-        return f"no space left for {p} ({reason}); free some space or choose another folder with --out"
+        return f"has no space left ({reason})", f"free some space or {other}"
     if e.errno in (errno.EACCES, errno.EPERM):
-        return f"{p} is not writable ({reason}); choose another folder with --out"
+        return f"is not writable ({reason})", other
     if e.errno == errno.ENOTDIR:
-        return f"a parent of {p} is a file, not a folder; choose another folder with --out"
-    return f"cannot write {p} ({reason}); choose another folder with --out"
+        return "has a parent that is a file, not a folder", other
+    return f"cannot be written ({reason})", other
+
+
+def os_error_message(e: OSError, path: str | Path) -> str:
+    """One line for an OSError on ``path``: ``<path> <problem>; <what to do>``."""
+    problem, todo = _os_problem(e)
+    return f"{printable(path)} {problem}; {todo}"
 
 
 def _folder_error(e: OSError, folder: Path) -> OutputFolderError:
-    msg, _, sugg = os_error_message(e, folder).partition("; ")
-    return OutputFolderError(msg, file=str(folder), suggestion=sugg)
+    problem, todo = _os_problem(e)
+    return OutputFolderError(problem, file=str(folder), suggestion=todo)
 
 
 def preflight(folder: str | Path, need_bytes: int = 0, *, min_free: int = MIN_FREE_BYTES) -> int:
@@ -175,7 +181,7 @@ def preflight(folder: str | Path, need_bytes: int = 0, *, min_free: int = MIN_FR
     """
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
-        raise OutputFolderError(f"{printable(folder)} is a file, not a folder", file=str(folder),
+        raise OutputFolderError("is a file, not a folder", file=str(folder),
                                 suggestion="choose a folder with --out")
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -196,11 +202,11 @@ def preflight(folder: str | Path, need_bytes: int = 0, *, min_free: int = MIN_FR
             probe.unlink()
     st = os.statvfs(folder)
     if st.f_flag & getattr(os, "ST_RDONLY", 1):  # pragma: no cover - the probe fails first
-        raise OutputFolderError(f"{printable(folder)} is on a read-only file system", file=str(folder),
+        raise OutputFolderError("is on a read-only file system", file=str(folder),
                                 suggestion="choose another folder with --out")
     free = st.f_bavail * st.f_frsize
     if free < need_bytes + min_free:
-        raise OutputFolderError(f"{printable(folder)} has {free / 1e6:.3g} MB free, the run needs about "
+        raise OutputFolderError(f"has {free / 1e6:.3g} MB free, the run needs about "
                                 f"{(need_bytes + min_free) / 1e6:.3g} MB", file=str(folder),
                                 suggestion="free some space, record less (log:, log_every) or choose "
                                 "another folder with --out")
@@ -234,7 +240,7 @@ class FolderLock:
             except BlockingIOError:
                 holder = _holder(fd)
                 os.close(fd)
-                raise OutputFolderError(f"{printable(self.folder)} is in use by another run ({holder})",
+                raise OutputFolderError(f"is in use by another run ({holder})",
                                         file=str(self.folder),
                                         suggestion="wait for it to finish, or choose another --out") from None
             try:  # the previous holder may have removed the file between our open and our flock

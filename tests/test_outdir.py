@@ -101,7 +101,7 @@ def test_preflight_a_file(tmp_path):
 
 def test_preflight_a_parent_is_a_file(tmp_path):
     (tmp_path / "file").write_text("x")
-    with pytest.raises(OutputFolderError, match="a parent of"):
+    with pytest.raises(OutputFolderError, match="has a parent that is a file"):
         preflight(tmp_path / "file" / "sub")
 
 
@@ -129,7 +129,7 @@ def test_preflight_errors_are_one_line(tmp_path):
     with pytest.raises(OutputFolderError) as info:
         preflight(tmp_path / "f")
     msg = str(info.value)
-    assert "\n" not in msg and msg.startswith(str(tmp_path / "f")) and "; " in msg
+    assert "\n" not in msg and msg == f"{tmp_path / 'f'}: is a file, not a folder; choose a folder with --out"
 
 
 # ---------------------------------------------------------------------------------------------
