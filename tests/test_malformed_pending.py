@@ -74,7 +74,7 @@ def _message_of(file: Path, e: Expectation) -> tuple[str, str | None]:
         (glob, msg), = check_limits_section(spec.root, names)
         return msg, f"limits.{glob}"
     sweep = (data.get("sweep") or {}).get("params", {})
-    for name, spec in data["blocks"].items():
+    for spec in data["blocks"].values():
         if spec["type"] == "subsystem":
             sub = file.parent / spec["file"]
             try:
