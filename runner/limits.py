@@ -33,8 +33,16 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 from pydantic import RootModel, field_validator
 
-__all__ = ["Bound", "Crossing", "LimitChecker", "LimitsSpec", "block_bounds", "check_limits_section",
-           "first_crossing", "resolve_bounds"]
+__all__ = [
+    "Bound",
+    "Crossing",
+    "LimitChecker",
+    "LimitsSpec",
+    "block_bounds",
+    "check_limits_section",
+    "first_crossing",
+    "resolve_bounds",
+]
 
 
 @dataclass(frozen=True)
@@ -72,9 +80,11 @@ class Crossing:
         var = f", variant {self.variant}" if batch > 1 else ""
         word = "above its upper" if self.side == "upper" else "below its lower"
         src = f" ({self.source})" if self.source else ""
-        return (f"limit crossed at t = {self.time:.6g} s: {self.signal}{comp} = {self.value:.6g}{u} is {word} "
-                f"bound {self.bound:.6g}{u}{src} in block {self.block}{var}; results kept up to there, "
-                "--no-limits runs through")
+        return (
+            f"limit crossed at t = {self.time:.6g} s: {self.signal}{comp} = {self.value:.6g}{u} is {word} "
+            f"bound {self.bound:.6g}{u}{src} in block {self.block}{var}; results kept up to there, "
+            "--no-limits runs through"
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -99,9 +109,13 @@ class LimitsSpec(RootModel[dict[str, tuple[float, float]]]):
     def _ordered(cls, v: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
         for glob, (low, high) in v.items():
             if math.isnan(low) or math.isnan(high):
-                raise ValueError(f"limits of {glob!r}: NaN is no bound; use -.inf or .inf for no bound on a side")
+                raise ValueError(
+                    f"limits of {glob!r}: NaN is no bound; use -.inf or .inf for no bound on a side"
+                )
             if not low < high:
-                raise ValueError(f"limits of {glob!r}: the lower bound {low:g} must be below the upper {high:g}")
+                raise ValueError(
+                    f"limits of {glob!r}: the lower bound {low:g} must be below the upper {high:g}"
+                )
         return v
 
 
@@ -141,12 +155,17 @@ def block_bounds(blocks: Mapping[str, Any], block_params: Mapping[str, Sequence[
             highs = [float(b[port][1]) for b in per_variant]
             if all(math.isinf(x) for x in lows + highs):
                 continue  # no bound at all
-            out[f"{path}.{port}"] = Bound(_stack(lows), _stack(highs), source=f"declared by {type(blk).__name__}")
+            out[f"{path}.{port}"] = Bound(
+                _stack(lows), _stack(highs), source=f"declared by {type(blk).__name__}"
+            )
     return out
 
 
-def resolve_bounds(names: Iterable[str], declared: Mapping[str, Bound] | None = None,
-                   limits: Mapping[str, Sequence[float]] | None = None) -> dict[str, Bound]:
+def resolve_bounds(
+    names: Iterable[str],
+    declared: Mapping[str, Bound] | None = None,
+    limits: Mapping[str, Sequence[float]] | None = None,
+) -> dict[str, Bound]:
     """The bound of each signal in ``names``: the block's, replaced by matching ``limits:`` globs."""
     names = list(names)
     out = {n: b for n, b in (declared or {}).items() if n in names}
@@ -195,9 +214,14 @@ def _bound_value(b: Bound, side: str, variant: int) -> float:
     return float(v[variant] if v.ndim else v)
 
 
-def first_crossing(t: np.ndarray, signals: Mapping[str, np.ndarray],
-                   bounds: Mapping[str, Bound | Sequence[float]], *, row_offset: int = 0,
-                   block_of: Mapping[str, str] | None = None) -> Crossing | None:
+def first_crossing(
+    t: np.ndarray,
+    signals: Mapping[str, np.ndarray],
+    bounds: Mapping[str, Bound | Sequence[float]],
+    *,
+    row_offset: int = 0,
+    block_of: Mapping[str, str] | None = None,
+) -> Crossing | None:
     """The earliest sample of any signal outside its bound, or None.
 
     Parameters
@@ -218,7 +242,11 @@ def first_crossing(t: np.ndarray, signals: Mapping[str, np.ndarray],
     names = list(signals)
     per_signal: dict[str, Bound] = {}
     for glob, b in bounds.items():
-        for n in fnmatch.filter(names, glob) if any(c in glob for c in "*?[") else ([glob] if glob in signals else []):
+        for n in (
+            fnmatch.filter(names, glob)
+            if any(c in glob for c in "*?[")
+            else ([glob] if glob in signals else [])
+        ):
             per_signal[n] = _as_bound(b)
     best: Crossing | None = None
     for n in names:
@@ -233,10 +261,18 @@ def first_crossing(t: np.ndarray, signals: Mapping[str, np.ndarray],
         row, variant, component, side = hit
         b = per_signal[n]
         value = a[(row, variant) + ((component,) if component is not None else ())]
-        best = Crossing(row=row + row_offset, time=float(t[row]), signal=n,
-                        block=(block_of or {}).get(n, n.rpartition(".")[0]), variant=variant,
-                        component=component, value=float(value), side=side,
-                        bound=_bound_value(b, side, variant), source=b.source)
+        best = Crossing(
+            row=row + row_offset,
+            time=float(t[row]),
+            signal=n,
+            block=(block_of or {}).get(n, n.rpartition(".")[0]),
+            variant=variant,
+            component=component,
+            value=float(value),
+            side=side,
+            bound=_bound_value(b, side, variant),
+            source=b.source,
+        )
     return best
 
 
@@ -251,9 +287,16 @@ class LimitChecker:
     scalar : the buffers are (T, ...) without the batch axis (the scalar fast path)
     """
 
-    def __init__(self, records: Sequence[tuple[str, str]], bounds: Mapping[str, Bound], dt_row: float,
-                 scalar: bool = False):
-        self.items = [(i, name, block, bounds[name]) for i, (name, block) in enumerate(records) if name in bounds]
+    def __init__(
+        self,
+        records: Sequence[tuple[str, str]],
+        bounds: Mapping[str, Bound],
+        dt_row: float,
+        scalar: bool = False,
+    ):
+        self.items = [
+            (i, name, block, bounds[name]) for i, (name, block) in enumerate(records) if name in bounds
+        ]
         self.dt_row, self.scalar = dt_row, scalar
 
     def __bool__(self) -> bool:

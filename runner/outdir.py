@@ -56,9 +56,21 @@ from typing import Any, Callable, Iterator
 from .errors import DiagramError
 from .yamlio import printable
 
-__all__ = ["LOCK_NAME", "MANIFEST", "MOVED_DIR", "FolderLock", "OutputFolder", "OutputFolderError",
-           "atomic_path", "check_name", "os_error_message", "preflight", "recover", "resolve_out_dir",
-           "verify"]
+__all__ = [
+    "LOCK_NAME",
+    "MANIFEST",
+    "MOVED_DIR",
+    "FolderLock",
+    "OutputFolder",
+    "OutputFolderError",
+    "atomic_path",
+    "check_name",
+    "os_error_message",
+    "preflight",
+    "recover",
+    "resolve_out_dir",
+    "verify",
+]
 
 LOCK_NAME = ".blockrun.lock"
 MANIFEST = "manifest.json"
@@ -104,8 +116,10 @@ def check_name(name: Any, what: str = "the diagram name") -> str:
     if not isinstance(name, str):
         raise ValueError(f"{what} must be a word, not {type(name).__name__}")
     if not name or len(name) > MAX_NAME or not name.replace("_", "a").isalnum():
-        raise ValueError(f"{what} {printable(name)!r} must be letters, digits and underscores "
-                         f"(at most {MAX_NAME}; it names the output folder and files)")
+        raise ValueError(
+            f"{what} {printable(name)!r} must be letters, digits and underscores "
+            f"(at most {MAX_NAME}; it names the output folder and files)"
+        )
     return name
 
 
@@ -131,13 +145,18 @@ def resolve_out_dir(base: str | Path, name: str, explicit_out: str | Path | None
     try:
         check_name(name)
     except ValueError as e:
-        raise OutputFolderError(str(e), file=str(base), suggestion="rename it in the diagram's name:, "
-                                "or give the folder with --out") from None
+        raise OutputFolderError(
+            str(e),
+            file=str(base),
+            suggestion="rename it in the diagram's name:, or give the folder with --out",
+        ) from None
     folder = Path(base) / name
     if not _inside(folder, base):
-        raise OutputFolderError(f"{printable(folder)} leads outside {printable(base)} "
-                                f"(to {printable(os.path.realpath(folder))})", file=str(base),
-                                suggestion="remove the symlink, or give the folder with --out")
+        raise OutputFolderError(
+            f"{printable(folder)} leads outside {printable(base)} (to {printable(os.path.realpath(folder))})",
+            file=str(base),
+            suggestion="remove the symlink, or give the folder with --out",
+        )
     return folder
 
 
@@ -181,8 +200,9 @@ def preflight(folder: str | Path, need_bytes: int = 0, *, min_free: int = MIN_FR
     """
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
-        raise OutputFolderError("is a file, not a folder", file=str(folder),
-                                suggestion="choose a folder with --out")
+        raise OutputFolderError(
+            "is a file, not a folder", file=str(folder), suggestion="choose a folder with --out"
+        )
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -202,14 +222,16 @@ def preflight(folder: str | Path, need_bytes: int = 0, *, min_free: int = MIN_FR
             probe.unlink()
     st = os.statvfs(folder)
     if st.f_flag & getattr(os, "ST_RDONLY", 1):  # pragma: no cover - the probe fails first
-        raise OutputFolderError("is on a read-only file system", file=str(folder),
-                                suggestion="choose another folder with --out")
+        raise OutputFolderError(
+            "is on a read-only file system", file=str(folder), suggestion="choose another folder with --out"
+        )
     free = st.f_bavail * st.f_frsize
     if free < need_bytes + min_free:
-        raise OutputFolderError(f"has {free / 1e6:.3g} MB free, the run needs about "
-                                f"{(need_bytes + min_free) / 1e6:.3g} MB", file=str(folder),
-                                suggestion="free some space, record less (log:, log_every) or choose "
-                                "another folder with --out")
+        raise OutputFolderError(
+            f"has {free / 1e6:.3g} MB free, the run needs about {(need_bytes + min_free) / 1e6:.3g} MB",
+            file=str(folder),
+            suggestion="free some space, record less (log:, log_every) or choose another folder with --out",
+        )
     return free
 
 
@@ -240,9 +262,11 @@ class FolderLock:
             except BlockingIOError:
                 holder = _holder(fd)
                 os.close(fd)
-                raise OutputFolderError(f"is in use by another run ({holder})",
-                                        file=str(self.folder),
-                                        suggestion="wait for it to finish, or choose another --out") from None
+                raise OutputFolderError(
+                    f"is in use by another run ({holder})",
+                    file=str(self.folder),
+                    suggestion="wait for it to finish, or choose another --out",
+                ) from None
             try:  # the previous holder may have removed the file between our open and our flock
                 same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
             except FileNotFoundError:
@@ -255,8 +279,11 @@ class FolderLock:
             os.fsync(fd)
             self.fd = fd
             return self
-        raise OutputFolderError(f"cannot lock {printable(self.folder)}", file=str(self.folder),  # pragma: no cover
-                                suggestion="another process keeps replacing its lock file")
+        raise OutputFolderError(
+            f"cannot lock {printable(self.folder)}",
+            file=str(self.folder),  # pragma: no cover
+            suggestion="another process keeps replacing its lock file",
+        )
 
     def release(self) -> None:
         if self.fd is None:
@@ -346,9 +373,15 @@ def _sha256(path: Path) -> str:
 
 def _plain_file_name(name: Any) -> bool:
     """A name of a file directly in the folder: no slashes, no dots in front, not ours."""
-    return (isinstance(name, str) and 0 < len(name) <= 255 and name == os.path.basename(name)
-            and "\\" not in name and "\0" not in name and not name.startswith(".")
-            and name not in _RESERVED)
+    return (
+        isinstance(name, str)
+        and 0 < len(name) <= 255
+        and name == os.path.basename(name)
+        and "\\" not in name
+        and "\0" not in name
+        and not name.startswith(".")
+        and name not in _RESERVED
+    )
 
 
 def _write_json_atomic(path: Path, obj: Any) -> None:
@@ -395,9 +428,18 @@ class OutputFolder:
         today's blockrun; a PNG of the user's in ``--out .`` stays where it is).
     """
 
-    def __init__(self, path: str | Path, *, command: list[str] | None = None,
-                 overrides: dict[str, Any] | None = None, seed: Any = None, version: str | None = None,
-                 base: str | Path | None = None, need_bytes: int = 0, stale: str = "remove"):
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        command: list[str] | None = None,
+        overrides: dict[str, Any] | None = None,
+        seed: Any = None,
+        version: str | None = None,
+        base: str | Path | None = None,
+        need_bytes: int = 0,
+        stale: str = "remove",
+    ):
         if stale not in ("remove", "move"):
             raise ValueError("stale must be 'remove' or 'move'")
         self.path = Path(path)
@@ -416,8 +458,11 @@ class OutputFolder:
     def __enter__(self) -> "OutputFolder":
         self.free_bytes = preflight(self.path, self.need_bytes)
         if self.base is not None and not _inside(self.path, self.base):
-            raise OutputFolderError(f"{printable(self.path)} leads outside {printable(self.base)}",
-                                    file=str(self.path), suggestion="give the folder with --out")
+            raise OutputFolderError(
+                f"{printable(self.path)} leads outside {printable(self.base)}",
+                file=str(self.path),
+                suggestion="give the folder with --out",
+            )
         self._lock = FolderLock(self.path, self.command).acquire()
         try:
             self.recovered = recover(self.path)
@@ -534,16 +579,28 @@ class OutputFolder:
         self._check_open()
         for name in [n for n, s in self._staged.items() if not s.done]:
             self.discard(name)
-        files = {n: {"bytes": s.tmp.stat().st_size, "sha256": _sha256(s.tmp)} for n, s in self._staged.items()}
+        files = {
+            n: {"bytes": s.tmp.stat().st_size, "sha256": _sha256(s.tmp)} for n, s in self._staged.items()
+        }
         old = _read_json(self.path / MANIFEST)
         remove, move = self._stale(old, set(files))
         manifest = {
-            "blockrun": self.version, "written": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "command": self.command, "overrides": self.overrides, "seed": self.seed, **meta,
-            "files": files, "removed": sorted(remove), "moved_aside": sorted(move),
+            "blockrun": self.version,
+            "written": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "command": self.command,
+            "overrides": self.overrides,
+            "seed": self.seed,
+            **meta,
+            "files": files,
+            "removed": sorted(remove),
+            "moved_aside": sorted(move),
         }
-        journal = {"manifest": manifest, "tmp": {n: s.tmp.name for n, s in self._staged.items()},
-                   "remove": sorted(remove), "move": sorted(move)}
+        journal = {
+            "manifest": manifest,
+            "tmp": {n: s.tmp.name for n, s in self._staged.items()},
+            "remove": sorted(remove),
+            "move": sorted(move),
+        }
         _write_json_atomic(self.path / PENDING, journal)
         # from here on the journal owns the temporaries: the commit is decided, and a run killed
         # in the renames below is completed by the next one (recover)
@@ -567,8 +624,12 @@ class OutputFolder:
         if not (self.path / "results.npz").is_file():  # not a folder of an earlier blockrun run
             return set(), legacy
         for p in self.path.iterdir():
-            if p.is_file() and _plain_file_name(p.name) and p.name not in new and \
-                    any(fnmatch.fnmatchcase(p.name, pat) for pat in OUTPUT_PATTERNS):
+            if (
+                p.is_file()
+                and _plain_file_name(p.name)
+                and p.name not in new
+                and any(fnmatch.fnmatchcase(p.name, pat) for pat in OUTPUT_PATTERNS)
+            ):
                 legacy.add(p.name)
         return set(), legacy
 
@@ -598,8 +659,11 @@ def _apply(folder: Path, journal: dict) -> None:
 
 def _journal_ok(folder: Path, journal: Any) -> bool:
     """A journal names plain files and each is there, as the temporary or already in place."""
-    if not isinstance(journal, dict) or not isinstance(journal.get("tmp"), dict) \
-            or not isinstance(journal.get("manifest"), dict):
+    if (
+        not isinstance(journal, dict)
+        or not isinstance(journal.get("tmp"), dict)
+        or not isinstance(journal.get("manifest"), dict)
+    ):
         return False
     files = journal["manifest"].get("files", {})
     for name, tmp in journal["tmp"].items():
@@ -666,4 +730,3 @@ def verify(folder: str | Path) -> list[str]:
         elif _sha256(p) != info.get("sha256"):
             problems.append(f"{name}: differs from the manifest")
     return problems
-

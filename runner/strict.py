@@ -30,9 +30,20 @@ from pydantic_core import PydanticCustomError
 
 from .errors import DiagramError
 
-__all__ = ["SEED_LIMIT", "Seed", "StrictParams", "check_finite", "check_matrix", "check_no_bool",
-           "check_seed", "field_allows_nonfinite", "nonfinite_extra", "parse_set", "refuse_subsystem",
-           "seed_arg"]
+__all__ = [
+    "SEED_LIMIT",
+    "Seed",
+    "StrictParams",
+    "check_finite",
+    "check_matrix",
+    "check_no_bool",
+    "check_seed",
+    "field_allows_nonfinite",
+    "nonfinite_extra",
+    "parse_set",
+    "refuse_subsystem",
+    "seed_arg",
+]
 
 SEED_LIMIT = 2**63
 """Seeds lie in [0, 2^63): they are stored as int64 (results.npz, the recording)."""
@@ -96,8 +107,9 @@ def check_no_bool(value: Any, ann: Any) -> None:
     """
     if isinstance(value, bool):
         if _takes_number(ann) and not _takes(ann, bool) and not _takes(ann, Any):
-            raise PydanticCustomError("bool_not_number",
-                                      "true/false is not a number; write the number (1.0 or 0.0)")
+            raise PydanticCustomError(
+                "bool_not_number", "true/false is not a number; write the number (1.0 or 0.0)"
+            )
         return
     if isinstance(value, (list, tuple)):
         item = _list_item(ann)
@@ -123,7 +135,9 @@ def _nonfinite_in(value: Any, depth: int = 0) -> float | None:
     try:  # numpy scalars and arrays
         import numpy as np
 
-        if isinstance(value, (np.ndarray, np.generic)) and np.issubdtype(np.asarray(value).dtype, np.floating):
+        if isinstance(value, (np.ndarray, np.generic)) and np.issubdtype(
+            np.asarray(value).dtype, np.floating
+        ):
             a = np.asarray(value)
             bad = a[~np.isfinite(a)]
             return float(bad.flat[0]) if bad.size else None
@@ -142,8 +156,11 @@ def check_finite(value: Any) -> None:
     """
     bad = _nonfinite_in(value)
     if bad is not None:
-        raise PydanticCustomError("not_finite", "must be a finite number, not {bad}; this parameter "
-                                  "takes no NaN or infinity", {"bad": _show(bad)})
+        raise PydanticCustomError(
+            "not_finite",
+            "must be a finite number, not {bad}; this parameter takes no NaN or infinity",
+            {"bad": _show(bad)},
+        )
 
 
 def _show(x: float) -> str:
@@ -173,13 +190,16 @@ def check_matrix(value: Any, name: str = "the matrix") -> list[list[Any]]:
         raise ValueError(f"{name} must be a matrix: a non-empty list of rows, e.g. [[1, 0], [0, 1]]")
     for i, row in enumerate(value):
         if not isinstance(row, (list, tuple)):
-            raise ValueError(f"{name} must be a matrix (a list of rows): row {i + 1} is not a list; "
-                             "write [[1, 0], [0, 1]]")
+            raise ValueError(
+                f"{name} must be a matrix (a list of rows): row {i + 1} is not a list; write [[1, 0], [0, 1]]"
+            )
     n0 = len(value[0])
     for i, row in enumerate(value[1:], start=2):
         if len(row) != n0:
-            raise ValueError(f"{name} is ragged: row {i} has {len(row)} entries, row 1 has {n0}; "
-                             "every row needs the same number of entries")
+            raise ValueError(
+                f"{name} is ragged: row {i} has {len(row)} entries, row 1 has {n0}; "
+                "every row needs the same number of entries"
+            )
     return value
 
 
@@ -224,8 +244,12 @@ class StrictParams(BaseModel):
         if not field_allows_nonfinite(field):
             check_finite(value)
             _check_text_number(value, field.annotation)
-        if _is_matrix(field.annotation) and isinstance(value, (list, tuple)) and value \
-                and all(isinstance(r, (list, tuple)) for r in value):
+        if (
+            _is_matrix(field.annotation)
+            and isinstance(value, (list, tuple))
+            and value
+            and all(isinstance(r, (list, tuple)) for r in value)
+        ):
             try:
                 check_matrix(value, info.field_name)
             except ValueError as e:
@@ -295,27 +319,41 @@ def parse_set(item: str) -> tuple[str, Any]:
     key = key.strip()
     where = {"file": "<command line>"}
     if not eq or not key:
-        raise DiagramError(f"--set {shown!r} is not of the form block.param=value",
-                           suggestion="e.g. --set eso.b0=0.03", **where)
+        raise DiagramError(
+            f"--set {shown!r} is not of the form block.param=value",
+            suggestion="e.g. --set eso.b0=0.03",
+            **where,
+        )
     parts = key.split(".")
     if len(parts) < 2:
-        raise DiagramError(f"--set {shown!r} names no parameter: {printable(key)!r} has no dot",
-                           suggestion=f"name the block and its parameter, e.g. --set {printable(key)}.k=1 "
-                           "(`blockrun blocks` lists the parameters)", **where)
+        raise DiagramError(
+            f"--set {shown!r} names no parameter: {printable(key)!r} has no dot",
+            suggestion=f"name the block and its parameter, e.g. --set {printable(key)}.k=1 "
+            "(`blockrun blocks` lists the parameters)",
+            **where,
+        )
     if any(not p.strip() for p in parts):
-        raise DiagramError(f"--set {shown!r}: {printable(key)!r} has an empty name between its dots",
-                           suggestion="write block.param or sub.block.param, e.g. --set ctrl.eso.b0=0.03",
-                           **where)
+        raise DiagramError(
+            f"--set {shown!r}: {printable(key)!r} has an empty name between its dots",
+            suggestion="write block.param or sub.block.param, e.g. --set ctrl.eso.b0=0.03",
+            **where,
+        )
     if not text.strip():
-        raise DiagramError(f"--set {shown!r} gives no value", suggestion=f"e.g. --set {printable(key)}=1.0 "
-                           "(null for none)", **where)
+        raise DiagramError(
+            f"--set {shown!r} gives no value",
+            suggestion=f"e.g. --set {printable(key)}=1.0 (null for none)",
+            **where,
+        )
     try:
         value = parse(text, "<command line>", max_nodes=10_000).data
     except DiagramError:
         value = text  # not YAML: the plain text (a string parameter)
     if isinstance(value, dict):
-        raise DiagramError(f"--set {shown!r}: the value is a mapping", suggestion="give a number, a string "
-                           "or a list; set the keys one by one", **where)
+        raise DiagramError(
+            f"--set {shown!r}: the value is a mapping",
+            suggestion="give a number, a string or a list; set the keys one by one",
+            **where,
+        )
     return key, value
 
 
@@ -338,7 +376,11 @@ def refuse_subsystem(data: Any, label: str, lines: Any = None) -> None:
         return
     key = exposed[0]
     line = lines.line((key,)) if lines is not None else None
-    raise DiagramError(f"this is a subsystem (it declares {key}:); it cannot run on its own", file=label,
-                       path=key, line=line,
-                       suggestion="use it from a diagram: blocks: {ctrl: {type: subsystem, file: "
-                       "<this file>}}, and connect its inputs there")
+    raise DiagramError(
+        f"this is a subsystem (it declares {key}:); it cannot run on its own",
+        file=label,
+        path=key,
+        line=line,
+        suggestion="use it from a diagram: blocks: {ctrl: {type: subsystem, file: "
+        "<this file>}}, and connect its inputs there",
+    )

@@ -106,8 +106,11 @@ def check_recording(path: str | Path) -> Path:
     try:
         st = os.stat(p)
     except OSError as e:
-        raise DiagramError(f"cannot open the recording ({e.strerror})", file=str(p),
-                           suggestion="give the path of an .rrd file, e.g. out/fig9/fig9.rrd") from None
+        raise DiagramError(
+            f"cannot open the recording ({e.strerror})",
+            file=str(p),
+            suggestion="give the path of an .rrd file, e.g. out/fig9/fig9.rrd",
+        ) from None
     if not stat.S_ISREG(st.st_mode):
         raise DiagramError("is not a regular file", file=str(p), suggestion="give the path of an .rrd file")
     if not os.access(p, os.R_OK):
@@ -142,8 +145,9 @@ def start_viewer(path: str | Path, web: bool = False, *, timeout: float = START_
     grpc_port = _free_port()
     web_port = _free_port() if web else None
     log = tempfile.TemporaryFile()
-    popen = subprocess.Popen(viewer_command(exe, p, web, grpc_port, web_port), stdin=subprocess.DEVNULL,
-                             stdout=log, stderr=log)
+    popen = subprocess.Popen(
+        viewer_command(exe, p, web, grpc_port, web_port), stdin=subprocess.DEVNULL, stdout=log, stderr=log
+    )
     ports = (grpc_port,) + ((web_port,) if web_port else ())
     address = None
     if web:
@@ -163,7 +167,9 @@ def start_viewer(path: str | Path, web: bool = False, *, timeout: float = START_
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The arguments of ``blockrun view`` (for the CLI's subparser)."""
     p.add_argument("recording", help="the .rrd file (e.g. out/fig9/fig9.rrd)")
-    p.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 and print its address")
+    p.add_argument(
+        "--web", action="store_true", help="serve the web viewer on 127.0.0.1 and print its address"
+    )
 
 
 def cmd_view(args: argparse.Namespace) -> int:
@@ -190,7 +196,9 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m runner.view FILE [--web]`` (what ``blockrun view`` will call)."""
-    ap = argparse.ArgumentParser(prog="blockrun view", description="Open a recording, servers on 127.0.0.1 only.")
+    ap = argparse.ArgumentParser(
+        prog="blockrun view", description="Open a recording, servers on 127.0.0.1 only."
+    )
     add_arguments(ap)
     args = ap.parse_args(argv)
     try:

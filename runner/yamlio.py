@@ -34,8 +34,17 @@ from yaml.resolver import Resolver
 
 from .errors import DiagramError
 
-__all__ = ["MAX_BYTES", "MAX_NODES", "LineMap", "Parsed", "parse", "parse_file", "printable",
-           "read_text", "HAVE_LIBYAML"]
+__all__ = [
+    "MAX_BYTES",
+    "MAX_NODES",
+    "LineMap",
+    "Parsed",
+    "parse",
+    "parse_file",
+    "printable",
+    "read_text",
+    "HAVE_LIBYAML",
+]
 
 MAX_BYTES = 16 * 1024 * 1024
 """Largest diagram or subsystem file read (bytes); raise it with ``max_bytes``."""
@@ -95,8 +104,13 @@ def printable(text: Any) -> str:
 # Reading a file: regular, bounded, never blocking
 # ---------------------------------------------------------------------------------------------
 
-_KINDS = ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
-          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"), (stat.S_ISDIR, "a folder"))
+_KINDS = (
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISDIR, "a folder"),
+)
 
 
 def _kind(mode: int) -> str | None:
@@ -111,8 +125,7 @@ def _mib(n: int) -> str:
     return f"{n / 2**20:.3g} MiB"
 
 
-def read_bytes(path: str | Path, label: str, *, at: dict | None = None,
-               max_bytes: int = MAX_BYTES) -> bytes:
+def read_bytes(path: str | Path, label: str, *, at: dict | None = None, max_bytes: int = MAX_BYTES) -> bytes:
     """The bytes of a regular file of at most ``max_bytes``; anything else is a DiagramError.
 
     The file is stat'ed before it is opened (a FIFO or device is refused without reading), opened
@@ -132,13 +145,19 @@ def read_bytes(path: str | Path, label: str, *, at: dict | None = None,
     try:
         st = os.stat(path)
     except OSError as e:
-        raise DiagramError(f"cannot read {what} ({e.strerror})", suggestion="check the path", **where) from None
+        raise DiagramError(
+            f"cannot read {what} ({e.strerror})", suggestion="check the path", **where
+        ) from None
     _check_kind_and_size(st, what, max_bytes, where)
-    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_CLOEXEC", 0)
+    flags = (
+        os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_CLOEXEC", 0)
+    )
     try:
         fd = os.open(path, flags)
     except OSError as e:
-        raise DiagramError(f"cannot read {what} ({e.strerror})", suggestion="check the path", **where) from None
+        raise DiagramError(
+            f"cannot read {what} ({e.strerror})", suggestion="check the path", **where
+        ) from None
     try:
         _check_kind_and_size(os.fstat(fd), what, max_bytes, where)  # the file opened is the file checked
         chunks, total = [], 0
@@ -148,8 +167,9 @@ def read_bytes(path: str | Path, label: str, *, at: dict | None = None,
             except BlockingIOError:  # pragma: no cover - a regular file never blocks
                 break
             except OSError as e:
-                raise DiagramError(f"cannot read {what} ({e.strerror})", suggestion="check the path",
-                                   **where) from None
+                raise DiagramError(
+                    f"cannot read {what} ({e.strerror})", suggestion="check the path", **where
+                ) from None
             if not b:
                 break
             chunks.append(b)
@@ -164,16 +184,19 @@ def read_bytes(path: str | Path, label: str, *, at: dict | None = None,
 def _check_kind_and_size(st: os.stat_result, what: str, max_bytes: int, where: dict) -> None:
     kind = _kind(st.st_mode)
     if kind is not None:
-        raise DiagramError(f"{what} is {kind}, not a regular file", suggestion="give the path of a YAML file",
-                           **where)
+        raise DiagramError(
+            f"{what} is {kind}, not a regular file", suggestion="give the path of a YAML file", **where
+        )
     if st.st_size > max_bytes:
         _too_big(what, st.st_size, max_bytes, where)
 
 
 def _too_big(what: str, size: int, max_bytes: int, where: dict) -> None:
-    raise DiagramError(f"{what} is {_mib(size)}, more than the limit of {_mib(max_bytes)}",
-                       suggestion="a diagram is a few kB; raise the input limit if this one really is that large",
-                       **where)
+    raise DiagramError(
+        f"{what} is {_mib(size)}, more than the limit of {_mib(max_bytes)}",
+        suggestion="a diagram is a few kB; raise the input limit if this one really is that large",
+        **where,
+    )
 
 
 def read_text(path: str | Path, label: str, *, at: dict | None = None, max_bytes: int = MAX_BYTES) -> str:
@@ -190,8 +213,9 @@ def read_text(path: str | Path, label: str, *, at: dict | None = None, max_bytes
         return raw.decode("utf-8")
     except UnicodeDecodeError as e:
         what = f"subsystem file {printable(label)}" if at else "the file"
-        raise DiagramError(f"{what} is not UTF-8 text (byte {e.start})",
-                           suggestion="save it as UTF-8 YAML", **where) from None
+        raise DiagramError(
+            f"{what} is not UTF-8 text (byte {e.start})", suggestion="save it as UTF-8 YAML", **where
+        ) from None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -219,6 +243,7 @@ class _CountingComposer(Composer):
 def _loader_class(use_libyaml: bool) -> type:
     """A loader class: counting composer + safe constructor, over the C or the Python parser."""
     if use_libyaml and _CParser is not None:
+
         class _CLoader(_CountingComposer, _CParser, SafeConstructor, Resolver):
             def __init__(self, stream):
                 _CParser.__init__(self, stream)
@@ -294,8 +319,11 @@ def _check_duplicates(root: yaml.Node, label: str) -> None:
                     if key in first:
                         raise DiagramError(
                             f"duplicate key {printable(part)!r} (also at line {first[key]})",
-                            file=label, path=_fmt_path(loc + (part,)), line=k.start_mark.line + 1,
-                            suggestion="keep one of them: YAML would silently use the last")
+                            file=label,
+                            path=_fmt_path(loc + (part,)),
+                            line=k.start_mark.line + 1,
+                            suggestion="keep one of them: YAML would silently use the last",
+                        )
                     first[key] = k.start_mark.line + 1
                 stack.append((v, loc + (part,)))
         elif isinstance(node, yaml.SequenceNode):
@@ -335,22 +363,39 @@ def parse(text: str, label: str, *, max_nodes: int = MAX_NODES, use_libyaml: boo
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         problem = getattr(e, "problem", None) or str(e).splitlines()[0]
-        raise DiagramError(f"invalid YAML: {printable(problem)}", file=label,
-                           line=mark.line + 1 if mark else None, suggestion="fix the YAML syntax") from None
+        raise DiagramError(
+            f"invalid YAML: {printable(problem)}",
+            file=label,
+            line=mark.line + 1 if mark else None,
+            suggestion="fix the YAML syntax",
+        ) from None
     except _TooManyNodes as e:
-        raise DiagramError(f"the file holds more than {max_nodes} YAML values", file=label, line=e.line,
-                           suggestion="a diagram needs far fewer; use a range {start, stop, num} for long "
-                           "sweeps, or raise the input limit") from None
+        raise DiagramError(
+            f"the file holds more than {max_nodes} YAML values",
+            file=label,
+            line=e.line,
+            suggestion="a diagram needs far fewer; use a range {start, stop, num} for long "
+            "sweeps, or raise the input limit",
+        ) from None
     except RecursionError:
-        raise DiagramError("the YAML is nested too deeply", file=label,
-                           suggestion="a diagram needs only a few levels of nesting") from None
+        raise DiagramError(
+            "the YAML is nested too deeply",
+            file=label,
+            suggestion="a diagram needs only a few levels of nesting",
+        ) from None
     finally:
         loader.dispose()
     return Parsed(data=data, root=root, lines=LineMap(root), libyaml=cls is _LOADERS[True] and HAVE_LIBYAML)
 
 
-def parse_file(path: str | Path, label: str | None = None, *, at: dict | None = None,
-               max_bytes: int = MAX_BYTES, max_nodes: int = MAX_NODES) -> tuple[Parsed, str]:
+def parse_file(
+    path: str | Path,
+    label: str | None = None,
+    *,
+    at: dict | None = None,
+    max_bytes: int = MAX_BYTES,
+    max_nodes: int = MAX_NODES,
+) -> tuple[Parsed, str]:
     """:func:`read_text` then :func:`parse`: ``(parsed, text)``."""
     label = label if label is not None else str(path)
     text = read_text(path, label, at=at, max_bytes=max_bytes)
@@ -388,7 +433,9 @@ class LineMap:
                 for k, v in node.value:
                     if getattr(k, "value", None) == str(part):
                         nxt, best = v, k.start_mark.line + 1  # keep the last match
-            elif isinstance(node, yaml.SequenceNode) and isinstance(part, int) and 0 <= part < len(node.value):
+            elif (
+                isinstance(node, yaml.SequenceNode) and isinstance(part, int) and 0 <= part < len(node.value)
+            ):
                 nxt = node.value[part]
                 best = nxt.start_mark.line + 1
             if nxt is None:

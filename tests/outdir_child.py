@@ -64,8 +64,9 @@ def write(args) -> int:
         stop(args, stage)
 
     outdir._fault_hook = hook
-    with OutputFolder(args.folder, command=["blockrun", "run", args.tag], overrides={"g.k": 2.0},
-                      seed=7, version="test") as out:
+    with OutputFolder(
+        args.folder, command=["blockrun", "run", args.tag], overrides={"g.k": 2.0}, seed=7, version="test"
+    ) as out:
         data = npz_bytes(args.tag, args.size)
         with out.open("results.npz") as f:
             half = len(data) // 2

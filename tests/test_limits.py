@@ -8,8 +8,15 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from runner.limits import (Bound, LimitChecker, LimitsSpec, block_bounds, check_limits_section,
-                           first_crossing, resolve_bounds)
+from runner.limits import (
+    Bound,
+    LimitChecker,
+    LimitsSpec,
+    block_bounds,
+    check_limits_section,
+    first_crossing,
+    resolve_bounds,
+)
 
 DT = 1e-3
 
@@ -24,7 +31,14 @@ def test_first_crossing_of_a_sine_is_where_asin_says():
     c = first_crossing(t, {"car.deflection": x}, {"car.*": (-0.9, 0.5)})
     t_cross = math.asin(0.5) / 2.0  # x = 0.5 first at this time; the first sample beyond it:
     row = math.floor(t_cross / DT) + 1
-    assert (c.row, c.signal, c.block, c.variant, c.side, c.bound) == (row, "car.deflection", "car", 0, "upper", 0.5)
+    assert (c.row, c.signal, c.block, c.variant, c.side, c.bound) == (
+        row,
+        "car.deflection",
+        "car",
+        0,
+        "upper",
+        0.5,
+    )
     assert c.time == pytest.approx(row * DT) and c.value > 0.5 >= x[row - 1, 0]
 
 
@@ -72,8 +86,14 @@ def test_message_is_one_line_with_signal_bound_time_block():
     c = first_crossing(t, {"car.deflection": x}, {"car.*": Bound(-0.3, 0.3, "car.travel_limit")})
     msg = c.message(unit="m")
     assert "\n" not in msg
-    for words in ("car.deflection", "upper bound 0.3 m", f"t = {c.time:.6g} s", "block car", "car.travel_limit",
-                  "--no-limits"):
+    for words in (
+        "car.deflection",
+        "upper bound 0.3 m",
+        f"t = {c.time:.6g} s",
+        "block car",
+        "car.travel_limit",
+        "--no-limits",
+    ):
         assert words in msg, words
     assert "variant" not in msg and "variant 0" in c.message(batch=2)
 
@@ -95,7 +115,9 @@ def test_checker_over_chunks_matches_the_whole():
 
 def test_checker_on_the_scalar_path():
     t, x = sine(1.0, 2.0)
-    ck = LimitChecker([("car.deflection", "car")], {"car.deflection": Bound(-0.5, 0.5)}, dt_row=DT, scalar=True)
+    ck = LimitChecker(
+        [("car.deflection", "car")], {"car.deflection": Bound(-0.5, 0.5)}, dt_row=DT, scalar=True
+    )
     c = ck.check([x[:, 0]], 0, 4000)
     assert c.row == math.floor(math.asin(0.5) / 2.0 / DT) + 1 and c.variant == 0
     assert not LimitChecker([("a.y", "a")], {}, DT)
@@ -132,8 +154,9 @@ def test_block_bounds_from_parameters_per_variant():
 
 def test_diagram_limits_replace_block_bounds():
     declared = {"car.deflection": Bound(-0.3, 0.3, "declared")}
-    got = resolve_bounds(["car.deflection", "car.zs", "x.y"], declared,
-                         {"car.*": (-1.0, 1.0), "car.zs": (-0.1, 0.1)})
+    got = resolve_bounds(
+        ["car.deflection", "car.zs", "x.y"], declared, {"car.*": (-1.0, 1.0), "car.zs": (-0.1, 0.1)}
+    )
     assert (got["car.deflection"].high, got["car.zs"].high) == (1.0, 0.1)
     assert "x.y" not in got and got["car.zs"].source == "limits: car.zs"
 
@@ -141,10 +164,17 @@ def test_diagram_limits_replace_block_bounds():
 def test_limits_section_validation():
     spec = LimitsSpec.model_validate({"car.*": [-0.3, 0.3], "p.dP": [-1e7, math.inf]})
     assert spec.root["p.dP"] == (-1e7, math.inf)
-    bad_sections = ({"a": [1.0, 0.0]}, {"a": [0.0, math.nan]}, {"a": [1.0]}, {"a": "x"}, {"a": [0, 1, 2]},
-                    {"a": [False, True]})
+    bad_sections = (
+        {"a": [1.0, 0.0]},
+        {"a": [0.0, math.nan]},
+        {"a": [1.0]},
+        {"a": "x"},
+        {"a": [0, 1, 2]},
+        {"a": [False, True]},
+    )
     for bad in bad_sections:
         with pytest.raises(ValidationError):
             LimitsSpec.model_validate(bad)
     assert check_limits_section({"car.*": (0, 1), "nope.*": (0, 1)}, ["car.zs"]) == [
-        ("nope.*", "limits pattern 'nope.*' matches no signal")]
+        ("nope.*", "limits pattern 'nope.*' matches no signal")
+    ]

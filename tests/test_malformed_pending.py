@@ -71,7 +71,7 @@ def _message_of(file: Path, e: Expectation) -> tuple[str, str | None]:
         except ValidationError as err:
             return err.errors()[0]["msg"], "limits"
         names = [f"{b}.y" for b in data["blocks"]]
-        (glob, msg), = check_limits_section(spec.root, names)
+        ((glob, msg),) = check_limits_section(spec.root, names)
         return msg, f"limits.{glob}"
     sweep = (data.get("sweep") or {}).get("params", {})
     for spec in data["blocks"].values():
@@ -111,7 +111,9 @@ def _message_of(file: Path, e: Expectation) -> tuple[str, str | None]:
             except ValidationError as err:
                 x = err.errors()[0]
                 swept = any(k.startswith(f"{name}.") for k in sweep)
-                where = f"sweep.params.{name}.{x['loc'][0]}" if swept else f"blocks.{name}.params.{x['loc'][0]}"
+                where = (
+                    f"sweep.params.{name}.{x['loc'][0]}" if swept else f"blocks.{name}.params.{x['loc'][0]}"
+                )
                 return f"{x['msg']} (got {x['input']!r})", where
     raise AssertionError(f"{file.name}: no module rejects it")
 
@@ -137,8 +139,9 @@ def test_the_modules_reject_each_pending_case_in_the_headers_words(file):
     assert "\x1b" not in msg and "\x07" not in msg
 
 
-@pytest.mark.parametrize("file", [f for f in CORPUS if f.stem not in ("subsystem_run_directly",)],
-                         ids=lambda p: p.stem)
+@pytest.mark.parametrize(
+    "file", [f for f in CORPUS if f.stem not in ("subsystem_run_directly",)], ids=lambda p: p.stem
+)
 def test_each_pending_case_is_a_diagram_of_the_corpus_shape(file):
     """Each file is a full diagram (name, sim, blocks, connections) like the corpus's valid base."""
     data = yaml.safe_load(file.read_text())  # PyYAML itself accepts every one (duplicates included)

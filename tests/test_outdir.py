@@ -13,8 +13,19 @@ import pytest
 
 from runner import outdir
 from runner.errors import DiagramError
-from runner.outdir import (LOCK_NAME, MANIFEST, MOVED_DIR, FolderLock, OutputFolder, OutputFolderError,
-                           atomic_path, check_name, preflight, resolve_out_dir, verify)
+from runner.outdir import (
+    LOCK_NAME,
+    MANIFEST,
+    MOVED_DIR,
+    FolderLock,
+    OutputFolder,
+    OutputFolderError,
+    atomic_path,
+    check_name,
+    preflight,
+    resolve_out_dir,
+    verify,
+)
 
 
 def sha(path: Path) -> str:
@@ -39,8 +50,10 @@ def test_plain_names(name):
     assert check_name(name) == name
 
 
-@pytest.mark.parametrize("name", ["../../somewhere", "/etc", "a/b", "a.b", "..", ".", "", "a b", "x\x1b[2J",
-                                  "a" * 101, 3, None, "-rf"])
+@pytest.mark.parametrize(
+    "name",
+    ["../../somewhere", "/etc", "a/b", "a.b", "..", ".", "", "a b", "x\x1b[2J", "a" * 101, 3, None, "-rf"],
+)
 def test_names_that_are_not_words(name):
     with pytest.raises(ValueError):
         check_name(name)
@@ -183,8 +196,9 @@ def test_atomic_path_replaces_only_on_success(tmp_path):
 
 
 def run_once(folder: Path, tag: str, plots=True, rrd=True, **kw) -> dict:
-    with OutputFolder(folder, command=["blockrun", "d.yaml"], overrides={"g.k": 2.0}, seed=3,
-                      version="9.9", **kw) as out:
+    with OutputFolder(
+        folder, command=["blockrun", "d.yaml"], overrides={"g.k": 2.0}, seed=3, version="9.9", **kw
+    ) as out:
         with out.open("results.npz") as f:
             np.savez(f, x=np.array([float(len(tag))]))
         out.write_json("metrics.json", {"tag": tag})
@@ -209,7 +223,10 @@ def test_files_appear_only_at_the_commit_and_the_manifest_lists_them(tmp_path):
     assert on_disk["command"] == ["blockrun", "d.yaml"] and on_disk["overrides"] == {"g.k": 2.0}
     assert on_disk["seed"] == 3 and on_disk["blockrun"] == "9.9" and on_disk["status"] == "ok"
     for name in ("results.npz", "metrics.json", "d.png", "d.rrd"):
-        assert on_disk["files"][name] == {"bytes": (tmp_path / name).stat().st_size, "sha256": sha(tmp_path / name)}
+        assert on_disk["files"][name] == {
+            "bytes": (tmp_path / name).stat().st_size,
+            "sha256": sha(tmp_path / name),
+        }
     assert verify(tmp_path) == []
     with np.load(tmp_path / "results.npz") as z:
         assert z["x"][0] == 1.0
@@ -266,8 +283,9 @@ def test_a_hostile_manifest_removes_nothing_outside(tmp_path):
     victim = tmp_path / "victim.txt"
     victim.write_text("keep")
     (folder / "keep.txt").write_text("keep")
-    (folder / MANIFEST).write_text(json.dumps({"files": {"../victim.txt": {}, str(victim): {}, ".blockrun.lock": {},
-                                                         "": {}}}))
+    (folder / MANIFEST).write_text(
+        json.dumps({"files": {"../victim.txt": {}, str(victim): {}, ".blockrun.lock": {}, "": {}}})
+    )
     run_once(folder, "A")
     assert victim.read_text() == "keep" and (folder / "keep.txt").read_text() == "keep"
 
@@ -359,13 +377,20 @@ def test_a_rerun_file_sink_into_a_reserved_name_verifies_after_the_commit(tmp_pa
         tmp = out.reserve("run.rrd")
         rec = rr.RecordingStream("blockrun", recording_id=str(uuid.uuid4()))
         rec.save(str(tmp))
-        rec.send_columns("car/zs", indexes=[rr.TimeColumn("step", sequence=np.arange(100))],
-                         columns=rr.Scalars.columns(scalars=np.cos(np.arange(100) / 9.0)))
+        rec.send_columns(
+            "car/zs",
+            indexes=[rr.TimeColumn("step", sequence=np.arange(100))],
+            columns=rr.Scalars.columns(scalars=np.cos(np.arange(100) / 9.0)),
+        )
         rec.disconnect()  # flushes and closes the file sink: the file is complete
         assert not (tmp_path / "run.rrd").exists()
         out.done("run.rrd")
         out.commit()
-    p = subprocess.run([rerun_binary(), "rrd", "verify", str(tmp_path / "run.rrd")], capture_output=True,
-                       text=True, timeout=120)
+    p = subprocess.run(
+        [rerun_binary(), "rrd", "verify", str(tmp_path / "run.rrd")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0, p.stderr
     assert verify(tmp_path) == []

@@ -31,8 +31,9 @@ RUN_FILES = ("results.npz", "metrics.json", "run.png", "run.rrd")
 
 
 def start(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, str(CHILD), *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, str(CHILD), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
 
 
 def run_child(*args: str) -> subprocess.CompletedProcess:
@@ -49,14 +50,19 @@ def wait_for(proc: subprocess.Popen, word: str) -> None:
 def expected(tag: str, size: int = 200_000) -> dict[str, str]:
     """sha256 of each file run ``tag`` writes, computed here, not read from the folder."""
     h = lambda b: hashlib.sha256(b).hexdigest()  # noqa: E731
-    return {"results.npz": h(npz_bytes(tag, size)),
-            "metrics.json": h(json.dumps({"tag": tag}, indent=1, allow_nan=False).encode()),
-            "run.png": h(f"png of {tag}".encode()), "run.rrd": h(f"rrd of {tag}".encode() * 100)}
+    return {
+        "results.npz": h(npz_bytes(tag, size)),
+        "metrics.json": h(json.dumps({"tag": tag}, indent=1, allow_nan=False).encode()),
+        "run.png": h(f"png of {tag}".encode()),
+        "run.rrd": h(f"rrd of {tag}".encode() * 100),
+    }
 
 
 def state(folder: Path) -> str:
     """'A' or 'B' when the visible files are exactly run A's or run B's; else a description."""
-    have = {n: hashlib.sha256((folder / n).read_bytes()).hexdigest() for n in RUN_FILES if (folder / n).exists()}
+    have = {
+        n: hashlib.sha256((folder / n).read_bytes()).hexdigest() for n in RUN_FILES if (folder / n).exists()
+    }
     for tag in ("A", "B"):
         if have == expected(tag):
             with np.load(folder / "results.npz") as z:  # loadable, and the values are the run's
@@ -190,7 +196,9 @@ def test_a_full_disk_during_the_save_keeps_the_earlier_run(small_tmpfs):
     assert p.returncode == 0, p.stderr
     sha_a = {n: hashlib.sha256((folder / n).read_bytes()).hexdigest() for n in RUN_FILES}
     assert sha_a == expected("A", 20000)
-    p = run_child("write", str(folder), "B", "--size", "250000")  # 4 MB: passes preflight, no room at the write
+    p = run_child(
+        "write", str(folder), "B", "--size", "250000"
+    )  # 4 MB: passes preflight, no room at the write
     assert p.returncode != 0 and "No space left on device" in p.stderr
     assert {n: hashlib.sha256((folder / n).read_bytes()).hexdigest() for n in RUN_FILES} == sha_a
     assert verify(folder) == [] and not any(".tmp-" in q.name for q in folder.iterdir())

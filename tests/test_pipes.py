@@ -34,8 +34,13 @@ def _python_exit_codes(tmp_path: Path, call: str, times: int) -> list[tuple[int,
     script.write_text(LISTING.replace("{call}", call))
     out = []
     for _ in range(times):
-        p = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+        p = subprocess.Popen(
+            [sys.executable, str(script)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            cwd=ROOT,
+            env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+        )
         head = subprocess.run(["head", "-1"], stdin=p.stdout, capture_output=True, timeout=60)
         p.stdout.close()
         err = p.stderr.read().decode()
@@ -65,11 +70,18 @@ def test_guarded_returns_the_commands_exit_code_when_nothing_breaks(capsys):
 def test_the_real_blocks_listing_guarded_into_head(tmp_path):
     """`blockrun blocks | head -1` as the wiring will run it: guarded(runner.cli.main, argv)."""
     script = tmp_path / "list_types_guarded.py"  # not blocks.py: it would shadow the blocks package
-    script.write_text("import sys\nfrom runner.cli import main\nfrom runner.pipes import guarded\n"
-                      "sys.exit(guarded(main, ['blocks']))\n")
+    script.write_text(
+        "import sys\nfrom runner.cli import main\nfrom runner.pipes import guarded\n"
+        "sys.exit(guarded(main, ['blocks']))\n"
+    )
     for _ in range(5):
-        p = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+        p = subprocess.Popen(
+            [sys.executable, str(script)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            cwd=ROOT,
+            env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+        )
         head = subprocess.run(["head", "-1"], stdin=p.stdout, capture_output=True, timeout=60)
         p.stdout.close()
         err = p.stderr.read().decode()

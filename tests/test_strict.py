@@ -10,15 +10,28 @@ import pytest
 from pydantic import ConfigDict, Field, ValidationError
 
 from runner.errors import DiagramError
-from runner.strict import (SEED_LIMIT, Seed, StrictParams, check_finite, check_matrix, check_no_bool,
-                           check_seed, field_allows_nonfinite, nonfinite_extra, parse_set,
-                           refuse_subsystem, seed_arg)
+from runner.strict import (
+    SEED_LIMIT,
+    Seed,
+    StrictParams,
+    check_finite,
+    check_matrix,
+    check_no_bool,
+    check_seed,
+    field_allows_nonfinite,
+    nonfinite_extra,
+    parse_set,
+    refuse_subsystem,
+    seed_arg,
+)
 from runner.yamlio import parse
 
 
 def p(default, unit="-", description="", allow_nonfinite=False, **kw):
     """What runner.block.param will become: the flag lands in json_schema_extra."""
-    return Field(default, description=description, json_schema_extra=nonfinite_extra(unit, allow_nonfinite), **kw)
+    return Field(
+        default, description=description, json_schema_extra=nonfinite_extra(unit, allow_nonfinite), **kw
+    )
 
 
 class Params(StrictParams):
@@ -41,11 +54,17 @@ def errors(data):
     return info.value.errors()
 
 
-@pytest.mark.parametrize("data, loc", [
-    ({"k": True}, ("k",)), ({"n": False}, ("n",)), ({"u_max": True}, ("u_max",)),
-    ({"xs": [1.0, True]}, ("xs",)), ({"A": [[1.0, 0.0], [False, 1.0]]}, ("A",)),
-    ({"lower": True}, ("lower",)),
-])
+@pytest.mark.parametrize(
+    "data, loc",
+    [
+        ({"k": True}, ("k",)),
+        ({"n": False}, ("n",)),
+        ({"u_max": True}, ("u_max",)),
+        ({"xs": [1.0, True]}, ("xs",)),
+        ({"A": [[1.0, 0.0], [False, 1.0]]}, ("A",)),
+        ({"lower": True}, ("lower",)),
+    ],
+)
 def test_a_boolean_is_not_a_number(data, loc):
     (err,) = errors(data)
     assert err["loc"] == loc and err["type"] == "bool_not_number"
@@ -89,7 +108,10 @@ def test_defaults_are_checked_too():
 def test_ragged_matrix_in_the_projects_words():
     (err,) = errors({"A": [[1.0, 2.0], [3.0]]})
     assert err["type"] == "ragged_matrix" and err["loc"] == ("A",)
-    assert err["msg"] == "A is ragged: row 2 has 1 entries, row 1 has 2; every row needs the same number of entries"
+    assert (
+        err["msg"]
+        == "A is ragged: row 2 has 1 entries, row 1 has 2; every row needs the same number of entries"
+    )
 
 
 def test_valid_values_pass_unchanged():
@@ -147,22 +169,36 @@ def test_seed_type_in_a_model():
 # ---------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("item, key, value", [
-    ("ctrl.eso.b0=0.03", "ctrl.eso.b0", 0.03), ("g.k=2", "g.k", 2), ("sim.dt=0.001", "sim.dt", 0.001),
-    ("sat.lower=-.inf", "sat.lower", -math.inf), ("s.signs=+-", "s.signs", "+-"),
-    ("f.xs=[1, 2]", "f.xs", [1, 2]), ("d.u_max=null", "d.u_max", None), (" g.k = 2 ", "g.k", 2),
-])
+@pytest.mark.parametrize(
+    "item, key, value",
+    [
+        ("ctrl.eso.b0=0.03", "ctrl.eso.b0", 0.03),
+        ("g.k=2", "g.k", 2),
+        ("sim.dt=0.001", "sim.dt", 0.001),
+        ("sat.lower=-.inf", "sat.lower", -math.inf),
+        ("s.signs=+-", "s.signs", "+-"),
+        ("f.xs=[1, 2]", "f.xs", [1, 2]),
+        ("d.u_max=null", "d.u_max", None),
+        (" g.k = 2 ", "g.k", 2),
+    ],
+)
 def test_parse_set(item, key, value):
     assert parse_set(item) == (key, value)
 
 
-@pytest.mark.parametrize("item, words", [
-    ("g=1", "names no parameter: 'g' has no dot"),
-    ("g.k", "is not of the form block.param=value"),
-    ("=1", "is not of the form block.param=value"),
-    (".k=1", "empty name"), ("g.=1", "empty name"), ("a..b=1", "empty name"),
-    ("g.k=", "gives no value"), ("g.k={a: 1}", "is a mapping"),
-])
+@pytest.mark.parametrize(
+    "item, words",
+    [
+        ("g=1", "names no parameter: 'g' has no dot"),
+        ("g.k", "is not of the form block.param=value"),
+        ("=1", "is not of the form block.param=value"),
+        (".k=1", "empty name"),
+        ("g.=1", "empty name"),
+        ("a..b=1", "empty name"),
+        ("g.k=", "gives no value"),
+        ("g.k={a: 1}", "is a mapping"),
+    ],
+)
 def test_parse_set_refuses_in_our_words(item, words):
     with pytest.raises(DiagramError) as info:
         parse_set(item)

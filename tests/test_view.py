@@ -16,7 +16,9 @@ import pytest
 from runner import view
 
 ROOT = Path(__file__).parent.parent
-needs_proc_net = pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="reads listening sockets from /proc")
+needs_proc_net = pytest.mark.skipif(
+    not Path("/proc/net/tcp").exists(), reason="reads listening sockets from /proc"
+)
 
 
 def _listening(port: int) -> list[str]:
@@ -41,8 +43,11 @@ def rrd(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("rec") / "small.rrd"
     rec = rr.RecordingStream("blockrun", recording_id=str(uuid.uuid4()))
     rec.save(str(path))
-    rec.send_columns("car/zs", indexes=[rr.TimeColumn("step", sequence=np.arange(50))],
-                     columns=rr.Scalars.columns(scalars=np.sin(np.arange(50) / 5.0)))
+    rec.send_columns(
+        "car/zs",
+        indexes=[rr.TimeColumn("step", sequence=np.arange(50))],
+        columns=rr.Scalars.columns(scalars=np.sin(np.arange(50) / 5.0)),
+    )
     rec.disconnect()
     assert path.stat().st_size > 0
     return path
@@ -76,7 +81,10 @@ def test_web_viewer_listens_on_loopback_only_and_stops(rrd):
     proc = view.start_viewer(rrd, web=True)
     try:
         web_port, grpc_port = _ports(proc.address)
-        assert proc.address.startswith("http://127.0.0.1:") and "url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A" in proc.address
+        assert (
+            proc.address.startswith("http://127.0.0.1:")
+            and "url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A" in proc.address
+        )
         assert set(proc.ports) == {web_port, grpc_port}
         for port in (web_port, grpc_port):
             assert _listening(port) == ["0100007F"], port  # 127.0.0.1, no 0.0.0.0, no ::
@@ -90,8 +98,13 @@ def test_web_viewer_listens_on_loopback_only_and_stops(rrd):
 
 @needs_proc_net
 def test_view_command_prints_the_address_and_ctrl_c_stops_the_real_viewer(rrd):
-    p = subprocess.Popen([sys.executable, "-m", "runner.view", str(rrd), "--web"], cwd=ROOT,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "runner.view", str(rrd), "--web"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         line = p.stdout.readline()
         assert line.startswith("web viewer: http://127.0.0.1:"), line + p.stderr.read() if p.poll() else line

@@ -177,19 +177,30 @@ def test_line_map_agrees_with_the_loaders_lines():
 
     old = _Lines(DOC)
     new = parse(DOC, "d.yaml").lines
-    for loc in [("name",), ("sim", "t_end"), ("blocks", "a"), ("blocks", "b", "params", "k"),
-                ("connections", 0), ("connections", 1, "from"), ("nosuch",), ("connections", 9)]:
+    for loc in [
+        ("name",),
+        ("sim", "t_end"),
+        ("blocks", "a"),
+        ("blocks", "b", "params", "k"),
+        ("connections", 0),
+        ("connections", 1, "from"),
+        ("nosuch",),
+        ("connections", 9),
+    ]:
         assert new.line(loc) == old.line(loc), loc
 
 
 @BOTH
-@pytest.mark.parametrize("text, path, line, other", [
-    ("sim:\n  dt: 0.1\n  t_end: 1\n  dt: 0.2\n", "sim.dt", 4, 2),
-    ("name: a\nname: b\n", "name", 2, 1),
-    ("blocks:\n  g: {type: gain, type: sum}\n", "blocks.g.type", 2, 2),
-    ("connections:\n  - {from: a.y, to: b.u}\n  - {from: a.y, from: c.y}\n", "connections[1].from", 3, 3),
-    ("m:\n  1: a\n  1.0: b\n", "m.1.0", 3, 2),  # the same key to Python
-])
+@pytest.mark.parametrize(
+    "text, path, line, other",
+    [
+        ("sim:\n  dt: 0.1\n  t_end: 1\n  dt: 0.2\n", "sim.dt", 4, 2),
+        ("name: a\nname: b\n", "name", 2, 1),
+        ("blocks:\n  g: {type: gain, type: sum}\n", "blocks.g.type", 2, 2),
+        ("connections:\n  - {from: a.y, to: b.u}\n  - {from: a.y, from: c.y}\n", "connections[1].from", 3, 3),
+        ("m:\n  1: a\n  1.0: b\n", "m.1.0", 3, 2),  # the same key to Python
+    ],
+)
 def test_duplicate_keys_are_errors(libyaml, text, path, line, other):
     with pytest.raises(DiagramError) as info:
         parse(text, "d.yaml", use_libyaml=libyaml)
@@ -266,8 +277,15 @@ def test_alias_bomb_is_bounded():
 def test_parse_file_in_a_fresh_process_reads_a_fifo_quickly(tmp_path):
     fifo = tmp_path / "f.yaml"
     os.mkfifo(fifo)
-    code = (f"from runner.yamlio import parse_file\ntry:\n    parse_file({str(fifo)!r})\n"
-            "except Exception as e:\n    print(e)\n")
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30,
-                       cwd=Path(__file__).parent.parent)
+    code = (
+        f"from runner.yamlio import parse_file\ntry:\n    parse_file({str(fifo)!r})\n"
+        "except Exception as e:\n    print(e)\n"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        cwd=Path(__file__).parent.parent,
+    )
     assert "FIFO" in p.stdout, p.stdout + p.stderr
