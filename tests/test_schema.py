@@ -32,7 +32,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DIAGRAMS = ROOT / "diagrams"
 SCHEMA_FILE = DIAGRAMS / "schema" / "diagram.schema.json"
 STUDY_FILE = DIAGRAMS / "schema" / "study.schema.json"
-SHIPPED = sorted(DIAGRAMS.rglob("*.yaml"))
+STUDIES = sorted((DIAGRAMS / "studies").glob("*.yaml"))
+SHIPPED = sorted(p for p in DIAGRAMS.rglob("*.yaml") if p not in STUDIES)
 MALFORMED = ROOT / "tests" / "malformed"
 CORPUS = sorted(MALFORMED.glob("*.yaml"))
 
@@ -177,6 +178,20 @@ def test_shipped_diagram_has_modeline_and_validates(file, validator):
     assert not errors
     if "inputs" not in data:  # a subsystem file loads only inside a diagram (checked there)
         load(file)  # the loader agrees
+
+
+@pytest.mark.parametrize("file", STUDIES, ids=lambda p: str(p.relative_to(DIAGRAMS)))
+def test_shipped_study_has_modeline_and_validates(file):
+    from runner.study.spec import load_study
+
+    first = file.read_text(encoding="utf-8").splitlines()[0]
+    rel = os.path.relpath(STUDY_FILE, file.parent).replace(os.sep, "/")
+    assert first == f"# yaml-language-server: $schema={rel}"
+    data = yaml.safe_load(file.read_text(encoding="utf-8"))
+    validator = jsonschema.Draft7Validator(study_schema())
+    errors = [f"{_fmt(e.absolute_path)}: {e.message}" for e in validator.iter_errors(data)]
+    assert not errors
+    load_study(file)  # the study loader agrees
 
 
 # -- what the schema describes ------------------------------------------------------------------
@@ -393,7 +408,10 @@ STUDY = {
         ((["seeds", "train"], [1, -2]), False),
         ((["windows", "late"], "after"), False),
         ((["windows", "late"], [1.0, 2.0, 3.0]), False),
-        ((["variants", "bad"], {"b0": 1.0}), False),
+        ((["variants", "bad"], {"ctrl..b0": 1.0}), False),
+        ((["variants", "held"], {"fixed_alpha": [0.0, 1.0]}), True),  # a switch: a plain name
+        ((["variants", "plain"], {}), True),  # the diagram as it is
+        ((["chunk"], 0), False),  # from the study model: chunk >= 1
         ((["objective", "acc_rms"], 1.0), False),
         ((["objective", "plain.acc_rms"], "high"), False),
         ((["measure"], ["acc_rms"]), False),

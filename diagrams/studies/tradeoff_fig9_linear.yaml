@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schema/study.schema.json
 # The trade-off on Fig. 9's road with the linear car (fig9_linear.yaml): the adaptive controller
 # against the same controller with alpha held fixed, every variant on every test road, passive alongside.
 #
