@@ -6,12 +6,13 @@ Both are source blocks: they have no input and drive a car's ``zr`` input.
 from __future__ import annotations
 
 import math
-from typing import Literal
+from types import SimpleNamespace
+from typing import Annotated, Any, Literal
 
-from pydantic import field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from runner import ops
-from runner.block import EVERY_STEP, Block, BlockParams, Port, param, register
+from runner.block import EVERY_STEP, Block, BlockParams, Port, Signals, param, register
 
 __all__ = ["ISO8608_CLASSES", "PAPER_GQ", "Iso8608Road", "Bump", "BumpRoad", "iso8608_gq"]
 
@@ -87,17 +88,19 @@ class Iso8608Road(Block):
 
     class Params(BlockParams):
         road_class: Literal["A", "B", "C", "D", "E", "F", "G", "H"] | None = param(
-            None, "-", "ISO 8608 class A-H (Gq = class geometric mean)")
-        Gq: float | None = param(None, "m^3", "roughness Gd(n0), exclusive with road_class "
-                                 "(neither: the paper's 512e-6)", gt=0)
+            None, "-", "ISO 8608 class A-H (Gq = class geometric mean)"
+        )
+        Gq: float | None = param(
+            None, "m^3", "roughness Gd(n0), exclusive with road_class (neither: the paper's 512e-6)", gt=0
+        )
         n0: float = param(0.1, "cycles/m", "reference spatial frequency", gt=0)
         n00: float = param(0.011, "cycles/m", "low-frequency corner (f0 = n00 v)", ge=0)
         v: float = param(15.0, "m/s", "vehicle speed (54 km/h)", gt=0)
-        intensity: float = param(0.5, "-", "two-sided PSD of w (0.5 matches ISO; paper preset 1)",
-                                 ge=0)
+        intensity: float = param(0.5, "-", "two-sided PSD of w (0.5 matches ISO; paper preset 1)", ge=0)
         seed: int | None = param(None, "-", "seed of this block's noise stream", ge=0)
 
-        @field_validator("road_class", mode="before")
+        @field_validator("road_class", mode="before", json_schema_input_type=Literal[
+            "A", "B", "C", "D", "E", "F", "G", "H", "a", "b", "c", "d", "e", "f", "g", "h"] | None)
         @classmethod
         def _upper(cls, v):
             return v.upper() if isinstance(v, str) else v
@@ -119,12 +122,11 @@ class Iso8608Road(Block):
 
     outputs = (Port("zr", unit="m", description="road height"),)
     discrete_states = ("q",)
-    state_units = ("m",)
     noise = ("w",)
     feedthrough = {}  # zr is the held state
     sample_time = EVERY_STEP
 
-    def prepare(self, params, dt):
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         a = 2.0 * math.pi * params.n00 * params.v  # 2 pi f0, rad/s
         b = 2.0 * math.pi * params.n0 * math.sqrt(params.gq * params.v * params.intensity)
         if a > 0.0:
@@ -133,13 +135,23 @@ class Iso8608Road(Block):
             var = b * b / (2.0 * a)
         else:  # f0 = 0: a random walk, no stationary variance
             phi, sigma_d, var = 1.0, b * math.sqrt(dt), math.inf
-        return {"a": a, "b": b, "phi": phi, "sigma_d": sigma_d, "variance": var, "Gq": params.gq,
-                "n0": params.n0, "n00": params.n00, "v": params.v, "intensity": params.intensity}
+        return {
+            "a": a,
+            "b": b,
+            "phi": phi,
+            "sigma_d": sigma_d,
+            "variance": var,
+            "Gq": params.gq,
+            "n0": params.n0,
+            "n00": params.n00,
+            "v": params.v,
+            "intensity": params.intensity,
+        }
 
-    def output(self, t, x, u, p, w):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace, w: Signals) -> Signals:
         return (x[0],)
 
-    def update(self, t, x, u, p, w):
+    def update(self, t: float, x: Signals, u: Signals, p: SimpleNamespace, w: Signals) -> Signals:
         return (p.phi * x[0] + p.sigma_d * w[0],)  # exact OU step
 
 
@@ -147,8 +159,7 @@ class Bump(BlockParams):
     """One (1 - cos) bump: start time ``t1`` and either a ``length`` (m) or a ``duration`` (s)."""
 
     t1: float = param(..., "s", "start time", ge=0)
-    length: float | None = param(None, "m", "bump length along the road (default: the block's)",
-                                 gt=0)
+    length: float | None = param(None, "m", "bump length along the road (default: the block's)", gt=0)
     duration: float | None = param(None, "s", "bump duration, exclusive with length", gt=0)
     h: float | None = param(None, "m", "height (default: the block's h)")
 
@@ -157,6 +168,9 @@ class Bump(BlockParams):
         if self.length is not None and self.duration is not None:
             raise ValueError("give a bump either a length or a duration, not both")
         return self
+
+
+_T1 = Annotated[float, Field(ge=0)]  # a bump given by its start time alone (s)
 
 
 @register("bump_road")
@@ -200,38 +214,47 @@ class BumpRoad(Block):
         length: float = param(5.0, "m", "default bump length", gt=0)
         v: float = param(15.0, "m/s", "vehicle speed", gt=0)
 
-        @field_validator("bumps", mode="before")
+        # the schema (`blockrun schema`) shows the shorthand this validator accepts
+        @field_validator("bumps", mode="before", json_schema_input_type=_T1 | list[_T1 | Bump])
         @classmethod
         def _times(cls, v):
             if isinstance(v, (int, float)):
                 v = [v]
             if isinstance(v, (list, tuple)):
-                return [{"t1": b} if isinstance(b, (int, float)) and not isinstance(b, bool) else b
-                        for b in v]
+                return [
+                    {"t1": b} if isinstance(b, (int, float)) and not isinstance(b, bool) else b for b in v
+                ]
             return v
 
-    outputs = (Port("zr", unit="m", description="road height"),
-               Port("zr_dot", unit="m/s", description="road height rate"))
+    outputs = (
+        Port("zr", unit="m", description="road height"),
+        Port("zr_dot", unit="m/s", description="road height rate"),
+    )
     feedthrough = {}
+    structural = ("bumps",)  # the number of bumps sets the parameter layout
 
-    def configure(self, params):
+    def configure(self, params: BlockParams) -> None:
         self.n_bumps = len(params.bumps)
 
-    def prepare(self, params, dt):
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         p = {"h": params.h, "length": params.length, "v": params.v}
         for i, b in enumerate(params.bumps):
-            dur = b.duration if b.duration is not None else (
-                b.length if b.length is not None else params.length) / params.v
+            dur = (
+                b.duration
+                if b.duration is not None
+                else (b.length if b.length is not None else params.length) / params.v
+            )
             p[f"t1_{i}"] = float(b.t1)
             p[f"t2_{i}"] = float(b.t1) + dur
             p[f"h_{i}"] = float(b.h if b.h is not None else params.h)
             p[f"wb_{i}"] = 2.0 * math.pi / dur
         # the same bumps as one tuple of (t1, t2, h, wb), for the path where they are plain floats
-        p["bumps"] = tuple((p[f"t1_{i}"], p[f"t2_{i}"], p[f"h_{i}"], p[f"wb_{i}"])
-                           for i in range(self.n_bumps))
+        p["bumps"] = tuple(
+            (p[f"t1_{i}"], p[f"t2_{i}"], p[f"h_{i}"], p[f"wb_{i}"]) for i in range(self.n_bumps)
+        )
         return p
 
-    def output(self, t, x, u, p):
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         zr = 0.0
         zr_dot = 0.0
         if type(p.bumps) is tuple:  # bumps equal across the batch: only the active ones cost

@@ -34,6 +34,15 @@ Feedthrough
 The runner orders blocks from these declarations, so a loop through an output that reads only
 the state (a plant's position) is no algebraic loop.
 
+Structure and numbers
+---------------------
+A block instance holds structure only: its ports, states, sample time and feedthrough, fixed at
+build (``configure``). Every parameter value reaches ``output``/``derivatives``/``update`` as data
+in ``p``, per variant. A parameter that changes the structure or the code path is *structural*
+(:meth:`Block.structural_params`): by default every ``Literal`` field, every optional ``X | None``
+field and every ``bool``, plus the names a block lists in ``structural = (...)``. A sweep over a
+structural parameter runs each structural group as its own compiled batch.
+
 Random blocks
 -------------
 A block that declares ``noise = ("w",)`` receives, as a last argument ``w`` of ``output`` and
@@ -45,18 +54,25 @@ from __future__ import annotations
 
 import difflib
 import inspect
+import json
+import types
+import typing
 from dataclasses import dataclass
 from types import SimpleNamespace
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+
+Signals = tuple
+"""Type of ``x``, ``u``, ``w`` and of what block functions return: a tuple of signal values."""
 
 EVERY_STEP = 0.0
 """``sample_time`` of a discrete block updated at every runner step (period ``dt``)."""
 
 __all__ = [
     "EVERY_STEP",
+    "Signals",
     "Block",
     "BlockParams",
     "Port",
@@ -111,8 +127,9 @@ class Block:
     # only at its sample hits (at the start of the step) and held in between; its update runs at
     # each hit after the outputs, from the same inputs (Simulink's output-then-update order).
     sample_time: float | None = None
-    # Units of the states, for the state layout listing (optional).
-    state_units: tuple[str, ...] = ()
+    # Parameters that change the structure (ports, states, sample time, feedthrough) or the code
+    # path, besides the ones found from their type (see ``structural_params``).
+    structural: ClassVar[tuple[str, ...]] = ()
     # Outputs that are continuous states unchanged ({"zs": "zs"}): within a solver stage the
     # runner reads them from the stage state instead of calling ``output`` (a declaration that
     # tests/test_block_contract.py checks for every block).
@@ -145,13 +162,13 @@ class Block:
         return (0.0,) * len(self.discrete_states)
 
     # -- behaviour ------------------------------------------------------------------------
-    def output(self, t, x, u, p):  # pragma: no cover - every block overrides
+    def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:  # pragma: no cover
         raise NotImplementedError
 
-    def derivatives(self, t, x, u, p):
+    def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         raise NotImplementedError(f"{type(self).__name__} declares states but no derivatives")
 
-    def update(self, t, x, u, p):
+    def update(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         raise NotImplementedError(f"{type(self).__name__} declares discrete states but no update")
 
     # -- helpers used by the runner -------------------------------------------------------
@@ -173,9 +190,42 @@ class Block:
             return frozenset(self.input_names())
         return frozenset(self.feedthrough.get(output, ()))
 
-    @property
-    def is_discrete(self) -> bool:
-        return bool(self.discrete_states)
+    @classmethod
+    def structural_params(cls) -> frozenset[str]:
+        """The parameters fixed per compiled batch: ``Literal``, ``X | None``, ``bool`` and ``structural``."""
+        names = set(cls.structural)
+        for fname, f in cls.Params.model_fields.items():
+            if _is_structural_type(f.annotation):
+                names.add(fname)
+        unknown = names - set(cls.Params.model_fields)
+        if unknown:
+            raise TypeError(f"{cls.__name__}: structural names unknown parameters {sorted(unknown)}")
+        return frozenset(names)
+
+    @classmethod
+    def structure_key(cls, params: BlockParams) -> str:
+        """The structural parameter values of ``params``, as one comparable string."""
+        names = sorted(cls.structural_params())
+        data = params.model_dump(mode="json", include=set(names))
+        return json.dumps(data, sort_keys=True, default=str)
+
+    def structure(self) -> tuple:
+        """What a build fixes: ports, states, noise, sample time, feedthrough, state outputs."""
+        ft = (
+            None
+            if self.feedthrough is None
+            else tuple(sorted((k, tuple(v)) for k, v in self.feedthrough.items()))
+        )
+        return (
+            self.inputs,
+            self.outputs,
+            self.states,
+            self.discrete_states,
+            self.noise,
+            self.sample_time,
+            ft,
+            tuple(sorted(self.state_outputs.items())),
+        )
 
     @property
     def time_only(self) -> bool:
@@ -194,15 +244,19 @@ class Block:
                         raise TypeError(f"{type(self).__name__}: feedthrough names unknown input {i!r}")
         for o, st in self.state_outputs.items():
             if o not in self.output_names() or st not in self.states:
-                raise TypeError(f"{type(self).__name__}: state_outputs maps {o!r} to {st!r}, "
-                                "which must be an output and a continuous state")
+                raise TypeError(
+                    f"{type(self).__name__}: state_outputs maps {o!r} to {st!r}, "
+                    "which must be an output and a continuous state"
+                )
             if self.feedthrough_of(o):
                 raise TypeError(f"{type(self).__name__}: state output {o!r} cannot read an input")
         if self.discrete_states and self.sample_time is None:
             raise TypeError(f"{type(self).__name__}: discrete states need a sample_time")
         if self.states and self.sample_time is not None:
-            raise TypeError(f"{type(self).__name__}: a discrete block (sample_time set) cannot have "
-                            "continuous states; split it into two blocks")
+            raise TypeError(
+                f"{type(self).__name__}: a discrete block (sample_time set) cannot have "
+                "continuous states; split it into two blocks"
+            )
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.name!r}>"
@@ -216,6 +270,7 @@ class Block:
             inst = None
         src = inst if inst is not None else cls
         params = []
+        structural = cls.structural_params()
         for fname, f in cls.Params.model_fields.items():
             extra = f.json_schema_extra if isinstance(f.json_schema_extra, dict) else {}
             cons = {}
@@ -233,6 +288,7 @@ class Block:
                     "required": f.is_required(),
                     "unit": extra.get("unit", "-"),
                     "description": f.description or "",
+                    "structural": fname in structural,
                     **({"constraints": cons} if cons else {}),
                 }
             )
@@ -250,6 +306,18 @@ class Block:
             ),
             "params": params,
         }
+
+
+def _is_structural_type(ann: Any) -> bool:
+    """``Literal[...]``, ``bool`` or an optional ``X | None``."""
+    if ann is bool:
+        return True
+    origin = typing.get_origin(ann)
+    if origin is Literal:
+        return True
+    if origin in (typing.Union, types.UnionType):
+        return type(None) in typing.get_args(ann)
+    return False
 
 
 def _port_dict(q: Port) -> dict[str, Any]:
@@ -299,7 +367,9 @@ def register(name: str):
             raise TypeError("@register decorates Block subclasses")
         old = _REGISTRY.get(name)
         if old is not None and old.__qualname__ != cls.__qualname__:
-            raise ValueError(f"block type {name!r} is already registered by {old.__module__}.{old.__qualname__}")
+            raise ValueError(
+                f"block type {name!r} is already registered by {old.__module__}.{old.__qualname__}"
+            )
         cls.type_name = name
         _REGISTRY[name] = cls
         return cls
@@ -308,13 +378,13 @@ def register(name: str):
 
 
 def registry() -> dict[str, type[Block]]:
-    """All registered block types (the built-in ones are loaded on first use)."""
-    _ensure_builtin()
+    """All registered block types (the installed ``blockrun.blocks`` entry points load on first use)."""
+    _ensure_entry_points()
     return dict(sorted(_REGISTRY.items()))
 
 
 def get_block_class(name: str) -> type[Block]:
-    _ensure_builtin()
+    _ensure_entry_points()
     try:
         return _REGISTRY[name]
     except KeyError:
@@ -325,23 +395,34 @@ def get_block_class(name: str) -> type[Block]:
         raise UnknownBlockType(name, close[0] if close else None) from None
 
 
-_builtin_loaded = False
+_entry_points_loaded = False
 
 
-def _ensure_builtin() -> None:
-    global _builtin_loaded
-    if not _builtin_loaded:
-        _builtin_loaded = True
-        import blocks  # noqa: F401  (registers the built-in types)
+def _ensure_entry_points() -> None:
+    """Import every installed ``blockrun.blocks`` entry point once.
+
+    The built-in library (``blocks``) is one of them, declared in pyproject.toml like any user
+    package's: the framework never imports it by name.
+    """
+    global _entry_points_loaded
+    if not _entry_points_loaded:
+        _entry_points_loaded = True
+        _load_entry_points()
+
+
+def _load_entry_points() -> None:
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group="blockrun.blocks"):
+        ep.load()
 
 
 def load_plugins(modules: list[str] | tuple[str, ...] = ()) -> None:
-    """Import user block modules (``--blocks mypkg.myblocks``) and ``blockrun.blocks`` entry points."""
+    """Import the ``blockrun.blocks`` entry points and user block modules (``--blocks mypkg.myblocks``)."""
     import importlib
-    from importlib.metadata import entry_points
 
-    _ensure_builtin()
-    for ep in entry_points(group="blockrun.blocks"):
-        ep.load()
+    global _entry_points_loaded
+    _entry_points_loaded = True
+    _load_entry_points()
     for m in modules:
         importlib.import_module(m)

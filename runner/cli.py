@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -22,18 +21,28 @@ from typing import Any
 from . import __version__
 from .errors import BlockrunError, DiagramError
 
-SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "study")
+SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "schema", "draw", "study")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--blocks", action="append", default=[], metavar="MODULE",
-                   help="import block types from this Python module (repeatable)")
+    p.add_argument(
+        "--blocks",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import block types from this Python module (repeatable)",
+    )
 
 
 def _diagram_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("diagram", help="the diagram YAML file")
-    p.add_argument("--set", action="append", default=[], metavar="BLOCK.PARAM=VALUE",
-                   help="override a parameter (dotted into subsystems: ctrl.eso.b0=0.03)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="BLOCK.PARAM=VALUE",
+        help="override a parameter (dotted into subsystems: ctrl.eso.b0=0.03)",
+    )
     p.add_argument("--t-end", type=float, help="end time [s]")
     p.add_argument("--dt", type=float, help="step [s]")
     p.add_argument("--seed", type=int, help="seed of the random blocks")
@@ -58,12 +67,21 @@ def build_parser() -> argparse.ArgumentParser:
     _common(v)
     b = sub.add_parser("blocks", help="list every block type with ports, units and parameters")
     b.add_argument("--json", action="store_true", help="machine-readable output")
+    b.add_argument("--markdown", action="store_true", help="the block reference (docs/blocks.md)")
     _common(b)
     gr = sub.add_parser("graph", help="print the execution order and the state layout")
     _diagram_args(gr)
     _common(gr)
-    gr.add_argument("--code", action="store_true", help="also print the generated step loop")
+    gr.add_argument(
+        "--code",
+        action="store_true",
+        help="also print the generated step loop (the whole output is then a Python module)",
+    )
     sub.add_parser("solvers", help="list the integrators")
+    from . import draw, schema  # editor help and pictures (issue 12)
+
+    schema.add_subcommand(sub)
+    draw.add_subcommand(sub)
     from .study.cli import add_subcommand as add_study
 
     add_study(sub)
@@ -77,8 +95,11 @@ def _parse_sets(items: list[str]) -> dict[str, Any]:
     for it in items:
         key, eq, val = it.partition("=")
         if not eq or not key.strip():
-            raise DiagramError(f"--set {it!r} is not of the form block.param=value",
-                               file="<command line>", suggestion="e.g. --set eso.b0=0.03")
+            raise DiagramError(
+                f"--set {it!r} is not of the form block.param=value",
+                file="<command line>",
+                suggestion="e.g. --set eso.b0=0.03",
+            )
         out[key.strip()] = parse_value(val)
     return out
 
@@ -100,14 +121,24 @@ def main(argv: list[str] | None = None) -> int:
         try:
             load_plugins(getattr(args, "blocks", []) or [])
         except ImportError as e:
-            raise DiagramError(f"cannot import block module: {e}", file="<command line>",
-                               suggestion="check --blocks and that the module is on PYTHONPATH") from None
+            raise DiagramError(
+                f"cannot import block module: {e}",
+                file="<command line>",
+                suggestion="check --blocks and that the module is on PYTHONPATH",
+            ) from None
         if args.cmd == "study":
             from .study.cli import run_subcommand as run_study
 
             return run_study(args)
-        return {"run": cmd_run, "validate": cmd_validate, "blocks": cmd_blocks, "graph": cmd_graph,
-                "solvers": cmd_solvers}[args.cmd](args)
+        return {
+            "run": cmd_run,
+            "validate": cmd_validate,
+            "blocks": cmd_blocks,
+            "graph": cmd_graph,
+            "solvers": cmd_solvers,
+            "schema": _run_schema,
+            "draw": _run_draw,
+        }[args.cmd](args)
     except DiagramError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -122,15 +153,23 @@ def main(argv: list[str] | None = None) -> int:
 def _load(args):
     from .diagram import load
 
-    return load(Path(args.diagram), sets=_parse_sets(args.set), t_end=args.t_end, dt=args.dt,
-                seed=args.seed, label=args.diagram)
+    return load(
+        Path(args.diagram),
+        sets=_parse_sets(args.set),
+        t_end=args.t_end,
+        dt=args.dt,
+        seed=args.seed,
+        label=args.diagram,
+    )
 
 
 def cmd_validate(args) -> int:
     system = _load(args)
     n_states = sum(len(b.states) + len(b.discrete_states) for b in system.blocks.values())
-    print(f"{args.diagram}: ok ({len(system.blocks)} blocks, {len(system.connections)} connections, "
-          f"{n_states} states, batch {system.batch})")
+    print(
+        f"{args.diagram}: ok ({len(system.blocks)} blocks, {len(system.connections)} connections, "
+        f"{n_states} states, batch {system.batch})"
+    )
     return 0
 
 
@@ -142,8 +181,25 @@ def cmd_solvers(args) -> int:
     return 0
 
 
+def _run_schema(args) -> int:
+    from .schema import run_subcommand
+
+    return run_subcommand(args)
+
+
+def _run_draw(args) -> int:
+    from .draw import run_subcommand
+
+    return run_subcommand(args)
+
+
 def cmd_blocks(args) -> int:
     from .block import registry
+
+    if args.markdown:
+        from .blockdoc import run_subcommand
+
+        return run_subcommand(args)
 
     desc = [cls.describe() for cls in registry().values()]
     if args.json:
@@ -151,9 +207,15 @@ def cmd_blocks(args) -> int:
         return 0
     for d in desc:
         print(f"{d['type']}: {d['summary']}")
-        fmt = lambda ps: ", ".join(  # noqa: E731
-            f"{p['name']}" + (f"[{p['unit']}]" if p["unit"] else "") + (f"x{p['width']}" if p["width"] > 1 else "")
-            for p in ps) or "-"
+        fmt = lambda ps: (
+            ", ".join(  # noqa: E731
+                f"{p['name']}"
+                + (f"[{p['unit']}]" if p["unit"] else "")
+                + (f"x{p['width']}" if p["width"] > 1 else "")
+                for p in ps
+            )
+            or "-"
+        )
         print(f"    in:  {fmt(d['inputs'])}")
         print(f"    out: {fmt(d['outputs'])}")
         if d["states"] or d["discrete_states"]:
@@ -162,8 +224,31 @@ def cmd_blocks(args) -> int:
             dflt = "required" if p["required"] else f"= {p['default']!r}"
             unit = f" [{p['unit']}]" if p["unit"] and p["unit"] != "-" else ""
             desc_ = f"  {p['description']}" if p["description"] else ""
-            print(f"    {p['name']}{unit} {dflt}{desc_}")
+            mark = " (structural)" if p.get("structural") else ""
+            print(f"    {p['name']}{unit} {dflt}{mark}{desc_}")
     return 0
+
+
+def _graph_tables(system, comp) -> list[str]:
+    """The order table (one line per evaluation unit, numbered as the generated code's calls) and
+    the state layout."""
+    lines = [f"{system.name}: execution order (one line per evaluation unit; [ft: ...] = direct inputs)"]
+    for i, u in enumerate(comp.units):
+        ft = f"  [ft: {', '.join(sorted(u.feedthrough))}]" if u.feedthrough else ""
+        lines.append(
+            f"  {i:3d}  {u.block}.{{{', '.join(u.outputs)}}}{ft}  ({system.blocks[u.block].type_name})"
+        )
+    lines.append("state layout:")
+    if not comp.layout:
+        lines.append("  (no states)")
+    for i, (blk, s, kind) in enumerate(comp.layout):
+        lines.append(f"  {i:3d}  {blk}.{s}  ({kind})")
+    if system.n_groups > 1:
+        lines.append(
+            f"structural group 0 of {system.n_groups} shown (variants "
+            f"{', '.join(map(str, system.groups[0].variants))})"
+        )
+    return lines
 
 
 def cmd_graph(args) -> int:
@@ -171,17 +256,14 @@ def cmd_graph(args) -> int:
 
     system = _load(args)
     comp = compile_system(system)
-    print(f"{system.name}: execution order (one line per evaluation unit; [ft: ...] = direct inputs)")
-    for i, u in enumerate(comp.units):
-        ft = f"  [ft: {', '.join(sorted(u.feedthrough))}]" if u.feedthrough else ""
-        print(f"  {i:3d}  {u.block}.{{{', '.join(u.outputs)}}}{ft}")
-    print("state layout:")
-    if not comp.layout:
-        print("  (no states)")
-    for i, (blk, s, kind) in enumerate(comp.layout):
-        print(f"  {i:3d}  {blk}.{s}  ({kind})")
-    if args.code:
-        print(comp.source)
+    tables = _graph_tables(system, comp)
+    if not args.code:
+        print("\n".join(tables))
+        return 0
+    # with the code, the whole output is one valid Python module: the tables become comments
+    print("\n".join(f"# {ln}" for ln in tables))
+    print("#")
+    print(comp.source, end="")
     return 0
 
 
@@ -237,14 +319,9 @@ def cmd_run(args) -> int:
     except OSError as e:
         print(f"error: cannot save results to {out}: {e.strerror}", file=sys.stderr)
         return 1
-    extras: list[str] = []
-    metrics_table = ""
-    try:
-        from .report import after_run  # metrics and plots, when the diagram asks for them
+    from .report import after_run  # the signal table and views PNG, and the registered reports
 
-        metrics_table, extras = after_run(system, res, out, plots=not args.no_plots)
-    except ImportError:
-        pass
+    table, extras = after_run(system, res, out, npz, plots=not args.no_plots)
     if recorder is not None:
         rec_error = rec_error or getattr(recorder, "error", None)
         if getattr(recorder, "path", None) and not rec_error:
@@ -254,7 +331,7 @@ def cmd_run(args) -> int:
     if rec_error:
         extras.append(f"recording not written: {rec_error}")
     if not args.quiet:
-        print(summary(system, comp, res, npz, extras, metrics_table))
+        print(summary(system, comp, res, npz, extras, table))
     if recorder is not None and hasattr(recorder, "wait"):
         recorder.wait()
     if res.status != "ok":
@@ -268,14 +345,20 @@ def _short(v) -> str:
     return f"{v:.6g}" if isinstance(v, float) else repr(v)
 
 
-def summary(system, comp, res, npz, extras, metrics_table: str) -> str:
-    import numpy as np
-
+def summary(system, comp, res, npz, extras, table: str) -> str:
+    """The one-screen summary: the run line, the variants, the report's table, the files."""
     lines = []
     steps = max(res.n_steps, 1)
     us = 1e6 * res.wall_time / steps
-    lines.append(f"{system.name}: {res.status}  t_end {system.sim.t_end:g} s, dt {system.sim.dt:g} s, "
-                 f"{system.sim.solver}, {comp.N} steps, batch {res.batch}, seed {system.sim.seed}")
+    lines.append(
+        f"{system.name}: {res.status}  t_end {system.sim.t_end:g} s, dt {system.sim.dt:g} s, "
+        f"{system.sim.solver}, {comp.N} steps, batch {res.batch}, seed {system.sim.seed}"
+    )
+    if system.n_groups > 1:
+        lines.append(
+            f"  {system.n_groups} structural groups ran, each its own compiled batch "
+            "(a sweep over parameters that set the structure or the code path)"
+        )
     lines.append(f"  wall {res.wall_time:.3f} s ({us:.2f} us/step), {len(res.signals)} signals recorded")
     if res.status != "ok":
         lines.append(f"  {res.message}")
@@ -286,26 +369,7 @@ def summary(system, comp, res, npz, extras, metrics_table: str) -> str:
             lines.append(f"    {i:3d}  " + "  ".join(f"{k}={_short(v[k])}" for k in keys))
         if len(system.variants) > 20:
             lines.append(f"    ... {len(system.variants) - 20} more")
-    if metrics_table:
-        lines.append(metrics_table)
-    else:
-        lines.append(f"  {'signal':32s} {'min':>11s} {'max':>11s} {'rms':>11s}")
-        shown = 0
-        for name, arr in res.signals.items():
-            if shown >= 12:
-                lines.append(f"  ... {len(res.signals) - shown} more in {npz}")
-                break
-            a = arr[:, 0] if arr.ndim >= 2 else arr
-            if a.size == 0:
-                continue
-            fin = a[np.isfinite(a)]
-            if fin.size == 0:
-                continue
-            with np.errstate(all="ignore"):
-                rms = float(np.sqrt(np.mean(np.square(fin / max(1.0, float(np.max(np.abs(fin))))))))
-                rms *= max(1.0, float(np.max(np.abs(fin))))
-            lines.append(f"  {name:32s} {fin.min():11.4g} {fin.max():11.4g} {rms:11.4g}")
-            shown += 1
+    lines.append(table)
     lines.append(f"  results: {npz}")
     lines.extend(f"  {e}" for e in extras)
     return "\n".join(lines)

@@ -14,17 +14,18 @@ class DiagramError(BlockrunError):
 
     exit_code = 2
 
-    def __init__(self, message: str, *, file: str | None = None, path: str = "",
-                 suggestion: str = "", line: int | None = None):
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str | None = None,
+        path: str = "",
+        suggestion: str = "",
+        line: int | None = None,
+    ):
         self.message, self.file, self.path = message, file, path
         self.suggestion, self.line = suggestion, line
         super().__init__(self.__str__())
-
-    def located(self, file: str | None = None, line: int | None = None, prefix: str = "") -> "DiagramError":
-        """A copy with the file/line filled in and the YAML path prefixed (for subsystems)."""
-        path = f"{prefix}.{self.path}" if prefix and self.path else (prefix or self.path)
-        return DiagramError(self.message, file=self.file or file, path=path,
-                            suggestion=self.suggestion, line=self.line if self.line is not None else line)
 
     def __str__(self) -> str:
         where = self.file or "<diagram>"
