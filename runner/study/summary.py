@@ -252,7 +252,15 @@ def write_plots(plan: Plan, data: dict[str, Any], out_dir: str | Path) -> list[P
         order = sorted(fams.items(), key=lambda kv: any(v.name == ref for v in kv[1]))  # reference on top
         for j, (fam, vs) in enumerate(order):
             top = 4 if any(v.name == ref for v in vs) else 2
-            others = ("tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:gray", "tab:olive", "tab:cyan")
+            others = (
+                "tab:green",
+                "tab:orange",
+                "tab:purple",
+                "tab:brown",
+                "tab:gray",
+                "tab:olive",
+                "tab:cyan",
+            )
             color = "tab:red" if top == 4 else others[j % len(others)]
             if len(vs) > 1:
                 vs = sorted(vs, key=lambda v: v.value if isinstance(v.value, (int, float)) else 0)
