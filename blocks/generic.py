@@ -14,6 +14,7 @@ from scipy import signal as _sig
 
 from runner import ops
 from runner.block import Block, BlockParams, Port, Signals, param, register
+from runner.strict import check_matrix
 
 _Y = (Port("y"),)
 _U = (Port("u"),)
@@ -168,8 +169,8 @@ class Saturation(Block):
     """y = min(max(u, lower), upper)."""
 
     class Params(BlockParams):
-        lower: float = param(0.0, "-", "lower limit")
-        upper: float = param(1.0, "-", "upper limit")
+        lower: float = param(0.0, "-", "lower limit (-.inf: none)", allow_nonfinite=True)
+        upper: float = param(1.0, "-", "upper limit (.inf: none)", allow_nonfinite=True)
 
         @model_validator(mode="after")
         def _order(self):
@@ -222,6 +223,8 @@ class Demux(Block):
 
 
 def _matrix(v: Any, name: str) -> np.ndarray:
+    if isinstance(v, (list, tuple)) and v and all(isinstance(r, (list, tuple)) for r in v):
+        check_matrix(v, name)  # ragged rows: a message in our words, not numpy's
     a = np.atleast_2d(np.asarray(v, dtype=float))
     if a.ndim != 2:
         raise ValueError(f"{name} must be a matrix (a list of rows)")

@@ -137,6 +137,13 @@ class HydraulicQuarterCar(Block):
 
     Params = HydraulicParams
 
+    def output_bounds(self, params: BlockParams) -> dict[str, tuple[float, float]]:
+        """The suspension travel (+-travel_limit) and the load pressure within the supply (+-Ps)."""
+        return {
+            "deflection": (-params.travel_limit, params.travel_limit),
+            "dP": (-params.Ps, params.Ps),
+        }
+
     outputs = _HYD_OUTPUTS
     states = ("zs", "zs_dot", "zus", "zus_dot", "dP", "x_sp")
     state_outputs = {s: s for s in states}

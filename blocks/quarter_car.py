@@ -22,6 +22,13 @@ class QuarterCarParams(BlockParams):
     Kus: float = param(190125.0, "N/m", "tyre stiffness", gt=0)
     Cus: float = param(0.0, "N s/m", "tyre damping (needs zr_dot_input when > 0)", ge=0)
     zr_dot_input: bool = param(False, "-", "add an input zr_dot for the tyre damping Cus")
+    travel_limit: float = param(
+        0.3,
+        "m",
+        "suspension travel bound: |deflection| beyond it stops the run (.inf: none)",
+        gt=0,
+        allow_nonfinite=True,
+    )
 
     @model_validator(mode="after")
     def _tyre_damping_needs_rate(self):
@@ -92,6 +99,9 @@ class QuarterCar(Block):
         Tyre stiffness and damping (190125, 0).
     zr_dot_input : bool
         Add the input ``zr_dot`` (needed when Cus > 0).
+    travel_limit : float, m
+        Suspension travel bound (0.3): a run whose ``deflection`` leaves +-travel_limit stops
+        with status ``limit`` (``.inf``: no bound; ``--no-limits`` runs through).
 
     Ports
     -----
@@ -115,6 +125,10 @@ class QuarterCar(Block):
     """
 
     Params = QuarterCarParams
+
+    def output_bounds(self, params: BlockParams) -> dict[str, tuple[float, float]]:
+        """The suspension travel: |deflection| <= travel_limit (runner.limits)."""
+        return {"deflection": (-params.travel_limit, params.travel_limit)}
 
     outputs = MECH_OUTPUTS
     states = ("zs", "zs_dot", "zus", "zus_dot")

@@ -13,6 +13,7 @@ from pydantic import Field, field_validator, model_validator
 
 from runner import ops
 from runner.block import EVERY_STEP, Block, BlockParams, Port, Signals, param, register
+from runner.strict import SEED_LIMIT
 
 __all__ = ["ISO8608_CLASSES", "PAPER_GQ", "Iso8608Road", "Bump", "BumpRoad", "iso8608_gq"]
 
@@ -97,7 +98,7 @@ class Iso8608Road(Block):
         n00: float = param(0.011, "cycles/m", "low-frequency corner (f0 = n00 v)", ge=0)
         v: float = param(15.0, "m/s", "vehicle speed (54 km/h)", gt=0)
         intensity: float = param(0.5, "-", "two-sided PSD of w (0.5 matches ISO; paper preset 1)", ge=0)
-        seed: int | None = param(None, "-", "seed of this block's noise stream", ge=0)
+        seed: int | None = param(None, "-", "seed of this block's noise stream, in [0, 2^63)", ge=0, lt=SEED_LIMIT)
 
         @field_validator("road_class", mode="before", json_schema_input_type=Literal[
             "A", "B", "C", "D", "E", "F", "G", "H", "a", "b", "c", "d", "e", "f", "g", "h"] | None)

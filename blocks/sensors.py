@@ -9,6 +9,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 from runner.block import Block, BlockParams, Port, Signals, param, register
+from runner.strict import SEED_LIMIT
 
 __all__ = ["Accelerometer", "Potentiometer"]
 
@@ -56,7 +57,7 @@ class Accelerometer(_AdditiveNoiseSensor):
     class Params(BlockParams):
         std: float = param(0.05, "m/s^2", "noise standard deviation per sample", ge=0)
         bias: float = param(0.0, "m/s^2", "constant offset")
-        seed: int | None = param(None, "-", "seed of this block's noise stream", ge=0)
+        seed: int | None = param(None, "-", "seed of this block's noise stream, in [0, 2^63)", ge=0, lt=SEED_LIMIT)
 
     inputs = (Port("a", unit="m/s^2", description="true acceleration"),)
     outputs = (Port("m", unit="m/s^2", description="measured acceleration"),)
@@ -93,7 +94,7 @@ class Potentiometer(_AdditiveNoiseSensor):
     class Params(BlockParams):
         std: float = param(0.5e-3, "m", "noise standard deviation per sample", ge=0)
         bias: float = param(0.0, "m", "constant offset")
-        seed: int | None = param(None, "-", "seed of this block's noise stream", ge=0)
+        seed: int | None = param(None, "-", "seed of this block's noise stream, in [0, 2^63)", ge=0, lt=SEED_LIMIT)
 
     inputs = (Port("d", unit="m", description="true deflection"),)
     outputs = (Port("m", unit="m", description="measured deflection"),)
