@@ -62,7 +62,9 @@ from types import SimpleNamespace
 from typing import Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
+
+from .strict import StrictParams, nonfinite_extra
 
 Signals = tuple
 """Type of ``x``, ``u``, ``w`` and of what block functions return: a tuple of signal values."""
@@ -98,15 +100,30 @@ class Port:
         return () if self.width == 1 else (self.width,)
 
 
-class BlockParams(BaseModel):
+class BlockParams(StrictParams):
     """Base of every block's parameter model: unknown keys are errors, values are validated."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
 
-def param(default: Any = ..., unit: str = "-", description: str = "", **constraints: Any) -> Any:
-    """A pydantic field with a unit: ``Ks: float = param(17765.0, "N/m", "spring stiffness", gt=0)``."""
-    return Field(default, description=description, json_schema_extra={"unit": unit}, **constraints)
+def param(
+    default: Any = ...,
+    unit: str = "-",
+    description: str = "",
+    allow_nonfinite: bool = False,
+    **constraints: Any,
+) -> Any:
+    """A pydantic field with a unit: ``Ks: float = param(17765.0, "N/m", "spring stiffness", gt=0)``.
+
+    Booleans are no numbers and NaN/inf are refused unless ``allow_nonfinite=True`` (a bound that
+    may be ``.inf``).
+    """
+    return Field(
+        default,
+        description=description,
+        json_schema_extra=nonfinite_extra(unit, allow_nonfinite),
+        **constraints,
+    )
 
 
 class Block:

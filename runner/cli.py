@@ -20,6 +20,8 @@ from typing import Any
 
 from . import __version__
 from .errors import BlockrunError, DiagramError
+from .strict import seed_arg
+from .yamlio import printable
 
 SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "schema", "draw", "study")
 
@@ -45,7 +47,13 @@ def _diagram_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--t-end", type=float, help="end time [s]")
     p.add_argument("--dt", type=float, help="step [s]")
-    p.add_argument("--seed", type=int, help="seed of the random blocks")
+    p.add_argument("--seed", type=seed_arg, help="seed of the random blocks, in [0, 2^63)")
+    p.add_argument(
+        "--max-input",
+        type=float,
+        metavar="MB",
+        help="largest diagram or subsystem file read, in MiB (default 16; the YAML node limit scales with it)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -89,19 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _parse_sets(items: list[str]) -> dict[str, Any]:
-    from .diagram import parse_value
+    from .strict import parse_set
 
-    out = {}
-    for it in items:
-        key, eq, val = it.partition("=")
-        if not eq or not key.strip():
-            raise DiagramError(
-                f"--set {it!r} is not of the form block.param=value",
-                file="<command line>",
-                suggestion="e.g. --set eso.b0=0.03",
-            )
-        out[key.strip()] = parse_value(val)
-    return out
+    return dict(parse_set(it) for it in items)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -140,10 +138,10 @@ def main(argv: list[str] | None = None) -> int:
             "draw": _run_draw,
         }[args.cmd](args)
     except DiagramError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"error: {printable(e)}", file=sys.stderr)
         return 2
     except BlockrunError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"error: {printable(e)}", file=sys.stderr)
         return e.exit_code
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
@@ -152,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _load(args):
     from .diagram import load
+    from .diagram.source import InputLimits
 
     return load(
         Path(args.diagram),
@@ -160,6 +159,7 @@ def _load(args):
         dt=args.dt,
         seed=args.seed,
         label=args.diagram,
+        limits=InputLimits.from_mib(args.max_input),
     )
 
 
@@ -375,5 +375,12 @@ def summary(system, comp, res, npz, extras, table: str) -> str:
     return "\n".join(lines)
 
 
+def entry() -> None:
+    """The console script: :func:`main`, quiet when stdout's reader goes away (``| head``)."""
+    from .pipes import guarded
+
+    sys.exit(guarded(main))
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()

@@ -33,7 +33,9 @@ class DiagramError(BlockrunError):
             where += f":{self.line}"
         path = f" {self.path}:" if self.path else ""
         hint = f"; {self.suggestion}" if self.suggestion else ""
-        return " ".join(f"{where}:{path} {self.message}{hint}".split())
+        from .yamlio import printable  # control characters of the input escaped (issue 9)
+
+        return printable(" ".join(f"{where}:{path} {self.message}{hint}".split()))
 
 
 class SimulationError(BlockrunError):

@@ -314,3 +314,88 @@ class LimitChecker:
             sigs[name], bnds[name], blocks[name] = seg, b, block
         t = (lo + np.arange(hi - lo)) * self.dt_row
         return first_crossing(t, sigs, bnds, row_offset=lo, block_of=blocks)
+
+
+# ---------------------------------------------------------------------------------------------
+# Wiring: the diagram's limits: section and the engine's checker
+# ---------------------------------------------------------------------------------------------
+
+
+def diagram_limits(system: Any) -> dict[str, tuple[float, float]]:
+    """The validated ``limits:`` section of a loaded system (``{}`` without one)."""
+    spec = getattr(system, "spec", None)
+    raw = getattr(spec, "limits", None) if spec is not None else None
+    return dict(LimitsSpec.model_validate(raw).root) if raw else {}
+
+
+def record_bounds(system: Any, records: Sequence[Any]) -> dict[str, Bound]:
+    """``{record name: Bound}`` for the recorded signals of ``system`` (a structural group).
+
+    A block's declared bound is keyed by its ``block.port``; a ``limits:`` glob matches any name
+    of the signal (its public name, ``block.port`` or an alias), later entries winning.
+    """
+    declared = block_bounds(system.blocks, system.block_params)
+    limits = diagram_limits(system)
+    out: dict[str, Bound] = {}
+    for r in records:
+        internal = f"{r.block}.{r.port}"
+        if internal in declared:
+            out[r.name] = declared[internal]
+        names = system.names_of(internal)
+        for glob, (low, high) in limits.items():
+            if any(fnmatch.fnmatchcase(n, glob) for n in names):
+                out[r.name] = Bound(float(low), float(high), source=f"limits: {glob}")
+    return out
+
+
+def checker_for(comp: Any) -> LimitChecker:
+    """The :class:`LimitChecker` of one compiled loop (its records, its group's bounds)."""
+    system = comp.system
+    bounds = record_bounds(system, comp.records)
+    return LimitChecker(
+        [(r.name, r.block) for r in comp.records], bounds, comp.L * system.sim.dt, comp.scalar
+    )
+
+
+def unit_of(comp: Any, block: str, signal: str) -> str | None:
+    """The unit of a recorded signal, for the crossing's message."""
+    for r in comp.records:
+        if r.name == signal and r.block in comp.system.blocks:
+            for q in comp.system.blocks[r.block].outputs:
+                if q.name == r.port:
+                    return q.unit
+    return None
+
+
+def _check_section(system: Any, lines: Any) -> None:
+    """The ``limits:`` section at load: valid pairs, every glob matching a signal."""
+    from pydantic import ValidationError
+
+    from .diagram.source import from_validation
+    from .errors import DiagramError
+
+    raw = system.spec.limits if system.spec is not None else None
+    if raw is None:
+        return
+    try:
+        spec = LimitsSpec.model_validate(raw)
+    except ValidationError as e:
+        raise from_validation(e, raw, file=system.file, lines=lines, prefix=("limits",)) from None
+    names = system.signal_names()
+    for glob, problem in check_limits_section(spec.root, names):
+        raise DiagramError(
+            problem,
+            file=system.file,
+            path=f"limits.{glob}",
+            line=lines.line(("limits", glob)),
+            suggestion="limits keys are block.port globs of signals, e.g. car.deflection",
+        )
+
+
+def _register() -> None:
+    from .diagram.sections import register_section
+
+    register_section("limits", _check_section, LimitsSpec)
+
+
+_register()

@@ -484,11 +484,15 @@ def test_random_parameters_agree_with_the_model(case):
 
 
 def test_known_divergences(validator):
-    """The loader (pydantic, lax mode) turns "1.5" and true into numbers; the schema does not,
+    """The loader (pydantic, lax mode) turns "1.5" into a number; the schema does not,
     so an editor flags them. (PyYAML also reads an unquoted 1e-3 as a string, which the loader
     converts; yaml-language-server reads YAML 1.2, where 1e-3 is a number.)"""
     gain = registry()["gain"].Params
-    for value in ("1.5", True):
-        assert gain.model_validate({"k": value}).k == float(value)
-        data = {"name": "d", "blocks": {"g": {"type": "gain", "params": {"k": value}}}}
-        assert list(validator.iter_errors(data))
+    assert gain.model_validate({"k": "1.5"}).k == 1.5
+    data = {"name": "d", "blocks": {"g": {"type": "gain", "params": {"k": "1.5"}}}}
+    assert list(validator.iter_errors(data))
+    # a boolean is no number for either (issue 9): the model refuses it as the schema does
+    with pytest.raises(ValueError, match="true/false|boolean|bool"):
+        gain.model_validate({"k": True})
+    data = {"name": "d", "blocks": {"g": {"type": "gain", "params": {"k": True}}}}
+    assert list(validator.iter_errors(data))

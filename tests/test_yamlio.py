@@ -172,22 +172,21 @@ def test_line_map_matches_the_text(libyaml):
     assert LineMap(None).line(("a",)) is None
 
 
-def test_line_map_agrees_with_the_loaders_lines():
-    from runner.diagram import _Lines
+def test_the_loader_parses_each_file_once(monkeypatch):
+    """The loader's line index is the tree of the one parse (no second, pure-Python compose)."""
+    import yaml as _yaml
 
-    old = _Lines(DOC)
-    new = parse(DOC, "d.yaml").lines
-    for loc in [
-        ("name",),
-        ("sim", "t_end"),
-        ("blocks", "a"),
-        ("blocks", "b", "params", "k"),
-        ("connections", 0),
-        ("connections", 1, "from"),
-        ("nosuch",),
-        ("connections", 9),
-    ]:
-        assert new.line(loc) == old.line(loc), loc
+    from runner import yamlio
+    from runner.diagram import load
+
+    calls = []
+    real = yamlio.parse
+    monkeypatch.setattr(yamlio, "parse", lambda *a, **k: calls.append(a[1]) or real(*a, **k))
+    monkeypatch.setattr(_yaml, "compose", lambda *a, **k: pytest.fail("a second parse"))
+    text = "name: d\nblocks:\n  a: {type: constant, params: {value: 1.0}}\n"
+    system = load(text, label="d.yaml")
+    assert calls == ["d.yaml"]
+    assert system.name == "d"
 
 
 @BOTH

@@ -46,11 +46,17 @@ class Flat:
     exposed_in: dict[str, dict[str, list[str]]] = field(default_factory=dict)  # sub -> port -> inputs
     exposed_out: dict[str, dict[str, str]] = field(default_factory=dict)  # sub -> port -> output
     sources: dict[str, str] = field(default_factory=dict)
+    lines: dict[str, YamlLines] = field(default_factory=dict)  # per file, from the parse that read it
 
     def line_in(self, fb: FlatBlock, loc) -> int | None:
         """The line of ``loc`` in the file that declares ``fb``."""
-        text = self.sources.get(fb.file)
-        return YamlLines(text).line(loc) if text else None
+        lines = self.lines.get(fb.file)
+        if lines is None:
+            text = self.sources.get(fb.file)
+            if not text:
+                return None
+            lines = self.lines[fb.file] = YamlLines(text)
+        return lines.line(loc)
 
 
 def _split_overrides(spec: DiagramSpec, label: str, overrides: dict[str, Override]):
@@ -119,6 +125,7 @@ def _include(
     sub_label = str(Path(label).parent / b.file) if label else b.file
     sub_spec, text, sub_lines = parse(read_text(sub_file, sub_label, at=at_file), sub_label)
     flat.sources[sub_label] = text
+    flat.lines[sub_label] = sub_lines
     sub_over = {
         k: (
             v,

@@ -13,18 +13,35 @@ from pydantic import ValidationError
 from ..errors import DiagramError
 from ..graph import check_loops
 from ..solvers import get_solver
+from ..strict import refuse_subsystem
 from . import params as prm
 from .connect import connect, public_names, resolve_aliases
 from .flatten import Flat, flatten
 from .models import DiagramSpec, SimConfig
 from .sections import check_sections
-from .source import YamlLines, from_validation, parse, plain_data, read_text
+from .source import (
+    InputLimits,
+    YamlLines,
+    from_validation,
+    input_limits,
+    parse_data,
+    plain_data,
+    read_text,
+    validate_spec,
+)
 from .system import StructuralGroup, System
 
 __all__ = ["load", "RECORD_LIMIT_BYTES"]
 
 RECORD_LIMIT_BYTES = 8e9
 """A diagram whose recording would exceed this is rejected at load (set log: or log_every)."""
+
+
+def _parse_top(text: str, lbl: str) -> tuple[DiagramSpec, str, YamlLines]:
+    """The top-level file: parsed once, refused if it is a subsystem, validated."""
+    data, lines = parse_data(text, lbl)
+    refuse_subsystem(data, lbl, lines)
+    return validate_spec(data, lbl, lines), text, lines
 
 
 def _read_source(
@@ -41,15 +58,15 @@ def _read_source(
                 file=lbl,
                 suggestion="use numbers, strings, lists and mappings",
             ) from None
-        return (*parse(text, lbl), Path.cwd() / "<dict>", lbl)
+        return (*_parse_top(text, lbl), Path.cwd() / "<dict>", lbl)
     if isinstance(source, Path) or (
         isinstance(source, str) and "\n" not in source and source.endswith((".yaml", ".yml"))
     ):
         lbl = label or str(source)
         text = read_text(Path(source), lbl)
-        return (*parse(text, lbl), Path(source).resolve(), lbl)
+        return (*_parse_top(text, lbl), Path(source).resolve(), lbl)
     lbl = label or "<diagram>"
-    return (*parse(str(source), lbl), Path.cwd() / "<text>", lbl)
+    return (*_parse_top(str(source), lbl), Path.cwd() / "<text>", lbl)
 
 
 def _sim_config(
@@ -144,6 +161,7 @@ def load(
     dt: float | None = None,
     seed: int | None = None,
     label: str | None = None,
+    limits: InputLimits | None = None,
 ) -> System:
     """Load and validate a diagram (a path, YAML text or a dict) into a :class:`System`.
 
@@ -153,17 +171,24 @@ def load(
     sets : ``{"block.param": value}`` overrides (the CLI's ``--set``), into subsystems too
         (``"ctrl.eso.b0"``); ``"sim.dt"`` etc. set the run.
     t_end, dt, seed : overrides of ``sim:``.
+    limits : the input bounds (file size, YAML nodes per file); default 16 MiB and
+        :data:`runner.yamlio.MAX_NODES`.
 
     Raises
     ------
     DiagramError
         For any problem, with the file, YAML path and a suggestion.
     """
+    with input_limits(limits):
+        return _load(source, sets, t_end, dt, seed, label)
+
+
+def _load(source, sets, t_end, dt, seed, label) -> System:
     spec, text, lines, file, lbl = _read_source(source, label)
     given = dict(sets or {})
     sets = dict(given)
     sim = _sim_config(spec, sets, {"t_end": t_end, "dt": dt, "seed": seed}, lbl, lines)
-    flat = Flat(sources={lbl: text})
+    flat = Flat(sources={lbl: text}, lines={lbl: lines})
     flatten(spec, file, lbl, lines, "", flat, {}, (str(file),))
     from_cli = prm.apply_sets(flat, sets, lbl)
     variants = prm.sweep_variants(spec, lbl, lines, flat)

@@ -6,6 +6,9 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from ..outdir import check_name
+from ..strict import SEED_LIMIT, StrictParams, check_seed
+
 MAX_VARIANTS = 100_000
 """The largest sweep a diagram may ask for."""
 
@@ -14,7 +17,7 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-class SimConfig(_Model):
+class SimConfig(StrictParams, _Model):
     """``sim:``: the fixed-step run."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
@@ -22,8 +25,13 @@ class SimConfig(_Model):
     t_end: float = Field(10.0, gt=0, description="end time [s]")
     dt: float = Field(1e-3, gt=0, description="step [s]")
     solver: str = Field("rk4", description="integrator name (`blockrun solvers`)")
-    seed: int = Field(0, ge=0, description="seed of every random block's stream")
+    seed: int = Field(0, ge=0, lt=SEED_LIMIT, description="seed of every random block's stream, in [0, 2^63)")
     log_every: int = Field(1, ge=1, description="record every n-th step")
+
+    @field_validator("seed", mode="before")
+    @classmethod
+    def _seed(cls, v):
+        return check_seed(v) if isinstance(v, int) and not isinstance(v, bool) else v
 
 
 class BlockSpec(_Model):
@@ -42,7 +50,7 @@ class ConnectionSpec(_Model):
     dst: str = Field(alias="to")
 
 
-class RangeSpec(_Model):
+class RangeSpec(StrictParams, _Model):
     """A swept range: ``{start, stop, num}`` (numpy's linspace)."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
@@ -93,6 +101,12 @@ class DiagramSpec(_Model):
     views: list[ViewSpec] | None = None
     metrics: dict[str, Any] | None = None  # validated by the report that registers it
     recording: dict[str, Any] | None = None  # validated by runner.recording.config
+    limits: dict[str, Any] | None = None  # validated by runner.limits (signal glob: [low, high])
+
+    @field_validator("name")
+    @classmethod
+    def _plain_name(cls, v):
+        return check_name(v)
 
     @field_validator("blocks")
     @classmethod

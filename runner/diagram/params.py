@@ -13,6 +13,7 @@ from pydantic import ValidationError
 
 from ..block import EVERY_STEP, Block, BlockParams, UnknownBlockType, get_block_class
 from ..errors import DiagramError
+from ..strict import check_seed
 from .flatten import Flat, FlatBlock
 from .models import MAX_VARIANTS, DiagramSpec, RangeSpec, SimConfig
 from .source import Wording, YamlLines, parse_path, translate
@@ -102,9 +103,11 @@ def variant_seeds(variants: list[dict[str, Any]], sim: SimConfig, lbl: str, line
     seeds = []
     for v in variants:
         sd = v.pop("sim.seed", sim.seed)
-        if isinstance(sd, bool) or not isinstance(sd, int) or sd < 0:
+        try:
+            check_seed(sd)
+        except ValueError as e:
             raise DiagramError(
-                f"sweep values of sim.seed must be non-negative integers (got {sd!r})",
+                f"sweep values of sim.seed: {e}",
                 file=lbl,
                 path="sweep.params.sim.seed",
                 line=lines.line(("sweep", "params", "sim.seed")),

@@ -3,16 +3,19 @@ translator from pydantic's validation errors to :class:`~runner.errors.DiagramEr
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import difflib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, ValidationError
 
+from .. import yamlio
 from ..errors import DiagramError
+from ..yamlio import LineMap
 from .models import DiagramSpec
 
 __all__ = [
@@ -21,6 +24,10 @@ __all__ = [
     "parse_path",
     "read_text",
     "parse",
+    "parse_data",
+    "validate_spec",
+    "InputLimits",
+    "input_limits",
     "plain_data",
     "Wording",
     "translate",
@@ -55,75 +62,82 @@ def parse_path(path: str | list) -> list:
 
 
 class YamlLines:
-    """YAML path -> line number, from the composed node tree (safe: no objects are built)."""
+    """YAML path -> line number (1-based), from the composed node tree of one parse.
 
-    def __init__(self, text: str):
-        try:
-            self.root = yaml.compose(text, Loader=yaml.SafeLoader)
-        except yaml.YAMLError:
-            self.root = None
+    Built from a :class:`runner.yamlio.LineMap` (the tree of the parse that read the file, so the
+    text is parsed once) or, for compatibility, from a text (parsed here).
+    """
+
+    def __init__(self, text: "str | LineMap | None" = None):
+        if isinstance(text, LineMap):
+            self._map = text
+        elif text is None:
+            self._map = LineMap(None)
+        else:
+            self._map = LineMap.from_text(text)
+
+    @property
+    def root(self):
+        return self._map.root
 
     def line(self, loc) -> int | None:
         """The line of the deepest node of ``loc`` that exists (1-based), or None."""
-        node = self.root
-        if node is None:
-            return None
-        best = node.start_mark.line + 1
-        for part in loc:
-            nxt = None
-            if isinstance(node, yaml.MappingNode):
-                for k, v in node.value:
-                    if getattr(k, "value", None) == str(part):
-                        nxt = v
-                        best = k.start_mark.line + 1
-                        break
-            elif isinstance(node, yaml.SequenceNode) and isinstance(part, int) and part < len(node.value):
-                nxt = node.value[part]
-                best = nxt.start_mark.line + 1
-            if nxt is None:
-                break
-            node = nxt
-        return best
+        return self._map.line(loc)
+
+
+@dataclass
+class InputLimits:
+    """The input bounds of one load: the largest file (bytes) and the most YAML nodes per file."""
+
+    max_bytes: int = yamlio.MAX_BYTES
+    max_nodes: int = yamlio.MAX_NODES
+
+    @classmethod
+    def from_mib(cls, mib: float | None) -> "InputLimits":
+        """``--max-input MB``: the file size limit, and the node limit scaled with it."""
+        if mib is None:
+            return cls()
+        max_bytes = int(mib * 1024 * 1024)
+        return cls(max_bytes, max(1000, int(yamlio.MAX_NODES * max_bytes / yamlio.MAX_BYTES)))
+
+
+_LIMITS: contextvars.ContextVar[InputLimits] = contextvars.ContextVar("blockrun_input_limits")
+
+
+@contextlib.contextmanager
+def input_limits(limits: InputLimits | None):
+    """Apply ``limits`` to every file read and parsed in the ``with`` block."""
+    token = _LIMITS.set(limits or InputLimits())
+    try:
+        yield
+    finally:
+        _LIMITS.reset(token)
+
+
+def _limits() -> InputLimits:
+    return _LIMITS.get(InputLimits())
 
 
 def read_text(path: Path, label: str, *, at: dict | None = None) -> str:
-    """The file's text; problems reported at ``at`` (the parent's ``file:`` key) when given."""
-    where = at or {"file": label}
-    what = f"subsystem file {label}" if at else "the file"
-    try:
-        raw = path.read_bytes()
-    except OSError as e:
-        raise DiagramError(
-            f"cannot read {what} ({e.strerror})", suggestion="check the path", **where
-        ) from None
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise DiagramError(
-            f"{what} is not UTF-8 text (byte {e.start})", suggestion="save it as UTF-8 YAML", **where
-        ) from None
+    """The file's text (a regular UTF-8 file below the size limit); problems reported at ``at``
+    (the parent's ``file:`` key) when given."""
+    return yamlio.read_text(path, label, at=at, max_bytes=_limits().max_bytes)
+
+
+def parse_data(text: str, label: str) -> tuple[Any, YamlLines]:
+    """YAML text -> (data, line index), parsed once (duplicate keys, node bound, safe tags)."""
+    parsed = yamlio.parse(text, label, max_nodes=_limits().max_nodes)
+    return parsed.data, YamlLines(parsed.lines)
 
 
 def parse(text: str, label: str) -> tuple[DiagramSpec, str, YamlLines]:
     """YAML text -> (validated spec, text, line index); every problem one DiagramError."""
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
-        raise DiagramError(
-            f"invalid YAML: {problem}",
-            file=label,
-            line=mark.line + 1 if mark else None,
-            suggestion="fix the YAML syntax",
-        ) from None
-    except RecursionError:
-        raise DiagramError(
-            "the YAML is nested too deeply",
-            file=label,
-            suggestion="a diagram needs only a few levels of nesting",
-        ) from None
-    lines = YamlLines(text)
+    data, lines = parse_data(text, label)
+    return validate_spec(data, label, lines), text, lines
+
+
+def validate_spec(data: Any, label: str, lines: YamlLines) -> DiagramSpec:
+    """The parsed data of a diagram file as a :class:`DiagramSpec`."""
     if not isinstance(data, dict):
         raise DiagramError(
             "a diagram must be a mapping with `name`, `blocks` and `connections`",
@@ -131,7 +145,7 @@ def parse(text: str, label: str) -> tuple[DiagramSpec, str, YamlLines]:
             suggestion="see diagrams/ for examples",
         )
     try:
-        spec = DiagramSpec.model_validate(data)
+        return DiagramSpec.model_validate(data)
     except ValidationError as e:
         raise from_validation(e, data, file=label, lines=lines) from None
     except RecursionError:
@@ -140,14 +154,13 @@ def parse(text: str, label: str) -> tuple[DiagramSpec, str, YamlLines]:
             file=label,
             suggestion="a diagram needs only a few levels of nesting",
         ) from None
-    return spec, text, lines
 
 
 def parse_value(text: str) -> Any:
     """A ``--set`` value: YAML scalars and lists (``1e-3``, ``[1, 2]``, ``true``), safely."""
     try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
+        return yamlio.parse(text, "<command line>", max_nodes=10_000).data
+    except DiagramError:
         return text
 
 

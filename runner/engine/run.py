@@ -11,6 +11,7 @@ from typing import Callable
 import numpy as np
 
 from ..diagram import System
+from ..limits import checker_for, unit_of
 from ..results import Results
 from .compile import Compiled, GroupedCompiled
 
@@ -124,7 +125,18 @@ def _stop_by_value(comp: Compiled, bad: tuple, k1: int) -> tuple[_Stop, int]:
     ), row
 
 
-def _loop(comp: Compiled, S, R, recorder, progress, chunk: int) -> tuple[_Stop, int, int, int]:
+def _stop_by_limit(comp: Compiled, checker, R, lo: int, hi: int) -> tuple[_Stop, int] | None:
+    """The stop at the first bound crossed in rows [lo, hi) (``runner.limits``), and the rows kept."""
+    if not checker:
+        return None
+    c = checker.check(R, lo, hi)
+    if c is None:
+        return None
+    msg = c.message(unit_of(comp, c.block, c.signal), comp.B)
+    return _Stop("limit", msg, c.time, c.block, c.signal.rpartition(".")[2]), c.row + 1
+
+
+def _loop(comp: Compiled, S, R, recorder, progress, chunk: int, checker=None) -> tuple[_Stop, int, int, int]:
     """Run the chunks: (stop, rows kept, steps done, rows sent to the recorder)."""
     N, L = comp.N, comp.L
     T = N // L + 1
@@ -140,6 +152,9 @@ def _loop(comp: Compiled, S, R, recorder, progress, chunk: int) -> tuple[_Stop, 
             if bad is not None:
                 stop, rows = _stop_by_value(comp, bad, k1)
                 return stop, rows, k1, rows_sent
+            hit = _stop_by_limit(comp, checker, R, k // L, (k1 - 1) // L + 1)
+            if hit is not None:
+                return hit[0], hit[1], k1, rows_sent
             if recorder is not None:
                 hi = (k1 - 1) // L + 1
                 recorder.write(rows_sent, hi)
@@ -163,6 +178,9 @@ def _loop(comp: Compiled, S, R, recorder, progress, chunk: int) -> tuple[_Stop, 
                 N,
                 rows_sent,
             )
+        hit = _stop_by_limit(comp, checker, R, (N - 1) // L + 1, T)
+        if hit is not None:
+            return hit[0], hit[1], N, rows_sent
         return _Stop(), T, N, rows_sent
     except KeyboardInterrupt:
         stop_t = k * comp.system.sim.dt
@@ -180,10 +198,15 @@ def run(
     recorder=None,
     progress: Callable[[int, int], None] | None = None,
     chunk: int | None = None,
+    limits: bool = True,
 ) -> Results:
-    """Run a compiled system; never raises on divergence or Ctrl-C (see ``Results.status``)."""
+    """Run a compiled system; never raises on divergence or Ctrl-C (see ``Results.status``).
+
+    With ``limits`` (the default) a recorded signal leaving its bound (a block's declared
+    ``output_bounds`` or the diagram's ``limits:``) stops the run with status ``"limit"``.
+    """
     if isinstance(comp, GroupedCompiled):
-        return _run_groups(comp, recorder=recorder, progress=progress, chunk=chunk)
+        return _run_groups(comp, recorder=recorder, progress=progress, chunk=chunk, limits=limits)
     system, B = comp.system, comp.B
     T = comp.N // comp.L + 1
     R = [np.full((T,) + (() if comp.scalar else (B,)) + r.shape, np.nan) for r in comp.records]
@@ -196,7 +219,8 @@ def run(
     t_wall = time.perf_counter()
     old = np.seterr(all="ignore")
     try:
-        stop, rows_kept, k, rows_sent = _loop(comp, S, R, recorder, progress, chunk)
+        checker = checker_for(comp) if limits else None
+        stop, rows_kept, k, rows_sent = _loop(comp, S, R, recorder, progress, chunk, checker)
     finally:
         np.seterr(**old)
     wall = time.perf_counter() - t_wall
@@ -252,10 +276,10 @@ def _merge(
     return signals
 
 
-def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=None) -> Results:
+def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=None, limits=True) -> Results:
     """Run every structural group, then merge the results in the order of the variants."""
     system = comp.system
-    parts = [(cols, run(c, progress=progress, chunk=chunk)) for cols, c in comp.parts]
+    parts = [(cols, run(c, progress=progress, chunk=chunk, limits=limits)) for cols, c in comp.parts]
     longest = max((r for _, r in parts), key=lambda r: len(r.t))
     T = len(longest.t)
     signals = _merge(comp, parts, T)
