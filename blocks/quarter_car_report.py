@@ -736,7 +736,8 @@ def after_run(system: System, res, out_dir: str | Path, plots: bool = True) -> t
         try:
             out.mkdir(parents=True, exist_ok=True)
             path = out / "metrics.json"
-            path.write_text(json.dumps(_clean(metrics), indent=1, default=json_default, allow_nan=False))
+            doc = {"status": res.status, "message": res.message, **_clean(metrics)}
+            path.write_text(json.dumps(doc, indent=1, default=json_default, allow_nan=False))
             extra.append(f"metrics: {path}")
         except (OSError, ValueError, TypeError) as e:
             extra.append(f"metrics.json not written: {e}")

@@ -13,17 +13,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import secrets
+import shutil
 import sys
 import time
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from . import __version__
 from .errors import BlockrunError, DiagramError
 from .strict import seed_arg
 from .yamlio import printable
 
-SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "schema", "draw", "study")
+SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "schema", "draw", "study", "view")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -69,6 +74,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--spawn", action="store_true", help="also open the native rerun viewer")
     g.add_argument("--serve", action="store_true", help="also serve the web viewer on 127.0.0.1")
     r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    r.add_argument(
+        "--no-limits",
+        action="store_true",
+        help="run through the signal bounds (travel_limit, pressures, limits:) instead of stopping",
+    )
     r.add_argument("--quiet", "-q", action="store_true", help="print only errors")
     v = sub.add_parser("validate", help="load and check a diagram without running it")
     _diagram_args(v)
@@ -93,6 +103,12 @@ def build_parser() -> argparse.ArgumentParser:
     from .study.cli import add_subcommand as add_study
 
     add_study(sub)
+    from . import view
+
+    vw = sub.add_parser(
+        "view", help="open an existing recording (.rrd) in the rerun viewer, every server on 127.0.0.1"
+    )
+    view.add_arguments(vw)
     return ap
 
 
@@ -136,6 +152,7 @@ def main(argv: list[str] | None = None) -> int:
             "solvers": cmd_solvers,
             "schema": _run_schema,
             "draw": _run_draw,
+            "view": _run_view,
         }[args.cmd](args)
     except DiagramError as e:
         print(f"error: {printable(e)}", file=sys.stderr)
@@ -185,6 +202,12 @@ def _run_schema(args) -> int:
     from .schema import run_subcommand
 
     return run_subcommand(args)
+
+
+def _run_view(args) -> int:
+    from .view import cmd_view
+
+    return cmd_view(args)
 
 
 def _run_draw(args) -> int:
@@ -291,53 +314,131 @@ class _Progress:
             sys.stderr.write("\n")
 
 
+STAGING = ".blockrun-staging-"
+"""Prefix of the private folder (inside the output folder) a run writes before its commit."""
+
+
+def _need_bytes(system, comp) -> int:
+    """The recorded arrays' size: what results.npz (and about as much the .rrd) will take."""
+    rows = comp.N // comp.L + 1
+    width = sum(int(np.prod(r.shape)) if r.shape else 1 for r in comp.records)
+    return int(rows * width * system.batch * 8)
+
+
+def _staging(out) -> Path:
+    """A fresh private folder in the output folder; earlier ones (a killed run's) are removed."""
+    for p in out.path.glob(f"{STAGING}*"):
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+    staging = out.path / f"{STAGING}{os.getpid()}-{secrets.token_hex(4)}"
+    staging.mkdir()
+    return staging
+
+
+def _adopt(out, staging: Path) -> list[str]:
+    """Every file the run and its reports wrote in ``staging`` becomes a staged file of ``out``.
+
+    Returns the names not taken, each because a folder is in the way of its final name.
+    """
+    blocked = []
+    for p in sorted(staging.iterdir()):
+        if not p.is_file() or p.is_symlink():
+            continue
+        final = out.path / p.name
+        if final.is_dir() and not final.is_symlink():
+            blocked.append(p.name)
+            continue
+        os.replace(p, out.reserve(p.name))
+        out.done(p.name)
+    return blocked
+
+
 def cmd_run(args) -> int:
-    from .engine import compile_system, install_sigint, run
+    from .engine import compile_system
+    from .outdir import OutputFolder, resolve_out_dir
 
     system = _load(args)
-    out = Path(args.out) if args.out else Path("out") / system.name
+    folder = resolve_out_dir("out", system.name, args.out)
     comp = compile_system(system)
-    recorder = None
-    rec_error = None
+    with OutputFolder(
+        folder,
+        command=sys.argv,
+        overrides=system.sets,
+        seed=system.variant_seeds if system.batch > 1 else system.sim.seed,
+        version=__version__,
+        need_bytes=_need_bytes(system, comp),
+    ) as out:
+        staging = _staging(out)
+        try:
+            done = _run_into(args, system, comp, out, staging)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+    if done is None:
+        return 1
+    res, recorder, text = done
+    if text is not None:
+        print(text)
+    if recorder is not None and hasattr(recorder, "wait"):
+        recorder.wait()
+    if res.status != "ok":
+        print(f"error: {printable(res.message)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _run_into(args, system, comp, out, staging: Path):
+    """Run, save and report into ``staging``, then commit ``out``: (res, recorder, summary) or None."""
+    from .engine import install_sigint, run
+    from .outdir import os_error_message
+
+    recorder, rec_error = None, None
     if not args.no_rerun:
         try:
             from .recording import make_recorder
 
             mode = "spawn" if args.spawn else ("serve" if args.serve else "file")
-            recorder = make_recorder(system, out, mode=mode)
+            recorder = make_recorder(system, staging, mode=mode)
         except Exception as e:  # a recording that cannot be set up costs nothing else
             rec_error = f"{type(e).__name__}: {e}"
             recorder = None
     install_sigint()
     prog = _Progress(enabled=sys.stderr.isatty() and not args.quiet)
-    res = run(comp, recorder=recorder, progress=prog)
+    res = run(comp, recorder=recorder, progress=prog, limits=not args.no_limits)
     prog.done()
     res.meta["diagram_file"] = args.diagram
+    res.meta["overrides"] = dict(system.sets)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        npz = res.save(out)
-    except OSError as e:
-        print(f"error: cannot save results to {out}: {e.strerror}", file=sys.stderr)
-        return 1
-    from .report import after_run  # the signal table and views PNG, and the registered reports
+        res.save(staging)
+        from .report import after_run  # the signal table and views PNG, and the registered reports
 
-    table, extras = after_run(system, res, out, npz, plots=not args.no_plots)
-    if recorder is not None:
-        rec_error = rec_error or getattr(recorder, "error", None)
-        if getattr(recorder, "path", None) and not rec_error:
-            extras.insert(0, f"recording: {recorder.path}")
-        if getattr(recorder, "address", None):
-            extras.append(f"web viewer: {recorder.address}")
-    if rec_error:
-        extras.append(f"recording not written: {rec_error}")
-    if not args.quiet:
-        print(summary(system, comp, res, npz, extras, table))
-    if recorder is not None and hasattr(recorder, "wait"):
-        recorder.wait()
-    if res.status != "ok":
-        print(f"error: {res.message}", file=sys.stderr)
-        return 1
-    return 0
+        table, extras = after_run(system, res, staging, staging / "results.npz", plots=not args.no_plots)
+        blocked = _adopt(out, staging)
+        rec_name = getattr(getattr(recorder, "path", None), "name", None)
+        for name in blocked:
+            why = f"cannot write {out.path / name}: Is a directory (a folder is where the file should go)"
+            if name == rec_name:
+                rec_error = rec_error or why
+            else:
+                extras.append(f"{name} not written: {why}")
+        if recorder is not None:
+            rec_error = rec_error or getattr(recorder, "error", None)
+            if getattr(recorder, "path", None) and not rec_error:
+                extras.insert(0, f"recording: {recorder.path}")
+            if getattr(recorder, "address", None):
+                extras.append(f"web viewer: {recorder.address}")
+        if rec_error:
+            extras.append(f"recording not written: {rec_error}")
+        out.commit(status=res.status, diagram=args.diagram, message=res.message)
+    except OSError as e:
+        print(f"error: {os_error_message(e, out.path)}", file=sys.stderr)
+        return None
+    moved = (out.manifest or {}).get("moved_aside") or []
+    if moved:
+        extras.append(f"files of an earlier run moved to {out.path / 'earlier-run'}: {', '.join(moved)}")
+    if args.quiet:
+        return res, recorder, None
+    text = summary(system, comp, res, out.path / "results.npz", extras, table)
+    return res, recorder, text.replace(str(staging), str(out.path))
 
 
 def _short(v) -> str:

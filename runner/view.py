@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import signal
 import socket
 import stat
@@ -39,22 +38,10 @@ START_TIMEOUT = 30.0
 
 
 def rerun_binary() -> str:
-    """The ``rerun`` executable shipped with rerun-sdk (the real binary, not the Python wrapper).
+    """The ``rerun`` executable shipped with rerun-sdk (one search: ``runner.recording.viewer``)."""
+    from .recording.viewer import rerun_binary as _find  # noqa: PLC0415
 
-    The same search as ``runner.recording.rerun_binary``; the wiring may use that one instead.
-    """
-    try:
-        import rerun_cli  # noqa: PLC0415
-
-        exe = Path(rerun_cli.__file__).parent / ("rerun.exe" if os.name == "nt" else "rerun")
-        if exe.is_file():
-            return str(exe)
-    except ImportError:
-        pass
-    found = shutil.which("rerun")
-    if found:
-        return found
-    raise FileNotFoundError("the rerun executable (installed with rerun-sdk) was not found")
+    return _find()
 
 
 def _free_port() -> int:

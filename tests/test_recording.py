@@ -704,14 +704,17 @@ def test_folder_in_the_way_of_the_file(tmp_path, capsys):
 
 
 @pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full (Linux) to fake a full disk")
-def test_full_disk(tmp_path, capsys):
+def test_a_symlink_to_a_device_is_replaced_not_written_through(tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()
     os.symlink("/dev/full", out / "osc.rrd")
     rc = main([str(write_osc(tmp_path)), "--out", str(out), "--no-plots"])
     text = capsys.readouterr().out
     assert rc == 0 and (out / "results.npz").is_file()
-    assert "recording not written" in text and "No space left on device" in text
+    # every file is written under a temporary name and renamed into place (issue 9): a symlink at
+    # the final name is replaced, never written through (the full disk itself: the tmpfs tests)
+    assert (out / "osc.rrd").is_file() and not (out / "osc.rrd").is_symlink()
+    assert (out / "osc.rrd").stat().st_size > 0 and "recording: " in text
 
 
 def _mount_tiny_tmpfs(where: Path) -> bool:

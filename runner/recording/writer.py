@@ -518,6 +518,8 @@ class RerunRecorder:
         if viewer.address is not None:
             self.address = viewer.address
             atexit.register(self.close)
+            # before the first step, so the run can be watched live (it streams while running)
+            print(f"web viewer: {self.address} (streaming while the run goes)", file=sys.stderr, flush=True)
         return viewer.grpc_url
 
 
