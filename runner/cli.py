@@ -48,7 +48,7 @@ def _diagram_args(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="BLOCK.PARAM=VALUE",
-        help="override a parameter (dotted into subsystems: ctrl.eso.b0=0.03)",
+        help="override a parameter (dotted into subsystems: ctrl.eso.b0=0.028)",
     )
     p.add_argument("--t-end", type=float, help="end time [s]")
     p.add_argument("--dt", type=float, help="step [s]")
@@ -66,6 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action="version", version=f"blockrun {__version__}")
     sub = ap.add_subparsers(dest="cmd")
     r = sub.add_parser("run", help="run a diagram (the default command)")
+    ap.set_defaults(_run_parser=r)
     _diagram_args(r)
     _common(r)
     r.add_argument("--out", help="output folder (default out/<name>/)")
@@ -83,7 +84,12 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="load and check a diagram without running it")
     _diagram_args(v)
     _common(v)
-    b = sub.add_parser("blocks", help="list every block type with ports, units and parameters")
+    b = sub.add_parser(
+        "blocks",
+        help="list every block type with ports, units and parameters (defaults are the block's own; "
+        "where the tuned preset diagrams/subsystems/adaptive_adrc.yaml differs, e.g. ESO w and the "
+        "envelope threshold, its value is shown as 'tuned preset: X')",
+    )
     b.add_argument("--json", action="store_true", help="machine-readable output")
     b.add_argument("--markdown", action="store_true", help="the block reference (docs/blocks.md)")
     _common(b)
@@ -125,6 +131,12 @@ def main(argv: list[str] | None = None) -> int:
     elif argv and argv[0].startswith("-") and argv[0] not in ("-h", "--help", "--version"):
         argv.insert(0, "run")
     ap = build_parser()
+    if argv and argv[0] in ("-h", "--help"):  # the top-level help shows the run's options too
+        run_parser = ap.get_default("_run_parser")
+        print(ap.format_help())
+        print("blockrun DIAGRAM.yaml runs it (the default command 'run'):\n")
+        print(run_parser.format_help())
+        return 0
     args = ap.parse_args(argv)
     if args.cmd is None:
         ap.print_help()
@@ -216,6 +228,25 @@ def _run_draw(args) -> int:
     return run_subcommand(args)
 
 
+TUNED_PRESET = "diagrams/subsystems/adaptive_adrc.yaml"
+
+
+def _tuned_preset() -> dict[str, dict[str, Any]]:
+    """``{block type: {param: value}}`` the tuned ADRC preset sets (``{}`` outside the repository)."""
+    from .yamlio import parse
+
+    path = Path(__file__).resolve().parents[1] / TUNED_PRESET
+    try:
+        data = parse(path.read_text(encoding="utf-8"), str(path)).data
+    except (OSError, DiagramError):
+        return {}
+    out: dict[str, dict[str, Any]] = {}
+    for b in (data or {}).get("blocks", {}).values():
+        if isinstance(b, dict) and isinstance(b.get("params"), dict):
+            out.setdefault(b.get("type"), {}).update(b["params"])
+    return out
+
+
 def cmd_blocks(args) -> int:
     from .block import registry
 
@@ -228,6 +259,12 @@ def cmd_blocks(args) -> int:
     if args.json:
         print(json.dumps(desc, indent=2, default=str))
         return 0
+    tuned = _tuned_preset()
+    if tuned:
+        print(
+            f"# defaults are each block's own; 'tuned preset: X' marks where {TUNED_PRESET} "
+            "(the tuned ADRC of the figures) sets another value\n"
+        )
     for d in desc:
         print(f"{d['type']}: {d['summary']}")
         fmt = lambda ps: (
@@ -248,6 +285,9 @@ def cmd_blocks(args) -> int:
             unit = f" [{p['unit']}]" if p["unit"] and p["unit"] != "-" else ""
             desc_ = f"  {p['description']}" if p["description"] else ""
             mark = " (structural)" if p.get("structural") else ""
+            t = tuned.get(d["type"], {})
+            if p["name"] in t and p["name"] != "seed" and t[p["name"]] != p["default"]:
+                mark += f" (tuned preset: {t[p['name']]!r})"
             print(f"    {p['name']}{unit} {dflt}{mark}{desc_}")
     return 0
 
