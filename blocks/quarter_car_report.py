@@ -24,7 +24,9 @@ The ``metrics:`` section of a diagram (validated at load; every key optional)::
       cars: [car]                  # the compared cars (default: every other quarter car)
       alpha: ctrl.alpha            # the alpha signal (default: a signal named *.alpha)
       window: [1.0, 10.0]          # averaging window of every measure, s (default: the whole run)
-      windows: {plain: [0, 7], bumps: [7, 11.33]}      # mean alpha in each
+      windows: {plain: [0, 7], bumps: bumps, after: after_bumps}   # mean alpha in each; by
+                                   # name (bumps, before_bumps, after_bumps) from the bump road,
+                                   # or in s (a window named bumps off the bumps gets a note)
       stats: {f_peak: {signal: ctrl.f, stat: peak, window: [1, 4]}}
       fit: {x: road.h, y: [f_peak]}                   # sweeps: stat against the swept parameter
       plot: auto                   # auto | paper | sweep | none
@@ -90,6 +92,14 @@ def _ordered_window(v: tuple[float, float] | None) -> tuple[float, float] | None
 Window = Annotated[tuple[float, float], AfterValidator(_ordered_window)]
 
 
+BumpWindow = Literal["bumps", "before_bumps", "after_bumps"]
+"""A window named by the bump road: from the first bump's start to the last one's end, before it,
+or after it (to the end of the run); follows edits of the bumps."""
+
+BUMP_TOLERANCE = 1e-3
+"""s: a numeric window named ``bumps`` further than this from the bump road's span gets a note."""
+
+
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -110,7 +120,7 @@ class MetricsSpec(_Model):
     cars: list[str] | None = None
     alpha: str | None = None
     window: Window | None = None
-    windows: dict[str, Window] = Field(default_factory=dict)
+    windows: dict[str, Window | BumpWindow] = Field(default_factory=dict)
     stats: dict[str, StatSpec] = Field(default_factory=dict)
     fit: FitSpec | None = None
     plot: Literal["auto", "paper", "sweep", "none"] = "auto"
@@ -220,7 +230,8 @@ def _check_section(system: System, lines) -> None:
     for name, st in spec.stats.items():
         check_signal(st.signal, f"metrics.stats.{name}.signal")
     # a window beyond t_end is no error (a --t-end override shortens runs): it gives a note
-    wins = [("metrics.window", spec.window)] + [(f"metrics.windows.{k}", w) for k, w in spec.windows.items()]
+    wins = [("metrics.window", spec.window)]
+    wins += [(f"metrics.windows.{k}", w) for k, w in spec.windows.items() if not isinstance(w, str)]
     wins += [(f"metrics.stats.{k}.window", s.window) for k, s in spec.stats.items()]
     for path, w in wins:
         if w is not None and w[0] < 0:
@@ -314,6 +325,7 @@ def compute_metrics(system: System, res) -> dict[str, Any]:
     m = _mask(t, win)
     if t.size == 0 or not m.any():
         notes.append("no samples in the averaging window")
+    windows = resolve_windows(system, spec, float(system.sim.t_end), notes)
     out: dict[str, Any] = {
         "name": system.name,
         "status": res.status,
@@ -369,7 +381,7 @@ def compute_metrics(system: System, res) -> dict[str, Any]:
                     k: _change(val, ref[k]) for k, val in v["cars"].get(car, {}).items() if k in ref
                 }
         if alpha_a is not None and m.any():
-            v["alpha"] = _alpha_measures(alpha_a[:, vi], t, m, spec, notes if vi == 0 else [])
+            v["alpha"] = _alpha_measures(alpha_a[:, vi], t, m, windows, notes if vi == 0 else [])
         for name, st in spec.stats.items():
             a = stats_a.get(name)
             if a is None:
@@ -405,11 +417,49 @@ def _car_measures(
     return vals
 
 
-def _alpha_measures(a: np.ndarray, t: np.ndarray, m: np.ndarray, spec: MetricsSpec, notes: list[str]) -> dict:
+def bump_span(system: System) -> tuple[float, float] | None:
+    """(first start, last end) in s of the bumps of the diagram's bump_road blocks (variant 0)."""
+    spans = []
+    for path, blk in system.blocks.items():
+        if getattr(blk, "type_name", None) != "bump_road":
+            continue
+        p = system.block_params.get(path, [blk.params])[0]
+        for b in p.bumps:
+            dur = b.duration if b.duration is not None else (b.length or p.length) / p.v
+            spans.append((float(b.t1), float(b.t1) + dur))
+    if not spans:
+        return None
+    return min(a for a, _ in spans), max(b for _, b in spans)
+
+
+def resolve_windows(system: System, spec: MetricsSpec, t_end: float, notes: list[str]) -> dict[str, tuple]:
+    """The named windows in numbers: ``bumps`` / ``before_bumps`` / ``after_bumps`` from the bump
+    road; a numeric window named ``bumps`` that misses the bumps' span gets a note."""
+    span = bump_span(system)
+    out: dict[str, tuple] = {}
+    for name, w in spec.windows.items():
+        if isinstance(w, str):
+            if span is None:
+                notes.append(f"window {name}: {w!r} needs a bump_road block; the diagram has none")
+                continue
+            out[name] = {"bumps": span, "before_bumps": (0.0, span[0]), "after_bumps": (span[1], t_end)}[w]
+            continue
+        out[name] = tuple(w)
+        if name == "bumps" and span is not None and max(abs(w[0] - span[0]), abs(w[1] - span[1])) > BUMP_TOLERANCE:
+            notes.append(
+                f"window bumps {list(w)} does not match the bumps ({span[0]:g} .. {span[1]:g} s); "
+                "write `bumps: bumps` to follow them"
+            )
+    return out
+
+
+def _alpha_measures(
+    a: np.ndarray, t: np.ndarray, m: np.ndarray, windows: dict[str, tuple], notes: list[str]
+) -> dict:
     """Range and mean of alpha over the window, and its mean in each named window."""
     am = a[m]
     out = {"min": float(am.min()), "max": float(am.max()), "mean": float(am.mean()), "windows": {}}
-    for wname, w in spec.windows.items():
+    for wname, w in windows.items():
         wm = _mask(t, w)
         out["windows"][wname] = float(a[wm].mean()) if wm.any() else None
         if not wm.any():
@@ -736,8 +786,7 @@ def after_run(system: System, res, out_dir: str | Path, plots: bool = True) -> t
         try:
             out.mkdir(parents=True, exist_ok=True)
             path = out / "metrics.json"
-            doc = {"status": res.status, "message": res.message, **_clean(metrics)}
-            path.write_text(json.dumps(doc, indent=1, default=json_default, allow_nan=False))
+            path.write_text(json.dumps(_clean(metrics), indent=1, default=json_default, allow_nan=False))
             extra.append(f"metrics: {path}")
         except (OSError, ValueError, TypeError) as e:
             extra.append(f"metrics.json not written: {e}")

@@ -190,3 +190,56 @@ def test_serve_prints_its_address_before_the_run_ends(tmp_path):
             proc.wait(timeout=30)
         proc.stdout.close()
         proc.stderr.close()
+
+
+def _bump_diagram(windows: dict) -> dict:
+    """A passive and a driven quarter car on two bumps (t1 = 0.2 s and 0.6 s, 3 m at 15 m/s)."""
+    return {
+        "name": "bw",
+        "sim": {"t_end": 1.2, "dt": 1e-3},
+        "blocks": {
+            "road": {"type": "bump_road", "params": {"bumps": [0.2, {"t1": 0.6, "length": 3.0}], "length": 1.5, "v": 15.0}},
+            "passive": {"type": "quarter_car"},
+            "car": {"type": "quarter_car"},
+            "u0": {"type": "constant", "params": {"value": 0.0}},
+            "a": {"type": "clock"},
+        },
+        "connections": [
+            {"from": "road.zr", "to": "passive.zr"},
+            {"from": "road.zr", "to": "car.zr"},
+            {"from": "u0.y", "to": "passive.u"},
+            {"from": "u0.y", "to": "car.u"},
+        ],
+        "metrics": {"baseline": "passive", "cars": ["car"], "alpha": "a.t", "windows": windows},
+    }
+
+
+def test_metric_windows_named_by_the_bumps_follow_them():
+    from blocks.quarter_car_report import compute_metrics
+    from runner.diagram import load
+    from runner.engine import compile_system, run
+
+    system = load(_bump_diagram({"b": "bumps", "pre": "before_bumps", "post": "after_bumps"}))
+    res = run(compile_system(system))
+    m = compute_metrics(system, res)
+    w = m["variants"][0]["alpha"]["windows"]
+    # alpha = t here, so a window's mean is the mean of the sample times in it: bumps from
+    # t1 = 0.2 s to 0.6 + 3 / 15 = 0.8 s; before [0, 0.2]; after [0.8, 1.2]
+    t = res.t
+    for name, (lo, hi) in {"b": (0.2, 0.8), "pre": (0.0, 0.2), "post": (0.8, 1.2)}.items():
+        sel = t[(t >= lo - 1e-12) & (t <= hi + 1e-12)]
+        assert abs(w[name] - sel.mean()) < 1e-9, (name, w[name], sel.mean())
+    assert not any("does not match" in n for n in m["notes"])
+
+
+def test_a_numeric_bumps_window_off_the_bumps_gets_a_note():
+    from blocks.quarter_car_report import compute_metrics
+    from runner.diagram import load
+    from runner.engine import compile_system, run
+
+    system = load(_bump_diagram({"bumps": [0.3, 0.8]}))
+    m = compute_metrics(system, run(compile_system(system)))
+    assert any("window bumps [0.3, 0.8] does not match the bumps (0.2 .. 0.8 s)" in n for n in m["notes"]), m["notes"]
+    system = load(_bump_diagram({"bumps": [0.2, 0.8]}))
+    m = compute_metrics(system, run(compile_system(system)))
+    assert not any("does not match" in n for n in m["notes"])
