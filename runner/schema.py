@@ -319,6 +319,10 @@ def diagram_schema(types: dict[str, type] | None = None) -> dict[str, Any]:
     props["log"]["description"] = "block.port globs of the signals to record, e.g. [car.*, ctrl.alpha]"
     for key in ("name", "description"):
         props[key]["type"] = "string"
+    props["name"]["pattern"] = NAME_PATTERN  # it names out/<name> (runner.outdir.check_name)
+    props["name"]["maxLength"] = 100
+    if "limits" in props:
+        props["limits"] = _nullable(_section("limits", definitions))
     return {
         "$schema": DRAFT,
         "title": "blockrun diagram",

@@ -67,6 +67,18 @@ NOT_EXPRESSIBLE = {
     "sub_override_unknown_param": _OTHER_FILE,
     "sub_unknown_input": _OTHER_FILE,
     "sub_unknown_output": _OTHER_FILE,
+    # issue 9's input checks
+    "duplicate_block": "a repeated key is gone once the YAML is parsed (the editor's parser flags it)",
+    "duplicate_key": "a repeated key is gone once the YAML is parsed (the editor's parser flags it)",
+    "sub_duplicate_key": _OTHER_FILE,
+    "inf_param": "JSON has no infinity: the schema sees no such number",
+    "nan_gain": "JSON has no NaN: the schema sees no such number",
+    "nan_in_sweep": "JSON has no NaN: the schema sees no such number",
+    "limits_unmatched": "a glob matched against the diagram's signals",
+    "limits_unordered": "low < high: " + _CROSS,
+    "ragged_matrix": "equal row lengths of a list of lists: " + _CROSS,
+    "seed_sweep_out_of_range": "a swept sim.seed is a value of a sweep list, checked by the loader: " + _REF,
+    "subsystem_run_directly": "a subsystem file is a valid diagram file; only running it is refused",
 }
 NOT_YAML = {  # the schema sees parsed data; the editor's YAML parser reports these itself
     "not_utf8": "not UTF-8 text",
