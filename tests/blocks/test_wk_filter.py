@@ -291,7 +291,7 @@ def test_float_and_batch_agree_with_parameters_varying_across_the_batch():
     f5s = (2.0, 2.37, 2.9)
     blocks = [make("wk_filter", f5=f) for f in f5s]
     ps = [namespace(b) for b in blocks]
-    from runner.engine import _merge_params
+    from runner.engine.values import _merge_params
 
     merged = _merge_params(blocks[0], [b.prepare(b.params, 1e-3) for b in blocks], scalar=False)
     rng = np.random.default_rng(4)
