@@ -15,7 +15,7 @@ from runner.results import Results
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 SUBSYSTEM = DIAGRAMS / "subsystems" / "adaptive_adrc.yaml"
-RUNNABLE = sorted(p for p in DIAGRAMS.rglob("*.yaml") if "subsystems" not in p.parts)
+RUNNABLE = sorted(p for p in DIAGRAMS.rglob("*.yaml") if not {"subsystems", "studies"} & set(p.parts))  # studies/: study files
 FIGURES = ("fig7", "fig8", "fig9", "fig9_linear")
 PAPER_CTRL = {
     "eso.b0": 0.15,

@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DIAGRAMS = ROOT / "diagrams"
 SCHEMA_FILE = DIAGRAMS / "schema" / "diagram.schema.json"
 STUDY_FILE = DIAGRAMS / "schema" / "study.schema.json"
-SHIPPED = sorted(DIAGRAMS.rglob("*.yaml"))
+SHIPPED = sorted(p for p in DIAGRAMS.rglob("*.yaml") if "studies" not in p.relative_to(DIAGRAMS).parts)  # study files: test_study.py
 MALFORMED = ROOT / "tests" / "malformed"
 CORPUS = sorted(MALFORMED.glob("*.yaml"))
 
