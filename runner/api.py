@@ -32,14 +32,16 @@ def simulate(
     log: list[str] | None = None,
     recorder=None,
     progress=None,
+    limits: bool = True,
 ) -> Results:
     """Run a diagram (path, YAML text, dict or loaded System) and return its :class:`Results`.
 
     ``scalar=None`` picks the float fast path for a single scenario; ``False`` forces arrays of
     shape (1,). The run never raises on divergence: check ``res.status`` / ``res.message``.
+    ``limits=False`` runs through the signal bounds (``--no-limits``).
     """
     system = (
         diagram if isinstance(diagram, System) else load(diagram, sets=sets, t_end=t_end, dt=dt, seed=seed)
     )
     comp = compile_system(system, scalar=scalar, log=log)
-    return run(comp, recorder=recorder, progress=progress)
+    return run(comp, recorder=recorder, progress=progress, limits=limits)

@@ -303,17 +303,18 @@ def test_each_sweep_variant_equals_its_single_run(type_name, name, first, second
 
     Variants of one structural group share a batch (numpy arrays) while a single run takes the
     float fast path, so values may differ by rounding (rtol 1e-9); a variant run like another
-    differs by far more.
+    differs by far more. The signal bounds are off (a batch stops where any variant crosses
+    one, as at a divergence: here the equations are compared, not the bounds).
     """
     from runner.api import simulate
 
     base = dict(EXAMPLES.get(type_name, {}))
     d = _sweep_diagram(type_name, base)
     d["sweep"] = {"mode": "grid", "params": {f"blk.{name}": [first, second]}}
-    swept = simulate(d)
+    swept = simulate(d, limits=False)
     for i, value in enumerate((first, second)):
         single_d = _sweep_diagram(type_name, {**base, name: value})
-        single = simulate(single_d)
+        single = simulate(single_d, limits=False)
         assert swept.status == single.status == "ok" or swept.status == single.status, swept.message
         for sig, arr in single.signals.items():
             np.testing.assert_allclose(

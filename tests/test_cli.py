@@ -127,7 +127,7 @@ def test_solvers_lists_every_registered_integrator(capsys):
 def test_blocks_text_lists_every_type_with_ports_units_and_params(capsys):
     rc, out, _ = run_cli(capsys, "blocks")
     assert rc == 0
-    heads = [ln.split(":")[0] for ln in out.splitlines() if ln and not ln.startswith(" ")]
+    heads = [ln.split(":")[0] for ln in out.splitlines() if ln and not ln.startswith((" ", "#"))]
     assert heads == list(registry())  # every type, once, sorted
     section = out.split("\ngain:")[1].split("\n", 5)
     assert "in:  u" in section[1] and "out: y" in section[2]

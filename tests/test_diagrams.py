@@ -3,6 +3,7 @@ structure the paper's figures need; a diverging paper-preset run ends cleanly.""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -157,26 +158,46 @@ def test_subsystem_defaults_are_the_tuned_preset():
     assert p["ctrl.kf"].sample_time == 1e-3 and system.sim.dt == 2e-4 and system.sim.solver == "rk4"
 
 
-def _paper_fig9(tmp_path_factory):
-    out = tmp_path_factory.mktemp("paper_fig9") / "out"
-    if "paper_fig9" not in _RUNS:
+def _paper_fig9(tmp_path_factory, *extra: str):
+    key = "paper_fig9" + "".join(extra)
+    if key not in _RUNS:
         import contextlib
         import io
 
+        out = tmp_path_factory.mktemp("paper_fig9") / "out"
         err, std = io.StringIO(), io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(std):
-            rc = main([str(DIAGRAMS / "paper" / "fig9.yaml"), "--out", str(out), "--no-rerun"])
-        _RUNS["paper_fig9"] = (rc, std.getvalue(), err.getvalue(), out)
-    return _RUNS["paper_fig9"]
+            rc = main([str(DIAGRAMS / "paper" / "fig9.yaml"), "--out", str(out), "--no-rerun", *extra])
+        _RUNS[key] = (rc, std.getvalue(), err.getvalue(), out)
+    return _RUNS[key]
 
 
 _RUNS: dict = {}
 
 
-def test_diverging_paper_fig9_ends_cleanly(tmp_path_factory):
-    """The paper's printed numbers on the hydraulic plant (10 bar, valve fed by the ADRC) diverge:
-    the run stops with exit code 1, says when and in which block, and keeps its data."""
+def test_paper_fig9_stops_at_a_bound_before_it_diverges(tmp_path_factory):
+    """With the guard rails the run-away stops at the first physical bound it crosses (the load
+    pressure past the 10 bar supply, or the 0.3 m travel), well before the floats overflow."""
     rc, out_text, err_text, out = _paper_fig9(tmp_path_factory)
+    _rc, _o, _e, through = _paper_fig9(tmp_path_factory, "--no-limits")
+    assert rc == 1 and len(err_text.splitlines()) == 1 and "limit crossed" in err_text
+    res = Results.load(out / "results.npz")
+    diverged = Results.load(through / "results.npz")
+    assert res.status == "limit" and res.stop_block == "car" and res.stop_time < diverged.stop_time
+    # the data up to the stop are those of the run that goes on (the check only stops it)
+    n = len(res.t)
+    np.testing.assert_array_equal(res["car.zs"], diverged["car.zs"][:n])
+    dP, travel = np.abs(res["car.dP"][:, 0]), np.abs(res["car.deflection"][:, 0])
+    assert (dP[-1] > 1.0e6) != (travel[-1] > 0.3)  # one bound, crossed at the last sample kept
+    assert np.all(dP[:-1] <= 1.0e6) and np.all(travel[:-1] <= 0.3)
+    assert json.loads((out / "metrics.json").read_text())["status"] == "limit"
+
+
+def test_diverging_paper_fig9_ends_cleanly(tmp_path_factory):
+    """The paper's printed numbers on the hydraulic plant (10 bar, valve fed by the ADRC) diverge
+    (--no-limits: run through the bounds): the run stops with exit code 1, says when and in which
+    block, and keeps its data."""
+    rc, out_text, err_text, out = _paper_fig9(tmp_path_factory, "--no-limits")
     assert rc == 1
     res = Results.load(out / "results.npz")
     assert res.status == "diverged"
@@ -192,6 +213,6 @@ def test_diverging_paper_fig9_ends_cleanly(tmp_path_factory):
 
 
 def test_diverging_paper_fig9_names_the_port(tmp_path_factory):
-    _rc, _out, _err, out = _paper_fig9(tmp_path_factory)
+    _rc, _out, _err, out = _paper_fig9(tmp_path_factory, "--no-limits")
     res = Results.load(out / "results.npz")
     assert res.stop_port

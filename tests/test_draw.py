@@ -212,7 +212,7 @@ def test_graph_goes_into_a_recording(fig5, tmp_path):
     assert "Graph" in kinds
 
 
-RUNNABLE = [f for f in sorted(DIAGRAMS.rglob("*.yaml")) if "subsystems" not in f.parts]
+RUNNABLE = [f for f in sorted(DIAGRAMS.rglob("*.yaml")) if not {"subsystems", "studies"} & set(f.parts)]
 
 
 @pytest.mark.parametrize("file", RUNNABLE, ids=lambda p: str(p.relative_to(DIAGRAMS)))
