@@ -13,15 +13,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import secrets
+import shutil
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import __version__
 from .errors import BlockrunError, DiagramError
+from .strict import seed_arg
+from .yamlio import printable
 
-SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "schema", "draw", "study")
+SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "schema", "draw", "study", "view")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -41,11 +48,17 @@ def _diagram_args(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="BLOCK.PARAM=VALUE",
-        help="override a parameter (dotted into subsystems: ctrl.eso.b0=0.03)",
+        help="override a parameter (dotted into subsystems: ctrl.eso.b0=0.028)",
     )
     p.add_argument("--t-end", type=float, help="end time [s]")
     p.add_argument("--dt", type=float, help="step [s]")
-    p.add_argument("--seed", type=int, help="seed of the random blocks")
+    p.add_argument("--seed", type=seed_arg, help="seed of the random blocks, in [0, 2^63)")
+    p.add_argument(
+        "--max-input",
+        type=float,
+        metavar="MB",
+        help="largest diagram or subsystem file read, in MiB (default 16; the YAML node limit scales with it)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,6 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action="version", version=f"blockrun {__version__}")
     sub = ap.add_subparsers(dest="cmd")
     r = sub.add_parser("run", help="run a diagram (the default command)")
+    ap.set_defaults(_run_parser=r)
     _diagram_args(r)
     _common(r)
     r.add_argument("--out", help="output folder (default out/<name>/)")
@@ -61,11 +75,21 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--spawn", action="store_true", help="also open the native rerun viewer")
     g.add_argument("--serve", action="store_true", help="also serve the web viewer on 127.0.0.1")
     r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    r.add_argument(
+        "--no-limits",
+        action="store_true",
+        help="run through the signal bounds (travel_limit, pressures, limits:) instead of stopping",
+    )
     r.add_argument("--quiet", "-q", action="store_true", help="print only errors")
     v = sub.add_parser("validate", help="load and check a diagram without running it")
     _diagram_args(v)
     _common(v)
-    b = sub.add_parser("blocks", help="list every block type with ports, units and parameters")
+    b = sub.add_parser(
+        "blocks",
+        help="list every block type with ports, units and parameters (defaults are the block's own; "
+        "where the tuned preset diagrams/subsystems/adaptive_adrc.yaml differs, e.g. ESO w and the "
+        "envelope threshold, its value is shown as 'tuned preset: X')",
+    )
     b.add_argument("--json", action="store_true", help="machine-readable output")
     b.add_argument("--markdown", action="store_true", help="the block reference (docs/blocks.md)")
     _common(b)
@@ -85,23 +109,19 @@ def build_parser() -> argparse.ArgumentParser:
     from .study.cli import add_subcommand as add_study
 
     add_study(sub)
+    from . import view
+
+    vw = sub.add_parser(
+        "view", help="open an existing recording (.rrd) in the rerun viewer, every server on 127.0.0.1"
+    )
+    view.add_arguments(vw)
     return ap
 
 
 def _parse_sets(items: list[str]) -> dict[str, Any]:
-    from .diagram import parse_value
+    from .strict import parse_set
 
-    out = {}
-    for it in items:
-        key, eq, val = it.partition("=")
-        if not eq or not key.strip():
-            raise DiagramError(
-                f"--set {it!r} is not of the form block.param=value",
-                file="<command line>",
-                suggestion="e.g. --set eso.b0=0.03",
-            )
-        out[key.strip()] = parse_value(val)
-    return out
+    return dict(parse_set(it) for it in items)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -111,6 +131,12 @@ def main(argv: list[str] | None = None) -> int:
     elif argv and argv[0].startswith("-") and argv[0] not in ("-h", "--help", "--version"):
         argv.insert(0, "run")
     ap = build_parser()
+    if argv and argv[0] in ("-h", "--help"):  # the top-level help shows the run's options too
+        run_parser = ap.get_default("_run_parser")
+        print(ap.format_help())
+        print("blockrun DIAGRAM.yaml runs it (the default command 'run'):\n")
+        print(run_parser.format_help())
+        return 0
     args = ap.parse_args(argv)
     if args.cmd is None:
         ap.print_help()
@@ -138,12 +164,13 @@ def main(argv: list[str] | None = None) -> int:
             "solvers": cmd_solvers,
             "schema": _run_schema,
             "draw": _run_draw,
+            "view": _run_view,
         }[args.cmd](args)
     except DiagramError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"error: {printable(e)}", file=sys.stderr)
         return 2
     except BlockrunError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"error: {printable(e)}", file=sys.stderr)
         return e.exit_code
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
@@ -152,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _load(args):
     from .diagram import load
+    from .diagram.source import InputLimits
 
     return load(
         Path(args.diagram),
@@ -160,6 +188,7 @@ def _load(args):
         dt=args.dt,
         seed=args.seed,
         label=args.diagram,
+        limits=InputLimits.from_mib(args.max_input),
     )
 
 
@@ -187,10 +216,35 @@ def _run_schema(args) -> int:
     return run_subcommand(args)
 
 
+def _run_view(args) -> int:
+    from .view import cmd_view
+
+    return cmd_view(args)
+
+
 def _run_draw(args) -> int:
     from .draw import run_subcommand
 
     return run_subcommand(args)
+
+
+TUNED_PRESET = "diagrams/subsystems/adaptive_adrc.yaml"
+
+
+def _tuned_preset() -> dict[str, dict[str, Any]]:
+    """``{block type: {param: value}}`` the tuned ADRC preset sets (``{}`` outside the repository)."""
+    from .yamlio import parse
+
+    path = Path(__file__).resolve().parents[1] / TUNED_PRESET
+    try:
+        data = parse(path.read_text(encoding="utf-8"), str(path)).data
+    except (OSError, DiagramError):
+        return {}
+    out: dict[str, dict[str, Any]] = {}
+    for b in (data or {}).get("blocks", {}).values():
+        if isinstance(b, dict) and isinstance(b.get("params"), dict):
+            out.setdefault(b.get("type"), {}).update(b["params"])
+    return out
 
 
 def cmd_blocks(args) -> int:
@@ -205,6 +259,12 @@ def cmd_blocks(args) -> int:
     if args.json:
         print(json.dumps(desc, indent=2, default=str))
         return 0
+    tuned = _tuned_preset()
+    if tuned:
+        print(
+            f"# defaults are each block's own; 'tuned preset: X' marks where {TUNED_PRESET} "
+            "(the tuned ADRC of the figures) sets another value\n"
+        )
     for d in desc:
         print(f"{d['type']}: {d['summary']}")
         fmt = lambda ps: (
@@ -225,6 +285,9 @@ def cmd_blocks(args) -> int:
             unit = f" [{p['unit']}]" if p["unit"] and p["unit"] != "-" else ""
             desc_ = f"  {p['description']}" if p["description"] else ""
             mark = " (structural)" if p.get("structural") else ""
+            t = tuned.get(d["type"], {})
+            if p["name"] in t and p["name"] != "seed" and t[p["name"]] != p["default"]:
+                mark += f" (tuned preset: {t[p['name']]!r})"
             print(f"    {p['name']}{unit} {dflt}{mark}{desc_}")
     return 0
 
@@ -291,53 +354,131 @@ class _Progress:
             sys.stderr.write("\n")
 
 
+STAGING = ".blockrun-staging-"
+"""Prefix of the private folder (inside the output folder) a run writes before its commit."""
+
+
+def _need_bytes(system, comp) -> int:
+    """The recorded arrays' size: what results.npz (and about as much the .rrd) will take."""
+    rows = comp.N // comp.L + 1
+    width = sum(int(np.prod(r.shape)) if r.shape else 1 for r in comp.records)
+    return int(rows * width * system.batch * 8)
+
+
+def _staging(out) -> Path:
+    """A fresh private folder in the output folder; earlier ones (a killed run's) are removed."""
+    for p in out.path.glob(f"{STAGING}*"):
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+    staging = out.path / f"{STAGING}{os.getpid()}-{secrets.token_hex(4)}"
+    staging.mkdir()
+    return staging
+
+
+def _adopt(out, staging: Path) -> list[str]:
+    """Every file the run and its reports wrote in ``staging`` becomes a staged file of ``out``.
+
+    Returns the names not taken, each because a folder is in the way of its final name.
+    """
+    blocked = []
+    for p in sorted(staging.iterdir()):
+        if not p.is_file() or p.is_symlink():
+            continue
+        final = out.path / p.name
+        if final.is_dir() and not final.is_symlink():
+            blocked.append(p.name)
+            continue
+        os.replace(p, out.reserve(p.name))
+        out.done(p.name)
+    return blocked
+
+
 def cmd_run(args) -> int:
-    from .engine import compile_system, install_sigint, run
+    from .engine import compile_system
+    from .outdir import OutputFolder, resolve_out_dir
 
     system = _load(args)
-    out = Path(args.out) if args.out else Path("out") / system.name
+    folder = resolve_out_dir("out", system.name, args.out)
     comp = compile_system(system)
-    recorder = None
-    rec_error = None
+    with OutputFolder(
+        folder,
+        command=sys.argv,
+        overrides=system.sets,
+        seed=system.variant_seeds if system.batch > 1 else system.sim.seed,
+        version=__version__,
+        need_bytes=_need_bytes(system, comp),
+    ) as out:
+        staging = _staging(out)
+        try:
+            done = _run_into(args, system, comp, out, staging)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+    if done is None:
+        return 1
+    res, recorder, text = done
+    if text is not None:
+        print(text)
+    if recorder is not None and hasattr(recorder, "wait"):
+        recorder.wait()
+    if res.status != "ok":
+        print(f"error: {printable(res.message)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _run_into(args, system, comp, out, staging: Path):
+    """Run, save and report into ``staging``, then commit ``out``: (res, recorder, summary) or None."""
+    from .engine import install_sigint, run
+    from .outdir import os_error_message
+
+    recorder, rec_error = None, None
     if not args.no_rerun:
         try:
             from .recording import make_recorder
 
             mode = "spawn" if args.spawn else ("serve" if args.serve else "file")
-            recorder = make_recorder(system, out, mode=mode)
+            recorder = make_recorder(system, staging, mode=mode)
         except Exception as e:  # a recording that cannot be set up costs nothing else
             rec_error = f"{type(e).__name__}: {e}"
             recorder = None
     install_sigint()
     prog = _Progress(enabled=sys.stderr.isatty() and not args.quiet)
-    res = run(comp, recorder=recorder, progress=prog)
+    res = run(comp, recorder=recorder, progress=prog, limits=not args.no_limits)
     prog.done()
     res.meta["diagram_file"] = args.diagram
+    res.meta["overrides"] = dict(system.sets)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        npz = res.save(out)
-    except OSError as e:
-        print(f"error: cannot save results to {out}: {e.strerror}", file=sys.stderr)
-        return 1
-    from .report import after_run  # the signal table and views PNG, and the registered reports
+        res.save(staging)
+        from .report import after_run  # the signal table and views PNG, and the registered reports
 
-    table, extras = after_run(system, res, out, npz, plots=not args.no_plots)
-    if recorder is not None:
-        rec_error = rec_error or getattr(recorder, "error", None)
-        if getattr(recorder, "path", None) and not rec_error:
-            extras.insert(0, f"recording: {recorder.path}")
-        if getattr(recorder, "address", None):
-            extras.append(f"web viewer: {recorder.address}")
-    if rec_error:
-        extras.append(f"recording not written: {rec_error}")
-    if not args.quiet:
-        print(summary(system, comp, res, npz, extras, table))
-    if recorder is not None and hasattr(recorder, "wait"):
-        recorder.wait()
-    if res.status != "ok":
-        print(f"error: {res.message}", file=sys.stderr)
-        return 1
-    return 0
+        table, extras = after_run(system, res, staging, staging / "results.npz", plots=not args.no_plots)
+        blocked = _adopt(out, staging)
+        rec_name = getattr(getattr(recorder, "path", None), "name", None)
+        for name in blocked:
+            why = f"cannot write {out.path / name}: Is a directory (a folder is where the file should go)"
+            if name == rec_name:
+                rec_error = rec_error or why
+            else:
+                extras.append(f"{name} not written: {why}")
+        if recorder is not None:
+            rec_error = rec_error or getattr(recorder, "error", None)
+            if getattr(recorder, "path", None) and not rec_error:
+                extras.insert(0, f"recording: {recorder.path}")
+            if getattr(recorder, "address", None):
+                extras.append(f"web viewer: {recorder.address}")
+        if rec_error:
+            extras.append(f"recording not written: {rec_error}")
+        out.commit(status=res.status, diagram=args.diagram, message=res.message)
+    except OSError as e:
+        print(f"error: {os_error_message(e, out.path)}", file=sys.stderr)
+        return None
+    moved = (out.manifest or {}).get("moved_aside") or []
+    if moved:
+        extras.append(f"files of an earlier run moved to {out.path / 'earlier-run'}: {', '.join(moved)}")
+    if args.quiet:
+        return res, recorder, None
+    text = summary(system, comp, res, out.path / "results.npz", extras, table)
+    return res, recorder, text.replace(str(staging), str(out.path))
 
 
 def _short(v) -> str:
@@ -375,5 +516,12 @@ def summary(system, comp, res, npz, extras, table: str) -> str:
     return "\n".join(lines)
 
 
+def entry() -> None:
+    """The console script: :func:`main`, quiet when stdout's reader goes away (``| head``)."""
+    from .pipes import guarded
+
+    sys.exit(guarded(main))
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()

@@ -68,6 +68,18 @@ NOT_EXPRESSIBLE = {
     "sub_override_unknown_param": _OTHER_FILE,
     "sub_unknown_input": _OTHER_FILE,
     "sub_unknown_output": _OTHER_FILE,
+    # issue 9's input checks
+    "duplicate_block": "a repeated key is gone once the YAML is parsed (the editor's parser flags it)",
+    "duplicate_key": "a repeated key is gone once the YAML is parsed (the editor's parser flags it)",
+    "sub_duplicate_key": _OTHER_FILE,
+    "inf_param": "JSON has no infinity: the schema sees no such number",
+    "nan_gain": "JSON has no NaN: the schema sees no such number",
+    "nan_in_sweep": "JSON has no NaN: the schema sees no such number",
+    "limits_unmatched": "a glob matched against the diagram's signals",
+    "limits_unordered": "low < high: " + _CROSS,
+    "ragged_matrix": "equal row lengths of a list of lists: " + _CROSS,
+    "seed_sweep_out_of_range": "a swept sim.seed is a value of a sweep list, checked by the loader: " + _REF,
+    "subsystem_run_directly": "a subsystem file is a valid diagram file; only running it is refused",
 }
 NOT_YAML = {  # the schema sees parsed data; the editor's YAML parser reports these itself
     "not_utf8": "not UTF-8 text",
@@ -502,11 +514,15 @@ def test_random_parameters_agree_with_the_model(case):
 
 
 def test_known_divergences(validator):
-    """The loader (pydantic, lax mode) turns "1.5" and true into numbers; the schema does not,
+    """The loader (pydantic, lax mode) turns "1.5" into a number; the schema does not,
     so an editor flags them. (PyYAML also reads an unquoted 1e-3 as a string, which the loader
     converts; yaml-language-server reads YAML 1.2, where 1e-3 is a number.)"""
     gain = registry()["gain"].Params
-    for value in ("1.5", True):
-        assert gain.model_validate({"k": value}).k == float(value)
-        data = {"name": "d", "blocks": {"g": {"type": "gain", "params": {"k": value}}}}
-        assert list(validator.iter_errors(data))
+    assert gain.model_validate({"k": "1.5"}).k == 1.5
+    data = {"name": "d", "blocks": {"g": {"type": "gain", "params": {"k": "1.5"}}}}
+    assert list(validator.iter_errors(data))
+    # a boolean is no number for either (issue 9): the model refuses it as the schema does
+    with pytest.raises(ValueError, match="true/false|boolean|bool"):
+        gain.model_validate({"k": True})
+    data = {"name": "d", "blocks": {"g": {"type": "gain", "params": {"k": True}}}}
+    assert list(validator.iter_errors(data))
