@@ -445,7 +445,11 @@ def resolve_windows(system: System, spec: MetricsSpec, t_end: float, notes: list
             out[name] = {"bumps": span, "before_bumps": (0.0, span[0]), "after_bumps": (span[1], t_end)}[w]
             continue
         out[name] = tuple(w)
-        if name == "bumps" and span is not None and max(abs(w[0] - span[0]), abs(w[1] - span[1])) > BUMP_TOLERANCE:
+        if (
+            name == "bumps"
+            and span is not None
+            and max(abs(w[0] - span[0]), abs(w[1] - span[1])) > BUMP_TOLERANCE
+        ):
             notes.append(
                 f"window bumps {list(w)} does not match the bumps ({span[0]:g} .. {span[1]:g} s); "
                 "write `bumps: bumps` to follow them"

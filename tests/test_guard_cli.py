@@ -54,7 +54,9 @@ def test_a_limit_stops_the_run_with_one_line_and_keeps_the_data(tmp_path, capsys
 
 def test_no_limits_runs_through(tmp_path, capsys):
     out = tmp_path / "out"
-    rc = main([str(_ramp(tmp_path, {"x.y": [-1.0, 0.2505]})), "--out", str(out), "--no-rerun", "-q", "--no-limits"])
+    rc = main(
+        [str(_ramp(tmp_path, {"x.y": [-1.0, 0.2505]})), "--out", str(out), "--no-rerun", "-q", "--no-limits"]
+    )
     assert rc == 0, capsys.readouterr().err
     with np.load(out / "results.npz") as z:
         assert z["t"].shape == (1001,) and abs(z["x.y"][-1, 0] - 1.0) < 1e-9
@@ -84,7 +86,10 @@ def test_travel_limit_stops_a_quarter_car_and_metrics_json_says_so(tmp_path):
         info = json.loads(str(z["__info__"]))
         assert info["meta"]["overrides"] == {"car.travel_limit": 0.01}
     man = json.loads((out / "manifest.json").read_text())
-    assert man["overrides"] == {"car.travel_limit": 0.01} and set(man["files"]) == {"results.npz", "metrics.json"}
+    assert man["overrides"] == {"car.travel_limit": 0.01} and set(man["files"]) == {
+        "results.npz",
+        "metrics.json",
+    }
 
 
 def test_the_default_name_must_stay_inside_out(tmp_path, capsys, monkeypatch):
@@ -151,7 +156,9 @@ def test_the_real_command_into_head_is_quiet(cmd):
 
 
 def test_view_is_a_subcommand_and_refuses_a_missing_file(tmp_path):
-    r = subprocess.run([str(BLOCKRUN), "view", str(tmp_path / "nope.rrd"), "--web"], capture_output=True, text=True)
+    r = subprocess.run(
+        [str(BLOCKRUN), "view", str(tmp_path / "nope.rrd"), "--web"], capture_output=True, text=True
+    )
     assert r.returncode == 2 and len(r.stderr.splitlines()) == 1 and "nope.rrd" in r.stderr, r.stderr
 
 
@@ -198,7 +205,10 @@ def _bump_diagram(windows: dict) -> dict:
         "name": "bw",
         "sim": {"t_end": 1.2, "dt": 1e-3},
         "blocks": {
-            "road": {"type": "bump_road", "params": {"bumps": [0.2, {"t1": 0.6, "length": 3.0}], "length": 1.5, "v": 15.0}},
+            "road": {
+                "type": "bump_road",
+                "params": {"bumps": [0.2, {"t1": 0.6, "length": 3.0}], "length": 1.5, "v": 15.0},
+            },
             "passive": {"type": "quarter_car"},
             "car": {"type": "quarter_car"},
             "u0": {"type": "constant", "params": {"value": 0.0}},
@@ -239,7 +249,9 @@ def test_a_numeric_bumps_window_off_the_bumps_gets_a_note():
 
     system = load(_bump_diagram({"bumps": [0.3, 0.8]}))
     m = compute_metrics(system, run(compile_system(system)))
-    assert any("window bumps [0.3, 0.8] does not match the bumps (0.2 .. 0.8 s)" in n for n in m["notes"]), m["notes"]
+    assert any("window bumps [0.3, 0.8] does not match the bumps (0.2 .. 0.8 s)" in n for n in m["notes"]), m[
+        "notes"
+    ]
     system = load(_bump_diagram({"bumps": [0.2, 0.8]}))
     m = compute_metrics(system, run(compile_system(system)))
     assert not any("does not match" in n for n in m["notes"])
