@@ -21,7 +21,7 @@ from typing import Any
 from . import __version__
 from .errors import BlockrunError, DiagramError
 
-SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "schema", "draw", "study")
+SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "schema", "draw", "study", "tune", "linearize")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -85,6 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .study.cli import add_subcommand as add_study
 
     add_study(sub)
+    from .study.tune import add_subcommand as add_tune
+
+    add_tune(sub)
     return ap
 
 
@@ -130,6 +133,10 @@ def main(argv: list[str] | None = None) -> int:
             from .study.cli import run_subcommand as run_study
 
             return run_study(args)
+        if args.cmd == "tune":
+            from .study.tune import run_subcommand as run_tune
+
+            return run_tune(args)
         return {
             "run": cmd_run,
             "validate": cmd_validate,

@@ -96,6 +96,9 @@ class StudySpec(_Model):
     limits: dict[str, Annotated[float, Field(gt=0)]] = Field(default_factory=dict)
     chunk: int = Field(50, ge=1, description="seeds per chunk (one batch)")
     front: FrontSpec = Field(default_factory=FrontSpec)
+    tune: dict[str, Any] = Field(
+        default_factory=dict, description="blockrun tune: block.param -> [low, high] or [low, high, log]"
+    )
 
 
 @dataclass

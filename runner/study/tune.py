@@ -1,0 +1,593 @@
+"""``blockrun tune STUDY.yaml``: search a study's ``tune:`` ranges for the lowest objective.
+
+The study file declares the ranges (the study tool itself ignores the section)::
+
+    tune:
+      ctrl.mit.rho: [0.5, 20]             # [low, high]: searched on a linear scale
+      ctrl.kf.sigma_pseudo: [1e-3, 0.1, log]   # a third entry "log": searched on log10
+
+The search minimises the mean over the train seeds of the study's objective of its reference
+variant (``adaptive``) with ``scipy.optimize.differential_evolution(vectorized=True)``: each call
+of the objective is one generation, every candidate on every train seed, run as ONE batch (a zip
+sweep over the seed and the searched parameters, through the study's chunk machinery in
+:mod:`.batch`). A candidate that fails on a seed (diverges, an exception, a ``limits:`` bound)
+gets :data:`FAILED_OBJECTIVE`, the worst value there is; the rest of its batch runs on.
+
+Outputs in ``--out`` (default ``out/<study>_tune``): ``tune_log.jsonl`` (a header line, then
+one JSON line per generation: its candidates, their objectives and per-seed values, failures,
+the best so far), ``best.json``, the preset (``diagrams/tuned/<figure>_tuned.yaml`` beside the
+study's diagram: the figure with the best values as its subsystem parameters), the test study
+``test_study.yaml`` and its results under ``test/``. ``--resume`` replays the search from the
+log: differential evolution is deterministic for a seed, so every logged generation is served
+from the log without running, and the search continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from ..errors import DiagramError
+from .measures import objective
+
+__all__ = ["FAILED_OBJECTIVE", "TuneSpace", "add_subcommand", "load_space", "run_subcommand", "run_tune"]
+
+FAILED_OBJECTIVE = 1.0e3
+"""The objective of a candidate that fails on any train seed (a working one is ~1-10)."""
+
+LOG_NAME = "tune_log.jsonl"
+
+
+@dataclass
+class TuneSpace:
+    """The searched parameters: names, bounds (in search units) and which are on log10."""
+
+    names: list[str]
+    low: list[float]
+    high: list[float]
+    log: list[bool]
+
+    def bounds(self) -> list[tuple[float, float]]:
+        return [
+            (math.log10(lo), math.log10(hi)) if lg else (lo, hi)
+            for lo, hi, lg in zip(self.low, self.high, self.log)
+        ]
+
+    def values(self, z) -> dict[str, float]:
+        """Parameter values of one point ``z`` in search units."""
+        return {n: float(10.0**v if lg else v) for n, v, lg in zip(self.names, z, self.log)}
+
+
+def _space_error(study, key, msg, sugg) -> DiagramError:
+    loc = ("tune",) if key is None else ("tune", key)
+    return DiagramError(
+        msg,
+        file=study.file,
+        path=".".join(loc),
+        line=study.lines.line(loc),
+        suggestion=sugg,
+    )
+
+
+def _bounds_of(study, key: str, rng) -> tuple[float, float, bool]:
+    ok = isinstance(rng, list) and len(rng) in (2, 3)
+    ok = ok and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in rng[:2])
+    ok = ok and (len(rng) == 2 or rng[2] in ("log", "lin"))
+    if not ok:
+        raise _space_error(
+            study, key, f"tune range {rng!r} is not [low, high] or [low, high, log]", "e.g. [0.5, 20]"
+        )
+    lo, hi = float(rng[0]), float(rng[1])
+    is_log = len(rng) == 3 and rng[2] == "log"
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi) or (is_log and lo <= 0):
+        raise _space_error(
+            study, key, f"tune range [{lo:g}, {hi:g}] needs low < high (and low > 0 on log)", "fix the bounds"
+        )
+    return lo, hi, is_log
+
+
+def load_space(study) -> TuneSpace:
+    """The ``tune:`` section of a loaded study, checked (DiagramError, exit 2, on a mistake)."""
+    raw = getattr(study.spec, "tune", None) or {}
+    if not isinstance(raw, dict) or not raw:
+        raise _space_error(
+            study, None, "the study has no tune: section", "add tune: {block.param: [low, high], ...}"
+        )
+    space = TuneSpace([], [], [], [])
+    for key, rng in raw.items():
+        if "." not in str(key):
+            raise _space_error(study, key, f"tune key {key!r} is no block.param", "e.g. ctrl.mit.rho")
+        lo, hi, lg = _bounds_of(study, key, rng)
+        space.names.append(str(key))
+        space.low.append(lo)
+        space.high.append(hi)
+        space.log.append(lg)
+    return space
+
+
+# -- one generation: candidates x seeds as one batch --------------------------------------------
+@dataclass
+class _Scenario:
+    candidate: int
+    seed: int
+    sets: dict[str, float]
+
+
+def _sweep_data(task, scenarios: list[_Scenario]) -> dict[str, Any]:
+    from .batch import _diagram_data
+
+    data = _diagram_data(task, [s.seed for s in scenarios])
+    for name in scenarios[0].sets:
+        data["sweep"]["params"][name] = [s.sets[name] for s in scenarios]
+    return data
+
+
+def _simulate(task, scenarios: list[_Scenario], log="task"):
+    from ..api import load, simulate
+
+    searched = set(scenarios[0].sets)
+    sets = {k: v for k, v in task.sets.items() if k not in searched}
+    data = _sweep_data(task, scenarios)
+    system = load(data, sets=sets, t_end=task.t_end, dt=task.dt, label=task.label)
+    return simulate(system, log=task.log if log == "task" else log)
+
+
+def _run_scenarios(task, scen: list[_Scenario], out: dict[int, dict], ids: list[int], nbatch: list) -> None:
+    """Outcomes of scenarios ``ids``; a batch stopped by one failure is run again without it."""
+    from .batch import _VARIANT_IN_MESSAGE, _engine_status, _failure, _measure
+
+    res = _simulate(task, [scen[i] for i in ids])
+    nbatch.append(len(ids))
+    if res.status == "interrupted":
+        raise KeyboardInterrupt
+    per = _engine_status(res, len(ids))
+    if per is None:
+        if len(ids) == 1:
+            out[ids[0]] = _failure(res)
+            return
+        m = _VARIANT_IN_MESSAGE.search(res.message or "")
+        if m and int(m.group(1)) < len(ids):
+            k = int(m.group(1))
+            out[ids[k]] = _failure(res)
+            _run_scenarios(task, scen, out, ids[:k] + ids[k + 1 :], nbatch)
+        else:
+            half = len(ids) // 2
+            _run_scenarios(task, scen, out, ids[:half], nbatch)
+            _run_scenarios(task, scen, out, ids[half:], nbatch)
+        return
+    with np.errstate(all="ignore"):
+        for j, i in enumerate(ids):
+            out[i] = per[j] if per[j] is not None else _measure(task, res, j)
+
+
+def evaluate(task, weights: dict[str, float], candidates: list[dict[str, float]], seeds: list[int]):
+    """Objectives of ``candidates`` on ``seeds`` as one batch.
+
+    Returns (objective per candidate, per-seed objectives [candidate][seed] or None where
+    failed, failures {"<candidate>:<seed>": status}, batch sizes run).
+    """
+    scen = [_Scenario(c, s, cand) for c, cand in enumerate(candidates) for s in seeds]
+    out: dict[int, dict] = {}
+    nbatch: list[int] = []
+    _run_scenarios(task, scen, out, list(range(len(scen))), nbatch)
+    per_seed = [[None] * len(seeds) for _ in candidates]
+    failed: dict[str, str] = {}
+    for i, sc in enumerate(scen):
+        o = out[i]
+        val = objective(o["values"], o["passive"], weights) if o["status"] == "ok" else None
+        if val is None or not math.isfinite(val):
+            failed[f"{sc.candidate}:{sc.seed}"] = o.get("status", "no value")
+            val = None
+        per_seed[sc.candidate][seeds.index(sc.seed)] = val
+    obj = [FAILED_OBJECTIVE if any(v is None for v in row) else float(np.mean(row)) for row in per_seed]
+    return obj, per_seed, failed, nbatch
+
+
+# -- the search -------------------------------------------------------------------------------------
+@dataclass
+class _Search:
+    """The objective DE calls, with the log, the replay cache and the progress bar."""
+
+    task: Any
+    weights: dict[str, float]
+    space: TuneSpace
+    seeds: list[int]
+    log_path: Path
+    total: int  # generations expected (the initial population + maxiter)
+    show: bool
+    cache: dict[tuple, tuple[float, list]] = field(default_factory=dict)
+    generation: int = 0
+    best: tuple[float, list[float] | None] = (math.inf, None)
+    t0: float = field(default_factory=time.perf_counter)
+    computed: int = 0
+
+    def __call__(self, Z: np.ndarray) -> np.ndarray:
+        Z = np.atleast_2d(np.asarray(Z, float))
+        cols = [tuple(float(v) for v in Z[:, j]) for j in range(Z.shape[1])]
+        if all(c in self.cache for c in cols):
+            objs = [self.cache[c][0] for c in cols]
+        else:
+            objs = self._compute(cols)
+        for c, o in zip(cols, objs):
+            if o < self.best[0]:
+                self.best = (o, list(c))
+        self.generation += 1
+        self._progress()
+        return np.asarray(objs, float)
+
+    def _compute(self, cols: list[tuple]) -> list[float]:
+        t = time.perf_counter()
+        cands = [self.space.values(c) for c in cols]
+        obj, per_seed, failed, nbatch = evaluate(self.task, self.weights, cands, self.seeds)
+        for c, o, ps in zip(cols, obj, per_seed):
+            self.cache[c] = (o, ps)
+        self.computed += 1
+        k = int(np.argmin(obj))
+        best_here = obj[k] if obj[k] < self.best[0] else self.best[0]
+        line = {
+            "generation": self.generation,
+            "z": [list(c) for c in cols],
+            "candidates": cands,
+            "objective": obj,
+            "per_seed": per_seed,
+            "failed": failed,
+            "batches": nbatch,
+            "wall": round(time.perf_counter() - t, 3),
+            "best_objective": best_here,
+            "best": cands[k] if obj[k] <= self.best[0] else self.space.values(self.best[1]),
+        }
+        with self.log_path.open("a", encoding="utf-8") as f:
+            f.write(json.dumps(line) + "\n")
+        return obj
+
+    def _progress(self) -> None:
+        if not self.show:
+            return
+        frac = min(self.generation / max(self.total, 1), 1.0)
+        el = time.perf_counter() - self.t0
+        left = el / self.computed * max(self.total - self.generation, 0) if self.computed else 0.0
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(
+            f"\r  [{bar:<30s}] generation {self.generation}/{self.total}  best {self.best[0]:.4f}  "
+            f"{el:6.0f} s, ~{left:5.0f} s left"
+        )
+        sys.stderr.flush()
+
+
+def _fingerprint(study, space: TuneSpace, seeds, t_end, dt, population, de_seed) -> str:
+    from ..api import load
+
+    system = load(study.diagram_path, label=study.diagram_label)
+    blob = {
+        "study": study.text,
+        "sources": sorted(system.sources.values()),
+        "space": [space.names, space.low, space.high, space.log],
+        "seeds": seeds,
+        "t_end": t_end,
+        "dt": dt,
+        "population": population,
+        "de_seed": de_seed,
+    }
+    return hashlib.sha256(json.dumps(blob, sort_keys=True, default=str).encode()).hexdigest()[:20]
+
+
+def _read_log(path: Path, key: str) -> dict[tuple, tuple[float, list]]:
+    """The cache of a previous search's log (which must be of the same search)."""
+    cache: dict[tuple, tuple[float, list]] = {}
+    lines = path.read_text(encoding="utf-8").splitlines()
+    head = json.loads(lines[0]) if lines else {}
+    if head.get("key") != key:
+        raise DiagramError(
+            f"{path} is the log of another search (study, ranges, seeds, t_end, dt, population or seed differ)",
+            file=str(path),
+            suggestion="run without --resume to start afresh, or give another --out",
+        )
+    for ln in lines[1:]:
+        try:
+            rec = json.loads(ln)
+        except ValueError:  # a line cut off by an interruption: that generation runs again
+            continue
+        for z, o, ps in zip(rec["z"], rec["objective"], rec["per_seed"]):
+            cache[tuple(float(v) for v in z)] = (float(o), ps)
+    return cache
+
+
+def _initial_population(space: TuneSpace, population: int, de_seed: int) -> np.ndarray:
+    """A Latin hypercube of ``population`` points in search units (the DE's ``init``)."""
+    from scipy.stats import qmc
+
+    unit = qmc.LatinHypercube(d=len(space.names), seed=de_seed).random(population)
+    b = np.array(space.bounds())
+    return b[:, 0] + unit * (b[:, 1] - b[:, 0])
+
+
+def _round(v: float) -> float:
+    return float(f"{v:.4g}")
+
+
+def write_preset(study, values: dict[str, float], path: Path, header: list[str]) -> Path:
+    """The figure with ``values`` as its blocks' (subsystems') parameters, as a diagram file."""
+    src = study.diagram_path
+    data = yaml.safe_load(src.read_text(encoding="utf-8"))
+    blocks = data.get("blocks") or {}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for b in blocks.values():
+        if isinstance(b, dict) and isinstance(b.get("file"), str):
+            b["file"] = os.path.relpath((src.parent / b["file"]).resolve(), path.parent.resolve())
+    for name, v in values.items():
+        head, _, rest = name.partition(".")
+        b = blocks.get(head)
+        if not isinstance(b, dict) or (b.get("type") != "subsystem" and "." in rest):
+            raise DiagramError(
+                f"tune parameter {name!r}: {head!r} is no block (or subsystem) of {study.diagram_label}",
+                file=study.file,
+                path=f"tune.{name}",
+                line=study.lines.line(("tune", name)),
+                suggestion="use block.param or subsystem.block.param",
+            )
+        b.setdefault("params", {})[rest] = v
+    data["name"] = f"{data.get('name', src.stem)}_tuned"
+    data["description"] = f"{data.get('description', '')} [tuned by blockrun tune]".strip()
+    data.pop("sweep", None)
+    rel_schema = os.path.relpath(
+        src.parent.resolve() / "schema" / "diagram.schema.json", path.parent.resolve()
+    )
+    text = f"# yaml-language-server: $schema={rel_schema}\n" + "".join(f"# {h}\n" for h in header)
+    text += yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110)
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _test_study(study, preset: Path, out_dir: Path) -> Path:
+    data = yaml.safe_load(study.text)
+    data.pop("tune", None)
+    data["name"] = f"{study.name}_tuned"
+    data["diagram"] = os.path.relpath(preset.resolve(), out_dir.resolve())
+    f = out_dir / "test_study.yaml"
+    f.write_text(
+        "# written by blockrun tune: the study on the tuned preset (test seeds)\n"
+        + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110),
+        encoding="utf-8",
+    )
+    return f
+
+
+def _reference_task(study, seeds, t_end, dt, plugins):
+    from .plan import make_plan
+
+    ref = study.spec.reference
+    only = [v for v in study.variants if v.name == ref]
+    saved = study.variants
+    study.variants = only  # check and plan the reference variant alone
+    try:
+        plan = make_plan(study, seeds, t_end=t_end, dt=dt, chunk=len(seeds), plugins=plugins)
+    finally:
+        study.variants = saved
+    return plan.tasks[0]
+
+
+def run_tune(
+    study_file: str | Path,
+    out: str | Path | None = None,
+    *,
+    train_seeds: str | None = None,
+    test_seeds: str | None = None,
+    maxiter: int = 5,
+    population: int = 8,
+    de_seed: int = 1,
+    resume: bool = False,
+    t_end: float | None = None,
+    dt: float | None = None,
+    preset: str | Path | None = None,
+    test: bool = True,
+    workers: int = 1,
+    plugins: tuple[str, ...] = (),
+    log=None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Search the study's ``tune:`` ranges; write log, best.json, preset, test study. Return a summary."""
+    from scipy.optimize import differential_evolution
+
+    from .spec import load_study, parse_seed_range
+
+    t0 = time.perf_counter()
+    study = load_study(study_file)
+    space = load_space(study)
+    seeds = study.seeds("train", parse_seed_range(train_seeds) if train_seeds else None)
+    if not study.spec.objective:
+        raise _space_error(study, None, "the study has no objective: to minimise", "add objective: {...}")
+    task = _reference_task(study, seeds, t_end, dt, plugins)
+    out_dir = Path(out) if out else Path("out") / f"{study.name}_tune"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log_path = out_dir / LOG_NAME
+    key = _fingerprint(study, space, seeds, t_end, dt, population, de_seed)
+    search = _Search(task, dict(study.spec.objective), space, seeds, log_path, maxiter + 1, progress)
+    if resume and log_path.is_file():
+        search.cache = _read_log(log_path, key)
+    else:
+        head = {
+            "key": key,
+            "study": study.name,
+            "space": space.names,
+            "low": space.low,
+            "high": space.high,
+            "log": space.log,
+            "seeds": seeds,
+            "maxiter": maxiter,
+            "population": population,
+            "de_seed": de_seed,
+            "t_end": t_end,
+            "dt": dt,
+            "failed_objective": FAILED_OBJECTIVE,
+        }
+        log_path.write_text(json.dumps(head) + "\n", encoding="utf-8")
+    if log:
+        log(
+            f"{study.name}: tune {len(space.names)} parameters, population {population}, "
+            f"{maxiter} generations, train seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}): "
+            f"{population * len(seeds)} runs per batch"
+            + (f"; {len(search.cache)} candidates in the log" if search.cache else "")
+        )
+    init = _initial_population(space, population, de_seed)
+    res = differential_evolution(
+        search,
+        space.bounds(),
+        maxiter=maxiter,
+        init=init,
+        seed=de_seed,
+        vectorized=True,
+        updating="deferred",
+        polish=False,
+        tol=0.0,
+        atol=0.0,
+    )
+    if progress:
+        sys.stderr.write("\n")
+    best_obj, best_z = search.best
+    best = {k: _round(v) for k, v in space.values(best_z).items()}
+    summary = {
+        "study": study.name,
+        "objective": best_obj,
+        "best": best,
+        "best_exact": space.values(best_z),
+        "train_seeds": seeds,
+        "generations": search.generation,
+        "computed": search.computed,
+        "maxiter": maxiter,
+        "population": population,
+        "de_seed": de_seed,
+        "t_end": t_end,
+        "dt": dt,
+        "scipy_message": str(res.message),
+        "wall": None,
+    }
+    preset_path = (
+        Path(preset)
+        if preset
+        else study.diagram_path.parent / "tuned" / f"{study.diagram_path.stem}_tuned.yaml"
+    )
+    header = [
+        f"{study.diagram_label} with the set `blockrun tune {study.file}` found (issue 13):",
+        f"differential evolution, population {population}, {maxiter} generations, seed {de_seed},",
+        f"train seeds {seeds[0]}-{seeds[-1]}"
+        + (f", t_end {t_end:g} s" if t_end else "")
+        + (f", dt {dt:g} s" if dt else "")
+        + f"; mean objective on them {best_obj:.4f} (values rounded to 4 digits).",
+        "Tuned: " + ", ".join(f"{k} = {v:g}" for k, v in best.items()),
+    ]
+    write_preset(study, best, preset_path, header)
+    summary["preset"] = str(preset_path)
+    if test:
+        tfile = _test_study(study, preset_path, out_dir)
+        from .cli import run_study
+
+        tres = run_study(
+            tfile,
+            out_dir / "test",
+            seeds=test_seeds,
+            workers=workers,
+            t_end=t_end,
+            dt=dt,
+            plugins=plugins,
+            log=log,
+        )
+        summary["test"] = {"study": str(tfile), "out": str(out_dir / "test"), "table": tres["table"]}
+    summary["wall"] = time.perf_counter() - t0
+    (out_dir / "best.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def add_subcommand(subparsers) -> argparse.ArgumentParser:
+    """Register ``tune`` on the ``blockrun`` parser's subparsers."""
+    p = subparsers.add_parser("tune", help="search a study's tune: ranges (differential evolution, batches)")
+    p.add_argument("study", help="the study YAML file (with a tune: section)")
+    p.add_argument("--out", help="output folder (default out/<study name>_tune/)")
+    p.add_argument("--seeds", metavar="A:B", help="train seeds, inclusive (default: the file's seeds.train)")
+    p.add_argument("--test-seeds", metavar="A:B", help="test seeds of the final study (default: seeds.test)")
+    p.add_argument(
+        "--maxiter", type=int, default=5, metavar="N", help="generations after the first (default 5)"
+    )
+    p.add_argument("--population", type=int, default=8, metavar="P", help="candidates per generation (>= 5)")
+    p.add_argument("--de-seed", type=int, default=1, metavar="S", help="seed of the search (default 1)")
+    p.add_argument("--resume", action="store_true", help="continue the search of the log in --out")
+    p.add_argument("--t-end", type=float, help="end time of every run [s]")
+    p.add_argument("--dt", type=float, help="step [s]")
+    p.add_argument(
+        "--preset", help="where to write the tuned diagram (default diagrams/tuned/<figure>_tuned.yaml)"
+    )
+    p.add_argument("--no-test", action="store_true", help="do not run the test-seed study of the result")
+    p.add_argument("--workers", type=int, default=1, metavar="N", help="local processes for the test study")
+    p.add_argument("--quiet", "-q", action="store_true", help="print only errors")
+    p.add_argument(
+        "--blocks", action="append", default=[], metavar="MODULE", help="import block types (repeatable)"
+    )
+    return p
+
+
+def _check(args) -> None:
+    bad = None
+    if args.population < 5:
+        bad = (
+            f"--population {args.population}: differential evolution needs at least 5",
+            "e.g. --population 8",
+        )
+    elif args.maxiter < 0:
+        bad = (f"--maxiter {args.maxiter}: must be >= 0", "e.g. --maxiter 5")
+    elif args.workers < 1:
+        bad = (f"--workers {args.workers}: need at least 1", "e.g. --workers 2")
+    for name in ("t_end", "dt"):
+        v = getattr(args, name)
+        if bad is None and v is not None and not v > 0:
+            bad = (f"--{name.replace('_', '-')} {v}: must be positive", "give a time in s")
+    if bad:
+        raise DiagramError(bad[0], file="<command line>", suggestion=bad[1])
+
+
+def run_subcommand(args) -> int:
+    """``blockrun tune ...``; DiagramError (exit 2) propagates to the caller."""
+    _check(args)
+
+    def log(msg: str) -> None:
+        if not args.quiet:
+            print(msg, file=sys.stderr, flush=True)
+
+    out = run_tune(
+        args.study,
+        args.out,
+        train_seeds=args.seeds,
+        test_seeds=args.test_seeds,
+        maxiter=args.maxiter,
+        population=args.population,
+        de_seed=args.de_seed,
+        resume=args.resume,
+        t_end=args.t_end,
+        dt=args.dt,
+        preset=args.preset,
+        test=not args.no_test,
+        workers=args.workers,
+        plugins=tuple(args.blocks or []),
+        log=log,
+        progress=not args.quiet,
+    )
+    if not args.quiet:
+        print(
+            f"best objective {out['objective']:.4f} on train seeds {out['train_seeds'][0]}-{out['train_seeds'][-1]}"
+        )
+        for k, v in out["best"].items():
+            print(f"  {k} = {v:g}")
+        print(f"  preset {out['preset']}")
+        if "test" in out:
+            print(out["test"]["table"])
+        print(f"  wall {out['wall']:.1f} s")
+    return 0
