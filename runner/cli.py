@@ -88,6 +88,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .study.tune import add_subcommand as add_tune
 
     add_tune(sub)
+    from .linearize import add_subcommand as add_linearize
+
+    add_linearize(sub)
     return ap
 
 
@@ -133,6 +136,10 @@ def main(argv: list[str] | None = None) -> int:
             from .study.cli import run_subcommand as run_study
 
             return run_study(args)
+        if args.cmd == "linearize":
+            from .linearize import run_subcommand as run_linearize
+
+            return run_linearize(args)
         if args.cmd == "tune":
             from .study.tune import run_subcommand as run_tune
 

@@ -23,3 +23,15 @@ objective: {plain.rms_acc_wk: 1.0, bumps.peak_defl: 1.0, all.rms_tyre: 0.5}   # 
 limits: {car.deflection: 0.2}                   # strut travel beyond 0.2 m: the run has left any physical range
 front: {comfort: plain.rms_acc_wk, deflection: bumps.peak_defl, tyre: all.rms_tyre}
 chunk: 100                                      # seeds per chunk: one batch per variant (numpy batches get cheaper per scenario as they grow)
+# blockrun tune: the ranges searched (issue 13; docs/tradeoff.md). [low, high, log]: on log10.
+# The paper-faithful structure: only the printed blocks' numbers move (the detector's speed is
+# env.wc, the LPF's tau and rho; the envelope's threshold; the observer and controller bandwidths;
+# the Kalman filter's pseudo-measurement std).
+tune:
+  ctrl.mit.rho: [0.5, 20.0, log]
+  ctrl.env.threshold: [0.5, 5.0]
+  ctrl.env.wc: [2.0, 40.0, log]
+  ctrl.eso.w: [1.5, 8.0, log]
+  ctrl.nlsef.w: [1.0, 5.0]
+  ctrl.kf.sigma_pseudo: [0.002, 0.1, log]
+  ctrl.lpf.tau: [0.01, 0.3, log]
