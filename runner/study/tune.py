@@ -478,7 +478,7 @@ def run_tune(
         else study.diagram_path.parent / "tuned" / f"{study.diagram_path.stem}_tuned.yaml"
     )
     header = [
-        f"{study.diagram_label} with the set `blockrun tune {study.file}` found (issue 13):",
+        f"{os.path.normpath(study.diagram_label)} with the set `blockrun tune {study.file}` found (issue 13):",
         f"differential evolution, population {population}, {maxiter} generations, seed {de_seed},",
         f"train seeds {seeds[0]}-{seeds[-1]}"
         + (f", t_end {t_end:g} s" if t_end else "")
