@@ -213,6 +213,18 @@ def answer(run_dirs: list[Path]) -> None:
             "best_fixed": best_fixed,
             "failed": {k: len(v) for k, v in data.get("failed", {}).items()},
         }
+        m, pas = data["measures"], data["passive"]
+        oracle = []
+        for i in range(n):
+            try:
+                pk = min(m[v]["bumps.peak_defl"][i] for v in fixed) / pas["bumps.peak_defl"][i]
+                o = (m["alpha_0"]["plain.rms_acc_wk"][i] / pas["plain.rms_acc_wk"][i] + pk
+                     + 0.5 * m["alpha_0"]["all.rms_tyre"][i] / pas["all.rms_tyre"][i])
+            except TypeError:
+                o = None
+            oracle.append(o)
+        out["oracle_objective_mean"] = float(np.mean([o for o in oracle if o is not None]))
+        out["oracle_beats_alpha_0_roads"] = sum(o is not None and b is not None and o < b for o, b in zip(oracle, obj["alpha_0"]))
         (run_dir / "answer.json").write_text(json.dumps(out, indent=1))
         print(run_dir.name, json.dumps(out, indent=1))
 
@@ -295,7 +307,8 @@ def front(run_dirs: list[Path], out: Path) -> None:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=["transmissibility", "timing", "answer", "front"])
+    ap.add_argument("what", choices=["transmissibility", "timing", "answer", "front", "probe"])
+    ap.add_argument("--study", type=Path, default=ROOT / "diagrams" / "studies" / "tradeoff_fig9_linear.yaml")
     ap.add_argument("runs", nargs="*", type=Path)
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "img")
     a = ap.parse_args(argv)
@@ -304,10 +317,71 @@ def main(argv=None) -> None:
         transmissibility(a.out)
     elif a.what == "timing":
         timing(a.runs)
+    elif a.what == "probe":
+        probe(a.study, [1, 2, 3], 12.0, 0.0005, a.out / "probe.json")
     elif a.what == "answer":
         answer(a.runs)
     else:
         front(a.runs, a.out)
+
+
+
+def _bump_rows(t, alpha, defl, starts, dur, t_end):
+    rows = []
+    for b, t1 in enumerate(starts):
+        end = min(t1 + dur + 0.5, starts[b + 1] if b + 1 < len(starts) else t_end)
+        w = (t >= t1) & (t <= end)
+        k_pk = np.flatnonzero(w)[int(np.argmax(defl[w]))]
+        before = (t >= t1) & (t <= t[k_pk])
+        cross = np.flatnonzero(w & (alpha >= 0.3))
+        rows.append({"bump": b, "t_peak": float(t[k_pk] - t1), "reached_before_peak": bool(np.any(alpha[before] >= 0.3)),
+                     "t_cross": float(t[cross[0]] - t1) if cross.size else None})
+    return rows
+
+
+def probe(study_file: Path, seeds: list[int], t_end: float, dt: float, out: Path) -> None:
+    """Fast detectors on the train seeds: objective, alpha on the plain road, alpha against the bumps."""
+    from runner.study import tune as tm
+    from runner.study.batch import _measure
+    from runner.study.measures import objective
+    from runner.study.spec import load_study
+
+    study = load_study(study_file)
+    task = tm._reference_task(study, seeds, t_end, dt, ())
+    base = {"ctrl.eso.w": 3.0, "ctrl.nlsef.w": 2.0, "ctrl.kf.sigma_pseudo": 0.01}
+    cands = []
+    for wc, tau in ((4.0, 0.1), (40.0, 0.01)):
+        for rho, thr in ((2.0, 2.3), (8.0, 2.3), (8.0, 4.0), (20.0, 4.0)):
+            cands.append(base | {"ctrl.env.wc": wc, "ctrl.lpf.tau": tau, "ctrl.mit.rho": rho, "ctrl.env.threshold": thr})
+    scen = [tm._Scenario(c, s, cand) for c, cand in enumerate(cands) for s in seeds]
+    res = tm._simulate(task, scen)
+    print("status", res.status, res.message[:200] if res.message else "")
+    t = np.asarray(res.t)
+    from runner.api import load
+
+    bp = load(study.diagram_path).block_params["bumps"][0]
+    starts, dur = [float(b.t1) for b in bp.bumps], bp.length / bp.v
+    out_rows = []
+    for i, sc in enumerate(scen):
+        m = _measure(task, res, i)
+        obj = objective(m["values"], m["passive"], study.spec.objective) if m["status"] == "ok" else None
+        a = np.asarray(res[task.car["alpha"]][:, i])
+        d = np.abs(np.asarray(res[task.car["defl"]][:, i]))
+        plain = t <= 7.0
+        rows = _bump_rows(t, a, d, starts, dur, t[-1])
+        out_rows.append({"candidate": cands[sc.candidate], "seed": sc.seed, "objective": obj,
+                         "plain_max_alpha": float(a[plain].max()), "bumps": rows})
+    for c, cand in enumerate(cands):
+        rs = [r for r in out_rows if r["candidate"] == cand]
+        objs = [r["objective"] for r in rs]
+        n_ok = sum(b["reached_before_peak"] for r in rs for b in r["bumps"])
+        cr = [b["t_cross"] for r in rs for b in r["bumps"] if b["t_cross"] is not None]
+        print(f"wc {cand['ctrl.env.wc']:4g} tau {cand['ctrl.lpf.tau']:5g} rho {cand['ctrl.mit.rho']:4g} thr {cand['ctrl.env.threshold']:3g}: "
+              f"objective {np.mean(objs):.4f}, plain max alpha {max(r['plain_max_alpha'] for r in rs):.3f}, "
+              f"alpha >= 0.3 before the peak on {n_ok}/{3 * len(rs)} bumps, first crossing after the bump start "
+              f"{(min(cr) if cr else float('nan')):.3f}-{(max(cr) if cr else float('nan')):.3f} s, "
+              f"peak at {np.median([b['t_peak'] for r in rs for b in r['bumps']]):.3f} s")
+    out.write_text(json.dumps(out_rows, indent=1))
 
 
 if __name__ == "__main__":
