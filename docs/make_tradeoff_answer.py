@@ -307,7 +307,7 @@ def front(run_dirs: list[Path], out: Path) -> None:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=["transmissibility", "timing", "answer", "front", "probe"])
+    ap.add_argument("what", choices=["transmissibility", "timing", "answer", "front", "probe", "separability"])
     ap.add_argument("--study", type=Path, default=ROOT / "diagrams" / "studies" / "tradeoff_fig9_linear.yaml")
     ap.add_argument("runs", nargs="*", type=Path)
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "img")
@@ -317,6 +317,8 @@ def main(argv=None) -> None:
         transmissibility(a.out)
     elif a.what == "timing":
         timing(a.runs)
+    elif a.what == "separability":
+        separability(list(range(1, 21)), a.out / "separability.json")
     elif a.what == "probe":
         probe(a.study, [1, 2, 3], 12.0, 0.0005, a.out / "probe.json")
     elif a.what == "answer":
@@ -382,6 +384,49 @@ def probe(study_file: Path, seeds: list[int], t_end: float, dt: float, out: Path
               f"{(min(cr) if cr else float('nan')):.3f}-{(max(cr) if cr else float('nan')):.3f} s, "
               f"peak at {np.median([b['t_peak'] for r in rs for b in r['bumps']]):.3f} s")
     out.write_text(json.dumps(out_rows, indent=1))
+
+
+
+def separability(seeds: list[int], out: Path) -> None:
+    """Can a threshold on the detector's signals tell a bump from the road before the deflection peak?
+
+    The default preset of fig9_linear on ``seeds`` (one batch, 12 s, dt 0.5 ms, sensor seeds
+    unpinned). Per road: the max of |f| (ESO z3), |alpha_dot| (MIT rule, before the envelope) and
+    |z3_dot| on the plain road (1-7 s); per bump: their max between the bump's start and its own
+    deflection peak. A threshold that keeps 95 % of the roads quiet is the 95th percentile of the
+    plain-road maxima; the share of bumps above it is what an ideal (lag-free) detector on that
+    signal could catch before the peak.
+    """
+    from runner.api import simulate
+
+    sigs = ["ctrl.f", "ctrl.mit.alpha_dot", "ctrl.eso.z3_dot"]
+    unpin = {f"ctrl.{s}.seed": None for s in ("acc_s", "acc_us", "pot")}
+    data = {"name": "sep", "sweep": None}
+    import yaml
+
+    d = yaml.safe_load((ROOT / "diagrams" / "fig9_linear.yaml").read_text())
+    d["blocks"]["ctrl"]["file"] = str(ROOT / "diagrams" / "subsystems" / "adaptive_adrc.yaml")
+    d["sweep"] = {"mode": "zip", "params": {"sim.seed": list(seeds)}}
+    res = simulate(d, sets=unpin, t_end=12.0, dt=0.0005, log=sigs + ["car.deflection"])
+    t = np.asarray(res.t)
+    defl = np.abs(np.asarray(res["car.deflection"]))
+    plain = (t > 1.0) & (t < 7.0)
+    result = {}
+    for sname in sigs:
+        a = np.abs(np.asarray(res[sname]))
+        road_max = a[plain].max(axis=0)
+        pre = []
+        for i in range(len(seeds)):
+            for t1 in (7.0, 9.0, 11.0):
+                w = (t >= t1) & (t <= t1 + 0.5)
+                k_pk = np.flatnonzero(w)[int(np.argmax(defl[w, i]))]
+                pre.append(float(a[(t >= t1) & (t <= t[k_pk]), i].max()))
+        thr = float(np.percentile(road_max, 95))
+        caught = sum(p > thr for p in pre)
+        result[sname] = {"plain_max_median": float(np.median(road_max)), "threshold_95": thr,
+                         "pre_peak_median": float(np.median(pre)), "bumps_above": caught, "bumps": len(pre)}
+        print(sname, json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in result[sname].items()}))
+    out.write_text(json.dumps({"seeds": list(seeds), "signals": result}, indent=1))
 
 
 if __name__ == "__main__":
