@@ -218,13 +218,18 @@ def answer(run_dirs: list[Path]) -> None:
         for i in range(n):
             try:
                 pk = min(m[v]["bumps.peak_defl"][i] for v in fixed) / pas["bumps.peak_defl"][i]
-                o = (m["alpha_0"]["plain.rms_acc_wk"][i] / pas["plain.rms_acc_wk"][i] + pk
-                     + 0.5 * m["alpha_0"]["all.rms_tyre"][i] / pas["all.rms_tyre"][i])
+                o = (
+                    m["alpha_0"]["plain.rms_acc_wk"][i] / pas["plain.rms_acc_wk"][i]
+                    + pk
+                    + 0.5 * m["alpha_0"]["all.rms_tyre"][i] / pas["all.rms_tyre"][i]
+                )
             except TypeError:
                 o = None
             oracle.append(o)
         out["oracle_objective_mean"] = float(np.mean([o for o in oracle if o is not None]))
-        out["oracle_beats_alpha_0_roads"] = sum(o is not None and b is not None and o < b for o, b in zip(oracle, obj["alpha_0"]))
+        out["oracle_beats_alpha_0_roads"] = sum(
+            o is not None and b is not None and o < b for o, b in zip(oracle, obj["alpha_0"])
+        )
         (run_dir / "answer.json").write_text(json.dumps(out, indent=1))
         print(run_dir.name, json.dumps(out, indent=1))
 
@@ -307,7 +312,10 @@ def front(run_dirs: list[Path], out: Path) -> None:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=["transmissibility", "timing", "answer", "front", "probe", "separability"])
+    ap.add_argument(
+        "what",
+        choices=["transmissibility", "timing", "answer", "front", "probe", "separability", "probe_rate"],
+    )
     ap.add_argument("--study", type=Path, default=ROOT / "diagrams" / "studies" / "tradeoff_fig9_linear.yaml")
     ap.add_argument("runs", nargs="*", type=Path)
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "img")
@@ -317,6 +325,8 @@ def main(argv=None) -> None:
         transmissibility(a.out)
     elif a.what == "timing":
         timing(a.runs)
+    elif a.what == "probe_rate":
+        probe_rate(a.out / "probe_rate.json")
     elif a.what == "separability":
         separability(list(range(1, 21)), a.out / "separability.json")
     elif a.what == "probe":
@@ -327,7 +337,6 @@ def main(argv=None) -> None:
         front(a.runs, a.out)
 
 
-
 def _bump_rows(t, alpha, defl, starts, dur, t_end):
     rows = []
     for b, t1 in enumerate(starts):
@@ -336,8 +345,14 @@ def _bump_rows(t, alpha, defl, starts, dur, t_end):
         k_pk = np.flatnonzero(w)[int(np.argmax(defl[w]))]
         before = (t >= t1) & (t <= t[k_pk])
         cross = np.flatnonzero(w & (alpha >= 0.3))
-        rows.append({"bump": b, "t_peak": float(t[k_pk] - t1), "reached_before_peak": bool(np.any(alpha[before] >= 0.3)),
-                     "t_cross": float(t[cross[0]] - t1) if cross.size else None})
+        rows.append(
+            {
+                "bump": b,
+                "t_peak": float(t[k_pk] - t1),
+                "reached_before_peak": bool(np.any(alpha[before] >= 0.3)),
+                "t_cross": float(t[cross[0]] - t1) if cross.size else None,
+            }
+        )
     return rows
 
 
@@ -354,7 +369,10 @@ def probe(study_file: Path, seeds: list[int], t_end: float, dt: float, out: Path
     cands = []
     for wc, tau in ((4.0, 0.1), (40.0, 0.01)):
         for rho, thr in ((2.0, 2.3), (8.0, 2.3), (8.0, 4.0), (20.0, 4.0)):
-            cands.append(base | {"ctrl.env.wc": wc, "ctrl.lpf.tau": tau, "ctrl.mit.rho": rho, "ctrl.env.threshold": thr})
+            cands.append(
+                base
+                | {"ctrl.env.wc": wc, "ctrl.lpf.tau": tau, "ctrl.mit.rho": rho, "ctrl.env.threshold": thr}
+            )
     scen = [tm._Scenario(c, s, cand) for c, cand in enumerate(cands) for s in seeds]
     res = tm._simulate(task, scen)
     print("status", res.status, res.message[:200] if res.message else "")
@@ -371,20 +389,28 @@ def probe(study_file: Path, seeds: list[int], t_end: float, dt: float, out: Path
         d = np.abs(np.asarray(res[task.car["defl"]][:, i]))
         plain = t <= 7.0
         rows = _bump_rows(t, a, d, starts, dur, t[-1])
-        out_rows.append({"candidate": cands[sc.candidate], "seed": sc.seed, "objective": obj,
-                         "plain_max_alpha": float(a[plain].max()), "bumps": rows})
+        out_rows.append(
+            {
+                "candidate": cands[sc.candidate],
+                "seed": sc.seed,
+                "objective": obj,
+                "plain_max_alpha": float(a[plain].max()),
+                "bumps": rows,
+            }
+        )
     for c, cand in enumerate(cands):
         rs = [r for r in out_rows if r["candidate"] == cand]
         objs = [r["objective"] for r in rs]
         n_ok = sum(b["reached_before_peak"] for r in rs for b in r["bumps"])
         cr = [b["t_cross"] for r in rs for b in r["bumps"] if b["t_cross"] is not None]
-        print(f"wc {cand['ctrl.env.wc']:4g} tau {cand['ctrl.lpf.tau']:5g} rho {cand['ctrl.mit.rho']:4g} thr {cand['ctrl.env.threshold']:3g}: "
-              f"objective {np.mean(objs):.4f}, plain max alpha {max(r['plain_max_alpha'] for r in rs):.3f}, "
-              f"alpha >= 0.3 before the peak on {n_ok}/{3 * len(rs)} bumps, first crossing after the bump start "
-              f"{(min(cr) if cr else float('nan')):.3f}-{(max(cr) if cr else float('nan')):.3f} s, "
-              f"peak at {np.median([b['t_peak'] for r in rs for b in r['bumps']]):.3f} s")
+        print(
+            f"wc {cand['ctrl.env.wc']:4g} tau {cand['ctrl.lpf.tau']:5g} rho {cand['ctrl.mit.rho']:4g} thr {cand['ctrl.env.threshold']:3g}: "
+            f"objective {np.mean(objs):.4f}, plain max alpha {max(r['plain_max_alpha'] for r in rs):.3f}, "
+            f"alpha >= 0.3 before the peak on {n_ok}/{3 * len(rs)} bumps, first crossing after the bump start "
+            f"{(min(cr) if cr else float('nan')):.3f}-{(max(cr) if cr else float('nan')):.3f} s, "
+            f"peak at {np.median([b['t_peak'] for r in rs for b in r['bumps']]):.3f} s"
+        )
     out.write_text(json.dumps(out_rows, indent=1))
-
 
 
 def separability(seeds: list[int], out: Path) -> None:
@@ -423,10 +449,58 @@ def separability(seeds: list[int], out: Path) -> None:
                 pre.append(float(a[(t >= t1) & (t <= t[k_pk]), i].max()))
         thr = float(np.percentile(road_max, 95))
         caught = sum(p > thr for p in pre)
-        result[sname] = {"plain_max_median": float(np.median(road_max)), "threshold_95": thr,
-                         "pre_peak_median": float(np.median(pre)), "bumps_above": caught, "bumps": len(pre)}
-        print(sname, json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in result[sname].items()}))
+        result[sname] = {
+            "plain_max_median": float(np.median(road_max)),
+            "threshold_95": thr,
+            "pre_peak_median": float(np.median(pre)),
+            "bumps_above": caught,
+            "bumps": len(pre),
+        }
+        print(
+            sname,
+            json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in result[sname].items()}),
+        )
     out.write_text(json.dumps({"seeds": list(seeds), "signals": result}, indent=1))
+
+
+def probe_rate(out: Path) -> None:
+    """The rate detector (departure): rho over a grid on the train roads 1-3, objective and alpha."""
+    from runner.study import tune as tm
+    from runner.study.batch import _measure
+    from runner.study.measures import objective
+    from runner.study.spec import load_study
+
+    study = load_study(ROOT / "diagrams" / "studies" / "tradeoff_fig9_linear_rate.yaml")
+    seeds = [1, 2, 3]
+    task = tm._reference_task(study, seeds, 12.0, 0.0005, ())
+    cands = [{"ctrl.mit.rho": r} for r in (0.001, 0.002, 0.003, 0.004, 0.006, 0.008, 0.012, 0.02)]
+    scen = [tm._Scenario(c, s, cand) for c, cand in enumerate(cands) for s in seeds]
+    res = tm._simulate(task, scen)
+    t = np.asarray(res.t)
+    starts, dur = [7.0, 9.0, 11.0], 5.0 / 15.0
+    rows = []
+    for i, sc in enumerate(scen):
+        m = _measure(task, res, i)
+        obj = objective(m["values"], m["passive"], study.spec.objective) if m["status"] == "ok" else None
+        a = np.asarray(res[task.car["alpha"]][:, i])
+        d = np.abs(np.asarray(res[task.car["defl"]][:, i]))
+        rows.append(
+            {
+                "candidate": cands[sc.candidate],
+                "seed": sc.seed,
+                "objective": obj,
+                "plain_max_alpha": float(a[t <= 7.0].max()),
+                "bumps": _bump_rows(t, a, d, starts, dur, t[-1]),
+            }
+        )
+    for cand in cands:
+        rs = [r for r in rows if r["candidate"] == cand]
+        n_ok = sum(b["reached_before_peak"] for r in rs for b in r["bumps"])
+        print(
+            f"rho {cand['ctrl.mit.rho']:g}: objective {np.mean([r['objective'] for r in rs]):.4f}, "
+            f"plain max alpha {max(r['plain_max_alpha'] for r in rs):.3f}, alpha >= 0.3 before the peak {n_ok}/9"
+        )
+    out.write_text(json.dumps(rows, indent=1))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,22 @@
+# The rate-detector departure (issue 13, docs/tradeoff.md): the adaptive variant only; its
+# fixed-alpha rows are those of the tuned fig9_linear study (same ESO, NLSEF, Kalman numbers).
+name: tradeoff_fig9_linear_rate
+description: the rate-detector departure (adaptive only; fixed alpha as in the tuned preset)
+diagram: ../tuned/fig9_linear_rate.yaml
+seeds:
+  train: [1, 20]
+  test: [1000, 1099]
+overrides: {ctrl.acc_s.seed: null, ctrl.acc_us.seed: null, ctrl.pot.seed: null}
+switch:
+  fixed_alpha: [ctrl.sat.lower, ctrl.sat.upper]
+variants:
+  adaptive: {}
+reference: adaptive
+windows:
+  plain: [0.0, 7.0]
+  bumps: bumps
+measures: [rms_acc, rms_acc_wk, rms_defl, peak_defl, rms_tyre, mean_alpha, max_alpha]
+objective: {plain.rms_acc_wk: 1.0, bumps.peak_defl: 1.0, all.rms_tyre: 0.5}
+limits: {car.deflection: 0.2}
+front: {comfort: plain.rms_acc_wk, deflection: bumps.peak_defl, tyre: all.rms_tyre}
+chunk: 100
