@@ -427,7 +427,6 @@ def separability(seeds: list[int], out: Path) -> None:
 
     sigs = ["ctrl.f", "ctrl.mit.alpha_dot", "ctrl.eso.z3_dot"]
     unpin = {f"ctrl.{s}.seed": None for s in ("acc_s", "acc_us", "pot")}
-    data = {"name": "sep", "sweep": None}
     import yaml
 
     d = yaml.safe_load((ROOT / "diagrams" / "fig9_linear.yaml").read_text())
