@@ -472,7 +472,7 @@ def probe_rate(out: Path) -> None:
     study = load_study(ROOT / "diagrams" / "studies" / "tradeoff_fig9_linear_rate.yaml")
     seeds = [1, 2, 3]
     task = tm._reference_task(study, seeds, 12.0, 0.0005, ())
-    cands = [{"ctrl.mit.rho": r} for r in (0.001, 0.002, 0.003, 0.004, 0.006, 0.008, 0.012, 0.02)]
+    cands = [{"ctrl.mit.rho": r} for r in (0.001, 0.0013, 0.0016, 0.002, 0.0025, 0.003, 0.004, 0.006)]
     scen = [tm._Scenario(c, s, cand) for c, cand in enumerate(cands) for s in seeds]
     res = tm._simulate(task, scen)
     t = np.asarray(res.t)
@@ -489,6 +489,8 @@ def probe_rate(out: Path) -> None:
                 "seed": sc.seed,
                 "objective": obj,
                 "plain_max_alpha": float(a[t <= 7.0].max()),
+                "plain_max_alpha_after_1s": float(a[(t >= 1.0) & (t <= 7.0)].max()),
+                "first_alpha_0.05": float(t[np.argmax(a >= 0.05)]) if (a >= 0.05).any() else None,
                 "bumps": _bump_rows(t, a, d, starts, dur, t[-1]),
             }
         )
@@ -497,7 +499,8 @@ def probe_rate(out: Path) -> None:
         n_ok = sum(b["reached_before_peak"] for r in rs for b in r["bumps"])
         print(
             f"rho {cand['ctrl.mit.rho']:g}: objective {np.mean([r['objective'] for r in rs]):.4f}, "
-            f"plain max alpha {max(r['plain_max_alpha'] for r in rs):.3f}, alpha >= 0.3 before the peak {n_ok}/9"
+            f"plain max alpha {max(r['plain_max_alpha'] for r in rs):.3f} (after 1 s "
+              f"{max(r['plain_max_alpha_after_1s'] for r in rs):.3f}; first >= 0.05 at {[r['first_alpha_0.05'] for r in rs]}), alpha >= 0.3 before the peak {n_ok}/9"
         )
     out.write_text(json.dumps(rows, indent=1))
 

@@ -1,7 +1,10 @@
 # yaml-language-server: $schema=../schema/diagram.schema.json
 # DEPARTURE FROM THE PAPER (issue 13): fig9_linear_tuned.yaml with the rate detector
 # (subsystems/adaptive_adrc_rate.yaml: alpha_dot = rho |z3'|), a fast envelope (wc = 40 rad/s) and
-# threshold 1; rho from the probe in docs/tradeoff.md. The ESO, NLSEF and Kalman numbers are the
+# threshold 1; rho = 0.0025, the largest of the probe (docs/tradeoff.md) that keeps the plain road
+# quiet after the first second. It is NOT better than the tuned preset: objective 2.479 against
+# 2.305 on train roads 1-3 (the start-up transient sets alpha to 1 near t = 0.1 s) and alpha
+# reaches 0.3 before no bump's deflection peak. Kept as the starting point of a detector search. The ESO, NLSEF and Kalman numbers are the
 # tuned preset's, so its fixed-alpha variants are the tuned preset's too.
 name: fig9_linear_rate
 description: random road + bumps; adaptive ADRC with the rate detector (departure, issue 13) on the linear plant
@@ -28,7 +31,7 @@ blocks:
   ctrl:
     type: subsystem
     file: ../subsystems/adaptive_adrc_rate.yaml
-    params: {mit.rho: 0.01, env.threshold: 1.0, env.wc: 40.0, eso.w: 5.402, nlsef.w: 2.099, kf.sigma_pseudo: 0.02111}
+    params: {mit.rho: 0.0025, env.threshold: 1.0, env.wc: 40.0, eso.w: 5.402, nlsef.w: 2.099, kf.sigma_pseudo: 0.02111}
 connections:
 - {from: iso.zr, to: road.u1}
 - {from: bumps.zr, to: road.u2}
