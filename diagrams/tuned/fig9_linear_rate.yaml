@@ -4,8 +4,9 @@
 # threshold 1; rho = 0.0025, the largest of the probe (docs/tradeoff.md) that keeps the plain road
 # quiet after the first second. It is NOT better than the tuned preset: objective 2.479 against
 # 2.305 on train roads 1-3 (the start-up transient sets alpha to 1 near t = 0.1 s) and alpha
-# reaches 0.3 before no bump's deflection peak. Kept as the starting point of a detector search. The ESO, NLSEF and Kalman numbers are the
-# tuned preset's, so its fixed-alpha variants are the tuned preset's too.
+# reaches 0.3 before no bump's deflection peak. Kept as the starting point of a detector search.
+# The ESO, NLSEF and Kalman numbers are the tuned preset's, so its fixed-alpha variants are the
+# tuned preset's too.
 name: fig9_linear_rate
 description: random road + bumps; adaptive ADRC with the rate detector (departure, issue 13) on the linear plant
 sim: {t_end: 20.0, dt: 0.0002, solver: rk4, seed: 1}
