@@ -469,7 +469,7 @@ def probe_rate(out: Path) -> None:
     from runner.study.measures import objective
     from runner.study.spec import load_study
 
-    study = load_study(ROOT / "diagrams" / "studies" / "tradeoff_fig9_linear_rate.yaml")
+    study = load_study(ROOT / "docs" / "tune" / "tradeoff_fig9_linear_rate.yaml")
     seeds = [1, 2, 3]
     task = tm._reference_task(study, seeds, 12.0, 0.0005, ())
     cands = [{"ctrl.mit.rho": r} for r in (0.001, 0.0013, 0.0016, 0.002, 0.0025, 0.003, 0.004, 0.006)]

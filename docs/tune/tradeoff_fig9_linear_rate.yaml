@@ -2,7 +2,7 @@
 # fixed-alpha rows are those of the tuned fig9_linear study (same ESO, NLSEF, Kalman numbers).
 name: tradeoff_fig9_linear_rate
 description: the rate-detector departure (adaptive only; fixed alpha as in the tuned preset)
-diagram: ../tuned/fig9_linear_rate.yaml
+diagram: ../../diagrams/tuned/fig9_linear_rate.yaml
 seeds:
   train: [1, 20]
   test: [1000, 1099]
