@@ -28,7 +28,19 @@ from .errors import BlockrunError, DiagramError
 from .strict import seed_arg
 from .yamlio import printable
 
-SUBCOMMANDS = ("run", "validate", "blocks", "graph", "solvers", "schema", "draw", "study", "view")
+SUBCOMMANDS = (
+    "run",
+    "validate",
+    "blocks",
+    "graph",
+    "solvers",
+    "schema",
+    "draw",
+    "study",
+    "view",
+    "tune",
+    "linearize",
+)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -115,6 +127,12 @@ def build_parser() -> argparse.ArgumentParser:
         "view", help="open an existing recording (.rrd) in the rerun viewer, every server on 127.0.0.1"
     )
     view.add_arguments(vw)
+    from .study.tune import add_subcommand as add_tune
+
+    add_tune(sub)
+    from .linearize import add_subcommand as add_linearize
+
+    add_linearize(sub)
     return ap
 
 
@@ -156,6 +174,14 @@ def main(argv: list[str] | None = None) -> int:
             from .study.cli import run_subcommand as run_study
 
             return run_study(args)
+        if args.cmd == "linearize":
+            from .linearize import run_subcommand as run_linearize
+
+            return run_linearize(args)
+        if args.cmd == "tune":
+            from .study.tune import run_subcommand as run_tune
+
+            return run_tune(args)
         return {
             "run": cmd_run,
             "validate": cmd_validate,
