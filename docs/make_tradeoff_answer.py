@@ -500,7 +500,7 @@ def probe_rate(out: Path) -> None:
         print(
             f"rho {cand['ctrl.mit.rho']:g}: objective {np.mean([r['objective'] for r in rs]):.4f}, "
             f"plain max alpha {max(r['plain_max_alpha'] for r in rs):.3f} (after 1 s "
-              f"{max(r['plain_max_alpha_after_1s'] for r in rs):.3f}; first >= 0.05 at {[r['first_alpha_0.05'] for r in rs]}), alpha >= 0.3 before the peak {n_ok}/9"
+            f"{max(r['plain_max_alpha_after_1s'] for r in rs):.3f}; first >= 0.05 at {[r['first_alpha_0.05'] for r in rs]}), alpha >= 0.3 before the peak {n_ok}/9"
         )
     out.write_text(json.dumps(rows, indent=1))
 
