@@ -1,0 +1,419 @@
+"""The numba backend: the diagram's loop compiled as a whole, with the blocks' own functions.
+
+``compile_numba(system)`` plans the loop (:mod:`.loop_plan`), turns parameters, states and
+signals into arrays (:mod:`.numba_params`), writes the loop's source (:mod:`.numba_emit`) to a
+file in the user's cache folder named by a hash of that source and of the source files of every
+block type, ``runner.ops`` and this backend, imports it, and compiles it under
+``njit(cache=True)``: a second run of the same structure loads the machine code from numba's
+on-disk cache next to that file. Before the first compilation each block function is compiled
+alone, so that a block that cannot be compiled is named with the reason.
+
+``run_numba(comp)`` runs it in chunks of about ``chunk_seconds`` of wall time; between chunks
+Python draws the next noise (numpy's Generator, the same streams as the Python engine), checks
+for non-finite values, feeds the recorder and the progress bar, and sees Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import inspect
+import os
+import re
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from runner.results import Results
+
+from .loop_plan import LoopPlan, plan_loop
+from .numba_emit import Layout, Slot, emit_module
+from .numba_params import BlockParamsData, NotCompilable, block_params_data, initial_states
+
+__all__ = ["NotCompilable", "NumbaCompiled", "cache_dir", "compile_numba", "run_numba"]
+
+_HERE = Path(__file__).resolve().parent
+
+
+def cache_dir() -> Path:
+    """``$BLOCKRUN_CACHE_DIR``, else ``$XDG_CACHE_HOME/blockrun/numba``, else ``~/.cache/blockrun/numba``."""
+    env = os.environ.get("BLOCKRUN_CACHE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "blockrun" / "numba"
+
+
+@dataclass
+class NumbaCompiled:
+    """A diagram compiled by numba, with its initial data (what :func:`run_numba` needs)."""
+
+    system: Any
+    plan: LoopPlan
+    source: str
+    path: Path
+    chunk_fn: Callable
+    layout: Layout
+    params: list[BlockParamsData]
+    init: tuple[np.ndarray, tuple, np.ndarray, tuple]  # XS, XA, SS, SA (copied per run)
+    noise_blocks: list[tuple[str, int, list[tuple[np.random.SeedSequence, list[int]]]]]
+    B: int
+    compile_time: float = 0.0  # s spent compiling (or loading the cache) in this process
+    cache_hit: bool = False
+    state_labels: list[str] = field(default_factory=list)  # "block.state" per state slot
+
+    @property
+    def records(self):
+        return self.plan.records
+
+    @property
+    def N(self) -> int:
+        return self.plan.n_steps
+
+    @property
+    def L(self) -> int:
+        return self.plan.log_every
+
+    @property
+    def scalar(self) -> bool:
+        return self.B == 1
+
+
+# -- data ---------------------------------------------------------------------------------------
+
+
+def _stack(values: list[Any]) -> tuple[bool, np.ndarray]:
+    """Per-variant values of one slot: (is an array, stacked (B,) or (B,) + shape)."""
+    arr = np.array([np.asarray(v, dtype=float) for v in values])
+    return arr.ndim > 1, arr
+
+
+def _layout(plan: LoopPlan, system, params: dict[str, BlockParamsData]):
+    """Slots of states and signals, their initial arrays, and labels for messages."""
+    B = system.batch
+    cont_vals: dict[int, list] = {}
+    disc_vals: dict[int, list] = {}
+    labels: dict[str, str] = {}
+    for n in plan.names:
+        b = plan.blocks[n]
+        xs, ds = initial_states(n, b, params[n].namespaces)
+        for j, i in enumerate(plan.cont[n]):
+            cont_vals[i] = [x[j] for x in xs]
+            labels[f"x{i}"] = f"{n}.{b.states[j]}"
+        for j, i in enumerate(plan.disc[n]):
+            disc_vals[i] = [d[j] for d in ds]
+            labels[f"d{i}"] = f"{n}.{b.discrete_states[j]}"
+    state_items = [(f"x{i}", v) for i, v in sorted(cont_vals.items())] + \
+                  [(f"d{i}", v) for i, v in sorted(disc_vals.items())]
+    sig_items = [(f"s{i}", [np.zeros(shape)] * B if shape else [0.0] * B)
+                 for i, shape in enumerate(plan.signal_shape)]
+    out = []
+    for items in (state_items, sig_items):
+        slots, scal, arrs = [], [], []
+        for var, vals in items:
+            is_arr, a = _stack(vals)
+            slots.append(Slot(var, is_arr, len(arrs) if is_arr else len(scal)))
+            (arrs if is_arr else scal).append(a)
+        S = np.ascontiguousarray(np.stack(scal, axis=1)) if scal else np.zeros((B, 0))
+        out.append((tuple(slots), S, tuple(np.ascontiguousarray(a) for a in arrs)))
+    (st, XS, XA), (sg, SS, SA) = out
+    lay = Layout(states=st, signals=sg, param_fields={n: params[n].fields for n in plan.names},
+                 param_source={n: params[n].source for n in plan.names})
+    return lay, (XS, XA, SS, SA), [labels[s.var] for s in st]
+
+
+def _noise_blocks(system, plan: LoopPlan):
+    from runner.engine import stream_seed
+
+    out = []
+    for n in plan.noise:
+        groups: dict[tuple, list[int]] = {}
+        for vi, pv in enumerate(system.block_params[n]):
+            own = getattr(pv, "seed", None)
+            groups.setdefault((own, None if own is not None else system.variant_seeds[vi]), []).append(vi)
+        out.append((n, len(plan.noise[n]), [(stream_seed(k[1] or 0, n, k[0]), cols) for k, cols in groups.items()]))
+    return out
+
+
+# -- the module file ----------------------------------------------------------------------------
+
+
+def _key(source: str, plan: LoopPlan) -> str:
+    """Hash of the loop source and of every source file its compiled code depends on."""
+    files = {inspect.getsourcefile(type(b)) for b in plan.blocks.values()}
+    files |= {str(_HERE / f) for f in ("numba_ops.py", "numba_emit.py", "numba_backend.py")}
+    files.add(str(_HERE.parent / "ops.py"))
+    h = hashlib.sha256(source.encode())
+    import numba
+
+    h.update(numba.__version__.encode())
+    for f in sorted(files):
+        h.update(f.encode())
+        h.update(Path(f).read_bytes())
+    return h.hexdigest()[:20]
+
+
+def _import(source: str, name: str, key: str):
+    folder = cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{re.sub(r'[^A-Za-z0-9_]', '_', name)}_{key}.py"
+    if not path.exists() or path.read_text() != source:
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(source)
+        os.replace(tmp, path)
+    modname = f"blockrun_loop_{key}"
+    if modname in sys.modules:
+        return sys.modules[modname], path
+    spec = importlib.util.spec_from_file_location(modname, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[modname] = mod
+    try:
+        spec.loader.exec_module(mod)
+    except BaseException:
+        sys.modules.pop(modname, None)
+        raise
+    return mod, path
+
+
+def _reason(exc: BaseException) -> str:
+    """The first informative line of a numba error, and where in the block's source it is."""
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    skip = ("Failed in nopython mode", "During:", "- Resolution", "Rewrite", "File ", "^", "<source")
+    msg = next((ln for ln in lines if not ln.startswith(skip)), type(exc).__name__)
+    m = re.findall(r'File "([^"]+)", line (\d+)', text)
+    where = ""
+    if m:
+        f, line = m[0]
+        where = f" ({os.path.relpath(f) if not os.path.relpath(f).startswith('..') else f}:{line})"
+    if "type none" in msg or "NoneType" in msg and "self" in text:
+        msg += " - `self` is not available in compiled code (keep structure in parameters)"
+    return msg[:300] + where
+
+
+def _check_blocks(mod, plan: LoopPlan, params: dict[str, BlockParamsData], init, layout: Layout) -> None:
+    """Compile each block function alone with the loop's argument types; name the first failure."""
+    XS, XA, SS, SA = init
+    value = {}
+    for sl in layout.states:
+        value[sl.var] = XA[sl.index][0] if sl.array else float(XS[0, sl.index])
+    zeros = {i: (np.zeros(shape) if shape else 0.0) for i, shape in enumerate(plan.signal_shape)}
+    for i, n in enumerate(plan.names):
+        b = plan.blocks[n]
+        me = (None,) if _self_arg(b) else ()
+        x = tuple(value[f"x{j}"] for j in plan.cont[n]) + tuple(value[f"d{j}"] for j in plan.disc[n])
+        u = tuple(zeros[s] for s in plan.inputs_of(n))
+        p = params[n].first(getattr(mod, f"T{i}"))
+        w = (tuple(0.0 for _ in b.noise),) if b.noise else ()
+        for kind, what, extra in (("F", "output", w), ("D", "derivatives", ()), ("U", "update", w)):
+            fn = getattr(mod, f"{kind}{i}", None)
+            if fn is None:
+                continue
+            try:
+                fn(*me, 0.0, x, u, p, *extra)
+            except Exception as e:  # numba's typing and lowering errors
+                raise NotCompilable(n, b.type_name, f"its {what} cannot be compiled: {_reason(e)}") from None
+
+
+_SKIP_MODULES = ("numpy", "math", "numba", "runner.ops", "builtins", "cmath")
+
+
+def _helpers(fn, seen: set) -> None:
+    """Let compiled code call the plain functions ``fn`` calls (``register_jitable``), recursively.
+
+    A block's step functions may call module-level helpers (``suspension_accelerations``,
+    ``fal``): those are compiled from the same source, never copied.
+    """
+    import types as _types
+
+    from numba.extending import register_jitable
+
+    code = getattr(fn, "__code__", None)
+    if code is None or fn in seen:
+        return
+    seen.add(fn)
+    glb = fn.__globals__
+    names = set()
+    stack = [code]
+    while stack:
+        c = stack.pop()
+        names.update(c.co_names)
+        stack.extend(k for k in c.co_consts if isinstance(k, _types.CodeType))
+    for name in names:
+        obj = glb.get(name)
+        cands = []
+        if isinstance(obj, _types.FunctionType):
+            cands = [obj]
+        elif isinstance(obj, _types.ModuleType) and not obj.__name__.startswith(_SKIP_MODULES):
+            cands = [getattr(obj, a) for a in names if isinstance(getattr(obj, a, None), _types.FunctionType)]
+        for f in cands:
+            if f.__module__.startswith(_SKIP_MODULES) or f in seen:
+                continue
+            register_jitable(f)
+            _helpers(f, seen)
+
+
+def _register_helpers(plan: LoopPlan) -> None:
+    seen: set = set()
+    for b in plan.blocks.values():
+        for what in ("output", "derivatives", "update"):
+            _helpers(getattr(type(b), what), seen)
+
+
+def _self_arg(b) -> bool:
+    return not isinstance(inspect.getattr_static(type(b), "output"), staticmethod)
+
+
+def compile_numba(system, *, log: list[str] | None = None) -> NumbaCompiled:
+    """Compile ``system``'s loop with numba (raises :class:`NotCompilable` naming the block)."""
+    plan = plan_loop(system, log)
+    h = system.sim.dt
+    params: dict[str, BlockParamsData] = {}
+    for n in plan.names:
+        b = plan.blocks[n]
+        params[n] = block_params_data(n, b, [b.prepare(pv, h) for pv in system.block_params[n]])
+    layout, init, labels = _layout(plan, system, params)
+    source = emit_module(plan, layout, "@KEY@")
+    key = _key(source, plan)
+    source = source.replace("@KEY@", key)
+    t0 = time.perf_counter()
+    mod, path = _import(source, system.name, key)
+    marker = path.with_suffix(".ok")
+    hit = marker.exists()
+    _register_helpers(plan)
+    if not hit:
+        _check_blocks(mod, plan, params, init, layout)
+    comp = NumbaCompiled(system=system, plan=plan, source=source, path=path, chunk_fn=mod.chunk,
+                         layout=layout, params=[params[n] for n in plan.names], init=init,
+                         noise_blocks=_noise_blocks(system, plan), B=system.batch, state_labels=labels)
+    _call(comp, 0, 0, *_fresh(comp), np.zeros((plan.n_noise, 1, comp.B)), _buffers(comp))
+    comp.compile_time = time.perf_counter() - t0
+    comp.cache_hit = hit
+    if not hit:
+        marker.write_text("compiled\n")
+    return comp
+
+
+# -- running ------------------------------------------------------------------------------------
+
+
+def _fresh(comp: NumbaCompiled):
+    XS, XA, SS, SA = comp.init
+    return XS.copy(), tuple(a.copy() for a in XA), SS.copy(), tuple(a.copy() for a in SA)
+
+
+def _buffers(comp: NumbaCompiled) -> list[np.ndarray]:
+    T = comp.N // comp.L + 1
+    return [np.full((T, comp.B) + r.shape, np.nan) for r in comp.records]
+
+
+def _call(comp: NumbaCompiled, k0: int, k1: int, XS, XA, SS, SA, NZ, R) -> None:
+    PA = tuple(p.array for p in comp.params)
+    PS = tuple(p.static for p in comp.params)
+    comp.chunk_fn(k0, k1, comp.N, XS, XA, SS, SA, NZ, tuple(R), PA, PS)
+
+
+def _draw(comp: NumbaCompiled, gens, n_steps: int) -> np.ndarray:
+    """Standard normals (channel, step, scenario), drawn as the Python engine draws them."""
+    NZ = np.empty((comp.plan.n_noise, n_steps, comp.B))
+    c = 0
+    for (_n, nch, _groups), block_gens in zip(comp.noise_blocks, gens):
+        for rng, cols in block_gens:
+            z = rng.standard_normal((n_steps, nch))
+            for j in range(nch):
+                NZ[c + j][:, cols] = z[:, j, None]
+        c += nch
+    return NZ
+
+
+def _first_bad(comp: NumbaCompiled, R, XS, XA, lo: int, hi: int):
+    """(row, name, block, port, variant) of the first non-finite record in [lo, hi), else a state."""
+    best = None
+    for r, arr in zip(comp.records, R):
+        seg = arr[lo:hi].reshape(hi - lo, -1) if hi > lo else arr[:0]
+        if seg.size == 0:
+            continue
+        ok = np.isfinite(seg).all(axis=1)
+        if not ok.all():
+            row = lo + int(np.argmin(ok))
+            if best is None or row < best[0]:
+                col = int(np.argmin(np.isfinite(arr[row].reshape(comp.B, -1)).all(axis=1)))
+                best = (row, r.name, r.block, r.port, col)
+    if best is not None:
+        return best
+    for sl, label in zip(comp.layout.states, comp.state_labels):
+        v = XA[sl.index] if sl.array else XS[:, sl.index]
+        if not np.all(np.isfinite(v)):
+            blk, st = label.rsplit(".", 1)
+            return (-1, label, blk, st, 0)
+    return None
+
+
+def run_numba(comp: NumbaCompiled, *, recorder=None, progress: Callable[[int, int], None] | None = None,
+              chunk_seconds: float = 0.5) -> Results:
+    """Run a compiled system; never raises on divergence or Ctrl-C (see ``Results.status``)."""
+    system, N, L = comp.system, comp.N, comp.L
+    T = N // L + 1
+    XS, XA, SS, SA = _fresh(comp)
+    R = _buffers(comp)
+    gens = [[(np.random.Generator(np.random.PCG64(ss)), cols) for ss, cols in groups]
+            for _n, _c, groups in comp.noise_blocks]
+    if recorder is not None:
+        recorder.begin(comp, [a[:, 0] for a in R] if comp.scalar else R)
+    status, message, stop = "ok", "", (None, None, None)
+    rows_kept, k, rows_sent, steps = T, 0, 0, 64
+    t_wall = time.perf_counter()
+    try:
+        while k <= N:
+            k1 = min(N + 1, k + steps)
+            t0 = time.perf_counter()
+            _call(comp, k, k1, XS, XA, SS, SA, _draw(comp, gens, k1 - k), R)
+            spent = time.perf_counter() - t0
+            steps = int(min(max(64, steps * chunk_seconds / max(spent, 1e-6)), 4 * steps + 64,
+                            max(64, 2e7 // max(1, comp.plan.n_noise * comp.B))))
+            hi = min(T, (min(k1, N) - 1) // L + 1) if k1 <= N else T
+            bad = _first_bad(comp, R, XS, XA, k // L if k else 0, hi)
+            if bad is not None:
+                rows_kept, status, message, stop = _diverged(comp, bad, k1)
+                k = min(k1, N)
+                break
+            if recorder is not None:
+                recorder.write(rows_sent, hi)
+                rows_sent = hi
+            k = k1
+            if progress is not None:
+                progress(min(k, N), N)
+    except KeyboardInterrupt:
+        status = "interrupted"
+        rows_kept = min(T, (k - 1) // L + 1) if k else 0
+        stop = (min(k, N) * system.sim.dt, None, None)
+        message = f"interrupted at t = {stop[0]:.6g} s (step {min(k, N)})"
+    wall = time.perf_counter() - t_wall
+    steps_idx = np.arange(rows_kept) * L
+    res = Results(name=system.name, t=steps_idx * system.sim.dt,
+                  signals={r.name: a[:rows_kept] for r, a in zip(comp.records, R)},
+                  variants=system.variants, seeds=system.variant_seeds, dt=system.sim.dt, steps=steps_idx,
+                  status=status, message=message, stop_time=stop[0], stop_block=stop[1], stop_port=stop[2],
+                  wall_time=wall, n_steps=N if status == "ok" else min(k, N),
+                  aliases=dict(system.aliases), meta={"backend": "numba", "compile_time": comp.compile_time,
+                                                      "cache_hit": comp.cache_hit})
+    if recorder is not None:
+        recorder.end(res, rows_sent)
+    return res
+
+
+def _diverged(comp: NumbaCompiled, bad, k1: int):
+    row, name, blk, port, variant = bad
+    dt, L = comp.system.sim.dt, comp.L
+    var = f" (variant {variant})" if comp.B > 1 else ""
+    if row == -1:  # only a state went bad, between records
+        t = min(k1, comp.N) * dt
+        return ((min(k1, comp.N) - 1) // L + 1, "diverged",
+                f"diverged by t = {t:.6g} s: state {name} of block {blk} became non-finite{var}", (t, blk, port))
+    t = row * L * dt
+    return (row, "diverged", f"diverged at t = {t:.6g} s: {name} became non-finite in block {blk}{var}; "
+            "results kept up to the last finite sample", (t, blk, port))

@@ -1,0 +1,112 @@
+"""numba implementations of :mod:`runner.ops`, so block code calling ``ops.sqrt(x)`` compiles.
+
+Importing this module registers one ``numba.extending.overload`` per function of ``runner.ops``.
+In compiled code every signal is a float of one scenario, so each overload follows the float
+branch of its ``runner.ops`` twin (NaN for ``sqrt`` of a negative number, ``sign(0) == 0``, the
+same comparisons for ``clip``, ``minimum``, ``maximum``); array arguments (a block's matrix
+state) take the numpy function. The two must agree bit for bit on floats:
+``tests/test_numba_backend.py`` checks them against each other.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import types
+from numba.extending import overload
+
+from runner import ops
+
+__all__: list[str] = []
+
+
+def _scalar(*args) -> bool:
+    return all(isinstance(a, (types.Float, types.Integer, types.Boolean)) for a in args)
+
+
+@overload(ops.sqrt)
+def _sqrt(x):
+    if _scalar(x):
+        return lambda x: math.sqrt(x) if x >= 0.0 else math.nan
+    return lambda x: np.sqrt(x)
+
+
+@overload(ops.abs)
+def _abs(x):
+    if _scalar(x):
+        return lambda x: math.fabs(x)
+    return lambda x: np.abs(x)
+
+
+@overload(ops.sign)
+def _sign(x):
+    if _scalar(x):
+        return lambda x: 1.0 if x > 0.0 else (-1.0 if x < 0.0 else (0.0 if x == 0.0 else math.nan))
+    return lambda x: np.sign(x)
+
+
+@overload(ops.clip)
+def _clip(x, lo, hi):
+    if _scalar(x, lo, hi):
+        return lambda x, lo, hi: lo if x < lo else (hi if x > hi else x)
+    return lambda x, lo, hi: np.minimum(np.maximum(x, lo), hi)
+
+
+@overload(ops.minimum)
+def _minimum(a, b):
+    if _scalar(a, b):
+        return lambda a, b: a if a < b else b
+    return lambda a, b: np.minimum(a, b)
+
+
+@overload(ops.maximum)
+def _maximum(a, b):
+    if _scalar(a, b):
+        return lambda a, b: a if a > b else b
+    return lambda a, b: np.maximum(a, b)
+
+
+@overload(ops.where)
+def _where(cond, a, b):
+    if _scalar(cond, a, b):
+        return lambda cond, a, b: a if cond else b
+    return lambda cond, a, b: np.where(cond, a, b)
+
+
+@overload(ops.sin)
+def _sin(x):
+    return (lambda x: math.sin(x)) if _scalar(x) else (lambda x: np.sin(x))
+
+
+@overload(ops.cos)
+def _cos(x):
+    return (lambda x: math.cos(x)) if _scalar(x) else (lambda x: np.cos(x))
+
+
+@overload(ops.exp)
+def _exp(x):
+    return (lambda x: math.exp(x)) if _scalar(x) else (lambda x: np.exp(x))
+
+
+@overload(ops.tanh)
+def _tanh(x):
+    return (lambda x: math.tanh(x)) if _scalar(x) else (lambda x: np.tanh(x))
+
+
+@overload(ops.power)
+def _power(x, a):
+    if _scalar(x, a):
+        def impl(x, a):
+            if x < 0.0 and np.floor(a) != a:
+                return math.nan
+            return x**a
+        return impl
+    return lambda x, a: np.power(x, a)
+
+
+@overload(ops.isfinite)
+def _isfinite(x):
+    if _scalar(x):
+        return lambda x: math.isfinite(x)
+    return lambda x: np.all(np.isfinite(x))
