@@ -11,10 +11,9 @@ from __future__ import annotations
 
 from functools import lru_cache
 from types import SimpleNamespace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
-from scipy import signal
 
 from runner import ops
 from runner.block import Block, BlockParams, Port, Signals, param, register
@@ -33,35 +32,18 @@ __all__ = [
 def butterworth_realisation(order: int) -> tuple[tuple, tuple[float, ...], tuple[float, ...]]:
     """Controllable canonical realisation of the order-``order`` Butterworth low-pass at 1 rad/s.
 
-    Returns ``(rows, b, c)`` with the sparse rows of A (``(j, a_ij)`` pairs of the non-zero
-    entries), B and C as plain floats: x' = A x + B u, y = C x, H(0) = 1. With ``s / wc`` for
-    ``s`` the filter at cut-off ``wc`` is x' = wc (A x + B u), y = C x: every state then has the
-    scale of the output whatever ``wc`` is.
+    Returns ``(A, b, c)`` as tuples of plain floats (``A`` a tuple of rows): x' = A x + b u,
+    y = c x, H(0) = 1. With ``s / wc`` for ``s`` the filter at cut-off ``wc`` is
+    x' = wc (A x + b u), y = c x: every state then has the scale of the output whatever ``wc`` is.
     """
+    from scipy import signal  # here, not at import: scipy.signal takes 0.6 s to import
+
     num, den = signal.butter(order, 1.0, btype="low", analog=True)
     A, B, C, D = signal.tf2ss(num, den)
     if np.any(np.abs(D) > 1e-12):  # pragma: no cover - an analog Butterworth is strictly proper
         raise ValueError("Butterworth realisation with a direct term")
-    rows = tuple(tuple((j, float(a)) for j, a in enumerate(row) if a != 0.0) for row in A)
+    rows = tuple(tuple(float(a) for a in row) for row in A)
     return rows, tuple(float(v) for v in B[:, 0]), tuple(float(v) for v in C[0])
-
-
-def _lti_derivatives(x, u, wc, rows, b):
-    out = []
-    for row, bi in zip(rows, b):
-        acc = bi * u
-        for j, a in row:
-            acc = acc + a * x[j]
-        out.append(wc * acc)
-    return tuple(out)
-
-
-def _lti_output(x, c):
-    acc = 0.0
-    for ci, xi in zip(c, x):
-        if ci != 0.0:
-            acc = acc + ci * xi
-    return acc
 
 
 @register("tradeoff_output")
@@ -180,13 +162,16 @@ class Butterworth(Block):
 
     def configure(self, params: BlockParams) -> None:
         self.states = tuple(f"x{i + 1}" for i in range(params.order))
-        self._rows, self._b, self._c = butterworth_realisation(params.order)
+
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
+        A, b, c = butterworth_realisation(params.order)
+        return {"wc": params.wc, "A": A, "b": b, "c": c}
 
     def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        return _lti_derivatives(x, u[0], p.wc, self._rows, self._b)
+        return ops.linear_map(p.A, x, p.b, u[0], p.wc)  # wc (A x + b u)
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        return (_lti_output(x, self._c),)
+        return (ops.dot(p.c, x),)
 
 
 @register("mit_rule")
@@ -227,14 +212,11 @@ class MITRule(Block):
     outputs = (Port("alpha_dot", unit="1/s"),)
     feedthrough = None
 
-    def configure(self, params: BlockParams) -> None:
-        self._form = params.form
-
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         prod = u[0] * u[1]
-        if self._form == "abs":
+        if p.form == "abs":  # form is structural: one value per compiled batch
             return (p.rho * ops.sqrt(ops.abs(prod)),)
-        if self._form == "signed":
+        if p.form == "signed":
             return (p.rho * prod,)
         return (p.rho * ops.sqrt(ops.maximum(prod, 0.0)),)
 
@@ -292,18 +274,18 @@ class Envelope(Block):
     feedthrough = {}
 
     def configure(self, params: BlockParams) -> None:
-        self._integrate = params.form == "integrate"
-        if self._integrate:
-            self.states = ("x1",)
-            self._rows, self._b, self._c = ((),), (1.0,), (1.0,)  # x' = u, y = x
+        n = 1 if params.form == "integrate" else params.order
+        self.states = tuple(f"x{i + 1}" for i in range(n))
+
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
+        if params.form == "integrate":  # x' = u, y = x
+            A, b, c, k = ((0.0,),), (1.0,), (1.0,), 1.0
         else:
-            self.states = tuple(f"x{i + 1}" for i in range(params.order))
-            self._rows, self._b, self._c = butterworth_realisation(params.order)
+            (A, b, c), k = butterworth_realisation(params.order), params.wc
+        return {"A": A, "b": b, "c": c, "k": k, "threshold": params.threshold}
 
     def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        if self._integrate:
-            return (u[0],)
-        return _lti_derivatives(x, u[0], p.wc, self._rows, self._b)
+        return ops.linear_map(p.A, x, p.b, u[0], p.k)  # k (A x + b u)
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        return (_lti_output(x, self._c) - p.threshold,)
+        return (ops.dot(p.c, x) - p.threshold,)

@@ -48,12 +48,6 @@ def fal(e, a, delta, slope):
     ``slope`` is :func:`fal_slope` ``(delta, a)`` (precomputed once per run) so that the two
     pieces meet at ``|e| = delta``. Passing another slope gives the paper's discontinuous form.
     """
-    if type(e) is float and type(a) is float and type(delta) is float:  # the scalar fast path
-        ae = e if e >= 0.0 else -e
-        if ae <= delta:
-            return e * slope
-        r = ae**a
-        return r if e > 0.0 else -r
     ae = ops.abs(e)
     return ops.where(ae <= delta, e * slope, ops.power(ae, a) * ops.sign(e))
 
@@ -238,12 +232,10 @@ class ExtendedStateObserver(Block):
     feedthrough = {"z3_dot": ("y",)}
     state_outputs = {"z1": "z1", "z2": "z2", "z3": "z3"}
 
-    def configure(self, params: BlockParams) -> None:
-        self._linear = params.form == "linear"
-
     def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         w = params.w
-        if self._linear:
+        linear = params.form == "linear"  # structural: one compiled batch per form
+        if linear:
             g = (3.0 * w, 3.0 * w**2, w**3)
         else:
             g = (30.0 * w, 15.0 * w**2, 85.0 * w**3)
@@ -258,18 +250,14 @@ class ExtendedStateObserver(Block):
             "s": -1.0 if params.sign == "han" else 1.0,
             "k2": fal_slope(params.delta, 0.5),
             "k3": fal_slope(params.delta, 0.25),
+            "linear": linear,
         }
-
-    def _laws(self, e: Any, p: SimpleNamespace) -> tuple:
-        if self._linear:
-            return e, e
-        return fal(e, 0.5, p.delta, p.k2), fal(e, 0.25, p.delta, p.k3)
 
     def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         z1, z2, z3 = x
         y, uc = u
         e = z1 - y
-        g2, g3 = self._laws(e, p)
+        g2, g3 = eso_laws(e, p)
         return (
             z2 + p.s * p.beta1 * e,  # z1' = z2 - beta1 e
             z3 + p.s * p.beta2 * g2 + p.b0 * uc,  # z2' = z3 - beta2 fal(e, 1/2, delta) + b0 u
@@ -278,8 +266,15 @@ class ExtendedStateObserver(Block):
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         z1, z2, z3 = x
-        _, g3 = self._laws(z1 - u[0], p)
+        _, g3 = eso_laws(z1 - u[0], p)
         return (z1, z2, z3, p.s * p.beta3 * g3)
+
+
+def eso_laws(e, p: SimpleNamespace) -> tuple:
+    """The error laws in z2' and z3': fal(e, 1/2, delta), fal(e, 1/4, delta), or e, e (linear)."""
+    if p.linear:
+        return e, e
+    return fal(e, 0.5, p.delta, p.k2), fal(e, 0.25, p.delta, p.k3)
 
 
 @register("nlsef")

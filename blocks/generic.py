@@ -10,7 +10,6 @@ from typing import Any
 
 import numpy as np
 from pydantic import field_validator, model_validator
-from scipy import signal as _sig
 
 from runner import ops
 from runner.block import Block, BlockParams, Port, Signals, param, register
@@ -44,10 +43,7 @@ class Step(Block):
     outputs = _Y
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        on = t >= p.t0
-        if type(on) is bool:  # t0 equal across the batch (or one scenario)
-            return (p.after if on else p.before,)
-        return (np.where(on, p.after, p.before),)  # t0 swept: one switching time per variant
+        return (ops.where(t >= p.t0, p.after, p.before),)  # t0 swept: one time per variant
 
 
 @register("sine")
@@ -197,7 +193,7 @@ class Mux(Block):
         self.outputs = (Port("y", width=params.n),)
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        return (np.stack(np.broadcast_arrays(*u), axis=-1),)
+        return (ops.stack(u),)
 
 
 @register("demux")
@@ -213,11 +209,11 @@ class Demux(Block):
         self.inputs = (Port("u", width=params.n),)
         self.outputs = tuple(Port(f"y{i + 1}") for i in range(params.n))
 
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
+        return {"index": tuple(range(params.n))}
+
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        v = u[0]
-        if v.ndim == 1:  # scalar fast path: plain floats out
-            return tuple(float(e) for e in v)
-        return tuple(v[..., i] for i in range(v.shape[-1]))
+        return ops.unstack(u[0], p.index)  # plain floats on the scalar path
 
 
 def _matrix(v: Any, name: str) -> np.ndarray:
@@ -251,41 +247,30 @@ class _Linear(Block):
     def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         A, B, C, D = self._abcd(params)
         x0 = getattr(params, "x0", None)
+        n, m, q = A.shape[0], B.shape[1], C.shape[0]
         return {
-            "A": A.tolist(),
-            "B": B.tolist(),
-            "C": C.tolist(),
-            "D": D.tolist(),
-            "m": B.shape[1],
-            "q": C.shape[0],
-            "x0": None if x0 is None else [float(v) for v in x0],
+            "AB": tuple(tuple(float(v) for v in row) for row in np.hstack([A, B])),  # rows of [A B]
+            "CD": tuple(tuple(float(v) for v in row) for row in np.hstack([C, D])),  # rows of [C D]
+            "zeros_n": (0.0,) * n,
+            "zeros_q": (0.0,) * q,
+            "u_index": tuple(range(m)),
+            "x0": None if x0 is None else tuple(float(v) for v in x0),
         }
 
-    @staticmethod
-    def _inputs(u, p):
-        return [u[0]] if p.m == 1 else [u[0][..., j] for j in range(p.m)]
-
-    @staticmethod
-    def _row(coef_x, x, coef_u, us, like):
-        acc = 0.0 * like
-        for c, xi in zip(coef_x, x):
-            if c != 0.0:
-                acc = acc + c * xi
-        for d, ui in zip(coef_u, us):
-            if d != 0.0:
-                acc = acc + d * ui
-        return acc
-
     def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        us = self._inputs(u, p)
-        return tuple(self._row(row, x, b, us, us[0]) for row, b in zip(p.A, p.B))
+        xu = x + ops.unstack(u[0], p.u_index)
+        return ops.linear_map(p.AB, xu, p.zeros_n, 0.0, 1.0)  # A x + B u, row by row
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        us = self._inputs(u, p)
-        ys = [self._row(c, x, d, us, us[0]) for c, d in zip(p.C, p.D)]
-        if p.q == 1:
-            return (ys[0],)
-        return (np.stack(np.broadcast_arrays(*ys), axis=-1), *ys)
+        xu = x + ops.unstack(u[0], p.u_index)
+        return linear_outputs(ops.linear_map(p.CD, xu, p.zeros_q, 0.0, 1.0))  # C x + D u
+
+
+def linear_outputs(ys: tuple) -> tuple:
+    """The outputs of a linear block from its rows ``ys``: ``(y,)``, or ``(y, y1, ..., yp)`` when p > 1."""
+    if len(ys) == 1:
+        return (ys[0],)
+    return (ops.stack(ys),) + ys
 
 
 @register("state_space")
@@ -369,7 +354,9 @@ class TransferFunction(_Linear):
                 np.zeros((1, 0)),
                 np.array([[num[0] / den[0] if num.size else 0.0]]),
             )
-        A, B, C, D = _sig.tf2ss(num if num.size else [0.0], den)
+        from scipy import signal  # here, not at import: scipy.signal takes 0.6 s to import
+
+        A, B, C, D = signal.tf2ss(num if num.size else [0.0], den)
         return A, B, C, D
 
 

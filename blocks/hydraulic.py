@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from types import SimpleNamespace
 from typing import Any
 
@@ -13,7 +12,9 @@ from .quarter_car import (
     MECH_OUTPUTS,
     QuarterCarParams,
     car_ports,
+    road_inputs,
     suspension_accelerations,
+    tyre_force,
 )
 
 __all__ = [
@@ -35,9 +36,6 @@ def valve_root(Ps, dP, x_sp):
 
     Well defined for every sign (no NaN): beyond the supply pressure the flow reverses.
     """
-    if type(x_sp) is float and type(dP) is float and type(Ps) is float:  # scalar fast path
-        r = Ps - dP if x_sp > 0.0 else (Ps + dP if x_sp < 0.0 else Ps)
-        return math.sqrt(r) if r >= 0.0 else -math.sqrt(-r)
     r = Ps - ops.sign(x_sp) * dP
     return ops.sign(r) * ops.sqrt(ops.abs(r))
 
@@ -143,7 +141,6 @@ class HydraulicQuarterCar(Block):
 
     def configure(self, params: BlockParams) -> None:
         self.inputs = car_ports(params, (Port("u", unit="V", description="valve voltage"),))
-        self._has_zr_dot = params.zr_dot_input
         road = ("zr", "zr_dot") if params.zr_dot_input else ("zr",)
         self.feedthrough = {"zus_ddot": road, "tire_force": road}
 
@@ -151,11 +148,8 @@ class HydraulicQuarterCar(Block):
         keys = ("ms", "mus", "Ks", "Cs", "Kus", "Cus") + VALVE_KEYS
         return {k: float(getattr(params, k)) for k in keys}
 
-    def _road(self, u: Signals) -> tuple:
-        return u[0], (u[2] if self._has_zr_dot else None)
-
     def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        zr, zr_dot = self._road(u)
+        zr, zr_dot = road_inputs(u)
         zs_dot, zus_dot, dP, x_sp = x[1], x[3], x[4], x[5]
         zs_ddot, zus_ddot = suspension_accelerations(x, zr, zr_dot, p.Ap * dP, p)
         v = valve_root(p.Ps, dP, x_sp)
@@ -164,13 +158,11 @@ class HydraulicQuarterCar(Block):
         return (zs_dot, zs_ddot, zus_dot, zus_ddot, dP_dot, x_sp_dot)
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        zr, zr_dot = self._road(u)
+        zr, zr_dot = road_inputs(u)
         zs, zs_dot, zus, zus_dot, dP, x_sp = x
         force = p.Ap * dP
         zs_ddot, zus_ddot = suspension_accelerations(x, zr, zr_dot, force, p)
-        tire = p.Kus * (zus - zr)
-        if zr_dot is not None:
-            tire = tire + p.Cus * (zus_dot - zr_dot)
+        tire = tyre_force(x, zr, zr_dot, p)
         return (
             zs,
             zs_dot,
@@ -282,32 +274,30 @@ class HydraulicForceLoop(Block):
         p["ff"] = 1.0 if params.feedforward else 0.0
         p["lead"] = params.tau / params.tau_c
         p["u_max"] = float(params.u_max) if params.u_max is not None else 0.0
+        p["saturate"] = params.u_max is not None  # structural: u_max None or a value
         del p["feedforward"]
         return p
 
     def configure(self, params: BlockParams) -> None:
-        self._saturate = params.u_max is not None
         reads = ("F_ref", "dP", "zs_dot", "zus_dot") if params.feedforward else ("F_ref", "dP")
         self.feedthrough = {"u": reads, "error": ("F_ref", "dP")}
 
-    def _r(self, u: Signals, p: SimpleNamespace) -> tuple:
-        F_ref, dP, zs_dot, zus_dot = u
-        e = F_ref - p.Ap * dP
-        N = p.alpha_h * p.Ap * (zs_dot - zus_dot) + p.beta_h * dP  # load flow x gamma_h v
-        if type(N) is float and type(dP) is float and type(p.Ps) is float and type(p.v_floor) is float:
-            r = p.Ps - dP if N > 0.0 else (p.Ps + dP if N < 0.0 else p.Ps)
-            v = math.sqrt(max(r if r >= 0.0 else -r, p.v_floor * p.Ps))
-            return p.Kf * e + p.ff * N / (p.gamma_h * p.Kv * v), e
-        v = ops.sqrt(ops.maximum(ops.abs(p.Ps - ops.sign(N) * dP), p.v_floor * p.Ps))
-        return p.Kf * e + p.ff * N / (p.gamma_h * p.Kv * v), e
-
     def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        r, _ = self._r(u, p)
+        r, _ = force_command(u, p)
         return ((r - x[0]) / p.tau_c,)
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        r, e = self._r(u, p)
+        r, e = force_command(u, p)
         v = p.lead * r + (1.0 - p.lead) * x[0]  # (tau s + 1) / (tau_c s + 1) r
-        if self._saturate:
+        if p.saturate:
             v = ops.clip(v, -p.u_max, p.u_max)
         return (v, e)
+
+
+def force_command(u: Signals, p: SimpleNamespace) -> tuple:
+    """(r, e) of the force loop: the command before the lead filter and the force error."""
+    F_ref, dP, zs_dot, zus_dot = u
+    e = F_ref - p.Ap * dP
+    N = p.alpha_h * p.Ap * (zs_dot - zus_dot) + p.beta_h * dP  # load flow x gamma_h v
+    v = ops.sqrt(ops.maximum(ops.abs(p.Ps - ops.sign(N) * dP), p.v_floor * p.Ps))
+    return p.Kf * e + p.ff * N / (p.gamma_h * p.Kv * v), e

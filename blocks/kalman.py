@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from runner import ops
 from runner.block import Block, BlockParams, Port, Signals, param, register
 
 __all__ = ["KalmanFilter", "kalman_gain", "model_matrices"]
@@ -45,7 +46,7 @@ def kalman_gain(P, H, R):
 
 
 def _scalar(v):
-    return float(v) if np.ndim(v) == 0 else v
+    return float(v) if np.asarray(v).ndim == 0 else v  # a plain float on the scalar path
 
 
 @register("kalman_filter")
@@ -172,7 +173,7 @@ class KalmanFilter(Block):
         S = H @ PHt + R
         s00, s01, s10, s11 = S[..., 0, 0], S[..., 0, 1], S[..., 1, 0], S[..., 1, 1]
         det = s00 * s11 - s01 * s10
-        Sinv = np.stack([np.stack([s11, -s01], -1), np.stack([-s10, s00], -1)], -2) / det[..., None, None]
+        Sinv = np.stack((ops.stack((s11, -s01)), ops.stack((-s10, s00))), -2) / _col(_col(det))
         K = PHt @ Sinv
         innov_d = m3 - (xh[..., 0] - xh[..., 2])  # measured deflection minus predicted
         innov_p = -xh[..., 2]  # pseudo-measurement zus = 0
@@ -187,4 +188,4 @@ class KalmanFilter(Block):
 
 def _col(v):
     """A scalar signal (float or (B,)) as a trailing-axis column, to scale rows of shape (..., 4)."""
-    return np.asarray(v, dtype=float)[..., None]
+    return np.asarray(v, dtype=np.float64)[..., None]

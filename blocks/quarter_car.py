@@ -9,7 +9,8 @@ from pydantic import model_validator
 
 from runner.block import Block, BlockParams, Port, Signals, param, register
 
-__all__ = ["QuarterCarParams", "QuarterCar", "suspension_accelerations", "car_ports"]
+__all__ = ["QuarterCarParams", "QuarterCar", "suspension_accelerations", "tyre_force", "road_inputs",
+           "car_ports"]
 
 
 class QuarterCarParams(BlockParams):
@@ -41,12 +42,26 @@ def suspension_accelerations(x, zr, zr_dot, f, p):
     """
     zs, zs_dot, zus, zus_dot = x[0], x[1], x[2], x[3]
     f_s = p.Ks * (zs - zus) + p.Cs * (zs_dot - zus_dot)  # suspension force on the wheel (+ up)
-    f_t = p.Kus * (zus - zr)  # tyre spring
-    if zr_dot is not None:  # tyre damping, only wired when asked for (Cus > 0 needs it)
-        f_t = f_t + p.Cus * (zus_dot - zr_dot)
+    f_t = tyre_force(x, zr, zr_dot, p)
     zs_ddot = (-f_s + f) / p.ms  # QCM, section 1, first equation
     zus_ddot = (f_s - f_t - f) / p.mus  # QCM, section 1, second equation
     return zs_ddot, zus_ddot
+
+
+def tyre_force(x, zr, zr_dot, p):
+    """Kus (zus - zr) + Cus (zus_dot - zr_dot); ``zr_dot`` None: the spring alone (Cus = 0)."""
+    f_t = p.Kus * (x[2] - zr)  # tyre spring
+    if zr_dot is not None:  # tyre damping, only wired when asked for (Cus > 0 needs it)
+        f_t = f_t + p.Cus * (x[3] - zr_dot)
+    return f_t
+
+
+def road_inputs(u):
+    """(zr, zr_dot) of a car's inputs (zr, actuator, [zr_dot]); zr_dot None when not wired.
+
+    The input count is the structure: ``len(u)`` is fixed at build (compiled code prunes on it).
+    """
+    return u[0], (u[2] if len(u) > 2 else None)
 
 
 def car_ports(params, extra_inputs_after=()):
@@ -122,26 +137,20 @@ class QuarterCar(Block):
 
     def configure(self, params: BlockParams) -> None:
         self.inputs = car_ports(params, (Port("u", unit="N", description="actuator force"),))
-        self._has_zr_dot = params.zr_dot_input
         road = ("zr", "zr_dot") if params.zr_dot_input else ("zr",)
         self.feedthrough = {"zs_ddot": ("u",), "zus_ddot": road + ("u",), "tire_force": road}
 
     def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         return {k: float(getattr(params, k)) for k in ("ms", "mus", "Ks", "Cs", "Kus", "Cus")}
 
-    def _road(self, u: Signals) -> tuple:
-        return u[0], (u[2] if self._has_zr_dot else None)
-
     def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        zr, zr_dot = self._road(u)
+        zr, zr_dot = road_inputs(u)
         zs_ddot, zus_ddot = suspension_accelerations(x, zr, zr_dot, u[1], p)
         return (x[1], zs_ddot, x[3], zus_ddot)
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        zr, zr_dot = self._road(u)
+        zr, zr_dot = road_inputs(u)
         zs, zs_dot, zus, zus_dot = x
         zs_ddot, zus_ddot = suspension_accelerations(x, zr, zr_dot, u[1], p)
-        tire = p.Kus * (zus - zr)
-        if zr_dot is not None:
-            tire = tire + p.Cus * (zus_dot - zr_dot)
+        tire = tyre_force(x, zr, zr_dot, p)
         return (zs, zs_dot, zus, zus_dot, zs_ddot, zus_ddot, zs - zus, zs_dot - zus_dot, tire)

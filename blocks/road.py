@@ -11,7 +11,6 @@ from typing import Any, Literal
 
 from pydantic import field_validator, model_validator
 
-from runner import ops
 from runner.block import EVERY_STEP, Block, BlockParams, Port, Signals, param, register
 
 __all__ = ["ISO8608_CLASSES", "PAPER_GQ", "Iso8608Road", "Bump", "BumpRoad", "iso8608_gq"]
@@ -226,44 +225,24 @@ class BumpRoad(Block):
         Port("zr_dot", unit="m/s", description="road height rate"),
     )
     feedthrough = {}
-    structural = ("bumps",)  # the number of bumps sets the parameter layout
-
-    def configure(self, params: BlockParams) -> None:
-        self.n_bumps = len(params.bumps)
+    # the bumps become one constant tuple per compiled batch; h, length and v enter it
+    structural = ("bumps", "h", "length", "v")
 
     def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
-        p = {"h": params.h, "length": params.length, "v": params.v}
-        for i, b in enumerate(params.bumps):
-            dur = (
-                b.duration
-                if b.duration is not None
-                else (b.length if b.length is not None else params.length) / params.v
-            )
-            p[f"t1_{i}"] = float(b.t1)
-            p[f"t2_{i}"] = float(b.t1) + dur
-            p[f"h_{i}"] = float(b.h if b.h is not None else params.h)
-            p[f"wb_{i}"] = 2.0 * math.pi / dur
-        # the same bumps as one tuple of (t1, t2, h, wb), for the path where they are plain floats
-        p["bumps"] = tuple(
-            (p[f"t1_{i}"], p[f"t2_{i}"], p[f"h_{i}"], p[f"wb_{i}"]) for i in range(self.n_bumps)
-        )
-        return p
+        bumps = []
+        for b in params.bumps:
+            length = b.length if b.length is not None else params.length
+            dur = b.duration if b.duration is not None else length / params.v
+            h = b.h if b.h is not None else params.h
+            bumps.append((float(b.t1), float(b.t1) + dur, float(h), 2.0 * math.pi / dur))
+        return {"bumps": tuple(bumps)}  # (t1, t2, h, wb) per bump
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         zr = 0.0
         zr_dot = 0.0
-        if type(p.bumps) is tuple:  # bumps equal across the batch: only the active ones cost
-            for t1, t2, h, wb in p.bumps:
-                if t1 <= t <= t2:
-                    ph = wb * (t - t1)
-                    zr += 0.5 * h * (1.0 - math.cos(ph))  # paper, section 5.2
-                    zr_dot += 0.5 * h * wb * math.sin(ph)
-            return (zr, zr_dot)
-        for i in range(self.n_bumps):
-            t1, t2 = getattr(p, f"t1_{i}"), getattr(p, f"t2_{i}")
-            h, wb = getattr(p, f"h_{i}"), getattr(p, f"wb_{i}")
-            on = (t >= t1) & (t <= t2)
-            ph = wb * (t - t1)
-            zr = zr + ops.where(on, 0.5 * h * (1.0 - ops.cos(ph)), 0.0)  # paper, section 5.2
-            zr_dot = zr_dot + ops.where(on, 0.5 * h * wb * ops.sin(ph), 0.0)
+        for t1, t2, h, wb in p.bumps:  # only the active bumps cost
+            if t1 <= t <= t2:
+                ph = wb * (t - t1)
+                zr += 0.5 * h * (1.0 - math.cos(ph))  # paper, section 5.2
+                zr_dot += 0.5 * h * wb * math.sin(ph)
         return (zr, zr_dot)

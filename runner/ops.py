@@ -2,6 +2,10 @@
 
 Block code uses these instead of ``np.sqrt`` and friends so that one scenario runs on plain
 floats (no numpy overhead per operation) and a batch runs on arrays, through the same code.
+The same block code also compiles under numba (the ``numba`` backend):
+:mod:`runner.backends.numba_ops` gives every function here a compiled twin that follows the
+float branch, so a block needs no float fast path of its own. ``stack``, ``unstack``, ``dot``
+and ``linear_map`` cover what tuples of signals need (numba has no tuple comprehensions).
 Floats follow numpy's conventions: ``sqrt`` of a negative number is NaN (never an exception or a
 complex number), ``sign(0) == 0``.
 """
@@ -26,6 +30,10 @@ __all__ = [
     "tanh",
     "power",
     "isfinite",
+    "stack",
+    "unstack",
+    "dot",
+    "linear_map",
     "PI",
 ]
 
@@ -117,3 +125,44 @@ def isfinite(x) -> bool:
     if type(x) is float:
         return math.isfinite(x)
     return bool(np.all(np.isfinite(x)))
+
+
+def stack(values: tuple):
+    """Signals ``(u1, ..., uN)`` as one signal of width N (a trailing axis)."""
+    return np.stack(np.broadcast_arrays(*values), axis=-1)
+
+
+def unstack(v, index: tuple) -> tuple:
+    """A signal of width ``len(index)`` as a tuple of scalar signals (``index = tuple(range(N))``).
+
+    Width 1 is the signal itself: ``(v,)``. On the scalar path the entries are plain floats.
+    """
+    if len(index) == 1:
+        return (v,)
+    if v.ndim == 1:
+        return tuple(float(e) for e in v)
+    return tuple(v[..., i] for i in index)
+
+
+def dot(c: tuple, x: tuple):
+    """``sum(c_i x_i)`` over the non-zero ``c_i`` (a constant tuple), in order, from ``0.0``."""
+    acc = 0.0
+    for ci, xi in zip(c, x):
+        if ci != 0.0:
+            acc = acc + ci * xi
+    return acc
+
+
+def linear_map(A: tuple, x: tuple, b: tuple, u, k) -> tuple:
+    """``k (b_i u + sum_j A_ij x_j)`` for each row ``i`` of the constant tuple of rows ``A``.
+
+    Zero entries of ``A`` are skipped (in order), so a sparse realisation costs what it holds.
+    """
+    out = []
+    for row, bi in zip(A, b):
+        acc = bi * u
+        for a, xj in zip(row, x):
+            if a != 0.0:
+                acc = acc + a * xj
+        out.append(k * acc)
+    return tuple(out)

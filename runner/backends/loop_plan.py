@@ -111,21 +111,14 @@ def _later_stage(plan_parts: dict[str, Any], blocks, driver, signal, cont) -> tu
 
 
 def _records(system, signal, log) -> tuple[Record, ...]:
+    """The recorded signals, under their public names (a ``log:`` pattern may match any name)."""
     patterns = log if log is not None else system.log
-    names_of: dict[str, list[str]] = {}  # internal port -> the exposed names that reach it
-    for alias in system.aliases:
-        target, seen = alias, set()
-        while target in system.aliases and target not in seen:
-            seen.add(target)
-            target = system.aliases[target]
-        names_of.setdefault(target, []).append(alias)
     out = []
     for n, b in system.blocks.items():
         for q in b.outputs:
-            full = f"{n}.{q.name}"
-            if patterns is None or any(fnmatch.fnmatchcase(nm, p) for nm in [full, *names_of.get(full, ())]
-                                       for p in patterns):
-                out.append(Record(full, signal[(n, q.name)], q.shape, n, q.name))
+            known_as = system.names_of(f"{n}.{q.name}")
+            if patterns is None or any(fnmatch.fnmatchcase(nm, p) for nm in known_as for p in patterns):
+                out.append(Record(known_as[0], signal[(n, q.name)], q.shape, n, q.name))
     return tuple(out)
 
 

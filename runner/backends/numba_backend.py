@@ -399,11 +399,16 @@ def run_numba(comp: NumbaCompiled, *, recorder=None, progress: Callable[[int, in
                   variants=system.variants, seeds=system.variant_seeds, dt=system.sim.dt, steps=steps_idx,
                   status=status, message=message, stop_time=stop[0], stop_block=stop[1], stop_port=stop[2],
                   wall_time=wall, n_steps=N if status == "ok" else min(k, N),
-                  aliases=dict(system.aliases), meta={"backend": "numba", "compile_time": comp.compile_time,
+                  aliases=_result_aliases(system, comp.records), meta={"backend": "numba", "compile_time": comp.compile_time,
                                                       "cache_hit": comp.cache_hit})
     if recorder is not None:
         recorder.end(res, rows_sent)
     return res
+
+
+def _result_aliases(system, records) -> dict[str, str]:
+    """Every other name of a recorded signal -> the public name it is stored under."""
+    return {other: r.name for r in records for other in system.names_of(f"{r.block}.{r.port}")[1:]}
 
 
 def _diverged(comp: NumbaCompiled, bad, k1: int):

@@ -15,6 +15,7 @@ import math
 import numpy as np
 from numba import types
 from numba.extending import overload
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from runner import ops
 
@@ -110,3 +111,59 @@ def _isfinite(x):
     if _scalar(x):
         return lambda x: math.isfinite(x)
     return lambda x: np.all(np.isfinite(x))
+
+
+@overload(ops.stack)
+def _stack(values):
+    n = len(values)
+    if all(_scalar(v) for v in values):
+        def impl(values):
+            out = np.empty(n)
+            for i in range(n):
+                out[i] = values[i]
+            return out
+        return impl
+    return lambda values: np.stack(values, -1)
+
+
+@overload(ops.unstack)
+def _unstack(v, index):
+    n = len(index)
+    if n == 1:
+        return lambda v, index: (v,)
+    return lambda v, index: to_fixed_tuple(np.ascontiguousarray(v), n)
+
+
+@overload(ops.dot)
+def _dot(c, x):
+    n = len(c)
+
+    def impl(c, x):
+        acc = 0.0
+        for i in range(n):
+            ci = c[i]
+            if ci != 0.0:
+                acc = acc + ci * x[i]
+        return acc
+    return impl
+
+
+@overload(ops.linear_map)
+def _linear_map(A, x, b, u, k):
+    n = len(A)
+    if n == 0:
+        return lambda A, x, b, u, k: ()
+    m = len(A[0]) if isinstance(A[0], types.BaseTuple) else 0
+
+    def impl(A, x, b, u, k):
+        out = np.empty(n)
+        for i in range(n):
+            acc = b[i] * u
+            row = A[i]
+            for j in range(m):
+                a = row[j]
+                if a != 0.0:
+                    acc = acc + a * x[j]
+            out[i] = k * acc
+        return to_fixed_tuple(out, n)
+    return impl
