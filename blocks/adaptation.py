@@ -212,13 +212,17 @@ class MITRule(Block):
     outputs = (Port("alpha_dot", unit="1/s"),)
     feedthrough = None
 
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
+        # form is structural (one value per compiled batch); flags compile faster than strings
+        return {"rho": params.rho, "abs": params.form == "abs", "signed": params.form == "signed"}
+
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         prod = u[0] * u[1]
-        if p.form == "abs":  # form is structural: one value per compiled batch
+        if p.abs:
             return (p.rho * ops.sqrt(ops.abs(prod)),)
-        if p.form == "signed":
+        if p.signed:
             return (p.rho * prod,)
-        return (p.rho * ops.sqrt(ops.maximum(prod, 0.0)),)
+        return (p.rho * ops.sqrt(ops.maximum(prod, 0.0)),)  # clipped
 
 
 @register("envelope")

@@ -179,11 +179,11 @@ class KalmanFilter(Block):
         innov_p = -xh[..., 2]  # pseudo-measurement zus = 0
         xc = xh + K[..., 0] * _col(innov_d) + K[..., 1] * _col(innov_p)
         IKH = p.I4 - K @ H
-        Pc = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)  # Joseph form
+        Pc = IKH @ P @ ops.matrix_transpose(IKH) + K @ R @ ops.matrix_transpose(K)  # Joseph form
         # 2. predict with the accelerations held over the sample
         xn = (xc[..., None, :] @ p.Ft)[..., 0, :] + p.G[..., 0] * _col(m1) + p.G[..., 1] * _col(m2)
         Pn = p.F @ Pc @ p.Ft + p.Q
-        return (xn, 0.5 * (Pn + np.swapaxes(Pn, -1, -2)))
+        return (xn, 0.5 * (Pn + ops.matrix_transpose(Pn)))
 
 
 def _col(v):

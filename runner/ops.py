@@ -34,6 +34,7 @@ __all__ = [
     "unstack",
     "dot",
     "linear_map",
+    "matrix_transpose",
     "PI",
 ]
 
@@ -125,6 +126,11 @@ def isfinite(x) -> bool:
     if type(x) is float:
         return math.isfinite(x)
     return bool(np.all(np.isfinite(x)))
+
+
+def matrix_transpose(a):
+    """``a`` with its last two axes swapped (numpy's ``matrix_transpose``; a batch axis stays first)."""
+    return np.swapaxes(a, -1, -2)
 
 
 def stack(values: tuple):

@@ -207,14 +207,17 @@ def _check_blocks(mod, plan: LoopPlan, params: dict[str, BlockParamsData], init,
         me = (None,) if _self_arg(b) else ()
         x = tuple(value[f"x{j}"] for j in plan.cont[n]) + tuple(value[f"d{j}"] for j in plan.disc[n])
         u = tuple(zeros[s] for s in plan.inputs_of(n))
-        p = params[n].first(getattr(mod, f"T{i}"))
+        p = params[n].first(getattr(mod, f"P{i}_type"))
         w = (tuple(0.0 for _ in b.noise),) if b.noise else ()
         for kind, what, extra in (("F", "output", w), ("D", "derivatives", ()), ("U", "update", w)):
             fn = getattr(mod, f"{kind}{i}", None)
             if fn is None:
                 continue
             try:
+                tb = time.perf_counter()
                 fn(*me, 0.0, x, u, p, *extra)
+                if os.environ.get("BLOCKRUN_DEBUG_COMPILE"):
+                    print(f"  {n} {what}: {time.perf_counter() - tb:.2f} s", file=sys.stderr)
             except Exception as e:  # numba's typing and lowering errors
                 raise NotCompilable(n, b.type_name, f"its {what} cannot be compiled: {_reason(e)}") from None
 
@@ -287,11 +290,14 @@ def compile_numba(system, *, log: list[str] | None = None) -> NumbaCompiled:
     _register_helpers(plan)
     if not hit:
         _check_blocks(mod, plan, params, init, layout)
+    t_checked = time.perf_counter()
     comp = NumbaCompiled(system=system, plan=plan, source=source, path=path, chunk_fn=mod.chunk,
                          layout=layout, params=[params[n] for n in plan.names], init=init,
                          noise_blocks=_noise_blocks(system, plan), B=system.batch, state_labels=labels)
     _call(comp, 0, 0, *_fresh(comp), np.zeros((plan.n_noise, 1, comp.B)), _buffers(comp))
     comp.compile_time = time.perf_counter() - t0
+    if os.environ.get("BLOCKRUN_DEBUG_COMPILE"):
+        print(f"numba: blocks {t_checked - t0:.2f} s, loop {time.perf_counter() - t_checked:.2f} s", file=sys.stderr)
     comp.cache_hit = hit
     if not hit:
         marker.write_text("compiled\n")

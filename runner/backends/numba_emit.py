@@ -18,7 +18,6 @@ wherever the floating-point operations are the same).
 from __future__ import annotations
 
 import inspect
-import os
 from dataclasses import dataclass
 
 from .loop_plan import LoopPlan
@@ -69,17 +68,25 @@ class _Writer:
             if cls not in classes:
                 classes[cls] = f"C{len(classes)}"
                 self.emit(f"from {cls.__module__} import {cls.__qualname__.split('.')[0]} as {classes[cls]}")
-        jit = os.environ.get("BR_JIT", "numba.njit(error_model=\"numpy\")")
+        jit = 'numba.njit(error_model="numpy")'
+        funcs: dict[object, str] = {}  # one dispatcher per function (sensors share theirs)
+        tuples: dict[tuple, str] = {}  # one parameter type per (function set, fields)
         for n in p.names:
             b, i, c = p.blocks[n], self.index[n], classes[type(p.blocks[n])]
             self.emit(f"# {n} ({b.type_name})")
-            self.emit(f"F{i} = {jit}({c}.output)")
-            if b.states:
-                self.emit(f"D{i} = {jit}({c}.derivatives)")
-            if b.discrete_states:
-                self.emit(f"U{i} = {jit}({c}.update)")
-            fields = self.layout.param_fields[n]
-            self.emit(f"T{i} = collections.namedtuple('T{i}', {list(fields)!r})")
+            kinds = [("F", "output")] + [("D", "derivatives")] * bool(b.states) + \
+                    [("U", "update")] * bool(b.discrete_states)
+            for kind, attr in kinds:
+                fn = getattr(type(b), attr)
+                if fn not in funcs:
+                    funcs[fn] = f"J{len(funcs)}"
+                    self.emit(f"{funcs[fn]} = {jit}({c}.{attr})")
+                self.emit(f"{kind}{i} = {funcs[fn]}")
+            key = (tuple(getattr(type(b), a) for _, a in kinds), self.layout.param_fields[n])
+            if key not in tuples:
+                tuples[key] = f"T{len(tuples)}"
+                self.emit(f"{tuples[key]} = collections.namedtuple('{tuples[key]}', {list(key[1])!r})")
+            self.emit(f"P{i}_type = {tuples[key]}")
         self.self_arg = {n: _takes_self(type(p.blocks[n]), "output") for n in p.names}
 
     # -- pieces of the loop -----------------------------------------------------------------
@@ -199,7 +206,7 @@ class _Writer:
         for n in p.names:
             i = self.index[n]
             args = [f"PA{i}[s, {j}]" if kind == "a" else f"PS{i}[{j}]" for kind, j in lay.param_source[n]]
-            self.emit(f"{ind}P{i} = T{i}({', '.join(args)})")
+            self.emit(f"{ind}P{i} = P{i}_type({', '.join(args)})")
         for slots, arr, sc in ((lay.states, "XA", "XS"), (lay.signals, "SA", "SS")):
             for sl in slots:
                 src = f"{arr}{sl.index}[s].copy()" if sl.array else f"{sc}[s, {sl.index}]"

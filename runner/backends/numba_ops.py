@@ -167,3 +167,10 @@ def _linear_map(A, x, b, u, k):
             out[i] = k * acc
         return to_fixed_tuple(out, n)
     return impl
+
+
+@overload(ops.matrix_transpose)
+def _matrix_transpose(a):
+    if isinstance(a, types.Array) and a.ndim == 2:
+        return lambda a: np.ascontiguousarray(a.T)  # C order: one matmul specialisation for all
+    return lambda a: np.swapaxes(a, -1, -2)

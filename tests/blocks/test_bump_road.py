@@ -109,18 +109,19 @@ def test_declarations():
     assert all(b.feedthrough_of(o) == frozenset() for o in b.output_names())
 
 
-def test_floats_and_batch_parameters_agree():
-    """A sweep over h or v gives (B,) parameters: the block broadcasts them."""
+def test_h_length_and_v_are_structural_and_a_sweep_over_them_matches_the_formula():
+    """h, length and v shape the constant tuple of bumps: a sweep runs one group per value."""
+    cls = make("bump_road").__class__
+    assert {"bumps", "h", "length", "v"} <= cls.structural_params()
     hs, vs = [0.05, 0.1, 0.2], [10.0, 15.0, 20.0]
-    blks = [make("bump_road", h=h, v=v, bumps=[0.5, 1.2]) for h, v in zip(hs, vs)]
-    nss = [namespace(b) for b in blks]
-    stacked = SimpleNamespace(**{k: np.array([getattr(n, k) for n in nss]) for k in vars(nss[0])})
-    for t in np.linspace(0, 2, 201):
-        zb = blks[0].output(float(t), (), (), stacked)
-        for k, b in enumerate(blks):
-            zf = b.output(float(t), (), (), nss[k])
-            assert all(type(v) is float for v in zf)
-            assert zb[0][k] == pytest.approx(zf[0], abs=1e-16) and zb[1][k] == pytest.approx(zf[1], abs=1e-15)
+    res = simulate({"name": "bumps", "sim": {"t_end": 2.0, "dt": 1e-3},
+                    "blocks": {"road": {"type": "bump_road", "params": {"bumps": [0.5, 1.2]}}},
+                    "sweep": {"mode": "zip", "params": {"road.h": hs, "road.v": vs}}})
+    assert res.status == "ok"
+    for j, (h, v) in enumerate(zip(hs, vs)):
+        d = 5.0 / v
+        np.testing.assert_allclose(res["road.zr"][:, j], reference(res.t, [(0.5, 0.5 + d, h), (1.2, 1.2 + d, h)]),
+                                   rtol=0, atol=1e-15)
 
 
 def test_through_the_runner_with_a_speed_sweep():

@@ -54,7 +54,7 @@ def test_floats_and_batch_agree(form):
         yf = ad(b, float(tf[i]), float(tfd[i]))
         assert type(yf) is float and yb[i] == pytest.approx(yf, rel=1e-15, abs=0)
     p = namespace(b)
-    (y,) = b.output(0.0, (), (0.5, 0.08), type(p)(rho=np.array([1.0, 2.0])))
+    (y,) = b.output(0.0, (), (0.5, 0.08), type(p)(**{**vars(p), "rho": np.array([1.0, 2.0])}))
     assert np.allclose(y, np.array([1.0, 2.0]) * ad(b, 0.5, 0.08) / 2.0)
 
 
