@@ -1,19 +1,17 @@
-"""What a compiled loop needs to know about a diagram, read off a System (an adapter).
+"""The engine's :class:`~runner.engine.plan.Plan` in the indexed form the numba emitter uses.
 
-Today's :func:`runner.engine.compile_system` decides the evaluation order, the state layout and
-the stage plan inline while it writes the Python loop. This module decides the same things, by
-the same rules, into one frozen :class:`LoopPlan` that the numba emitter consumes; it is the one
-place to swap when the engine exposes its own plan.
+:func:`runner.engine.plan_system` decides the evaluation order, the state layout and the stage
+plan once, for every backend; :func:`plan_loop` only renumbers it (locals ``x3``, ``s7`` become
+indices into the state and signal arrays) and adds the solver and the step counts.
 """
 
 from __future__ import annotations
 
-import fnmatch
 from dataclasses import dataclass
-from typing import Any
 
-from runner.block import EVERY_STEP, Block
-from runner.graph import Unit, schedule
+from runner.block import Block
+from runner.engine import plan_system
+from runner.graph import Unit
 from runner.solvers import Tableau, get_solver
 
 __all__ = ["LoopPlan", "Record", "plan_loop"]
@@ -77,74 +75,47 @@ class LoopPlan:
         return tuple(self.signal[self.driver[(name, q.name)]] for q in self.blocks[name].inputs)
 
 
-def _numbered(blocks: dict[str, Block], attr: str) -> dict[str, tuple[int, ...]]:
-    out, count = {}, 0
-    for n, b in blocks.items():
-        k = len(getattr(b, attr))
-        out[n] = tuple(range(count, count + k))
-        count += k
-    return out
+def _index(local: str) -> int:
+    return int(local[1:])  # x3 -> 3, s12 -> 12
 
 
-def _later_stage(plan_parts: dict[str, Any], blocks, driver, signal, cont) -> tuple[set, dict]:
-    """Units the derivatives need in stages 1.. (recursively), and the ports copied from states."""
-    producer = {(u.block, o): u for u in plan_parts["units"] for o in u.outputs}
-    needed: set[Unit] = set()
-    passthrough: dict[int, int] = {}
-    todo = [driver[(n, q.name)] for n, b in blocks.items() if b.states for q in b.inputs]
-    seen: set[tuple[str, str]] = set()
-    while todo:
-        port = todo.pop()
-        if port in seen:
-            continue
-        seen.add(port)
-        b = blocks[port[0]]
-        st = b.state_outputs.get(port[1])
-        if st is not None:
-            passthrough[signal[port]] = cont[port[0]][b.states.index(st)]
-            continue
-        u = producer[port]
-        if u not in needed:
-            needed.add(u)
-            todo.extend(driver[(u.block, i)] for i in sorted(u.feedthrough))
-    return needed, dict(sorted(passthrough.items()))  # sorted: the source must not vary per run
-
-
-def _records(system, signal, log) -> tuple[Record, ...]:
-    """The recorded signals, under their public names (a ``log:`` pattern may match any name)."""
-    patterns = log if log is not None else system.log
-    out = []
-    for n, b in system.blocks.items():
-        for q in b.outputs:
-            known_as = system.names_of(f"{n}.{q.name}")
-            if patterns is None or any(fnmatch.fnmatchcase(nm, p) for nm in known_as for p in patterns):
-                out.append(Record(known_as[0], signal[(n, q.name)], q.shape, n, q.name))
-    return tuple(out)
+def _slots(slots, blocks) -> dict[str, tuple[int, ...]]:
+    out: dict[str, list[int]] = {n: [] for n in blocks}
+    for sl in slots:
+        out[sl.block].append(_index(sl.local))
+    return {n: tuple(v) for n, v in out.items()}
 
 
 def plan_loop(system, log: list[str] | None = None) -> LoopPlan:
-    """The :class:`LoopPlan` of ``system`` (the same order and layout as the Python engine)."""
+    """The :class:`LoopPlan` of a system of one structural group (the engine's plan, renumbered)."""
+    plan = plan_system(system, log=log)
     blocks = dict(system.blocks)
+    signal = {port: _index(local) for port, local in plan.signals.items()}
+    shapes = [()] * len(signal)
+    for (n, port), i in signal.items():
+        shapes[i] = blocks[n].port(port).shape
+    noise: dict[str, list[int]] = {}
+    for c in plan.noise:
+        noise.setdefault(c.block, []).append(_index(c.local))
+    records = tuple(Record(r.name, signal[(r.block, r.port)], r.shape, r.block, r.port) for r in plan.records)
     h = system.sim.dt
-    signal, shapes = {}, []
-    for n, b in blocks.items():
-        for q in b.outputs:
-            signal[(n, q.name)] = len(shapes)
-            shapes.append(q.shape)
-    driver = system.driver_of()
-    cont = _numbered(blocks, "states")
-    units = tuple(schedule(system))
-    needed, passthrough = _later_stage({"units": units}, blocks, driver, signal, cont)
-    period = {n: 1 if b.sample_time == EVERY_STEP else int(round(b.sample_time / h))
-              for n, b in blocks.items() if b.sample_time is not None}
-    noise, count = {}, 0
-    for n, b in blocks.items():
-        if b.noise:
-            noise[n] = tuple(range(count, count + len(b.noise)))
-            count += len(b.noise)
-    return LoopPlan(names=tuple(blocks), blocks=blocks, cont=cont, disc=_numbered(blocks, "discrete_states"),
-                    signal=signal, signal_shape=tuple(shapes), driver=driver, units=units,
-                    later_stage_units=frozenset(needed), passthrough=passthrough, period=period,
-                    records=_records(system, signal, log), noise=noise,
-                    tableau=get_solver(system.sim.solver), dt=h,
-                    n_steps=int(round(system.sim.t_end / h)), log_every=system.sim.log_every)
+    return LoopPlan(
+        names=tuple(blocks),
+        blocks=blocks,
+        cont=_slots(plan.continuous, blocks),
+        disc=_slots(plan.discrete, blocks),
+        signal=signal,
+        signal_shape=tuple(shapes),
+        driver=plan.drivers,
+        units=plan.units,
+        later_stage_units=plan.stage_units,
+        # sorted: the generated source (and so the cache key) must not depend on set order
+        passthrough=dict(sorted((_index(s), _index(x)) for s, x in plan.passthrough.items())),
+        period=dict(plan.periods),
+        records=records,
+        noise={n: tuple(v) for n, v in noise.items()},
+        tableau=get_solver(system.sim.solver),
+        dt=h,
+        n_steps=int(round(system.sim.t_end / h)),
+        log_every=system.sim.log_every,
+    )

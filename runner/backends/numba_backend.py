@@ -107,10 +107,12 @@ def _layout(plan: LoopPlan, system, params: dict[str, BlockParamsData]):
         for j, i in enumerate(plan.disc[n]):
             disc_vals[i] = [d[j] for d in ds]
             labels[f"d{i}"] = f"{n}.{b.discrete_states[j]}"
-    state_items = [(f"x{i}", v) for i, v in sorted(cont_vals.items())] + \
-                  [(f"d{i}", v) for i, v in sorted(disc_vals.items())]
-    sig_items = [(f"s{i}", [np.zeros(shape)] * B if shape else [0.0] * B)
-                 for i, shape in enumerate(plan.signal_shape)]
+    state_items = [(f"x{i}", v) for i, v in sorted(cont_vals.items())] + [
+        (f"d{i}", v) for i, v in sorted(disc_vals.items())
+    ]
+    sig_items = [
+        (f"s{i}", [np.zeros(shape)] * B if shape else [0.0] * B) for i, shape in enumerate(plan.signal_shape)
+    ]
     out = []
     for items in (state_items, sig_items):
         slots, scal, arrs = [], [], []
@@ -121,8 +123,12 @@ def _layout(plan: LoopPlan, system, params: dict[str, BlockParamsData]):
         S = np.ascontiguousarray(np.stack(scal, axis=1)) if scal else np.zeros((B, 0))
         out.append((tuple(slots), S, tuple(np.ascontiguousarray(a) for a in arrs)))
     (st, XS, XA), (sg, SS, SA) = out
-    lay = Layout(states=st, signals=sg, param_fields={n: params[n].fields for n in plan.names},
-                 param_source={n: params[n].source for n in plan.names})
+    lay = Layout(
+        states=st,
+        signals=sg,
+        param_fields={n: params[n].fields for n in plan.names},
+        param_source={n: params[n].source for n in plan.names},
+    )
     return lay, (XS, XA, SS, SA), [labels[s.var] for s in st]
 
 
@@ -135,7 +141,9 @@ def _noise_blocks(system, plan: LoopPlan):
         for vi, pv in enumerate(system.block_params[n]):
             own = getattr(pv, "seed", None)
             groups.setdefault((own, None if own is not None else system.variant_seeds[vi]), []).append(vi)
-        out.append((n, len(plan.noise[n]), [(stream_seed(k[1] or 0, n, k[0]), cols) for k, cols in groups.items()]))
+        out.append(
+            (n, len(plan.noise[n]), [(stream_seed(k[1] or 0, n, k[0]), cols) for k, cols in groups.items()])
+        )
     return out
 
 
@@ -291,13 +299,26 @@ def compile_numba(system, *, log: list[str] | None = None) -> NumbaCompiled:
     if not hit:
         _check_blocks(mod, plan, params, init, layout)
     t_checked = time.perf_counter()
-    comp = NumbaCompiled(system=system, plan=plan, source=source, path=path, chunk_fn=mod.chunk,
-                         layout=layout, params=[params[n] for n in plan.names], init=init,
-                         noise_blocks=_noise_blocks(system, plan), B=system.batch, state_labels=labels)
+    comp = NumbaCompiled(
+        system=system,
+        plan=plan,
+        source=source,
+        path=path,
+        chunk_fn=mod.chunk,
+        layout=layout,
+        params=[params[n] for n in plan.names],
+        init=init,
+        noise_blocks=_noise_blocks(system, plan),
+        B=system.batch,
+        state_labels=labels,
+    )
     _call(comp, 0, 0, *_fresh(comp), np.zeros((plan.n_noise, 1, comp.B)), _buffers(comp))
     comp.compile_time = time.perf_counter() - t0
     if os.environ.get("BLOCKRUN_DEBUG_COMPILE"):
-        print(f"numba: blocks {t_checked - t0:.2f} s, loop {time.perf_counter() - t_checked:.2f} s", file=sys.stderr)
+        print(
+            f"numba: blocks {t_checked - t0:.2f} s, loop {time.perf_counter() - t_checked:.2f} s",
+            file=sys.stderr,
+        )
     comp.cache_hit = hit
     if not hit:
         marker.write_text("compiled\n")
@@ -359,15 +380,22 @@ def _first_bad(comp: NumbaCompiled, R, XS, XA, lo: int, hi: int):
     return None
 
 
-def run_numba(comp: NumbaCompiled, *, recorder=None, progress: Callable[[int, int], None] | None = None,
-              chunk_seconds: float = 0.5) -> Results:
+def run_numba(
+    comp: NumbaCompiled,
+    *,
+    recorder=None,
+    progress: Callable[[int, int], None] | None = None,
+    chunk_seconds: float = 0.5,
+) -> Results:
     """Run a compiled system; never raises on divergence or Ctrl-C (see ``Results.status``)."""
     system, N, L = comp.system, comp.N, comp.L
     T = N // L + 1
     XS, XA, SS, SA = _fresh(comp)
     R = _buffers(comp)
-    gens = [[(np.random.Generator(np.random.PCG64(ss)), cols) for ss, cols in groups]
-            for _n, _c, groups in comp.noise_blocks]
+    gens = [
+        [(np.random.Generator(np.random.PCG64(ss)), cols) for ss, cols in groups]
+        for _n, _c, groups in comp.noise_blocks
+    ]
     if recorder is not None:
         recorder.begin(comp, [a[:, 0] for a in R] if comp.scalar else R)
     status, message, stop = "ok", "", (None, None, None)
@@ -379,8 +407,13 @@ def run_numba(comp: NumbaCompiled, *, recorder=None, progress: Callable[[int, in
             t0 = time.perf_counter()
             _call(comp, k, k1, XS, XA, SS, SA, _draw(comp, gens, k1 - k), R)
             spent = time.perf_counter() - t0
-            steps = int(min(max(64, steps * chunk_seconds / max(spent, 1e-6)), 4 * steps + 64,
-                            max(64, 2e7 // max(1, comp.plan.n_noise * comp.B))))
+            steps = int(
+                min(
+                    max(64, steps * chunk_seconds / max(spent, 1e-6)),
+                    4 * steps + 64,
+                    max(64, 2e7 // max(1, comp.plan.n_noise * comp.B)),
+                )
+            )
             hi = min(T, (min(k1, N) - 1) // L + 1) if k1 <= N else T
             bad = _first_bad(comp, R, XS, XA, k // L if k else 0, hi)
             if bad is not None:
@@ -400,13 +433,24 @@ def run_numba(comp: NumbaCompiled, *, recorder=None, progress: Callable[[int, in
         message = f"interrupted at t = {stop[0]:.6g} s (step {min(k, N)})"
     wall = time.perf_counter() - t_wall
     steps_idx = np.arange(rows_kept) * L
-    res = Results(name=system.name, t=steps_idx * system.sim.dt,
-                  signals={r.name: a[:rows_kept] for r, a in zip(comp.records, R)},
-                  variants=system.variants, seeds=system.variant_seeds, dt=system.sim.dt, steps=steps_idx,
-                  status=status, message=message, stop_time=stop[0], stop_block=stop[1], stop_port=stop[2],
-                  wall_time=wall, n_steps=N if status == "ok" else min(k, N),
-                  aliases=_result_aliases(system, comp.records), meta={"backend": "numba", "compile_time": comp.compile_time,
-                                                      "cache_hit": comp.cache_hit})
+    res = Results(
+        name=system.name,
+        t=steps_idx * system.sim.dt,
+        signals={r.name: a[:rows_kept] for r, a in zip(comp.records, R)},
+        variants=system.variants,
+        seeds=system.variant_seeds,
+        dt=system.sim.dt,
+        steps=steps_idx,
+        status=status,
+        message=message,
+        stop_time=stop[0],
+        stop_block=stop[1],
+        stop_port=stop[2],
+        wall_time=wall,
+        n_steps=N if status == "ok" else min(k, N),
+        aliases=_result_aliases(system, comp.records),
+        meta={"backend": "numba", "compile_time": comp.compile_time, "cache_hit": comp.cache_hit},
+    )
     if recorder is not None:
         recorder.end(res, rows_sent)
     return res
@@ -423,8 +467,17 @@ def _diverged(comp: NumbaCompiled, bad, k1: int):
     var = f" (variant {variant})" if comp.B > 1 else ""
     if row == -1:  # only a state went bad, between records
         t = min(k1, comp.N) * dt
-        return ((min(k1, comp.N) - 1) // L + 1, "diverged",
-                f"diverged by t = {t:.6g} s: state {name} of block {blk} became non-finite{var}", (t, blk, port))
+        return (
+            (min(k1, comp.N) - 1) // L + 1,
+            "diverged",
+            f"diverged by t = {t:.6g} s: state {name} of block {blk} became non-finite{var}",
+            (t, blk, port),
+        )
     t = row * L * dt
-    return (row, "diverged", f"diverged at t = {t:.6g} s: {name} became non-finite in block {blk}{var}; "
-            "results kept up to the last finite sample", (t, blk, port))
+    return (
+        row,
+        "diverged",
+        f"diverged at t = {t:.6g} s: {name} became non-finite in block {blk}{var}; "
+        "results kept up to the last finite sample",
+        (t, blk, port),
+    )

@@ -58,7 +58,9 @@ class _Writer:
     # -- module head: imports, function bindings, parameter types ---------------------------
     def head(self, key: str) -> None:
         p = self.plan
-        self.emit(f'"""blockrun: the compiled loop of one diagram structure (key {key}); generated, do not edit."""')
+        self.emit(
+            f'"""blockrun: the compiled loop of one diagram structure (key {key}); generated, do not edit."""'
+        )
         self.emit("import collections")
         self.emit("import numba")
         self.emit("import runner.backends.numba_ops  # noqa: F401  (ops under numba)")
@@ -74,8 +76,11 @@ class _Writer:
         for n in p.names:
             b, i, c = p.blocks[n], self.index[n], classes[type(p.blocks[n])]
             self.emit(f"# {n} ({b.type_name})")
-            kinds = [("F", "output")] + [("D", "derivatives")] * bool(b.states) + \
-                    [("U", "update")] * bool(b.discrete_states)
+            kinds = (
+                [("F", "output")]
+                + [("D", "derivatives")] * bool(b.states)
+                + [("U", "update")] * bool(b.discrete_states)
+            )
             for kind, attr in kinds:
                 fn = getattr(type(b), attr)
                 if fn not in funcs:
@@ -91,7 +96,9 @@ class _Writer:
 
     # -- pieces of the loop -----------------------------------------------------------------
     def xtuple(self, n: str, stage: int) -> str:
-        xs = [f"{'x' if stage == 0 else 'y'}{i}" for i in self.plan.cont[n]] + [f"d{j}" for j in self.plan.disc[n]]
+        xs = [f"{'x' if stage == 0 else 'y'}{i}" for i in self.plan.cont[n]] + [
+            f"d{j}" for j in self.plan.disc[n]
+        ]
         return "(" + "".join(f"{v}, " for v in xs) + ")"
 
     def utuple(self, n: str) -> str:
@@ -101,8 +108,10 @@ class _Writer:
         b, i = self.plan.blocks[n], self.index[n]
         me = "None, " if self.self_arg[n] else ""
         noise = f", w{i}" if (b.noise and kind != "D") else ""
-        self.emit(f"{ind}{', '.join(targets)}, = {kind}{i}({me}{tvar}, {self.xtuple(n, stage)}, "
-                  f"{self.utuple(n)}, P{i}{noise})")
+        self.emit(
+            f"{ind}{', '.join(targets)}, = {kind}{i}({me}{tvar}, {self.xtuple(n, stage)}, "
+            f"{self.utuple(n)}, P{i}{noise})"
+        )
 
     def call_unit(self, u, stage: int, tvar: str, ind: str) -> None:
         b = self.plan.blocks[u.block]
@@ -194,10 +203,13 @@ class _Writer:
     # -- the chunk function ---------------------------------------------------------------
     def unpack(self, ind: str) -> None:
         p, lay = self.plan, self.layout
-        for tup, prefix, count in (("R", "R", len(p.records)), ("PA", "PA", len(p.names)),
-                                   ("PS", "PS", len(p.names)),
-                                   ("XA", "XA", sum(s.array for s in lay.states)),
-                                   ("SA", "SA", sum(s.array for s in lay.signals))):
+        for tup, prefix, count in (
+            ("R", "R", len(p.records)),
+            ("PA", "PA", len(p.names)),
+            ("PS", "PS", len(p.names)),
+            ("XA", "XA", sum(s.array for s in lay.states)),
+            ("SA", "SA", sum(s.array for s in lay.signals)),
+        ):
             if count:
                 self.emit(f"{ind}" + ", ".join(f"{prefix}{j}" for j in range(count)) + f", = {tup}")
 

@@ -98,10 +98,12 @@ def _tanh(x):
 @overload(ops.power)
 def _power(x, a):
     if _scalar(x, a):
+
         def impl(x, a):
             if x < 0.0 and np.floor(a) != a:
                 return math.nan
             return x**a
+
         return impl
     return lambda x, a: np.power(x, a)
 
@@ -117,11 +119,13 @@ def _isfinite(x):
 def _stack(values):
     n = len(values)
     if all(_scalar(v) for v in values):
+
         def impl(values):
             out = np.empty(n)
             for i in range(n):
                 out[i] = values[i]
             return out
+
         return impl
     return lambda values: np.stack(values, -1)
 
@@ -145,6 +149,7 @@ def _dot(c, x):
             if ci != 0.0:
                 acc = acc + ci * x[i]
         return acc
+
     return impl
 
 
@@ -166,6 +171,7 @@ def _linear_map(A, x, b, u, k):
                     acc = acc + a * x[j]
             out[i] = k * acc
         return to_fixed_tuple(out, n)
+
     return impl
 
 

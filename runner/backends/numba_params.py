@@ -58,8 +58,10 @@ def numba_value(v: Any, where: str) -> Any:
 
 
 def _unsupported(v: Any, where: str):
-    raise TypeError(f"{where} is a {type(v).__name__}, which compiled code cannot take "
-                    "(use floats, ints, bools, strings, tuples or numpy arrays)")
+    raise TypeError(
+        f"{where} is a {type(v).__name__}, which compiled code cannot take "
+        "(use floats, ints, bools, strings, tuples or numpy arrays)"
+    )
 
 
 def _equal(a: Any, b: Any) -> bool:
@@ -86,17 +88,25 @@ def block_params_data(name: str, block, per_variant: list[dict[str, Any]]) -> Bl
             static.append(None)
             continue
         if not all(_equal(vals[0], v) for v in vals[1:]):
-            raise NotCompilable(name, block.type_name, f"parameter {k!r} differs across the batch and is "
-                                "not a float in every variant; run those variants as separate groups")
+            raise NotCompilable(
+                name,
+                block.type_name,
+                f"parameter {k!r} differs across the batch and is "
+                "not a float in every variant; run those variants as separate groups",
+            )
         try:
             static.append(numba_value(vals[0], f"parameter {k!r}"))
         except TypeError as e:
             raise NotCompilable(name, block.type_name, str(e)) from None
         source.append(("s", len(static) - 1))
     array = np.array(columns, dtype=float).T.copy() if columns else np.zeros((len(per_variant), 0))
-    return BlockParamsData(fields=keys, source=tuple(source), array=np.ascontiguousarray(array),
-                           static=tuple(static),
-                           namespaces=tuple(SimpleNamespace(**p) for p in per_variant))
+    return BlockParamsData(
+        fields=keys,
+        source=tuple(source),
+        array=np.ascontiguousarray(array),
+        static=tuple(static),
+        namespaces=tuple(SimpleNamespace(**p) for p in per_variant),
+    )
 
 
 def initial_states(name: str, block, namespaces) -> tuple[list[tuple], list[tuple]]:
@@ -104,8 +114,12 @@ def initial_states(name: str, block, namespaces) -> tuple[list[tuple], list[tupl
     xs = [tuple(block.initial_state(v)) for v in namespaces]
     ds = [tuple(block.initial_discrete_state(v)) for v in namespaces]
     if any(len(v) != len(block.states) for v in xs):
-        raise ValueError(f"block {name}: initial_state gives {len(xs[0])} values for {len(block.states)} states")
+        raise ValueError(
+            f"block {name}: initial_state gives {len(xs[0])} values for {len(block.states)} states"
+        )
     if any(len(v) != len(block.discrete_states) for v in ds):
-        raise ValueError(f"block {name}: initial_discrete_state gives {len(ds[0])} values for "
-                         f"{len(block.discrete_states)} discrete states")
+        raise ValueError(
+            f"block {name}: initial_discrete_state gives {len(ds[0])} values for "
+            f"{len(block.discrete_states)} discrete states"
+        )
     return xs, ds
