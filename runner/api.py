@@ -14,8 +14,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from .backends import compile_with
 from .diagram import System, load
-from .engine import compile_system, run
+from .engine import run
 from .results import Results
 
 __all__ = ["load", "simulate", "System", "Results"]
@@ -32,14 +33,17 @@ def simulate(
     log: list[str] | None = None,
     recorder=None,
     progress=None,
+    backend: str | None = None,
 ) -> Results:
     """Run a diagram (path, YAML text, dict or loaded System) and return its :class:`Results`.
 
     ``scalar=None`` picks the float fast path for a single scenario; ``False`` forces arrays of
-    shape (1,). The run never raises on divergence: check ``res.status`` / ``res.message``.
+    shape (1,). ``backend`` is ``python``, ``numba`` or ``auto`` (default: the diagram's
+    ``sim.backend``, else ``$BLOCKRUN_BACKEND``, else auto). The run never raises on divergence:
+    check ``res.status`` / ``res.message``.
     """
     system = (
         diagram if isinstance(diagram, System) else load(diagram, sets=sets, t_end=t_end, dt=dt, seed=seed)
     )
-    comp = compile_system(system, scalar=scalar, log=log)
+    comp = compile_with(system, backend, scalar=scalar, log=log)
     return run(comp, recorder=recorder, progress=progress)

@@ -61,6 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--spawn", action="store_true", help="also open the native rerun viewer")
     g.add_argument("--serve", action="store_true", help="also serve the web viewer on 127.0.0.1")
     r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    r.add_argument(
+        "--backend",
+        choices=("python", "numba", "auto"),
+        help="loop backend: numba (compiled), python, or auto (numba where every block compiles; default)",
+    )
     r.add_argument("--quiet", "-q", action="store_true", help="print only errors")
     v = sub.add_parser("validate", help="load and check a diagram without running it")
     _diagram_args(v)
@@ -261,11 +266,12 @@ class _Progress:
 
 
 def cmd_run(args) -> int:
-    from .engine import compile_system, install_sigint, run
+    from .backends import compile_with
+    from .engine import install_sigint, run
 
     system = _load(args)
     out = Path(args.out) if args.out else Path("out") / system.name
-    comp = compile_system(system)
+    comp = compile_with(system, args.backend)
     recorder = None
     rec_error = None
     if not args.no_rerun:
@@ -329,6 +335,11 @@ def summary(system, comp, res, npz, extras, table: str) -> str:
             "(a sweep over parameters that set the structure or the code path)"
         )
     lines.append(f"  wall {res.wall_time:.3f} s ({us:.2f} us/step), {len(res.signals)} signals recorded")
+    from .backends import backend_note
+
+    note = backend_note(comp)
+    if note:
+        lines.append(f"  {note}")
     if res.status != "ok":
         lines.append(f"  {res.message}")
     if res.batch > 1 and system.variants and system.variants[0]:

@@ -1,5 +1,7 @@
 """Session-wide test settings: no telemetry leaves the machine.
 
+The suite runs the Python backend unless ``BLOCKRUN_BACKEND`` says otherwise.
+
 Every test runs with HOME and the XDG folders in a throw-away directory in which rerun's
 analytics are disabled, so neither the SDK nor a viewer started by a test reads the user's
 config or sends usage data.
@@ -26,10 +28,15 @@ def _no_telemetry():
         XDG_DATA_HOME=str(home / ".local/share"),
         XDG_CACHE_HOME=str(home / ".cache"),
     )
+    # the suite runs the Python backend (the reference) unless told otherwise; the numba backend
+    # has its own tests (tests/test_numba_backend.py), which ask for it explicitly
+    old_backend = os.environ.get("BLOCKRUN_BACKEND")
+    os.environ.setdefault("BLOCKRUN_BACKEND", "python")
     rerun = Path(sys.executable).with_name("rerun")
     if rerun.exists():
         subprocess.run([str(rerun), "analytics", "disable"], capture_output=True, timeout=60)
     yield
+    old["BLOCKRUN_BACKEND"] = old_backend
     for k, v in old.items():
         if v is None:
             os.environ.pop(k, None)

@@ -22,11 +22,13 @@ import os
 import re
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+from numba.core.errors import NumbaPerformanceWarning
 
 from runner.results import Results
 
@@ -81,6 +83,12 @@ class NumbaCompiled:
     @property
     def scalar(self) -> bool:
         return self.B == 1
+
+    backend = "numba"
+
+    def run(self, *, recorder=None, progress=None) -> Results:
+        """Run this loop (what :func:`runner.engine.run` calls for it)."""
+        return run_numba(self, recorder=recorder, progress=progress)
 
 
 # -- data ---------------------------------------------------------------------------------------
@@ -279,8 +287,28 @@ def _self_arg(b) -> bool:
     return not isinstance(inspect.getattr_static(type(b), "output"), staticmethod)
 
 
-def compile_numba(system, *, log: list[str] | None = None) -> NumbaCompiled:
-    """Compile ``system``'s loop with numba (raises :class:`NotCompilable` naming the block)."""
+def compile_numba(system, *, log: list[str] | None = None):
+    """Compile ``system``'s loop with numba (raises :class:`NotCompilable` naming the block).
+
+    A sweep over structural parameters gives one compiled loop per structural group, wrapped in
+    the engine's :class:`~runner.engine.GroupedCompiled` (groups of the same structure share
+    the compiled code: their differences are data).
+    """
+    if system.n_groups == 1:
+        return _compile_group(system, log)
+    from runner.engine import GroupedCompiled
+
+    parts = [(g.variants, _compile_group(system.group(k), log)) for k, g in enumerate(system.groups)]
+    records: dict[str, Any] = {}
+    for _, c in parts:
+        for r in c.records:
+            records.setdefault(r.name, r)
+    grouped = GroupedCompiled(system, parts, list(records.values()))
+    grouped.compile_time = sum(c.compile_time for _, c in parts)
+    return grouped
+
+
+def _compile_group(system, log: list[str] | None) -> NumbaCompiled:
     plan = plan_loop(system, log)
     h = system.sim.dt
     params: dict[str, BlockParamsData] = {}
@@ -296,9 +324,6 @@ def compile_numba(system, *, log: list[str] | None = None) -> NumbaCompiled:
     marker = path.with_suffix(".ok")
     hit = marker.exists()
     _register_helpers(plan)
-    if not hit:
-        _check_blocks(mod, plan, params, init, layout)
-    t_checked = time.perf_counter()
     comp = NumbaCompiled(
         system=system,
         plan=plan,
@@ -312,7 +337,17 @@ def compile_numba(system, *, log: list[str] | None = None) -> NumbaCompiled:
         B=system.batch,
         state_labels=labels,
     )
-    _call(comp, 0, 0, *_fresh(comp), np.zeros((plan.n_noise, 1, comp.B)), _buffers(comp))
+    with warnings.catch_warnings():  # numba's performance hints are not the user's business
+        warnings.simplefilter("ignore", NumbaPerformanceWarning)
+        if not hit:
+            _check_blocks(mod, plan, params, init, layout)
+        t_checked = time.perf_counter()
+        try:  # a run of zero steps: compiles the loop, or loads it from numba's cache
+            _call(comp, 0, 0, *_fresh(comp), np.zeros((plan.n_noise, 1, comp.B)), _buffers(comp))
+        except Exception as e:  # numba's typing and lowering errors of the loop as a whole
+            raise NotCompilable(
+                "(the loop)", system.name, f"the loop cannot be compiled: {_reason(e)}"
+            ) from None
     comp.compile_time = time.perf_counter() - t0
     if os.environ.get("BLOCKRUN_DEBUG_COMPILE"):
         print(

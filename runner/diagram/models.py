@@ -24,6 +24,9 @@ class SimConfig(_Model):
     solver: str = Field("rk4", description="integrator name (`blockrun solvers`)")
     seed: int = Field(0, ge=0, description="seed of every random block's stream")
     log_every: int = Field(1, ge=1, description="record every n-th step")
+    backend: Literal["python", "numba", "auto"] | None = Field(
+        None, description="loop backend (default: $BLOCKRUN_BACKEND, else auto); --backend overrides"
+    )
 
 
 class BlockSpec(_Model):

@@ -182,6 +182,9 @@ def run(
     chunk: int | None = None,
 ) -> Results:
     """Run a compiled system; never raises on divergence or Ctrl-C (see ``Results.status``)."""
+    own_run = getattr(comp, "run", None)
+    if callable(own_run):  # another backend's compiled loop runs itself (runner.backends)
+        return own_run(recorder=recorder, progress=progress)
     if isinstance(comp, GroupedCompiled):
         return _run_groups(comp, recorder=recorder, progress=progress, chunk=chunk)
     system, B = comp.system, comp.B
