@@ -283,6 +283,23 @@ def _register_helpers(plan: LoopPlan) -> None:
             _helpers(getattr(type(b), what), seen)
 
 
+def jit_block(block, dt: float = 1e-3) -> tuple[dict[str, Callable], Any]:
+    """The block's own functions under ``numba.njit`` and its prepared parameters as a named tuple.
+
+    For testing a block alone: ``fns["output"](None, t, x, u, p)`` (``self`` is passed as None).
+    """
+    import collections
+
+    import numba
+
+    plan_blocks = type("_P", (), {"blocks": {block.name: block}})
+    _register_helpers(plan_blocks)
+    data = block_params_data(block.name, block, [block.prepare(block.params, dt)])
+    kinds = ["output"] + ["derivatives"] * bool(block.states) + ["update"] * bool(block.discrete_states)
+    fns = {k: numba.njit(error_model="numpy")(getattr(type(block), k)) for k in kinds}
+    return fns, data.first(collections.namedtuple("Params_" + block.type_name, data.fields))
+
+
 def _self_arg(b) -> bool:
     return not isinstance(inspect.getattr_static(type(b), "output"), staticmethod)
 
@@ -308,8 +325,22 @@ def compile_numba(system, *, log: list[str] | None = None):
     return grouped
 
 
+def _importable(plan: LoopPlan) -> None:
+    """The generated module imports each block class by module and name: say which one cannot be."""
+    for n, b in plan.blocks.items():
+        cls = type(b)
+        if getattr(sys.modules.get(cls.__module__), cls.__qualname__, None) is not cls:
+            raise NotCompilable(
+                n,
+                b.type_name,
+                f"its class {cls.__qualname__} cannot be imported from "
+                f"module {cls.__module__!r} (define block types at module level in a file)",
+            )
+
+
 def _compile_group(system, log: list[str] | None) -> NumbaCompiled:
     plan = plan_loop(system, log)
+    _importable(plan)
     h = system.sim.dt
     params: dict[str, BlockParamsData] = {}
     for n in plan.names:
