@@ -29,16 +29,18 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from runner.diagram import load  # noqa: E402
-from runner.engine import compile_system, run, stream_seed  # noqa: E402
+from runner.engine import run, stream_seed  # noqa: E402
 
 DIAGRAM = Path(__file__).resolve().parents[1] / "diagrams" / "fig9.yaml"
 
 
-def blockrun_once(out_dir: Path, record: bool = True):
+def blockrun_once(out_dir: Path, record: bool = True, backend: str = "python"):
     """load + compile + run (with the rerun recording) + report: (results, system, times)."""
+    from runner.backends import compile_with
+
     t0 = time.perf_counter()
     system = load(DIAGRAM)
-    comp = compile_system(system)
+    comp = compile_with(system, backend)
     t1 = time.perf_counter()
     recorder = None
     if record:
@@ -59,6 +61,8 @@ def blockrun_once(out_dir: Path, record: bool = True):
         system,
         {
             "load+compile": t1 - t0,
+            "compile": getattr(comp, "compile_time", None),
+            "cache_hit": getattr(comp, "cache_hit", False),
             "run": t2 - t1,
             "report": t3 - t2,
             "total": t3 - t0,
@@ -370,40 +374,96 @@ HAND_NAMES = [
 ]
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--no-hand", action="store_true", help="skip the hand-written loop")
-    args = ap.parse_args(argv)
-    print(
-        f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
-        f"{os.cpu_count()} cpu(s); diagram {DIAGRAM.name}"
-    )
-    best = None
-    best_norec = None
+def _report_backend(backend: str, repeat: int):
+    """Best of ``repeat`` runs with and without the recording; prints the figures, returns them."""
+    best = best_norec = None
     with tempfile.TemporaryDirectory() as tmp:
-        for i in range(args.repeat):
-            res, system, times = blockrun_once(Path(tmp) / f"r{i}", record=True)
+        for i in range(repeat):
+            res, system, times = blockrun_once(Path(tmp) / f"r{i}", record=True, backend=backend)
             if best is None or times["run"] < best[2]["run"]:
                 best = (res, system, times)
-            _, _, t_nr = blockrun_once(Path(tmp) / f"n{i}", record=False)
+            _, _, t_nr = blockrun_once(Path(tmp) / f"n{i}", record=False, backend=backend)
             if best_norec is None or t_nr["run"] < best_norec["run"]:
                 best_norec = t_nr
         res, system, times = best
         n = res.n_steps
         rrd = times["rrd"]
         size = Path(rrd).stat().st_size / 1e6 if rrd and Path(rrd).exists() else float("nan")
-        print(f"blockrun fig9 ({res.status}): {n} steps, {len(res.signals)} signals recorded")
-        print(f"  load + compile        {times['load+compile']:8.3f} s")
+    print(f"blockrun fig9, backend {backend} ({res.status}): {n} steps, {len(res.signals)} signals recorded")
+    if times["compile"] is not None:
         print(
-            f"  run + rerun recording {times['run']:8.3f} s   {1e6 * times['run'] / n:7.2f} us/step"
-            f"   (recording {size:.1f} MB{'; ' + str(times['rrd_error']) if times['rrd_error'] else ''})"
+            f"  numba compile         {first_compile[backend]:8.3f} s first in this process"
+            f"{' (cache hit)' if first_hit[backend] else ' (cold)'}, {times['compile']:.3f} s when cached"
         )
-        print(
-            f"  run, no recording     {best_norec['run']:8.3f} s   {1e6 * best_norec['run'] / n:7.2f} us/step"
-        )
-        print(f"  metrics + plot        {times['report']:8.3f} s")
-        print(f"  end to end            {times['total']:8.3f} s")
+    print(f"  load + compile        {times['load+compile']:8.3f} s")
+    print(
+        f"  run + rerun recording {times['run']:8.3f} s   {1e6 * times['run'] / n:7.2f} us/step"
+        f"   (recording {size:.1f} MB{'; ' + str(times['rrd_error']) if times['rrd_error'] else ''})"
+    )
+    print(f"  run, no recording     {best_norec['run']:8.3f} s   {1e6 * best_norec['run'] / n:7.2f} us/step")
+    print(f"  recording adds        {100 * (times['run'] / best_norec['run'] - 1):+7.1f} %")
+    print(f"  metrics + plot        {times['report']:8.3f} s")
+    print(f"  end to end            {times['total']:8.3f} s")
+    return res, system, times, best_norec
+
+
+first_compile: dict[str, float] = {}
+first_hit: dict[str, bool] = {}
+
+
+def _seed_batch(n_seeds: int) -> float:
+    """fig9 over ``n_seeds`` road seeds in one numba batch, end to end (load, compile, run)."""
+    from runner.backends import compile_with
+
+    text = DIAGRAM.read_text() + (
+        f"\nsweep: {{params: {{sim.seed: {list(range(1, n_seeds + 1))}}}}}\n"
+        "log: [car.zs_ddot, car.deflection, car.tire_force, passive.zs_ddot, ctrl.alpha]\n"
+    )
+    tmp = DIAGRAM.with_name(f".bench_seeds_{os.getpid()}.yaml")  # beside fig9: its subsystem paths hold
+    tmp.write_text(text)
+    try:
+        t0 = time.perf_counter()
+        comp = compile_with(load(tmp), "numba")
+        res = run(comp)
+        total = time.perf_counter() - t0
+    finally:
+        tmp.unlink()
+    print(
+        f"fig9 over {n_seeds} road seeds, numba, one batch: {total:.2f} s end to end "
+        f"(compile {comp.compile_time:.2f} s{' cached' if comp.cache_hit else ' cold'}, run {res.wall_time:.2f} s "
+        f"= {1e6 * res.wall_time / res.n_steps / n_seeds:.2f} us/step per scenario; {res.status})"
+    )
+    return total
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--no-hand", action="store_true", help="skip the hand-written loop")
+    ap.add_argument("--seeds", type=int, default=100, help="road seeds in the numba batch (0: skip)")
+    args = ap.parse_args(argv)
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
+        f"{os.cpu_count()} cpu(s); diagram {DIAGRAM.name}; load average {os.getloadavg()[0]:.1f}"
+    )
+    from runner.backends import compile_with
+
+    for backend in ("python", "numba"):
+        t0 = time.perf_counter()
+        c = compile_with(load(DIAGRAM), backend)
+        first_compile[backend], first_hit[backend] = time.perf_counter() - t0, getattr(c, "cache_hit", False)
+    figures = {b: _report_backend(b, args.repeat) for b in ("python", "numba")}
+    res, system, times, best_norec = figures["python"]
+    res_nb, _, times_nb, norec_nb = figures["numba"]
+    n = res.n_steps
+    worst_backends = max(
+        float(np.max(np.abs(res_nb[k] - a)) / (np.max(np.abs(a)) or 1.0)) for k, a in res.signals.items()
+    )
+    print(
+        f"backends agree: max |difference| / max |signal| over {len(res.signals)} signals = {worst_backends:.2e}"
+    )
+    if args.seeds:
+        _seed_batch(args.seeds)
     if args.no_hand:
         return 0
     hand_best = math.inf
@@ -420,12 +480,35 @@ def main(argv=None) -> int:
         f"{1e6 * hand_best / n:7.2f} us/step"
     )
     print(f"  agreement with the diagram: max |difference| / max |signal| over 52 signals = {worst:.2e}")
-    ratio = times["run"] / hand_best
     print(
-        f"ratio blockrun (run + recording) / hand loop = {ratio:.2f}x   "
-        f"(without recording {best_norec['run'] / hand_best:.2f}x; target <= 1.5x)"
+        f"ratio blockrun python (run + recording) / hand loop = {times['run'] / hand_best:.2f}x   "
+        f"(without recording {best_norec['run'] / hand_best:.2f}x)"
     )
+    hand_numba_report(system, res, n, args.repeat, norec_nb)
+    print(f"load average {os.getloadavg()[0]:.1f} at the end (other processes share the cores)")
     return 0
+
+
+def hand_numba_report(system, res, n, repeat, norec_nb) -> None:
+    """The hand loop's equations under numba.njit, if this file provides them."""
+    fn = globals().get("hand_loop_numba")
+    if fn is None:
+        print("numba-compiled hand loop: not written for fig9 (see the report)")
+        return
+    fn(system)  # compile
+    best_t = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        rows = fn(system)
+        best_t = min(best_t, time.perf_counter() - t0)
+    worst = max(
+        float(np.max(np.abs(rows[:, j] - res[name][:, 0]) / (np.max(np.abs(res[name][:, 0])) or 1.0)))
+        for j, name in enumerate(HAND_NAMES)
+    )
+    print(
+        f"the hand loop under numba.njit: {1e6 * best_t / n:7.2f} us/step (agreement {worst:.2e}); "
+        f"blockrun numba without recording is {norec_nb['run'] / best_t:.2f}x of it"
+    )
 
 
 if __name__ == "__main__":

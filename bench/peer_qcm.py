@@ -4,9 +4,11 @@
 
 Model (the same one peer frameworks are timed on): quarter car ms 285, mus 41, Ks 17765, Cs 535,
 Kus 190125; u = -1000 zs - 500 zs' from separate gain and sum blocks; road 0.05 sin(2 pi 1.5 t);
-RK4, dt 1 ms, 20 s, every signal recorded. Prints us per step at batch 1, per-scenario us per step
-at batch 1000 (recording only ``car.zs``: a large batch records what its ``log:`` names), the
-hand-written plain-Python loop of the same equations in the same process, and peak memory.
+RK4, dt 1 ms, 20 s, every signal recorded. Prints, in one process, us per step at batch 1 and
+per scenario at batch 1000 (recording only ``car.zs``: a large batch records what its ``log:``
+names) under both backends (python, numba), the hand-written plain-Python loop of the same
+equations, the same hand loop under ``numba.njit`` (the limit), and peak memory. The numba
+backend's compile time is printed apart (cold, or loaded from the cache in the user's cache folder).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from runner.diagram import load  # noqa: E402
-from runner.engine import compile_system, run  # noqa: E402
+from runner.engine import run  # noqa: E402
 
 MS, MUS, KS, CS, KUS = 285.0, 41.0, 17765.0, 535.0, 190125.0
 T_END, DT = 20.0, 1e-3
@@ -107,6 +109,67 @@ def hand_loop(record: bool = True):
     return rec
 
 
+def _hand_numba_functions():
+    """The hand loop's equations under numba.njit (the limit a compiled backend can approach)."""
+    import numba
+
+    w = 2 * math.pi * 1.5
+
+    @numba.njit
+    def f(t, zs, vs, zus, vus, kp):
+        zr = 0.05 * math.sin(w * t)
+        u = kp * zs - 500.0 * vs
+        fs = KS * (zs - zus) + CS * (vs - vus)
+        return vs, (-fs + u) / MS, vus, (fs - KUS * (zus - zr) - u) / MUS, zr, u
+
+    @numba.njit
+    def one(n, h, kp, rec, full):
+        zs = vs = zus = vus = 0.0
+        for k in range(n + 1):
+            t = k * h
+            a1, b1, c1, d1, zr, u = f(t, zs, vs, zus, vus, kp)
+            if full:
+                r = (
+                    zr,
+                    zs,
+                    vs,
+                    zus,
+                    vus,
+                    b1,
+                    d1,
+                    zs - zus,
+                    vs - vus,
+                    KUS * (zus - zr),
+                    kp * zs,
+                    -500.0 * vs,
+                    u,
+                )
+                for j in range(13):
+                    rec[j, k] = r[j]
+            else:
+                rec[0, k] = zs
+            if k == n:
+                break
+            a2, b2, c2, d2, _, _ = f(
+                t + h / 2, zs + h / 2 * a1, vs + h / 2 * b1, zus + h / 2 * c1, vus + h / 2 * d1, kp
+            )
+            a3, b3, c3, d3, _, _ = f(
+                t + h / 2, zs + h / 2 * a2, vs + h / 2 * b2, zus + h / 2 * c2, vus + h / 2 * d2, kp
+            )
+            a4, b4, c4, d4, _, _ = f(t + h, zs + h * a3, vs + h * b3, zus + h * c3, vus + h * d3, kp)
+            zs += h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+            vs += h / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
+            zus += h / 6 * (c1 + 2 * c2 + 2 * c3 + c4)
+            vus += h / 6 * (d1 + 2 * d2 + 2 * d3 + d4)
+
+    @numba.njit
+    def batch(n, h, kps, rec):
+        for s in range(kps.shape[0]):
+            one(n, h, kps[s], rec[s], False)
+
+    return one, batch
+
+
 def best(fn, repeat):
     times, out = [], None
     for _ in range(repeat):
@@ -116,56 +179,87 @@ def best(fn, repeat):
     return min(times), out
 
 
+def _compile(system, backend):
+    from runner.backends import compile_with
+
+    t0 = time.perf_counter()
+    comp = compile_with(system, backend)
+    return comp, time.perf_counter() - t0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--batch", type=int, default=1000)
     args = ap.parse_args()
     n = int(round(T_END / DT))
+    load1 = os.getloadavg()[0]
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-        f"numpy {np.__version__}"
+        f"numpy {np.__version__}; load average {load1:.1f} at the start"
     )
+    us = lambda t, b=1: 1e6 * t / n / b  # noqa: E731
 
-    comp = compile_system(load(diagram()))
-    t1, res = best(lambda: run(comp), args.repeat)
-    assert res.ok, res.message
+    res = {}
+    for backend in ("python", "numba"):
+        comp, tc = _compile(load(diagram()), backend)
+        t1, r = best(lambda: run(comp), args.repeat)
+        assert r.ok, r.message
+        res[backend] = r
+        note = (
+            f"; compile {tc:.2f} s{' (cached)' if getattr(comp, 'cache_hit', False) else ''}"
+            if backend == "numba"
+            else ""
+        )
+        print(
+            f"blockrun {backend:6s} batch 1: {us(t1):7.3f} us/step ({len(r.signals)} signals recorded{note})"
+        )
+    same = np.max(np.abs(res["python"]["car.zs"] - res["numba"]["car.zs"]))
+    print(f"  backends agree: max |zs difference| = {same:.1e} m")
     th, rec = best(hand_loop, args.repeat)
     th_norec, _ = best(lambda: hand_loop(record=False), args.repeat)
-    diff = np.max(np.abs(res["car.zs"][:, 0] - rec[1]))
+    diff = np.max(np.abs(res["python"]["car.zs"][:, 0] - rec[1]))
     print(
-        f"batch 1: {1e6 * t1 / n:7.2f} us/step  ({t1:.3f} s for {n} steps, "
-        f"{len(res.signals)} signals recorded)"
+        f"hand-written plain-Python RK4: {us(th):7.3f} us/step recording the same signals, "
+        f"{us(th_norec):.2f} without (max |zs difference| to blockrun {diff:.1e} m)"
     )
+    one, batch = _hand_numba_functions()
+    hrec = np.empty((13, n + 1))
+    one(n, DT, -1000.0, hrec, True)  # compile
+    tn, _ = best(lambda: one(n, DT, -1000.0, hrec, True), args.repeat)
     print(
-        f"hand-written plain-Python RK4: {1e6 * th / n:7.2f} us/step recording the same signals, "
-        f"{1e6 * th_norec / n:.2f} without recording"
-    )
-    print(
-        f"  ratio framework / hand loop (both recording): {t1 / th:.2f}x;  max |zs difference| = {diff:.2e} m"
+        f"the same hand loop under numba.njit: {us(tn):7.3f} us/step recording the same signals "
+        f"(max |zs difference| {np.max(np.abs(hrec[1] - rec[1])):.1e} m)"
     )
 
-    compb = compile_system(load(diagram(args.batch)))
-    tb, resb = best(lambda: run(compb), max(1, args.repeat - 1))
-    assert resb.ok, resb.message
-    per = 1e6 * tb / n / args.batch
-    print(
-        f"batch {args.batch}: {1e6 * tb / n:8.2f} us/step for the batch = {per:.3f} us/step per scenario "
-        f"({'below' if per < 1e6 * th / n else 'ABOVE'} the hand loop's {1e6 * th / n:.2f})"
-    )
-    # the batch's variant 0 is the batch-1 model (kp = -1000)
-    assert np.max(np.abs(resb["car.zs"][:, 0] - res["car.zs"][:, 0])) < 1e-12
+    B = args.batch
+    for backend in ("python", "numba"):
+        comp, tc = _compile(load(diagram(B)), backend)
+        tb, r = best(lambda: run(comp), max(1, args.repeat - 1))
+        assert r.ok, r.message
+        assert np.max(np.abs(r["car.zs"][:, 0] - res["python"]["car.zs"][:, 0])) < 1e-12
+        print(
+            f"blockrun {backend:6s} batch {B}: {us(tb, B):7.3f} us/step per scenario ({tb:.2f} s, recording car.zs)"
+        )
+    kps = np.linspace(-1000.0, -500.0, B)
+    brec = np.empty((B, 1, n + 1))
+    batch(n, DT, kps[:2], brec[:2])
+    tnb, _ = best(lambda: batch(n, DT, kps, brec), max(1, args.repeat - 1))
+    print(f"the hand loop under numba.njit, batch {B}, one thread: {us(tnb, B):7.3f} us/step per scenario")
 
-    for label, c in (("batch 1", comp), (f"batch {args.batch}", compb)):
+    comp, _ = _compile(load(diagram()), "python")
+    compb, _ = _compile(load(diagram(B)), "python")
+    for label, c in (("batch 1", comp), (f"batch {B}", compb)):
         tracemalloc.start()
         r = run(c)
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
         recorded = sum(a.nbytes for a in r.signals.values())
         print(
-            f"peak memory {label}: {peak / 1e6:7.1f} MB traced; recorded arrays {recorded / 1e6:7.1f} MB; "
+            f"peak memory (python) {label}: {peak / 1e6:7.1f} MB traced; recorded arrays {recorded / 1e6:7.1f} MB; "
             f"other {(peak - recorded) / 1e6:6.1f} MB"
         )
+    print(f"load average {os.getloadavg()[0]:.1f} at the end (other processes share the cores)")
 
 
 if __name__ == "__main__":

@@ -345,3 +345,59 @@ def test_non_structural_parameters_keep_the_structure(type_name):
             assert other.structure() == first.structure(), f"{type_name}.{name} = {v!r} changes the structure"
             checked += 1
     assert checked or not (set(cls.Params.model_fields) - structural)
+
+
+def _structural_variants():
+    """(type, params): every type with its defaults, and once per other value of each structural parameter."""
+    from runner.diagram import load
+    from runner.errors import DiagramError
+
+    out = []
+    for type_name in PUBLIC:
+        cls = registry()[type_name]
+        base = dict(EXAMPLES.get(type_name, {}))
+        out.append((type_name, base))
+        defaults = cls.Params(**base).model_dump()
+        for name in sorted(cls.structural_params()):
+            f = cls.Params.model_fields[name]
+            for v in _candidates(f.annotation, base.get(name, defaults[name])):
+                try:
+                    load(_sweep_diagram(type_name, {**base, name: v}))
+                except (DiagramError, ValueError, TypeError):
+                    continue
+                out.append((type_name, {**base, name: v}))
+                break
+    return out
+
+
+def _every_block_diagram():
+    """One diagram holding every registered type (and its structural variants), each driven by sines."""
+    blocks, conns = {}, []
+    for i, (type_name, params) in enumerate(_structural_variants()):
+        d = _sweep_diagram(type_name, params)
+        rename = {n: (f"b{i}" if n == "blk" else f"b{i}_{n}") for n in d["blocks"]}
+        blocks.update({rename[n]: spec for n, spec in d["blocks"].items()})
+        for c in d["connections"]:
+            (sb, sp), (db, dp) = c["from"].split("."), c["to"].split(".")
+            conns.append({"from": f"{rename[sb]}.{sp}", "to": f"{rename[db]}.{dp}"})
+    return {"name": "every_block", "sim": dict(SWEEP_SIM, t_end=0.5), "blocks": blocks, "connections": conns}
+
+
+def test_every_block_runs_under_both_backends():
+    """Every block type, in each structural variant, gives the same numbers compiled by numba.
+
+    One diagram holds them all (one compilation); every recorded signal must agree to 1e-9 of its
+    largest magnitude (the same operations run in the same order, so most agree exactly).
+    """
+    from runner.api import simulate
+
+    d = _every_block_diagram()
+    py = simulate(d, backend="python")
+    nb = simulate(d, backend="numba")  # raises BackendError naming a block that cannot compile
+    assert py.status == nb.status == "ok", (py.message, nb.message)
+    types = {spec["type"] for spec in d["blocks"].values()}
+    assert set(PUBLIC) <= types
+    for name, a in py.signals.items():
+        b = nb.signals[name]
+        scale = float(np.max(np.abs(a))) or 1.0
+        assert float(np.max(np.abs(a - b))) <= 1e-9 * scale, f"{name}: backends differ"
