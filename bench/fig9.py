@@ -374,6 +374,377 @@ HAND_NAMES = [
 ]
 
 
+# ---------------------------------------------------------------------------------------------
+# The same hand loop under numba.njit (the limit a compiled backend can approach)
+# ---------------------------------------------------------------------------------------------
+
+
+def _hand_constants(system):
+    """The hand loop's constants, as ``hand_loop`` derives them, in one tuple (and the noise)."""
+    P = {n: system.block_params[n][0] for n in system.blocks}
+    sim = system.sim
+    h, N = sim.dt, int(round(sim.t_end / sim.dt))
+    iso = P["iso"]
+    a_ou = 2 * math.pi * iso.n00 * iso.v
+    b_ou = 2 * math.pi * iso.n0 * math.sqrt(iso.Gq * iso.v * iso.intensity)
+    phi, sig_ou = math.exp(-a_ou * h), b_ou * math.sqrt(-math.expm1(-2 * a_ou * h) / (2 * a_ou))
+    bp = P["bumps"]
+    bumps = []
+    for b in bp.bumps:
+        dur = (b.length or bp.length) / bp.v
+        bumps.append((b.t1, b.t1 + dur, b.h if b.h is not None else bp.h, 2 * math.pi / dur))
+    c, pc, lp = P["car"], P["passive"], P["loop"]
+    s1, s2, s3 = P["ctrl.acc_s"], P["ctrl.acc_us"], P["ctrl.pot"]
+    kf = P["ctrl.kf"]
+    td, eso, nl, drs = P["ctrl.td"], P["ctrl.eso"], P["ctrl.nlsef"], P["ctrl.drs"]
+    lpf, mit, env, sat = P["ctrl.lpf"], P["ctrl.mit"], P["ctrl.env"], P["ctrl.sat"]
+    w, dl = eso.w, eso.delta
+    h_td = td.h or h
+    g1, g2, eta = nl.gamma1, nl.gamma2, nl.eta
+    consts = (
+        h,
+        phi,
+        sig_ou,
+        c.ms,
+        c.mus,
+        c.Ks,
+        c.Cs,
+        c.Kus,
+        c.Ap,
+        c.Ps,
+        c.alpha_h,
+        c.beta_h,
+        c.gamma_h,
+        c.tau,
+        c.Kv,
+        pc.ms,
+        pc.mus,
+        pc.Ks,
+        pc.Cs,
+        pc.Kus,
+        lp.Kf,
+        lp.tau / lp.tau_c,
+        1.0 if lp.feedforward else 0.0,
+        lp.v_floor * lp.Ps,
+        lp.tau_c,
+        lp.Ps,
+        s1.bias,
+        s1.std,
+        s2.bias,
+        s2.std,
+        s3.bias,
+        s3.std,
+        td.r,
+        h_td,
+        td.h0 or h_td,
+        eso.beta1 or 30 * w,
+        eso.beta2 or 15 * w * w,
+        eso.beta3 or 85 * w**3,
+        eso.b0,
+        dl,
+        dl**-0.5,
+        dl**-0.75,
+        nl.kp or nl.w**2,
+        nl.kd or 2 * nl.w,
+        g1,
+        g2,
+        eta,
+        eta ** (g1 - 1),
+        eta ** (g2 - 1),
+        drs.b0,
+        lpf.K,
+        lpf.tau,
+        mit.rho,
+        env.wc,
+        env.threshold,
+        sat.lower,
+        sat.upper,
+        P["ctrl.ref"].value,
+        kf.p0,
+    )
+    Ts = kf.sample_time
+    F = np.array([[1, Ts, 0, 0], [0, 1, 0, 0], [0, 0, 1, Ts], [0, 0, 0, 1.0]])
+    Gm = np.array([[Ts * Ts / 2, 0], [Ts, 0], [0, Ts * Ts / 2], [0, Ts]])
+    H = np.array([[1.0, 0, -1, 0], [0, 0, 1, 0]])
+    Q = Gm @ np.diag([kf.sigma_acc_s**2, kf.sigma_acc_us**2]) @ Gm.T
+    R = np.diag([kf.sigma_defl**2, kf.sigma_pseudo**2])
+
+    def stream(path, own):
+        return np.random.Generator(np.random.PCG64(stream_seed(sim.seed, path, own))).standard_normal(N + 1)
+
+    noise = np.stack(
+        [
+            stream("iso", iso.seed),
+            stream("ctrl.acc_s", s1.seed),
+            stream("ctrl.acc_us", s2.seed),
+            stream("ctrl.pot", s3.seed),
+        ]
+    )
+    return N, int(round(Ts / h)), consts, np.array(bumps), F, Gm, H, Q, R, noise
+
+
+_HAND_KERNEL = None
+
+
+def _hand_kernel():
+    """Compile the kernel once per process (no cache: the repository is not a cache folder)."""
+    global _HAND_KERNEL
+    if _HAND_KERNEL is not None:
+        return _HAND_KERNEL
+    import numba
+
+    @numba.njit
+    def sign(x):
+        return (x > 0) - (x < 0)
+
+    @numba.njit
+    def fal(e, a, d, s):
+        ae = abs(e)
+        return e * s if ae <= d else ae**a * sign(e)
+
+    @numba.njit
+    def bump(t, bumps):
+        z = zd = 0.0
+        for i in range(bumps.shape[0]):
+            t1, t2, hb, wb = bumps[i, 0], bumps[i, 1], bumps[i, 2], bumps[i, 3]
+            if t1 <= t <= t2:
+                z += 0.5 * hb * (1 - math.cos(wb * (t - t1)))
+                zd += 0.5 * hb * wb * math.sin(wb * (t - t1))
+        return z, zd
+
+    @numba.njit
+    def cont(X, zr, kfo, v1, v2, c, dX):
+        (
+            h,
+            phi,
+            sig_ou,
+            ms,
+            mus,
+            Ks,
+            Cs,
+            Kus,
+            Ap,
+            Ps,
+            ah,
+            bh,
+            gh,
+            tau,
+            Kv,
+            pms,
+            pmus,
+            pKs,
+            pCs,
+            pKus,
+            Kf,
+            lead,
+            ff,
+            vfl,
+            tau_c,
+            lPs,
+            b1,
+            sd1,
+            b2,
+            sd2,
+            b3,
+            sd3,
+            r_td,
+            h_td,
+            h0,
+            be1,
+            be2,
+            be3,
+            b0e,
+            dl,
+            k2,
+            k3,
+            kp,
+            kd,
+            g1,
+            g2,
+            eta,
+            n1,
+            n2,
+            b0d,
+            K_l,
+            tau_l,
+            rho,
+            wc,
+            thr,
+            lo,
+            hi,
+            v0,
+            p0,
+        ) = c
+        zs, vs, zus, vus, dP, xsp, zl, pzs, pvs, pzus, pvus, z1, z2, z3, ly, e1, e2 = X
+        alpha = min(max(e2 - thr, lo), hi)
+        y = kfo[0] - alpha * kfo[2]
+        e = z1 - y
+        u0 = kp * fal(v1 - z1, g1, eta, n1) + kd * fal(v2 - z2, g2, eta, n2)
+        u = (u0 - z3) / b0d
+        ly_dot = (K_l * z3 - ly) / tau_l
+        adot = rho * math.sqrt(abs(ly * ly_dot))
+        N_ = ah * Ap * (vs - vus) + bh * dP
+        vst = math.sqrt(max(abs(lPs - sign(N_) * dP), vfl))
+        r = Kf * (u - Ap * dP) + ff * N_ / (gh * Kv * vst)
+        uv = lead * r + (1 - lead) * zl
+        force = Ap * dP
+        fs = Ks * (zs - zus) + Cs * (vs - vus)
+        ft = Kus * (zus - zr)
+        rr = Ps - sign(xsp) * dP
+        vv = sign(rr) * math.sqrt(abs(rr))
+        pfs = pKs * (pzs - pzus) + pCs * (pvs - pvus)
+        vals = (
+            vs,
+            (-fs + force) / ms,
+            vus,
+            (fs - ft - force) / mus,
+            -bh * dP - ah * Ap * (vs - vus) + gh * xsp * vv,
+            (-xsp + Kv * uv) / tau,
+            (r - zl) / tau_c,
+            pvs,
+            -pfs / pms,
+            pvus,
+            (pfs - pKus * (pzus - zr)) / pmus,
+            z2 - be1 * e,
+            z3 - be2 * fal(e, 0.5, dl, k2) + b0e * u,
+            -be3 * fal(e, 0.25, dl, k3),
+            ly_dot,
+            wc * (-1.4142135623730951 * e1 - e2 + adot),
+            wc * e1,
+        )
+        for j in range(17):
+            dX[j] = vals[j]
+        return (alpha, y, e, u0, u, ly_dot, adot, uv, r, force, fs, ft, pfs)
+
+    @numba.njit
+    def kernel(N, per, c, bumps, F, Gm, H, Q, R, noise, rows):
+        h, phi, sig_ou = c[0], c[1], c[2]
+        pKus, r_td, h_td, h0, be3, dl, k3 = c[19], c[32], c[33], c[34], c[37], c[39], c[41]
+        b1, sd1, b2, sd2, b3, sd3, v0, p0 = c[26], c[27], c[28], c[29], c[30], c[31], c[57], c[58]
+        thr = c[54]
+        X, Y = np.zeros(17), np.zeros(17)
+        dX1, dX2, dX3, dX4 = np.zeros(17), np.zeros(17), np.zeros(17), np.zeros(17)
+        q = v1 = v2 = 0.0
+        xh, Pk = np.zeros(4), p0 * np.eye(4)
+        xh_n, Pk_n = xh, Pk
+        kfo = (0.0, 0.0, 0.0, 0.0, math.sqrt(p0), math.sqrt(p0))
+        I4 = np.eye(4)
+        for k in range(N + 1):
+            t = k * h
+            bz, bzd = bump(t, bumps)
+            zr = q + bz
+            if k % per == 0:
+                kfo = (xh[0], xh[1], xh[2], xh[3], math.sqrt(Pk[0, 0]), math.sqrt(Pk[2, 2]))
+            o = cont(X, zr, kfo, v1, v2, c, dX1)
+            alpha, y, e, u0, u, ly_dot, adot, uv, r, force, fs, ft, pfs = o
+            zs, vs, zus, vus, dP, xsp, zl, pzs, pvs, pzus, pvus, z1, z2, z3, ly, e1, e2 = X
+            m1 = dX1[1] + b1 + sd1 * noise[1, k]
+            m2 = dX1[3] + b2 + sd2 * noise[2, k]
+            m3 = (zs - zus) + b3 + sd3 * noise[3, k]
+            row = (
+                q,
+                bz,
+                bzd,
+                zr,
+                zs,
+                vs,
+                zus,
+                vus,
+                dX1[1],
+                dX1[3],
+                zs - zus,
+                vs - vus,
+                ft,
+                dP,
+                xsp,
+                force,
+                uv,
+                u - force,
+                pzs,
+                pvs,
+                pzus,
+                pvus,
+                dX1[8],
+                dX1[10],
+                pzs - pzus,
+                pvs - pvus,
+                pKus * (pzus - zr),
+                0.0,
+                m1,
+                m2,
+                m3,
+                kfo[0],
+                kfo[1],
+                kfo[2],
+                kfo[3],
+                kfo[4],
+                kfo[5],
+                y,
+                v0,
+                v1,
+                v2,
+                z1,
+                z2,
+                z3,
+                -be3 * fal(e, 0.25, dl, k3),
+                u0,
+                u,
+                ly,
+                ly_dot,
+                adot,
+                e2 - thr,
+                alpha,
+            )
+            for j in range(52):
+                rows[k, j] = row[j]
+            if k == N:
+                break
+            q_n = phi * q + sig_ou * noise[0, k]
+            d = r_td * h0 * h0
+            a0 = h0 * v2
+            yy = v1 - v0 + a0
+            a1 = math.sqrt(d * (d + 8.0 * abs(yy)))
+            a2 = a0 + sign(yy) * (a1 - d) / 2.0
+            a = (a0 + yy - a2) * (sign(yy + d) - sign(yy - d)) / 2.0 + a2
+            fh = -r_td * (a / d - sign(a)) * (sign(a + d) - sign(a - d)) / 2.0 - r_td * sign(a)
+            v1_n, v2_n = v1 + h_td * v2, v2 + h_td * fh
+            if k % per == 0:
+                K = Pk @ H.T @ np.linalg.inv(H @ Pk @ H.T + R)
+                xc = xh + K @ (np.array((m3, 0.0)) - H @ xh)
+                IKH = I4 - K @ H
+                Pc = IKH @ Pk @ IKH.T + K @ R @ K.T
+                xh_n = F @ xc + Gm @ np.array((m1, m2))
+                Pk_n = F @ Pc @ F.T + Q
+                Pk_n = 0.5 * (Pk_n + Pk_n.T)
+            zr2 = q + bump(t + h / 2, bumps)[0]
+            zr4 = q + bump(t + h, bumps)[0]
+            for j in range(17):
+                Y[j] = X[j] + h / 2 * dX1[j]
+            cont(Y, zr2, kfo, v1, v2, c, dX2)
+            for j in range(17):
+                Y[j] = X[j] + h / 2 * dX2[j]
+            cont(Y, zr2, kfo, v1, v2, c, dX3)
+            for j in range(17):
+                Y[j] = X[j] + h * dX3[j]
+            cont(Y, zr4, kfo, v1, v2, c, dX4)
+            for j in range(17):
+                X[j] = X[j] + h / 6 * (dX1[j] + 2 * dX2[j] + 2 * dX3[j] + dX4[j])
+            q, v1, v2 = q_n, v1_n, v2_n
+            if k % per == 0:
+                xh, Pk = xh_n, Pk_n
+        return rows
+
+    _HAND_KERNEL = kernel
+    return kernel
+
+
+def hand_loop_numba(system):
+    """``hand_loop``'s equations under numba.njit: rows[k] = the 52 recorded signals."""
+    N, per, consts, bumps, F, Gm, H, Q, R, noise = _hand_constants(system)
+    rows = np.empty((N + 1, 52))
+    return _hand_kernel()(N, per, consts, bumps, F, Gm, H, Q, R, noise, rows)
+
+
 def _report_backend(backend: str, repeat: int):
     """Best of ``repeat`` runs with and without the recording; prints the figures, returns them."""
     best = best_norec = None
