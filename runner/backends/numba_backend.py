@@ -23,6 +23,7 @@ import re
 import sys
 import time
 import warnings
+from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -466,17 +467,32 @@ def run_numba(
         recorder.begin(comp, [a[:, 0] for a in R] if comp.scalar else R)
     status, message, stop = "ok", "", (None, None, None)
     rows_kept, k, rows_sent, steps = T, 0, 0, 64
+    # with a recorder the loop runs in a worker thread (the compiled code holds no GIL) while this
+    # thread sends the previous chunk's rows; chunks then stay below N / 16 so that most overlap
+    pool = ThreadPoolExecutor(1, thread_name_prefix="blockrun-loop") if recorder is not None else None
+    cap = max(64, N // 16) if recorder is not None else N + 1
+    pending, future = None, None
     t_wall = time.perf_counter()
     try:
         while k <= N:
             k1 = min(N + 1, k + steps)
             t0 = time.perf_counter()
-            _call(comp, k, k1, XS, XA, SS, SA, _draw(comp, gens, k1 - k), R)
+            NZ = _draw(comp, gens, k1 - k)
+            if pool is None:
+                _call(comp, k, k1, XS, XA, SS, SA, NZ, R)
+            else:
+                future = pool.submit(_call, comp, k, k1, XS, XA, SS, SA, NZ, R)
+                if pending is not None:  # rows of the previous chunk, while this one runs
+                    recorder.write(*pending)
+                    rows_sent, pending = pending[1], None
+                future.result()
+                future = None
             spent = time.perf_counter() - t0
             steps = int(
                 min(
                     max(64, steps * chunk_seconds / max(spent, 1e-6)),
                     4 * steps + 64,
+                    cap,
                     max(64, 2e7 // max(1, comp.plan.n_noise * comp.B)),
                 )
             )
@@ -486,17 +502,23 @@ def run_numba(
                 rows_kept, status, message, stop = _diverged(comp, bad, k1)
                 k = min(k1, N)
                 break
-            if recorder is not None:
-                recorder.write(rows_sent, hi)
-                rows_sent = hi
+            pending = (rows_sent, hi) if recorder is not None else None
             k = k1
             if progress is not None:
                 progress(min(k, N), N)
+        if pending is not None:
+            recorder.write(*pending)
+            rows_sent = pending[1]
     except KeyboardInterrupt:
+        if future is not None:  # the chunk in flight finishes (it cannot be stopped half way)
+            wait([future])
         status = "interrupted"
         rows_kept = min(T, (k - 1) // L + 1) if k else 0
         stop = (min(k, N) * system.sim.dt, None, None)
         message = f"interrupted at t = {stop[0]:.6g} s (step {min(k, N)})"
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True)
     wall = time.perf_counter() - t_wall
     steps_idx = np.arange(rows_kept) * L
     res = Results(

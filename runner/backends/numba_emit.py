@@ -235,7 +235,7 @@ class _Writer:
         h = self.plan.dt
         self.emit("")
         self.emit("")
-        self.emit('@numba.njit(cache=True, error_model="numpy")')
+        self.emit('@numba.njit(cache=True, error_model="numpy", nogil=True)')
         self.emit("def chunk(k0, k1, n, XS, XA, SS, SA, NZ, R, PA, PS):")
         self.unpack("    ")
         self.emit("    for s in range(XS.shape[0]):")
