@@ -347,3 +347,27 @@ def test_the_readme_block_compiles_unchanged(tmp_path, monkeypatch):
     comp = compile_with(load(d), "auto", say=said.append)
     assert said == [] and getattr(comp, "backend", "python") == "numba"
     check(d, "README block")
+
+
+def test_the_command_line_and_the_diagram_choose_the_backend(tmp_path, capsys):
+    import yaml
+
+    from runner.cli import main
+
+    d = {
+        "name": "cli_numba",
+        "sim": {"t_end": 0.2, "dt": 1e-3, "backend": "numba"},
+        "blocks": {"s": {"type": "sine"}, "g": {"type": "gain", "params": {"k": 2.0}}},
+        "connections": [{"from": "s.y", "to": "g.u"}],
+    }
+    path = tmp_path / "d.yaml"
+    path.write_text(yaml.safe_dump(d))
+    args = [str(path), "--no-rerun", "--no-plots", "--out", str(tmp_path / "out")]
+    assert main(args) == 0
+    assert "backend numba: compiled in" in capsys.readouterr().out
+    assert main(args + ["--backend", "python"]) == 0
+    assert "backend numba" not in capsys.readouterr().out
+    d["sim"]["backend"] = "fast"
+    path.write_text(yaml.safe_dump(d))
+    assert main(args) == 2
+    assert "sim.backend" in capsys.readouterr().err
