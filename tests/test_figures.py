@@ -27,12 +27,16 @@ _cache: dict = {}
 
 
 def run(name: str, **kw):
-    """Each diagram (with the same overrides) runs once per test session."""
+    """Each diagram (with the same overrides) runs once per test session, compiled by numba.
+
+    tests/test_numba_backend.py checks that both backends agree on every shipped diagram; the
+    compiled loops are cached, so the structures compiled here are loaded there (or the reverse).
+    """
     key = (name, tuple(sorted((k, repr(v)) for k, v in kw.items())))
     if key not in _cache:
         path = DIAGRAMS / f"{name}.yaml"
         system = load(path, **kw)
-        res = simulate(system)
+        res = simulate(system, backend="numba")
         _cache[key] = (system, res)
     return _cache[key]
 

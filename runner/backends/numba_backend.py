@@ -447,6 +447,18 @@ def _first_bad(comp: NumbaCompiled, R, XS, XA, lo: int, hi: int):
     return None
 
 
+@dataclass
+class _RunState:
+    """Where a run stands: the next step, the rows kept and sent, and how it ended."""
+
+    k: int = 0
+    rows_kept: int = 0
+    rows_sent: int = 0
+    status: str = "ok"
+    message: str = ""
+    stop: tuple = (None, None, None)
+
+
 def run_numba(
     comp: NumbaCompiled,
     *,
@@ -456,26 +468,63 @@ def run_numba(
 ) -> Results:
     """Run a compiled system; never raises on divergence or Ctrl-C (see ``Results.status``)."""
     system, N, L = comp.system, comp.N, comp.L
-    T = N // L + 1
-    XS, XA, SS, SA = _fresh(comp)
+    state = _fresh(comp)
     R = _buffers(comp)
+    if recorder is not None:
+        recorder.begin(comp, [a[:, 0] for a in R] if comp.scalar else R)
+    at = _RunState(rows_kept=N // L + 1)
+    t_wall = time.perf_counter()
+    try:
+        _chunks(comp, state, R, at, recorder, progress, chunk_seconds)
+    except KeyboardInterrupt:
+        at.status = "interrupted"
+        at.rows_kept = min(N // L + 1, (at.k - 1) // L + 1) if at.k else 0
+        at.stop = (min(at.k, N) * system.sim.dt, None, None)
+        at.message = f"interrupted at t = {at.stop[0]:.6g} s (step {min(at.k, N)})"
+    wall = time.perf_counter() - t_wall
+    steps_idx = np.arange(at.rows_kept) * L
+    res = Results(
+        name=system.name,
+        t=steps_idx * system.sim.dt,
+        signals={r.name: a[: at.rows_kept] for r, a in zip(comp.records, R)},
+        variants=system.variants,
+        seeds=system.variant_seeds,
+        dt=system.sim.dt,
+        steps=steps_idx,
+        status=at.status,
+        message=at.message,
+        stop_time=at.stop[0],
+        stop_block=at.stop[1],
+        stop_port=at.stop[2],
+        wall_time=wall,
+        n_steps=N if at.status == "ok" else min(at.k, N),
+        aliases=_result_aliases(system, comp.records),
+        meta={"backend": "numba", "compile_time": comp.compile_time, "cache_hit": comp.cache_hit},
+    )
+    if recorder is not None:
+        recorder.end(res, at.rows_sent)
+    return res
+
+
+def _chunks(comp: NumbaCompiled, state, R, at: _RunState, recorder, progress, chunk_seconds: float) -> None:
+    """The chunk loop: draw noise, run a chunk, check it, send the rows; ``at`` follows along.
+
+    With a recorder the loop runs in a worker thread (the compiled code holds no GIL) while this
+    thread sends the previous chunk's rows; chunks then stay below N / 16 so that most overlap.
+    """
+    N, L = comp.N, comp.L
+    T = N // L + 1
+    XS, XA, SS, SA = state
     gens = [
         [(np.random.Generator(np.random.PCG64(ss)), cols) for ss, cols in groups]
         for _n, _c, groups in comp.noise_blocks
     ]
-    if recorder is not None:
-        recorder.begin(comp, [a[:, 0] for a in R] if comp.scalar else R)
-    status, message, stop = "ok", "", (None, None, None)
-    rows_kept, k, rows_sent, steps = T, 0, 0, 64
-    # with a recorder the loop runs in a worker thread (the compiled code holds no GIL) while this
-    # thread sends the previous chunk's rows; chunks then stay below N / 16 so that most overlap
     pool = ThreadPoolExecutor(1, thread_name_prefix="blockrun-loop") if recorder is not None else None
     cap = max(64, N // 16) if recorder is not None else N + 1
-    pending, future = None, None
-    t_wall = time.perf_counter()
+    steps, pending, future = 64, None, None
     try:
-        while k <= N:
-            k1 = min(N + 1, k + steps)
+        while at.k <= N:
+            k, k1 = at.k, min(N + 1, at.k + steps)
             t0 = time.perf_counter()
             NZ = _draw(comp, gens, k1 - k)
             if pool is None:
@@ -484,7 +533,7 @@ def run_numba(
                 future = pool.submit(_call, comp, k, k1, XS, XA, SS, SA, NZ, R)
                 if pending is not None:  # rows of the previous chunk, while this one runs
                     recorder.write(*pending)
-                    rows_sent, pending = pending[1], None
+                    at.rows_sent, pending = pending[1], None
                 future.result()
                 future = None
             spent = time.perf_counter() - t0
@@ -499,49 +548,21 @@ def run_numba(
             hi = min(T, (min(k1, N) - 1) // L + 1) if k1 <= N else T
             bad = _first_bad(comp, R, XS, XA, k // L if k else 0, hi)
             if bad is not None:
-                rows_kept, status, message, stop = _diverged(comp, bad, k1)
-                k = min(k1, N)
+                at.rows_kept, at.status, at.message, at.stop = _diverged(comp, bad, k1)
+                at.k = min(k1, N)
                 break
-            pending = (rows_sent, hi) if recorder is not None else None
-            k = k1
+            pending = (at.rows_sent, hi) if recorder is not None else None
+            at.k = k1
             if progress is not None:
-                progress(min(k, N), N)
+                progress(min(at.k, N), N)
         if pending is not None:
             recorder.write(*pending)
-            rows_sent = pending[1]
-    except KeyboardInterrupt:
-        if future is not None:  # the chunk in flight finishes (it cannot be stopped half way)
-            wait([future])
-        status = "interrupted"
-        rows_kept = min(T, (k - 1) // L + 1) if k else 0
-        stop = (min(k, N) * system.sim.dt, None, None)
-        message = f"interrupted at t = {stop[0]:.6g} s (step {min(k, N)})"
+            at.rows_sent = pending[1]
     finally:
+        if future is not None:  # Ctrl-C: the chunk in flight finishes (it cannot stop half way)
+            wait([future])
         if pool is not None:
             pool.shutdown(wait=True)
-    wall = time.perf_counter() - t_wall
-    steps_idx = np.arange(rows_kept) * L
-    res = Results(
-        name=system.name,
-        t=steps_idx * system.sim.dt,
-        signals={r.name: a[:rows_kept] for r, a in zip(comp.records, R)},
-        variants=system.variants,
-        seeds=system.variant_seeds,
-        dt=system.sim.dt,
-        steps=steps_idx,
-        status=status,
-        message=message,
-        stop_time=stop[0],
-        stop_block=stop[1],
-        stop_port=stop[2],
-        wall_time=wall,
-        n_steps=N if status == "ok" else min(k, N),
-        aliases=_result_aliases(system, comp.records),
-        meta={"backend": "numba", "compile_time": comp.compile_time, "cache_hit": comp.cache_hit},
-    )
-    if recorder is not None:
-        recorder.end(res, rows_sent)
-    return res
 
 
 def _result_aliases(system, records) -> dict[str, str]:
