@@ -348,7 +348,11 @@ def test_non_structural_parameters_keep_the_structure(type_name):
 
 
 def _structural_variants():
-    """(type, params): every type with its defaults, and once per other value of each structural parameter."""
+    """(type, params): every type with its defaults, and once per other value of each structural parameter.
+
+    Values that only change numbers (floats, lists of them: a matrix, a sample time) are left out:
+    they take the code path of the defaults; flags, modes, optional values and counts are kept.
+    """
     from runner.diagram import load
     from runner.errors import DiagramError
 
@@ -361,12 +365,16 @@ def _structural_variants():
         for name in sorted(cls.structural_params()):
             f = cls.Params.model_fields[name]
             for v in _candidates(f.annotation, base.get(name, defaults[name])):
+                if isinstance(v, (float, list)):
+                    continue
                 try:
                     load(_sweep_diagram(type_name, {**base, name: v}))
                 except (DiagramError, ValueError, TypeError):
                     continue
                 out.append((type_name, {**base, name: v}))
-                break
+                taken = sum(1 for t, p in out if t == type_name and name in p)
+                if not isinstance(v, str) or taken == 2:  # two other modes of a Literal, else one value
+                    break
     return out
 
 
