@@ -9,8 +9,14 @@ from pydantic import model_validator
 
 from runner.block import Block, BlockParams, Port, Signals, param, register
 
-__all__ = ["QuarterCarParams", "QuarterCar", "suspension_accelerations", "tyre_force", "road_inputs",
-           "car_ports"]
+__all__ = [
+    "QuarterCarParams",
+    "QuarterCar",
+    "suspension_accelerations",
+    "tyre_force",
+    "road_inputs",
+    "car_ports",
+]
 
 
 class QuarterCarParams(BlockParams):

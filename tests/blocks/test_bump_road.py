@@ -5,14 +5,13 @@ with numpy, and its slope by finite differences.
 """
 
 import math
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from pydantic import ValidationError
 
 from runner.api import simulate
-from runner.testing import make, namespace, out
+from runner.testing import make, out
 
 
 def reference(t, bumps):
@@ -114,14 +113,20 @@ def test_h_length_and_v_are_structural_and_a_sweep_over_them_matches_the_formula
     cls = make("bump_road").__class__
     assert {"bumps", "h", "length", "v"} <= cls.structural_params()
     hs, vs = [0.05, 0.1, 0.2], [10.0, 15.0, 20.0]
-    res = simulate({"name": "bumps", "sim": {"t_end": 2.0, "dt": 1e-3},
-                    "blocks": {"road": {"type": "bump_road", "params": {"bumps": [0.5, 1.2]}}},
-                    "sweep": {"mode": "zip", "params": {"road.h": hs, "road.v": vs}}})
+    res = simulate(
+        {
+            "name": "bumps",
+            "sim": {"t_end": 2.0, "dt": 1e-3},
+            "blocks": {"road": {"type": "bump_road", "params": {"bumps": [0.5, 1.2]}}},
+            "sweep": {"mode": "zip", "params": {"road.h": hs, "road.v": vs}},
+        }
+    )
     assert res.status == "ok"
     for j, (h, v) in enumerate(zip(hs, vs)):
         d = 5.0 / v
-        np.testing.assert_allclose(res["road.zr"][:, j], reference(res.t, [(0.5, 0.5 + d, h), (1.2, 1.2 + d, h)]),
-                                   rtol=0, atol=1e-15)
+        np.testing.assert_allclose(
+            res["road.zr"][:, j], reference(res.t, [(0.5, 0.5 + d, h), (1.2, 1.2 + d, h)]), rtol=0, atol=1e-15
+        )
 
 
 def test_through_the_runner_with_a_speed_sweep():
