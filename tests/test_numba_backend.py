@@ -371,3 +371,31 @@ def test_the_command_line_and_the_diagram_choose_the_backend(tmp_path, capsys):
     path.write_text(yaml.safe_dump(d))
     assert main(args) == 2
     assert "sim.backend" in capsys.readouterr().err
+
+
+def test_ctrl_c_between_chunks_keeps_the_rows_so_far(monkeypatch):
+    """Ctrl-C reaches Python between compiled chunks: the run ends 'interrupted' with its rows."""
+    from runner.backends import numba_backend
+
+    d = {
+        "name": "long",
+        "sim": {"t_end": 20.0, "dt": 1e-3},
+        "blocks": {"s": {"type": "sine"}, "i": {"type": "integrator"}},
+        "connections": [{"from": "s.y", "to": "i.u"}],
+    }
+    comp = compile_with(load(d), "numba")
+    calls = []
+    real = numba_backend._call
+
+    def interrupted_third(*args):
+        calls.append(args[1])
+        if len(calls) == 3:
+            raise KeyboardInterrupt  # what Python raises once the chunk returns, after a Ctrl-C
+        return real(*args)
+
+    monkeypatch.setattr(numba_backend, "_call", interrupted_third)
+    res = run(comp)
+    assert res.status == "interrupted" and "interrupted at t =" in res.message
+    kept = len(res.t)
+    assert 0 < kept == calls[2] and kept < 20001  # the rows of the two chunks that finished
+    np.testing.assert_allclose(res["i.y"][:, 0], (1 - np.cos(2 * np.pi * res.t)) / (2 * np.pi), atol=1e-9)
