@@ -160,16 +160,21 @@ def _noise_blocks(system, plan: LoopPlan):
 
 
 def _key(source: str, plan: LoopPlan) -> str:
-    """Hash of the loop source and of every source file its compiled code depends on."""
-    files = {inspect.getsourcefile(type(b)) for b in plan.blocks.values()}
-    files |= {str(_HERE / f) for f in ("numba_ops.py", "numba_emit.py", "numba_backend.py")}
-    files.add(str(_HERE.parent / "ops.py"))
-    h = hashlib.sha256(source.encode())
+    """Hash of the loop source and of every source file its compiled code depends on.
+
+    Files are named by their module (not their path, which differs with ``sys.path``).
+    """
     import numba
 
+    files = {type(b).__module__: inspect.getsourcefile(type(b)) for b in plan.blocks.values()}
+    files.update(
+        {f"runner.backends.{f}": str(_HERE / f"{f}.py") for f in ("numba_ops", "numba_emit", "numba_backend")}
+    )
+    files["runner.ops"] = str(_HERE.parent / "ops.py")
+    h = hashlib.sha256(source.encode())
     h.update(numba.__version__.encode())
-    for f in sorted(files):
-        h.update(f.encode())
+    for module, f in sorted(files.items()):
+        h.update(module.encode())
         h.update(Path(f).read_bytes())
     return h.hexdigest()[:20]
 
