@@ -13,8 +13,6 @@ from functools import lru_cache
 from types import SimpleNamespace
 from typing import Any, Literal
 
-import numpy as np
-
 from runner import ops
 from runner.block import Block, BlockParams, Port, Signals, param, register
 
@@ -28,22 +26,70 @@ __all__ = [
 ]
 
 
+# The denominator of the 1 rad/s Butterworth prototype (after its leading 1) and the numerator,
+# per order, as ``scipy.signal.butter(n, 1.0, analog=True)`` gives them: a table, so that a run
+# does not import scipy.signal (0.6 s) to prepare a filter. tests/blocks/test_butterworth.py
+# checks the realisation against scipy's ``tf2ss`` entry by entry.
+_PROTOTYPE: dict[int, tuple[tuple[float, ...], float]] = {
+    1: ((1.0,), 1.0),
+    2: ((1.4142135623730951, 1.0), 1.0),
+    3: ((2.0, 2.0000000000000004, 1.0), 1.0),
+    4: ((2.613125929752753, 3.414213562373095, 2.613125929752753, 1.0), 1.0),
+    5: ((3.23606797749979, 5.23606797749979, 5.23606797749979, 3.2360679774997894, 1.0), 1.0),
+    6: (
+        (
+            3.8637033051562737,
+            7.464101615137757,
+            9.141620172685645,
+            7.464101615137755,
+            3.8637033051562737,
+            1.0,
+        ),
+        1.0,
+    ),
+    7: (
+        (
+            4.493959207434934,
+            10.097834679044613,
+            14.591793886479545,
+            14.591793886479547,
+            10.09783467904461,
+            4.493959207434934,
+            1.0,
+        ),
+        1.0,
+    ),
+    8: (
+        (
+            5.125830895483012,
+            13.137071184544089,
+            21.84615096920763,
+            25.68835593146128,
+            21.84615096920763,
+            13.13707118454409,
+            5.125830895483012,
+            1.0,
+        ),
+        1.0,
+    ),
+}
+
+
 @lru_cache(maxsize=None)
 def butterworth_realisation(order: int) -> tuple[tuple, tuple[float, ...], tuple[float, ...]]:
     """Controllable canonical realisation of the order-``order`` Butterworth low-pass at 1 rad/s.
 
     Returns ``(A, b, c)`` as tuples of plain floats (``A`` a tuple of rows): x' = A x + b u,
-    y = c x, H(0) = 1. With ``s / wc`` for ``s`` the filter at cut-off ``wc`` is
-    x' = wc (A x + b u), y = c x: every state then has the scale of the output whatever ``wc`` is.
+    y = c x, H(0) = 1; the form of ``scipy.signal.tf2ss`` (first row of A the negated
+    denominator, ones below the diagonal). With ``s / wc`` for ``s`` the filter at cut-off ``wc``
+    is x' = wc (A x + b u), y = c x: every state then has the scale of the output whatever ``wc`` is.
     """
-    from scipy import signal  # here, not at import: scipy.signal takes 0.6 s to import
-
-    num, den = signal.butter(order, 1.0, btype="low", analog=True)
-    A, B, C, D = signal.tf2ss(num, den)
-    if np.any(np.abs(D) > 1e-12):  # pragma: no cover - an analog Butterworth is strictly proper
-        raise ValueError("Butterworth realisation with a direct term")
-    rows = tuple(tuple(float(a) for a in row) for row in A)
-    return rows, tuple(float(v) for v in B[:, 0]), tuple(float(v) for v in C[0])
+    den, num = _PROTOTYPE[order]
+    first = tuple(-a for a in den)
+    rows = (first,) + tuple(tuple(1.0 if j == i else 0.0 for j in range(order)) for i in range(order - 1))
+    b = (1.0,) + (0.0,) * (order - 1)
+    c = (0.0,) * (order - 1) + (num,)
+    return rows, b, c
 
 
 @register("tradeoff_output")

@@ -95,3 +95,17 @@ def test_floats_and_batch_agree(order):
 def test_bad_parameters_rejected(bad):
     with pytest.raises(ValidationError):
         make("butterworth", **bad)
+
+
+@pytest.mark.parametrize("order", range(1, 9))
+def test_realisation_table_equals_scipy_tf2ss(order):
+    """The stored prototype gives exactly scipy's controllable canonical form of butter(n, 1, analog)."""
+    from blocks.adaptation import butterworth_realisation
+
+    num, den = signal.butter(order, 1.0, btype="low", analog=True)
+    A, B, C, D = signal.tf2ss(num, den)
+    rows, b, c = butterworth_realisation(order)
+    np.testing.assert_array_equal(np.array(rows), A)
+    np.testing.assert_array_equal(np.array(b), B[:, 0])
+    np.testing.assert_array_equal(np.array(c), C[0])
+    assert not np.any(D)
