@@ -406,14 +406,19 @@ def _fresh(comp: NumbaCompiled):
 
 
 def _buffers(comp: NumbaCompiled) -> list[np.ndarray]:
+    """The recorded arrays, (row, scenario, ...) views of scenario-major memory.
+
+    The compiled loop runs one scenario at a time, so each scenario's rows are contiguous.
+    """
     T = comp.N // comp.L + 1
-    return [np.full((T, comp.B) + r.shape, np.nan) for r in comp.records]
+    return [np.swapaxes(np.full((comp.B, T) + r.shape, np.nan), 0, 1) for r in comp.records]
 
 
 def _call(comp: NumbaCompiled, k0: int, k1: int, XS, XA, SS, SA, NZ, R) -> None:
     PA = tuple(p.array for p in comp.params)
     PS = tuple(p.static for p in comp.params)
-    comp.chunk_fn(k0, k1, comp.N, XS, XA, SS, SA, NZ, tuple(R), PA, PS)
+    scenario_major = tuple(np.swapaxes(a, 0, 1) for a in R)  # the contiguous memory behind R
+    comp.chunk_fn(k0, k1, comp.N, XS, XA, SS, SA, NZ, scenario_major, PA, PS)
 
 
 def _draw(comp: NumbaCompiled, gens, n_steps: int) -> np.ndarray:

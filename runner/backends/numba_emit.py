@@ -11,7 +11,7 @@ wherever the floating-point operations are the same).
 ``k1`` (when ``k1 > n`` the last pass only evaluates and records the outputs at ``t = n dt``).
 ``XS``/``SS`` hold the scalar states/signals of each scenario as columns of ``(B, n)`` arrays,
 ``XA``/``SA`` the array-valued ones, ``NZ`` the standard normals ``(channel, step - k0, scenario)``,
-``R`` the recorded arrays ``(row, scenario, ...)``, ``PA``/``PS`` the parameters (see
+``R`` the recorded arrays ``(scenario, row, ...)``, ``PA``/``PS`` the parameters (see
 :mod:`runner.backends.numba_params`).
 """
 
@@ -142,7 +142,7 @@ class _Writer:
             ind += "    "
             row = f"k // {L}"
         for j, r in enumerate(p.records):
-            self.emit(f"{ind}R{j}[{row}, s] = s{r.signal}")
+            self.emit(f"{ind}R{j}[s, {row}] = s{r.signal}")
 
     def discrete_updates(self, ind: str) -> None:
         p = self.plan
