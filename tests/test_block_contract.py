@@ -325,6 +325,10 @@ def test_each_sweep_variant_equals_its_single_run(type_name, name, first, second
             )
 
 
+def test_the_backend_groups_hold_every_block_type():
+    assert {t for t, _ in _VARIANTS} == set(PUBLIC)
+
+
 @pytest.mark.parametrize("type_name", PUBLIC)
 def test_non_structural_parameters_keep_the_structure(type_name):
     """Changing a parameter not declared structural leaves ports, states, sample time and
@@ -378,10 +382,10 @@ def _structural_variants():
     return out
 
 
-def _every_block_diagram():
-    """One diagram holding every registered type (and its structural variants), each driven by sines."""
+def _every_block_diagram(cases):
+    """One diagram holding the blocks of ``cases`` ((type, params) pairs), each driven by sines."""
     blocks, conns = {}, []
-    for i, (type_name, params) in enumerate(_structural_variants()):
+    for i, (type_name, params) in enumerate(cases):
         d = _sweep_diagram(type_name, params)
         rename = {n: (f"b{i}" if n == "blk" else f"b{i}_{n}") for n in d["blocks"]}
         blocks.update({rename[n]: spec for n, spec in d["blocks"].items()})
@@ -391,20 +395,24 @@ def _every_block_diagram():
     return {"name": "every_block", "sim": dict(SWEEP_SIM, t_end=0.5), "blocks": blocks, "connections": conns}
 
 
-def test_every_block_runs_under_both_backends():
+_VARIANTS = _structural_variants()
+_GROUPS = 6  # diagrams of ~10 blocks: one huge loop compiles slower than a few smaller ones
+
+
+@pytest.mark.parametrize("group", range(_GROUPS))
+def test_every_block_runs_under_both_backends(group):
     """Every block type, in each structural variant, gives the same numbers compiled by numba.
 
-    One diagram holds them all (one compilation); every recorded signal must agree to 1e-9 of its
-    largest magnitude (the same operations run in the same order, so most agree exactly).
+    The variants run in a few diagrams (one compilation each); every recorded signal must agree to
+    1e-9 of its largest magnitude (the same operations run in the same order: most agree exactly).
     """
     from runner.api import simulate
 
-    d = _every_block_diagram()
+    d = _every_block_diagram(_VARIANTS[group::_GROUPS])
     py = simulate(d, backend="python")
     nb = simulate(d, backend="numba")  # raises BackendError naming a block that cannot compile
     assert py.status == nb.status == "ok", (py.message, nb.message)
-    types = {spec["type"] for spec in d["blocks"].values()}
-    assert set(PUBLIC) <= types
+    assert {spec["type"] for spec in d["blocks"].values()} >= {t for t, _ in _VARIANTS[group::_GROUPS]}
     for name, a in py.signals.items():
         b = nb.signals[name]
         scale = float(np.max(np.abs(a))) or 1.0
