@@ -236,10 +236,7 @@ def _check_blocks(mod, plan: LoopPlan, params: dict[str, BlockParamsData], init,
             if fn is None:
                 continue
             try:
-                tb = time.perf_counter()
                 fn(*me, 0.0, x, u, p, *extra)
-                if os.environ.get("BLOCKRUN_DEBUG_COMPILE"):
-                    print(f"  {n} {what}: {time.perf_counter() - tb:.2f} s", file=sys.stderr)
             except Exception as e:  # numba's typing and lowering errors
                 raise NotCompilable(n, b.type_name, f"its {what} cannot be compiled: {_reason(e)}") from None
 
@@ -378,7 +375,6 @@ def _compile_group(system, log: list[str] | None) -> NumbaCompiled:
         warnings.simplefilter("ignore", NumbaPerformanceWarning)
         if not hit:
             _check_blocks(mod, plan, params, init, layout)
-        t_checked = time.perf_counter()
         try:  # a run of zero steps: compiles the loop, or loads it from numba's cache
             _call(comp, 0, 0, *_fresh(comp), np.zeros((plan.n_noise, 1, comp.B)), _buffers(comp))
         except Exception as e:  # numba's typing and lowering errors of the loop as a whole
@@ -386,11 +382,6 @@ def _compile_group(system, log: list[str] | None) -> NumbaCompiled:
                 "(the loop)", system.name, f"the loop cannot be compiled: {_reason(e)}"
             ) from None
     comp.compile_time = time.perf_counter() - t0
-    if os.environ.get("BLOCKRUN_DEBUG_COMPILE"):
-        print(
-            f"numba: blocks {t_checked - t0:.2f} s, loop {time.perf_counter() - t_checked:.2f} s",
-            file=sys.stderr,
-        )
     comp.cache_hit = hit
     if not hit:
         marker.write_text("compiled\n")
