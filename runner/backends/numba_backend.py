@@ -286,23 +286,6 @@ def _register_helpers(plan: LoopPlan) -> None:
             _helpers(getattr(type(b), what), seen)
 
 
-def jit_block(block, dt: float = 1e-3) -> tuple[dict[str, Callable], Any]:
-    """The block's own functions under ``numba.njit`` and its prepared parameters as a named tuple.
-
-    For testing a block alone: ``fns["output"](None, t, x, u, p)`` (``self`` is passed as None).
-    """
-    import collections
-
-    import numba
-
-    plan_blocks = type("_P", (), {"blocks": {block.name: block}})
-    _register_helpers(plan_blocks)
-    data = block_params_data(block.name, block, [block.prepare(block.params, dt)])
-    kinds = ["output"] + ["derivatives"] * bool(block.states) + ["update"] * bool(block.discrete_states)
-    fns = {k: numba.njit(error_model="numpy")(getattr(type(block), k)) for k in kinds}
-    return fns, data.first(collections.namedtuple("Params_" + block.type_name, data.fields))
-
-
 def _self_arg(b) -> bool:
     return not isinstance(inspect.getattr_static(type(b), "output"), staticmethod)
 
