@@ -11,10 +11,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from types import SimpleNamespace
-from typing import Literal
-
-import numpy as np
-from scipy import signal
+from typing import Any, Literal
 
 from runner import ops
 from runner.block import Block, BlockParams, Port, Signals, param, register
@@ -29,39 +26,70 @@ __all__ = [
 ]
 
 
+# The denominator of the 1 rad/s Butterworth prototype (after its leading 1) and the numerator,
+# per order, as ``scipy.signal.butter(n, 1.0, analog=True)`` gives them: a table, so that a run
+# does not import scipy.signal (0.6 s) to prepare a filter. tests/blocks/test_butterworth.py
+# checks the realisation against scipy's ``tf2ss`` entry by entry.
+_PROTOTYPE: dict[int, tuple[tuple[float, ...], float]] = {
+    1: ((1.0,), 1.0),
+    2: ((1.4142135623730951, 1.0), 1.0),
+    3: ((2.0, 2.0000000000000004, 1.0), 1.0),
+    4: ((2.613125929752753, 3.414213562373095, 2.613125929752753, 1.0), 1.0),
+    5: ((3.23606797749979, 5.23606797749979, 5.23606797749979, 3.2360679774997894, 1.0), 1.0),
+    6: (
+        (
+            3.8637033051562737,
+            7.464101615137757,
+            9.141620172685645,
+            7.464101615137755,
+            3.8637033051562737,
+            1.0,
+        ),
+        1.0,
+    ),
+    7: (
+        (
+            4.493959207434934,
+            10.097834679044613,
+            14.591793886479545,
+            14.591793886479547,
+            10.09783467904461,
+            4.493959207434934,
+            1.0,
+        ),
+        1.0,
+    ),
+    8: (
+        (
+            5.125830895483012,
+            13.137071184544089,
+            21.84615096920763,
+            25.68835593146128,
+            21.84615096920763,
+            13.13707118454409,
+            5.125830895483012,
+            1.0,
+        ),
+        1.0,
+    ),
+}
+
+
 @lru_cache(maxsize=None)
 def butterworth_realisation(order: int) -> tuple[tuple, tuple[float, ...], tuple[float, ...]]:
     """Controllable canonical realisation of the order-``order`` Butterworth low-pass at 1 rad/s.
 
-    Returns ``(rows, b, c)`` with the sparse rows of A (``(j, a_ij)`` pairs of the non-zero
-    entries), B and C as plain floats: x' = A x + B u, y = C x, H(0) = 1. With ``s / wc`` for
-    ``s`` the filter at cut-off ``wc`` is x' = wc (A x + B u), y = C x: every state then has the
-    scale of the output whatever ``wc`` is.
+    Returns ``(A, b, c)`` as tuples of plain floats (``A`` a tuple of rows): x' = A x + b u,
+    y = c x, H(0) = 1; the form of ``scipy.signal.tf2ss`` (first row of A the negated
+    denominator, ones below the diagonal). With ``s / wc`` for ``s`` the filter at cut-off ``wc``
+    is x' = wc (A x + b u), y = c x: every state then has the scale of the output whatever ``wc`` is.
     """
-    num, den = signal.butter(order, 1.0, btype="low", analog=True)
-    A, B, C, D = signal.tf2ss(num, den)
-    if np.any(np.abs(D) > 1e-12):  # pragma: no cover - an analog Butterworth is strictly proper
-        raise ValueError("Butterworth realisation with a direct term")
-    rows = tuple(tuple((j, float(a)) for j, a in enumerate(row) if a != 0.0) for row in A)
-    return rows, tuple(float(v) for v in B[:, 0]), tuple(float(v) for v in C[0])
-
-
-def _lti_derivatives(x, u, wc, rows, b):
-    out = []
-    for row, bi in zip(rows, b):
-        acc = bi * u
-        for j, a in row:
-            acc = acc + a * x[j]
-        out.append(wc * acc)
-    return tuple(out)
-
-
-def _lti_output(x, c):
-    acc = 0.0
-    for ci, xi in zip(c, x):
-        if ci != 0.0:
-            acc = acc + ci * xi
-    return acc
+    den, num = _PROTOTYPE[order]
+    first = tuple(-a for a in den)
+    rows = (first,) + tuple(tuple(1.0 if j == i else 0.0 for j in range(order)) for i in range(order - 1))
+    b = (1.0,) + (0.0,) * (order - 1)
+    c = (0.0,) * (order - 1) + (num,)
+    return rows, b, c
 
 
 @register("tradeoff_output")
@@ -180,13 +208,16 @@ class Butterworth(Block):
 
     def configure(self, params: BlockParams) -> None:
         self.states = tuple(f"x{i + 1}" for i in range(params.order))
-        self._rows, self._b, self._c = butterworth_realisation(params.order)
+
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
+        A, b, c = butterworth_realisation(params.order)
+        return {"wc": params.wc, "A": A, "b": b, "c": c}
 
     def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        return _lti_derivatives(x, u[0], p.wc, self._rows, self._b)
+        return ops.linear_map(p.A, x, p.b, u[0], p.wc)  # wc (A x + b u)
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        return (_lti_output(x, self._c),)
+        return (ops.dot(p.c, x),)
 
 
 @register("mit_rule")
@@ -227,16 +258,17 @@ class MITRule(Block):
     outputs = (Port("alpha_dot", unit="1/s"),)
     feedthrough = None
 
-    def configure(self, params: BlockParams) -> None:
-        self._form = params.form
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
+        # form is structural (one value per compiled batch); flags compile faster than strings
+        return {"rho": params.rho, "abs": params.form == "abs", "signed": params.form == "signed"}
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         prod = u[0] * u[1]
-        if self._form == "abs":
+        if p.abs:
             return (p.rho * ops.sqrt(ops.abs(prod)),)
-        if self._form == "signed":
+        if p.signed:
             return (p.rho * prod,)
-        return (p.rho * ops.sqrt(ops.maximum(prod, 0.0)),)
+        return (p.rho * ops.sqrt(ops.maximum(prod, 0.0)),)  # clipped
 
 
 @register("envelope")
@@ -292,18 +324,18 @@ class Envelope(Block):
     feedthrough = {}
 
     def configure(self, params: BlockParams) -> None:
-        self._integrate = params.form == "integrate"
-        if self._integrate:
-            self.states = ("x1",)
-            self._rows, self._b, self._c = ((),), (1.0,), (1.0,)  # x' = u, y = x
+        n = 1 if params.form == "integrate" else params.order
+        self.states = tuple(f"x{i + 1}" for i in range(n))
+
+    def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
+        if params.form == "integrate":  # x' = u, y = x
+            A, b, c, k = ((0.0,),), (1.0,), (1.0,), 1.0
         else:
-            self.states = tuple(f"x{i + 1}" for i in range(params.order))
-            self._rows, self._b, self._c = butterworth_realisation(params.order)
+            (A, b, c), k = butterworth_realisation(params.order), params.wc
+        return {"A": A, "b": b, "c": c, "k": k, "threshold": params.threshold}
 
     def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        if self._integrate:
-            return (u[0],)
-        return _lti_derivatives(x, u[0], p.wc, self._rows, self._b)
+        return ops.linear_map(p.A, x, p.b, u[0], p.k)  # k (A x + b u)
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
-        return (_lti_output(x, self._c) - p.threshold,)
+        return (ops.dot(p.c, x) - p.threshold,)

@@ -92,6 +92,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="run through the signal bounds (travel_limit, pressures, limits:) instead of stopping",
     )
+    r.add_argument(
+        "--backend",
+        choices=("python", "numba", "auto"),
+        help="loop backend: numba (compiled), python, or auto (numba where every block compiles; default)",
+    )
     r.add_argument("--quiet", "-q", action="store_true", help="print only errors")
     v = sub.add_parser("validate", help="load and check a diagram without running it")
     _diagram_args(v)
@@ -420,12 +425,12 @@ def _adopt(out, staging: Path) -> list[str]:
 
 
 def cmd_run(args) -> int:
-    from .engine import compile_system
+    from .backends import compile_with
     from .outdir import OutputFolder, resolve_out_dir
 
     system = _load(args)
     folder = resolve_out_dir("out", system.name, args.out)
-    comp = compile_system(system)
+    comp = compile_with(system, args.backend)
     with OutputFolder(
         folder,
         command=sys.argv,
@@ -527,6 +532,11 @@ def summary(system, comp, res, npz, extras, table: str) -> str:
             "(a sweep over parameters that set the structure or the code path)"
         )
     lines.append(f"  wall {res.wall_time:.3f} s ({us:.2f} us/step), {len(res.signals)} signals recorded")
+    from .backends import backend_note
+
+    note = backend_note(comp)
+    if note:
+        lines.append(f"  {note}")
     if res.status != "ok":
         lines.append(f"  {res.message}")
     if res.batch > 1 and system.variants and system.variants[0]:

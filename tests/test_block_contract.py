@@ -326,6 +326,10 @@ def test_each_sweep_variant_equals_its_single_run(type_name, name, first, second
             )
 
 
+def test_the_backend_groups_hold_every_block_type():
+    assert {t for t, _ in _VARIANTS} == set(PUBLIC)
+
+
 @pytest.mark.parametrize("type_name", PUBLIC)
 def test_non_structural_parameters_keep_the_structure(type_name):
     """Changing a parameter not declared structural leaves ports, states, sample time and
@@ -346,3 +350,71 @@ def test_non_structural_parameters_keep_the_structure(type_name):
             assert other.structure() == first.structure(), f"{type_name}.{name} = {v!r} changes the structure"
             checked += 1
     assert checked or not (set(cls.Params.model_fields) - structural)
+
+
+def _structural_variants():
+    """(type, params): every type with its defaults, and once per other value of each structural parameter.
+
+    Values that only change numbers (floats, lists of them: a matrix, a sample time) are left out:
+    they take the code path of the defaults; flags, modes, optional values and counts are kept.
+    """
+    from runner.diagram import load
+    from runner.errors import DiagramError
+
+    out = []
+    for type_name in PUBLIC:
+        cls = registry()[type_name]
+        base = dict(EXAMPLES.get(type_name, {}))
+        out.append((type_name, base))
+        defaults = cls.Params(**base).model_dump()
+        for name in sorted(cls.structural_params()):
+            f = cls.Params.model_fields[name]
+            for v in _candidates(f.annotation, base.get(name, defaults[name])):
+                if isinstance(v, (float, list)):
+                    continue
+                try:
+                    load(_sweep_diagram(type_name, {**base, name: v}))
+                except (DiagramError, ValueError, TypeError):
+                    continue
+                out.append((type_name, {**base, name: v}))
+                taken = sum(1 for t, p in out if t == type_name and name in p)
+                if not isinstance(v, str) or taken == 2:  # two other modes of a Literal, else one value
+                    break
+    return out
+
+
+def _every_block_diagram(cases):
+    """One diagram holding the blocks of ``cases`` ((type, params) pairs), each driven by sines."""
+    blocks, conns = {}, []
+    for i, (type_name, params) in enumerate(cases):
+        d = _sweep_diagram(type_name, params)
+        rename = {n: (f"b{i}" if n == "blk" else f"b{i}_{n}") for n in d["blocks"]}
+        blocks.update({rename[n]: spec for n, spec in d["blocks"].items()})
+        for c in d["connections"]:
+            (sb, sp), (db, dp) = c["from"].split("."), c["to"].split(".")
+            conns.append({"from": f"{rename[sb]}.{sp}", "to": f"{rename[db]}.{dp}"})
+    return {"name": "every_block", "sim": dict(SWEEP_SIM, t_end=0.5), "blocks": blocks, "connections": conns}
+
+
+_VARIANTS = _structural_variants()
+_GROUPS = 6  # diagrams of ~10 blocks: one huge loop compiles slower than a few smaller ones
+
+
+@pytest.mark.parametrize("group", range(_GROUPS))
+def test_every_block_runs_under_both_backends(group):
+    """Every block type, in each structural variant, gives the same numbers compiled by numba.
+
+    The variants run in a few diagrams (one compilation each); every recorded signal must agree to
+    1e-9 of its largest magnitude (the same operations run in the same order: most agree exactly).
+    """
+    from runner.api import simulate
+
+    d = _every_block_diagram(_VARIANTS[group::_GROUPS])
+    py = simulate(d, backend="python")
+    nb = simulate(d, backend="numba")  # raises BackendError naming a block that cannot compile
+    assert py.status == nb.status == "ok", (py.message, nb.message)
+    assert {spec["type"] for spec in d["blocks"].values()} >= {t for t, _ in _VARIANTS[group::_GROUPS]}
+    for name, a in py.signals.items():
+        b = nb.signals[name]
+        scale = float(np.max(np.abs(a))) or 1.0
+        assert float(np.max(np.abs(a - b))) <= 1e-9 * scale, f"{name}: backends differ"

@@ -27,6 +27,9 @@ class SimConfig(StrictParams, _Model):
     solver: str = Field("rk4", description="integrator name (`blockrun solvers`)")
     seed: int = Field(0, ge=0, lt=SEED_LIMIT, description="seed of every random block's stream, in [0, 2^63)")
     log_every: int = Field(1, ge=1, description="record every n-th step")
+    backend: Literal["python", "numba", "auto"] | None = Field(
+        None, description="loop backend (default: $BLOCKRUN_BACKEND, else auto); --backend overrides"
+    )
 
     @field_validator("seed", mode="before")
     @classmethod

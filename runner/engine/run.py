@@ -205,6 +205,9 @@ def run(
     With ``limits`` (the default) a recorded signal leaving its bound (a block's declared
     ``output_bounds`` or the diagram's ``limits:``) stops the run with status ``"limit"``.
     """
+    own_run = getattr(comp, "run", None)
+    if callable(own_run):  # another backend's compiled loop runs itself (runner.backends)
+        return own_run(recorder=recorder, progress=progress, limits=limits)
     if isinstance(comp, GroupedCompiled):
         return _run_groups(comp, recorder=recorder, progress=progress, chunk=chunk, limits=limits)
     system, B = comp.system, comp.B
