@@ -460,6 +460,21 @@ def test_default_blueprint_one_panel_per_block(tmp_path):
     assert kind_names(kinds) >= {"Grid", "Tabs"}
 
 
+def test_the_recording_holds_the_diagram_as_a_graph(tmp_path):
+    """The run's .rrd carries the block diagram (GraphNodes/GraphEdges) and a Graph view for it."""
+    system, comp, recorder, res = record(oscillator(), tmp_path)
+    cols = {}
+    for ch in RrdReader(str(recorder.path)).stream():
+        if str(ch.entity_path) == "/blockrun/graph":
+            rb = ch.to_record_batch()
+            cols.update({n: rb.column(n).to_pylist()[0] for n in rb.schema.names})
+    assert sorted(cols["GraphNodes:node_ids"]) == sorted(system.blocks)
+    pairs = {(e["first"], e["second"]) for e in cols["GraphEdges:edges"]}
+    assert pairs == {(c.src_block, c.dst_block) for c in system.connections}
+    views, _ = blueprint_of(recorder.path)
+    assert any(cls == "Graph" for cls, _ in views.values())
+
+
 def test_views_become_the_blueprint(tmp_path):
     d = oscillator(
         views=[

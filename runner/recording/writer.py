@@ -390,8 +390,10 @@ class RerunRecorder:
         else:
             body = rrb.Grid(*views, name="signals") if views else rrb.Grid(name="signals")
         doc = rrb.TextDocumentView(origin=f"/{META_ROOT}/diagram", name="diagram")
+        from ..draw import graph_view  # noqa: PLC0415
+
         return rrb.Blueprint(
-            rrb.Tabs(body, doc, active_tab=0),
+            rrb.Tabs(body, graph_view(), doc, active_tab=0),
             rrb.TimePanel(state="expanded", timeline="sim_time"),
             rrb.SelectionPanel(state="collapsed"),
         )
@@ -461,6 +463,9 @@ class RerunRecorder:
             rr.TextDocument(json.dumps(meta, indent=1, default=json_default), media_type="application/json"),
             static=True,
         )
+        from ..draw import log_graph  # noqa: PLC0415  (the structure, beside the timelines)
+
+        log_graph(rec, self.system)
         if self.system.batch > 1:
             keys = list(self.system.variants[0]) if self.system.variants else []
             lines = ["| variant | seed | " + " | ".join(keys) + " |", "|" + "---|" * (len(keys) + 2)]
