@@ -24,10 +24,10 @@ a diagram.
 from __future__ import annotations
 
 import math
-from functools import cache
 
 import numpy as np
 
+from runner import ops
 from runner.block import Block, BlockParams, Port, param, register
 
 __all__ = ["WK_PARAMETERS", "WkFilter", "apply_wk", "wk_filter_ss", "wk_sections", "wk_weighting"]
@@ -194,17 +194,6 @@ def apply_wk(a, dt: float, **over: float) -> np.ndarray:
     return y.reshape(a.shape)
 
 
-@cache
-def _pattern() -> tuple[tuple[tuple[int, int], ...], tuple[int, ...], tuple[int, ...]]:
-    """Entries of A, B, C that can be non-zero: non-zero at the Wk values or at a generic point."""
-    generic = {k: v * (1.0 + 0.1 * math.sqrt(i + 2)) for i, (k, v) in enumerate(WK_PARAMETERS.items())}
-    mats = [wk_filter_ss(), wk_filter_ss(**generic)]
-    a_nz = tuple((i, j) for i in range(8) for j in range(8) if any(m[0][i, j] != 0.0 for m in mats))
-    b_nz = tuple(i for i in range(8) if any(m[1][i, 0] != 0.0 for m in mats))
-    c_nz = tuple(j for j in range(8) if any(m[2][0, j] != 0.0 for m in mats))
-    return a_nz, b_nz, c_nz
-
-
 @register("wk_filter")
 class WkFilter(Block):
     """ISO 2631-1 Wk frequency weighting of vertical acceleration, as a continuous LTI filter.
@@ -274,47 +263,23 @@ class WkFilter(Block):
     states = tuple(f"x{i + 1}" for i in range(8))
     feedthrough = {}  # strictly proper: y = C x
 
-    def configure(self, params):
-        a_nz, b_nz, c_nz = _pattern()
-        # row i of A as ((j, index into p.a), ...): the loop reads a flat tuple of coefficients,
-        # which stacks to (B, nnz) when a parameter varies across a batch
-        rows: list[list[tuple[int, int]]] = [[] for _ in range(8)]
-        for k, (i, j) in enumerate(a_nz):
-            rows[i].append((j, k))
-        self._rows = tuple(tuple(r) for r in rows)
-        self._b = tuple((i, k) for k, i in enumerate(b_nz))
-        self._c = tuple((j, k) for k, j in enumerate(c_nz))
+    # The coefficients set the realisation (A, b, c): every parameter is structural, so a sweep
+    # over them runs one compiled batch per value and the loop reads constant tuples (the same
+    # code under the Python and numba backends).
+    structural = ("f1", "Q1", "f2", "Q2", "f3", "f4", "Q4", "f5", "Q5", "f6", "Q6", "K")
 
     def prepare(self, params, dt):
         A, B, C, D = wk_filter_ss(**params.model_dump())
-        a_nz, b_nz, c_nz = _pattern()
         if np.any(D != 0.0):  # pragma: no cover - the Wk cascade is strictly proper
             raise ValueError("wk_filter: the realisation has a direct term")
         return {
-            "a": tuple(float(A[i, j]) for i, j in a_nz),
-            "b": tuple(float(B[i, 0]) for i in b_nz),
-            "c": tuple(float(C[0, j]) for j in c_nz),
+            "A": tuple(tuple(float(a) for a in row) for row in A),
+            "b": tuple(float(v) for v in B[:, 0]),
+            "c": tuple(float(v) for v in C[0]),
         }
 
-    @staticmethod
-    def _coef(v):
-        return v if type(v) is tuple else np.moveaxis(v, -1, 0)  # (B, n) -> (n, B) when swept
-
     def derivatives(self, t, x, u, p):
-        a, b = self._coef(p.a), self._coef(p.b)
-        dx = [0.0 * u[0]] * 8
-        for i, k in self._b:
-            dx[i] = b[k] * u[0]
-        for i, row in enumerate(self._rows):
-            acc = dx[i]
-            for j, k in row:
-                acc = acc + a[k] * x[j]
-            dx[i] = acc
-        return tuple(dx)
+        return ops.linear_map(p.A, x, p.b, u[0], 1.0)  # x' = A x + b u (zeros skipped)
 
     def output(self, t, x, u, p):
-        c = self._coef(p.c)
-        y = 0.0 * x[0]
-        for j, k in self._c:
-            y = y + c[k] * x[j]
-        return (y,)
+        return (ops.dot(p.c, x),)  # y = c x

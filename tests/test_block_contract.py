@@ -410,8 +410,9 @@ def test_every_block_runs_under_both_backends(group):
     from runner.api import simulate
 
     d = _every_block_diagram(_VARIANTS[group::_GROUPS])
-    py = simulate(d, backend="python")
-    nb = simulate(d, backend="numba")  # raises BackendError naming a block that cannot compile
+    # the inputs are arbitrary test signals, so physical bounds (a car's travel) are off here
+    py = simulate(d, backend="python", limits=False)
+    nb = simulate(d, backend="numba", limits=False)  # raises BackendError naming a block that cannot compile
     assert py.status == nb.status == "ok", (py.message, nb.message)
     assert {spec["type"] for spec in d["blocks"].values()} >= {t for t, _ in _VARIANTS[group::_GROUPS]}
     for name, a in py.signals.items():

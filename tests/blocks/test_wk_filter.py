@@ -30,7 +30,7 @@ from blocks.comfort import (
     wk_weighting,
 )
 from runner.api import simulate
-from runner.testing import as_batch, der, make, namespace, out
+from runner.testing import der, make, namespace, out
 
 BANDS = np.arange(-10, 27)  # one-third-octave band numbers, exact centre 10^(n/10) Hz
 
@@ -286,27 +286,31 @@ def test_block_declares_no_feedthrough_and_eight_states():
     assert out(b, 0.0, x, (0.0,), p=p)[0] == pytest.approx(float(C[0] @ np.array(x)), rel=1e-12)
 
 
-def test_float_and_batch_agree_with_parameters_varying_across_the_batch():
-    """A sweep stacks each coefficient to (B,): the batch path must equal the separate blocks."""
-    f5s = (2.0, 2.37, 2.9)
-    blocks = [make("wk_filter", f5=f) for f in f5s]
-    ps = [namespace(b) for b in blocks]
-    from runner.engine.values import _merge_params
+def test_a_sweep_over_a_corner_frequency_equals_its_single_runs():
+    """The coefficients are structural: a sweep over f5 runs one batch per value, each equal to
+    the single run with that value (and a batch of one value equals the float path)."""
+    from runner.api import simulate
 
-    merged = _merge_params(blocks[0], [b.prepare(b.params, 1e-3) for b in blocks], scalar=False)
-    rng = np.random.default_rng(4)
-    xs, us = rng.normal(size=(3, 8)), rng.normal(size=3)
-    db = der(blocks[0], 0.0, tuple(xs.T), (us,), p=merged)
-    yb = out(blocks[0], 0.0, tuple(xs.T), (us,), p=merged)
-    for k in range(3):
-        np.testing.assert_allclose(
-            [d[k] for d in db], der(blocks[k], 0.0, tuple(xs[k]), (us[k],), p=ps[k]), rtol=1e-13
-        )
-        assert yb[0][k] == pytest.approx(out(blocks[k], 0.0, tuple(xs[k]), (us[k],), p=ps[k])[0], rel=1e-13)
-    xb, ub = as_batch(tuple(xs[0]), 3), as_batch((us[0],), 3)
-    np.testing.assert_allclose(
-        np.asarray(der(blocks[1], 0.0, xb, ub))[:, 0], der(blocks[1], 0.0, tuple(xs[0]), (us[0],)), rtol=1e-13
-    )
+    def diagram(f5):
+        return {
+            "name": "wk_sweep",
+            "sim": {"t_end": 0.5, "dt": 0.001},
+            "blocks": {
+                "src": {"type": "sine", "params": {"amplitude": 1.0, "frequency_hz": 3.0}},
+                "wk": {"type": "wk_filter", "params": {"f5": f5}},
+            },
+            "connections": [{"from": "src.y", "to": "wk.u"}],
+        }
+
+    f5s = [2.0, 2.37, 2.9]
+    swept = diagram(2.37)
+    swept["sweep"] = {"mode": "grid", "params": {"wk.f5": f5s}}
+    res = simulate(swept)
+    assert res.status == "ok"
+    for k, f5 in enumerate(f5s):
+        single = simulate(diagram(f5))
+        np.testing.assert_array_equal(res["wk.y"][:, k], single["wk.y"][:, 0])
+    assert not np.allclose(res["wk.y"][:, 0], res["wk.y"][:, 2])  # f5 reaches the numbers
 
 
 @pytest.mark.parametrize("bad", [{"f1": 0.0}, {"Q4": -0.63}, {"f6": -1.0}, {"Wk": 1.0}, {"f5": "low"}])
