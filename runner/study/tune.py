@@ -416,22 +416,7 @@ def run_tune(
     if resume and log_path.is_file():
         search.cache = _read_log(log_path, key)
     else:
-        head = {
-            "key": key,
-            "study": study.name,
-            "space": space.names,
-            "low": space.low,
-            "high": space.high,
-            "log": space.log,
-            "seeds": seeds,
-            "maxiter": maxiter,
-            "population": population,
-            "de_seed": de_seed,
-            "t_end": t_end,
-            "dt": dt,
-            "failed_objective": FAILED_OBJECTIVE,
-        }
-        log_path.write_text(json.dumps(head) + "\n", encoding="utf-8")
+        _start_log(log_path, key, study.name, space, seeds, maxiter, population, de_seed, t_end, dt)
     if log:
         log(
             f"{study.name}: tune {len(space.names)} parameters, population {population}, "
@@ -441,17 +426,9 @@ def run_tune(
         )
     init = _initial_population(space, population, de_seed)
     res = differential_evolution(
-        search,
-        space.bounds(),
-        maxiter=maxiter,
-        init=init,
-        seed=de_seed,
-        vectorized=True,
-        updating="deferred",
-        polish=False,
-        tol=0.0,
-        atol=0.0,
-    )
+        search, space.bounds(), maxiter=maxiter, init=init, seed=de_seed, vectorized=True,
+        updating="deferred", polish=False, tol=0.0, atol=0.0,
+    )  # fmt: skip
     if progress:
         sys.stderr.write("\n")
     best_obj, best_z = search.best
@@ -472,40 +449,75 @@ def run_tune(
         "scipy_message": str(res.message),
         "wall": None,
     }
-    preset_path = (
+    preset_path = _write_best_preset(study, preset, summary)
+    summary["preset"] = str(preset_path)
+    if test:
+        summary["test"] = _run_test_study(
+            study, preset_path, out_dir, test_seeds, workers, t_end, dt, plugins, log
+        )
+    summary["wall"] = time.perf_counter() - t0
+    (out_dir / "best.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def _start_log(log_path: Path, key, name, space, seeds, maxiter, population, de_seed, t_end, dt) -> None:
+    """The search log's first line: what the search is (a resume checks it against ``key``)."""
+    head = {
+        "key": key,
+        "study": name,
+        "space": space.names,
+        "low": space.low,
+        "high": space.high,
+        "log": space.log,
+        "seeds": seeds,
+        "maxiter": maxiter,
+        "population": population,
+        "de_seed": de_seed,
+        "t_end": t_end,
+        "dt": dt,
+        "failed_objective": FAILED_OBJECTIVE,
+    }
+    log_path.write_text(json.dumps(head) + "\n", encoding="utf-8")
+
+
+def _write_best_preset(study, preset, summary: dict[str, Any]) -> Path:
+    """Write the best set as a diagram preset (default ``<diagram dir>/tuned/<name>_tuned.yaml``)."""
+    path = (
         Path(preset)
         if preset
         else study.diagram_path.parent / "tuned" / f"{study.diagram_path.stem}_tuned.yaml"
     )
+    seeds, t_end, dt, best = summary["train_seeds"], summary["t_end"], summary["dt"], summary["best"]
     header = [
         f"{os.path.normpath(study.diagram_label)} with the set `blockrun tune {study.file}` found (issue 13):",
-        f"differential evolution, population {population}, {maxiter} generations, seed {de_seed},",
+        f"differential evolution, population {summary['population']}, {summary['maxiter']} generations, "
+        f"seed {summary['de_seed']},",
         f"train seeds {seeds[0]}-{seeds[-1]}"
         + (f", t_end {t_end:g} s" if t_end else "")
         + (f", dt {dt:g} s" if dt else "")
-        + f"; mean objective on them {best_obj:.4f} (values rounded to 4 digits).",
+        + f"; mean objective on them {summary['objective']:.4f} (values rounded to 4 digits).",
         "Tuned: " + ", ".join(f"{k} = {v:g}" for k, v in best.items()),
     ]
-    write_preset(study, best, preset_path, header)
-    summary["preset"] = str(preset_path)
-    if test:
-        tfile = _test_study(study, preset_path, out_dir)
-        from .cli import run_study
+    write_preset(study, best, path, header)
+    return path
 
-        tres = run_study(
-            tfile,
-            out_dir / "test",
-            seeds=test_seeds,
-            workers=workers,
-            t_end=t_end,
-            dt=dt,
-            plugins=plugins,
-            log=log,
-        )
-        summary["test"] = {"study": str(tfile), "out": str(out_dir / "test"), "table": tres["table"]}
-    summary["wall"] = time.perf_counter() - t0
-    (out_dir / "best.json").write_text(json.dumps(summary, indent=1))
-    return summary
+
+def _run_test_study(study, preset_path: Path, out_dir: Path, test_seeds, workers, t_end, dt, plugins, log):
+    """The study of the preset on the test seeds: ``{"study", "out", "table"}``."""
+    from .cli import run_study
+
+    tfile = _test_study(study, preset_path, out_dir)
+    tres = run_study(
+        tfile,
+        out_dir / "test",
+        seeds=test_seeds,
+        workers=workers,
+        t_end=t_end,
+        dt=dt,
+        plugins=plugins,
+        log=log,
+    )
+    return {"study": str(tfile), "out": str(out_dir / "test"), "table": tres["table"]}
 
 
 def add_subcommand(subparsers) -> argparse.ArgumentParser:
