@@ -341,18 +341,8 @@ def diagram_schema(types: dict[str, type] | None = None) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 
 
-def study_schema() -> dict[str, Any]:
-    """The JSON Schema (draft-07) of a study file (``blockrun study``).
-
-    Built from the study model (:class:`runner.study.spec.StudySpec`), with the sections whose
-    shape the model checks in Python described here: ``seeds: {train: [a, b], test: [a, b]}``,
-    ``variants: {name: {block.param or switch: value or [values]}}``, ``windows: {name: [t0, t1]
-    or "bumps"}``, ``measures: [...]`` and ``objective: {window.measure: weight}``.
-    """
-    from .study.spec import StudySpec
-
-    definitions: dict[str, Any] = {}
-    model = _model_schema(StudySpec, "study.", definitions)
+def _study_sections() -> dict[str, Any]:
+    """The sections of a study file whose shape the study model checks in Python."""
     seed_range = {
         "type": "array",
         "items": [{"type": "integer", "minimum": 0}] * 2,
@@ -377,47 +367,59 @@ def study_schema() -> dict[str, Any]:
         "propertyNames": {"type": "string", "pattern": SETTING_PATTERN},
         "description": "block.param (or a switch: name): value (an override) or [values] (one variant each)",
     }
-    hand = {
-        "properties": {
-            "name": {"type": "string", "description": "the study's name"},
-            "description": {"type": "string"},
-            "diagram": {"type": "string", "description": "the diagram file, relative to this one"},
-            "seeds": {
-                "type": "object",
-                "properties": {"train": seed_range, "test": seed_range},
-                "additionalProperties": False,
-                "description": "seed ranges for training and testing",
-            },
-            "variants": {
-                "type": "object",
-                "propertyNames": {"type": "string", "pattern": NAME_PATTERN},
-                "additionalProperties": override,
-                "description": "name: the variant's parameters",
-            },
-            "windows": {
-                "type": "object",
-                "propertyNames": {"type": "string", "pattern": NAME_PATTERN},
-                "additionalProperties": window,
-                "description": "name: a time window",
-            },
-            "measures": {
-                "type": "array",
-                "items": {"type": "string"},
-                "minItems": 1,
-                "uniqueItems": True,
-                "description": "measures computed in every window (e.g. acc_rms, defl_rms)",
-            },
-            "objective": {
-                "type": "object",
-                "minProperties": 1,
-                "propertyNames": {"type": "string", "pattern": r"^[A-Za-z0-9_]+\.[A-Za-z0-9_]+$"},
-                "additionalProperties": {"type": "number"},
-                "description": "window.measure: weight; the study minimises the weighted sum",
-            },
+    return {
+        "name": {"type": "string", "description": "the study's name"},
+        "description": {"type": "string"},
+        "diagram": {"type": "string", "description": "the diagram file, relative to this one"},
+        "seeds": {
+            "type": "object",
+            "properties": {"train": seed_range, "test": seed_range},
+            "additionalProperties": False,
+            "description": "seed ranges for training and testing",
+        },
+        "variants": {
+            "type": "object",
+            "propertyNames": {"type": "string", "pattern": NAME_PATTERN},
+            "additionalProperties": override,
+            "description": "name: the variant's parameters",
+        },
+        "windows": {
+            "type": "object",
+            "propertyNames": {"type": "string", "pattern": NAME_PATTERN},
+            "additionalProperties": window,
+            "description": "name: a time window",
+        },
+        "measures": {
+            "type": "array",
+            "items": {"type": "string"},
+            "minItems": 1,
+            "uniqueItems": True,
+            "description": "measures computed in every window (e.g. acc_rms, defl_rms)",
+        },
+        "objective": {
+            "type": "object",
+            "minProperties": 1,
+            "propertyNames": {"type": "string", "pattern": r"^[A-Za-z0-9_]+\.[A-Za-z0-9_]+$"},
+            "additionalProperties": {"type": "number"},
+            "description": "window.measure: weight; the study minimises the weighted sum",
         },
     }
+
+
+def study_schema() -> dict[str, Any]:
+    """The JSON Schema (draft-07) of a study file (``blockrun study``).
+
+    Built from the study model (:class:`runner.study.spec.StudySpec`), with the sections whose
+    shape the model checks in Python described here: ``seeds: {train: [a, b], test: [a, b]}``,
+    ``variants: {name: {block.param or switch: value or [values]}}``, ``windows: {name: [t0, t1]
+    or "bumps"}``, ``measures: [...]`` and ``objective: {window.measure: weight}``.
+    """
+    from .study.spec import StudySpec
+
+    definitions: dict[str, Any] = {}
+    model = _model_schema(StudySpec, "study.", definitions)
     props = dict(model["properties"])
-    props.update({k: v for k, v in hand["properties"].items() if k in props})
+    props.update({k: v for k, v in _study_sections().items() if k in props})
     out = {
         "$schema": DRAFT,
         "title": "blockrun study",

@@ -225,6 +225,37 @@ def _axes_keys(plan: Plan, keys: list[str]) -> dict[str, str | None]:
     }
 
 
+_FAMILY_COLORS = ("tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:gray", "tab:olive", "tab:cyan")
+
+
+def _plot_variant(ax, data: dict[str, Any], v, family: list, xk: str, yk: str, color: str, top: int):
+    """One variant on the front: its seeds as faint dots, its mean with the 95 % interval.
+
+    Returns the mean point, or None where a measure has no value.
+    """
+    xr, yr = ratios(data, v.name, xk), ratios(data, v.name, yk)
+    both = [(a, b) for a, b in zip(xr, yr) if a is not None and b is not None]
+    if both:
+        ax.plot(*zip(*both), ".", color=color, alpha=0.15, ms=3)
+    (mx, lx, hx, _), (my, ly, hy, _) = mean_ci(xr), mean_ci(yr)
+    if mx is None or my is None:
+        return None
+    ax.errorbar(
+        mx,
+        my,
+        xerr=None if lx is None else [[mx - lx], [hx - mx]],
+        yerr=None if ly is None else [[my - ly], [hy - my]],
+        fmt="o",
+        color=color,
+        ms=5,
+        capsize=2,
+        zorder=top,
+    )
+    label = v.name if len(family) == 1 else f"{v.value:g}" if isinstance(v.value, float) else v.name
+    ax.annotate(label, (mx, my), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    return (mx, my)
+
+
 def write_plots(plan: Plan, data: dict[str, Any], out_dir: str | Path) -> list[Path]:
     """``front.png``: comfort against deflection and against tyre force, ratios to passive.
 
@@ -252,46 +283,10 @@ def write_plots(plan: Plan, data: dict[str, Any], out_dir: str | Path) -> list[P
         order = sorted(fams.items(), key=lambda kv: any(v.name == ref for v in kv[1]))  # reference on top
         for j, (fam, vs) in enumerate(order):
             top = 4 if any(v.name == ref for v in vs) else 2
-            others = (
-                "tab:green",
-                "tab:orange",
-                "tab:purple",
-                "tab:brown",
-                "tab:gray",
-                "tab:olive",
-                "tab:cyan",
-            )
-            color = "tab:red" if top == 4 else others[j % len(others)]
+            color = "tab:red" if top == 4 else _FAMILY_COLORS[j % len(_FAMILY_COLORS)]
             if len(vs) > 1:
                 vs = sorted(vs, key=lambda v: v.value if isinstance(v.value, (int, float)) else 0)
-            pts = []
-            for v in vs:
-                xr, yr = ratios(data, v.name, xk), ratios(data, v.name, yk)
-                both = [(a, b) for a, b in zip(xr, yr) if a is not None and b is not None]
-                if both:
-                    ax.plot(*zip(*both), ".", color=color, alpha=0.15, ms=3)
-                (mx, lx, hx, _), (my, ly, hy, _) = mean_ci(xr), mean_ci(yr)
-                if mx is None or my is None:
-                    continue
-                pts.append((mx, my))
-                ax.errorbar(
-                    mx,
-                    my,
-                    xerr=None if lx is None else [[mx - lx], [hx - mx]],
-                    yerr=None if ly is None else [[my - ly], [hy - my]],
-                    fmt="o",
-                    color=color,
-                    ms=5,
-                    capsize=2,
-                    zorder=top,
-                )
-                ax.annotate(
-                    v.name if len(vs) == 1 else f"{v.value:g}" if isinstance(v.value, float) else v.name,
-                    (mx, my),
-                    textcoords="offset points",
-                    xytext=(4, 4),
-                    fontsize=7,
-                )
+            pts = [pt for v in vs if (pt := _plot_variant(ax, data, v, vs, xk, yk, color, top)) is not None]
             if len(pts) > 1:
                 ax.plot(*zip(*pts), "-", color=color, lw=1, label=f"{fam} (fixed)")
             elif pts:
