@@ -259,3 +259,13 @@ def test_a_diagram_that_sweeps_already_is_refused(tmp_path, capsys):
     assert main(["study", str(p), "-q"]) == 2
     err = capsys.readouterr().err
     assert "s.yaml:2: diagram:" in err and "has a sweep: section" in err
+
+
+def test_a_study_file_is_read_as_strictly_as_a_diagram(tmp_path, capsys):
+    """Study files go through the same strict reader as diagrams: a duplicate key is one line, exit 2."""
+    f = tmp_path / "dup.yaml"
+    f.write_text("name: a\ndiagram: ../fig9.yaml\nname: b\n", encoding="utf-8")
+    assert main(["study", str(f)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert f"{f}:3" in err and "duplicate key 'name'" in err

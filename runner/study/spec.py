@@ -28,10 +28,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
 
-import yaml
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 
 from ..errors import DiagramError
+from ..yamlio import LineMap, parse_file
 from .measures import MEASURES, WINDOW_ALL
 
 __all__ = ["Study", "StudySpec", "Variant", "load_study", "parse_seed_range"]
@@ -149,36 +149,6 @@ class Study:
         return [f"{w}.{m}" for w in wins for m in self.spec.measures]
 
 
-class _Lines:
-    """YAML path -> line number, from the composed node tree (safe: no objects are built)."""
-
-    def __init__(self, text: str):
-        try:
-            self.root = yaml.compose(text, Loader=yaml.SafeLoader)
-        except yaml.YAMLError:
-            self.root = None
-
-    def line(self, loc) -> int | None:
-        node = self.root
-        if node is None:
-            return None
-        best = node.start_mark.line + 1
-        for part in loc:
-            nxt = None
-            if isinstance(node, yaml.MappingNode):
-                for k, v in node.value:
-                    if getattr(k, "value", None) == str(part):
-                        nxt, best = v, k.start_mark.line + 1
-                        break
-            elif isinstance(node, yaml.SequenceNode) and isinstance(part, int) and part < len(node.value):
-                nxt = node.value[part]
-                best = nxt.start_mark.line + 1
-            if nxt is None:
-                break
-            node = nxt
-        return best
-
-
 def _path(loc) -> str:
     out = ""
     for part in loc:
@@ -199,7 +169,7 @@ def parse_seed_range(text: str) -> tuple[int, int]:
     return lo, int(m.group(2)) if m.group(2) is not None else lo
 
 
-def _from_validation(e: ValidationError, label: str, lines: _Lines) -> DiagramError:
+def _from_validation(e: ValidationError, label: str, lines: LineMap) -> DiagramError:
     errs = e.errors()
     err = max(errs, key=lambda x: (len(x["loc"]), -errs.index(x)))
     loc = tuple(
@@ -241,7 +211,7 @@ def _value_name(v: Any) -> str:
     return str(v)
 
 
-def _expand(spec: StudySpec, label: str, lines: _Lines) -> list[Variant]:
+def _expand(spec: StudySpec, label: str, lines: LineMap) -> list[Variant]:
     """Variants with list values expanded (a grid over several lists), names checked unique."""
     out: list[Variant] = []
     for fam, settings in spec.variants.items():
@@ -284,7 +254,7 @@ def _expand(spec: StudySpec, label: str, lines: _Lines) -> list[Variant]:
     return out
 
 
-def _diagram_sets(spec: StudySpec, v: Variant, label: str, lines: _Lines) -> dict[str, Any]:
+def _diagram_sets(spec: StudySpec, v: Variant, label: str, lines: LineMap) -> dict[str, Any]:
     """The diagram ``--set`` values of a variant: overrides, then its settings (switch names mapped)."""
     sets = dict(spec.overrides)
     for k, val in v.settings.items():
@@ -308,7 +278,7 @@ def _diagram_sets(spec: StudySpec, v: Variant, label: str, lines: _Lines) -> dic
     return sets
 
 
-def _check_names(spec: StudySpec, label: str, lines: _Lines, variants: list[Variant]) -> None:
+def _check_names(spec: StudySpec, label: str, lines: LineMap, variants: list[Variant]) -> None:
     def err(msg, loc, sugg):
         return DiagramError(msg, file=label, path=_path(loc), line=lines.line(loc), suggestion=sugg)
 
@@ -362,29 +332,8 @@ def load_study(path: str | Path, label: str | None = None) -> Study:
     """Load, validate and expand a study file (the diagram is checked by :mod:`.plan`)."""
     path = Path(path)
     label = label or str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise DiagramError(
-            f"cannot read the study file ({e.strerror})", file=label, suggestion="check the path"
-        ) from None
-    except UnicodeDecodeError as e:
-        raise DiagramError(
-            f"the study file is not UTF-8 text (byte {e.start})",
-            file=label,
-            suggestion="save it as UTF-8 YAML",
-        ) from None
-    lines = _Lines(text)
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        raise DiagramError(
-            f"invalid YAML: {getattr(e, 'problem', None) or e}",
-            file=label,
-            line=mark.line + 1 if mark else None,
-            suggestion="fix the YAML syntax",
-        ) from None
+    parsed, text = parse_file(path, label)  # strict and bounded: duplicate keys, size, node count
+    lines, data = parsed.lines, parsed.data
     if not isinstance(data, dict):
         raise DiagramError(
             "a study must be a mapping with name, diagram, seeds, variants, measures",
