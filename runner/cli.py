@@ -542,8 +542,11 @@ def summary(system, comp, res, npz, extras, table: str) -> str:
     if res.batch > 1 and system.variants and system.variants[0]:
         keys = list(system.variants[0])
         lines.append("  variants: " + ", ".join(keys))
+        per = res.variant_status or [{}] * res.batch
         for i, v in enumerate(system.variants[:20]):
-            lines.append(f"    {i:3d}  " + "  ".join(f"{k}={_short(v[k])}" for k in keys))
+            st = per[i] if i < len(per) else {}
+            stop = f"  [{st['status']} at t = {st['time']:.6g} s]" if st.get("status", "ok") != "ok" else ""
+            lines.append(f"    {i:3d}  " + "  ".join(f"{k}={_short(v[k])}" for k in keys) + stop)
         if len(system.variants) > 20:
             lines.append(f"    ... {len(system.variants) - 20} more")
     lines.append(table)

@@ -188,15 +188,7 @@ def _crossing_in(a: np.ndarray, bound: Bound) -> tuple[int, int, int | None, str
     """(row, variant, component, side) of the first sample of ``a`` (T, B[, N]) outside ``bound``."""
     if a.shape[0] == 0:
         return None
-    low, high = np.asarray(bound.low, dtype=float), np.asarray(bound.high, dtype=float)
-    extra = a.ndim - 2
-    if low.ndim == 1:  # per variant: (B,) against the batch axis
-        low = low.reshape((1, -1) + (1,) * extra)
-        high = high.reshape((1, -1) + (1,) * extra)
-    with np.errstate(invalid="ignore"):
-        above, below = a > high, a < low  # NaN is neither
-    bad = above | below
-    flat = bad.reshape(a.shape[0], -1)
+    flat = _outside(a, bound).reshape(a.shape[0], -1)
     rows = np.flatnonzero(flat.any(axis=1))
     if rows.size == 0:
         return None
@@ -204,8 +196,8 @@ def _crossing_in(a: np.ndarray, bound: Bound) -> tuple[int, int, int | None, str
     col = int(np.argmax(flat[row]))
     idx = np.unravel_index(col, a.shape[1:])
     variant = int(idx[0])
-    component = int(idx[1]) if extra else None
-    side = "upper" if above.reshape(a.shape[0], -1)[row, col] else "lower"
+    component = int(idx[1]) if a.ndim > 2 else None
+    side = "upper" if a[row].reshape(-1)[col] > _bound_value(bound, "upper", variant) else "lower"
     return row, variant, component, side
 
 
@@ -315,6 +307,72 @@ class LimitChecker:
         t = (lo + np.arange(hi - lo)) * self.dt_row
         return first_crossing(t, sigs, bnds, row_offset=lo, block_of=blocks)
 
+    def check_each(
+        self, R: Sequence[np.ndarray], lo: int, hi: int, live: np.ndarray | None = None
+    ) -> list[Crossing | None]:
+        """Per scenario (column of the batch axis), its first crossing in rows [lo, hi), or None.
+
+        Among crossings in the same row of one scenario the first signal in record order wins,
+        as in :func:`first_crossing`; ``live`` (B,) bool limits the search to those scenarios.
+        """
+        if not self.items or hi <= lo:
+            return [None] * (len(live) if live is not None else 0)
+        best_row: np.ndarray | None = None
+        best_item: np.ndarray | None = None
+        for j, (i, _name, _block, b) in enumerate(self.items):
+            seg = R[i][lo:hi]
+            if self.scalar:
+                seg = seg.reshape((seg.shape[0], 1) + seg.shape[1:])
+            bad = _outside(seg, b).reshape(seg.shape[0], seg.shape[1], -1).any(axis=2)
+            if best_row is None:
+                best_row = np.full(seg.shape[1], hi - lo)
+                best_item = np.full(seg.shape[1], -1)
+            first = np.where(bad.any(axis=0), np.argmax(bad, axis=0), hi - lo)
+            better = first < best_row
+            if live is not None:
+                better &= live
+            best_row[better], best_item[better] = first[better], j
+        out: list[Crossing | None] = []
+        for v, (row, j) in enumerate(zip(best_row, best_item)):
+            out.append(None if j < 0 else self._crossing(R, lo, int(row), v, int(j)))
+        return out
+
+    def _crossing(self, R, lo: int, row: int, variant: int, j: int) -> Crossing:
+        """The :class:`Crossing` of scenario ``variant`` in chunk row ``row`` of item ``j``."""
+        i, name, block, b = self.items[j]
+        sample = np.asarray(R[i][lo + row] if self.scalar else R[i][lo + row, variant], dtype=float)
+        low, high = (np.asarray(x, dtype=float) for x in (b.low, b.high))
+        low, high = (x[variant] if x.ndim else x for x in (low, high))
+        flat = sample.reshape(-1)
+        with np.errstate(invalid="ignore"):
+            out = (flat > high) | (flat < low)
+        comp = int(np.argmax(out))
+        side = "upper" if flat[comp] > high else "lower"
+        return Crossing(
+            row=lo + row,
+            time=float((lo + row) * self.dt_row),
+            signal=name,
+            block=block,
+            variant=variant,
+            component=comp if sample.ndim else None,
+            value=float(flat[comp]),
+            side=side,
+            bound=float(high if side == "upper" else low),
+            source=b.source,
+        )
+
+
+def _outside(a: np.ndarray, bound: Bound) -> np.ndarray:
+    """``a`` (rows, B, ...) outside ``bound`` (NaN never is); per-variant bounds on the batch axis."""
+    low, high = np.asarray(bound.low, dtype=float), np.asarray(bound.high, dtype=float)
+    extra = a.ndim - 2
+    if low.ndim == 1:
+        low = low.reshape((1, -1) + (1,) * extra)
+    if high.ndim == 1:
+        high = high.reshape((1, -1) + (1,) * extra)
+    with np.errstate(invalid="ignore"):
+        return (a > high) | (a < low)
+
 
 # ---------------------------------------------------------------------------------------------
 # Wiring: the diagram's limits: section and the engine's checker
@@ -346,15 +404,6 @@ def record_bounds(system: Any, records: Sequence[Any]) -> dict[str, Bound]:
             if any(fnmatch.fnmatchcase(n, glob) for n in names):
                 out[r.name] = Bound(float(low), float(high), source=f"limits: {glob}")
     return out
-
-
-def checker_for(comp: Any) -> LimitChecker:
-    """The :class:`LimitChecker` of one compiled loop (its records, its group's bounds)."""
-    system = comp.system
-    bounds = record_bounds(system, comp.records)
-    return LimitChecker(
-        [(r.name, r.block) for r in comp.records], bounds, comp.L * system.sim.dt, comp.scalar
-    )
 
 
 def unit_of(comp: Any, block: str, signal: str) -> str | None:

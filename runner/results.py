@@ -40,6 +40,7 @@ class Results:
     n_steps: int = 0
     aliases: dict[str, str] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
+    variant_status: list[dict[str, Any]] = field(default_factory=list)
 
     def _resolve(self, key: str) -> str:
         return self.aliases.get(key, key)
@@ -87,6 +88,7 @@ class Results:
             "stop_port": self.stop_port,
             "meta": self.meta,
             "aliases": self.aliases,
+            "variant_status": self.variant_status,
         }
         np.savez(
             path,
@@ -117,4 +119,5 @@ class Results:
                 stop_port=info["stop_port"],
                 aliases=info.get("aliases", {}),
                 meta=info.get("meta", {}),
+                variant_status=info.get("variant_status", []),
             )

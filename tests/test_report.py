@@ -252,7 +252,8 @@ def test_missing_signals_degrade_with_a_note(tmp_path):
 
 def test_a_diverged_run_is_reported_not_raised(tmp_path):
     system = load(two_cars(sky=-1e7, t_end=5.0))  # negative damping: blows up
-    res = simulate(system)
+    assert simulate(system).status == "limit"  # the strut's travel bound is crossed first
+    res = simulate(system, limits=False)
     assert res.status == "diverged"
     table, lines = report.after_run(system, res, tmp_path)
     text = (tmp_path / "metrics.json").read_text()

@@ -165,11 +165,14 @@ chunk: 8
 
 
 def test_a_seed_that_diverges_is_marked_failed_and_the_rest_of_its_batch_still_counts(tmp_path):
+    # without the strut's travel bound (which the escaping car crosses first) x diverges
     p = tmp_path / "e.yaml"
-    p.write_text(ESCAPE_STUDY.format(diagram=ESCAPE, limits="{}"))
+    text = ESCAPE_STUDY.format(diagram=ESCAPE, limits="{}")
+    p.write_text(text.replace("noisy: {}", "noisy: {car.travel_limit: .inf}"))
     out = run_study(p, tmp_path / "o", plots=False)
     data = out["data"]
-    singles = {s: simulate(load(ESCAPE, seed=s)) for s in range(1, 9)}
+    free = {"car.travel_limit": float("inf")}
+    singles = {s: simulate(load(ESCAPE, seed=s, sets=free)) for s in range(1, 9)}
     diverged = {s for s, r in singles.items() if r.status != "ok"}
     assert diverged and len(diverged) < 8  # the test diagram must give both kinds
     assert set(map(int, data["failed"]["noisy"])) == diverged

@@ -32,6 +32,7 @@ import numpy as np
 from numba.core.errors import NumbaPerformanceWarning
 
 from runner.results import Results
+from runner.watch import summarize, watch_for
 
 from .loop_plan import LoopPlan, plan_loop
 from .numba_emit import Layout, Slot, emit_module
@@ -68,6 +69,8 @@ class NumbaCompiled:
     compile_time: float = 0.0  # s spent compiling (or loading the cache) in this process
     cache_hit: bool = False
     state_labels: list[str] = field(default_factory=list)  # "block.state" per state slot
+    variant_ids: tuple[int, ...] | None = None  # in a sweep's structural group: its variants' numbers
+    batch_of: int | None = None  # ... and the sweep's number of variants
 
     @property
     def records(self):
@@ -302,6 +305,8 @@ def compile_numba(system, *, log: list[str] | None = None):
     from runner.engine import GroupedCompiled
 
     parts = [(g.variants, _compile_group(system.group(k), log)) for k, g in enumerate(system.groups)]
+    for cols, c in parts:
+        c.variant_ids, c.batch_of = tuple(cols), system.batch
     records: dict[str, Any] = {}
     for _, c in parts:
         for r in c.records:
@@ -408,39 +413,22 @@ def _draw(comp: NumbaCompiled, gens, n_steps: int) -> np.ndarray:
     return NZ
 
 
-def _first_bad(comp: NumbaCompiled, R, XS, XA, lo: int, hi: int):
-    """(row, name, block, port, variant) of the first non-finite record in [lo, hi), else a state."""
-    best = None
-    for r, arr in zip(comp.records, R):
-        seg = arr[lo:hi].reshape(hi - lo, -1) if hi > lo else arr[:0]
-        if seg.size == 0:
-            continue
-        ok = np.isfinite(seg).all(axis=1)
-        if not ok.all():
-            row = lo + int(np.argmin(ok))
-            if best is None or row < best[0]:
-                col = int(np.argmin(np.isfinite(arr[row].reshape(comp.B, -1)).all(axis=1)))
-                best = (row, r.name, r.block, r.port, col)
-    if best is not None:
-        return best
+def _bad_states(comp: NumbaCompiled, XS, XA) -> list[tuple[str, np.ndarray]]:
+    """``[("block.state", (B,) bool)]`` of the states that are not finite (columns per scenario)."""
+    out = []
     for sl, label in zip(comp.layout.states, comp.state_labels):
         v = XA[sl.index] if sl.array else XS[:, sl.index]
         if not np.all(np.isfinite(v)):
-            blk, st = label.rsplit(".", 1)
-            return (-1, label, blk, st, 0)
-    return None
+            out.append((label, ~np.isfinite(v.reshape(comp.B, -1)).all(axis=1)))
+    return out
 
 
 @dataclass
 class _RunState:
-    """Where a run stands: the next step, the rows kept and sent, and how it ended."""
+    """Where a run stands: the next step and the rows sent to the recorder."""
 
     k: int = 0
-    rows_kept: int = 0
     rows_sent: int = 0
-    status: str = "ok"
-    message: str = ""
-    stop: tuple = (None, None, None)
 
 
 def run_numba(
@@ -456,44 +444,45 @@ def run_numba(
     With ``limits`` a recorded signal leaving its bound stops the run (status ``"limit"``), as
     under the Python backend (:mod:`runner.limits`).
     """
-    from ..limits import LimitChecker, record_bounds
-
     system, N, L = comp.system, comp.N, comp.L
-    checker = None
-    if limits:
-        bounds = record_bounds(system, comp.records)
-        checker = LimitChecker([(r.name, r.block) for r in comp.records], bounds, L * system.sim.dt)
+    T = N // L + 1
+    watch = watch_for(comp, limits, scalar=False)
     state = _fresh(comp)
     R = _buffers(comp)
     if recorder is not None:
         recorder.begin(comp, [a[:, 0] for a in R] if comp.scalar else R)
-    at = _RunState(rows_kept=N // L + 1)
+    at = _RunState()
     t_wall = time.perf_counter()
     try:
-        _chunks(comp, state, R, at, recorder, progress, chunk_seconds, checker)
+        _chunks(comp, state, R, at, recorder, progress, chunk_seconds, watch)
     except KeyboardInterrupt:
-        at.status = "interrupted"
-        at.rows_kept = min(N // L + 1, (at.k - 1) // L + 1) if at.k else 0
-        at.stop = (min(at.k, N) * system.sim.dt, None, None)
-        at.message = f"interrupted at t = {at.stop[0]:.6g} s (step {min(at.k, N)})"
+        k = min(at.k, N)
+        rows = min(T, (at.k - 1) // L + 1) if at.k else 0
+        stop_t = k * system.sim.dt
+        watch.stop_all("interrupted", f"interrupted at t = {stop_t:.6g} s (step {k})", rows, stop_t)
+        watch.mask(R, 0, T)
     wall = time.perf_counter() - t_wall
-    steps_idx = np.arange(at.rows_kept) * L
+    rows_kept = watch.rows_kept(T)
+    per = watch.variant_status()
+    status, message, stop_time, stop_block, stop_port = summarize(per)
+    steps_idx = np.arange(rows_kept) * L
     res = Results(
         name=system.name,
         t=steps_idx * system.sim.dt,
-        signals={r.name: a[: at.rows_kept] for r, a in zip(comp.records, R)},
+        signals={r.name: a[:rows_kept] for r, a in zip(comp.records, R)},
         variants=system.variants,
         seeds=system.variant_seeds,
         dt=system.sim.dt,
         steps=steps_idx,
-        status=at.status,
-        message=at.message,
-        stop_time=at.stop[0],
-        stop_block=at.stop[1],
-        stop_port=at.stop[2],
+        status=status,
+        message=message,
+        stop_time=stop_time,
+        stop_block=stop_block,
+        stop_port=stop_port,
         wall_time=wall,
-        n_steps=N if at.status == "ok" else min(at.k, N),
+        n_steps=min(at.k, N),
         aliases=_result_aliases(system, comp.records),
+        variant_status=per,
         meta={"backend": "numba", "compile_time": comp.compile_time, "cache_hit": comp.cache_hit},
     )
     if recorder is not None:
@@ -502,7 +491,7 @@ def run_numba(
 
 
 def _chunks(
-    comp: NumbaCompiled, state, R, at: _RunState, recorder, progress, chunk_seconds: float, checker=None
+    comp: NumbaCompiled, state, R, at: _RunState, recorder, progress, chunk_seconds: float, watch
 ) -> None:
     """The chunk loop: draw noise, run a chunk, check it, send the rows; ``at`` follows along.
 
@@ -543,14 +532,10 @@ def _chunks(
                 )
             )
             hi = min(T, (min(k1, N) - 1) // L + 1) if k1 <= N else T
-            bad = _first_bad(comp, R, XS, XA, k // L if k else 0, hi)
-            if bad is not None:
-                at.rows_kept, at.status, at.message, at.stop = _diverged(comp, bad, k1)
-                at.k = min(k1, N)
-                break
-            crossing = checker.check(R, k // L if k else 0, hi) if checker else None
-            if crossing is not None:
-                at.rows_kept, at.status, at.message, at.stop = _limit_stop(comp, crossing)
+            lo = k // L if k else 0
+            watch.check(R, lo, hi, k1, lambda: _bad_states(comp, XS, XA))
+            watch.mask(R, lo, hi)
+            if watch.all_stopped:
                 at.k = min(k1, N)
                 break
             pending = (at.rows_sent, hi) if recorder is not None else None
@@ -570,34 +555,3 @@ def _chunks(
 def _result_aliases(system, records) -> dict[str, str]:
     """Every other name of a recorded signal -> the public name it is stored under."""
     return {other: r.name for r in records for other in system.names_of(f"{r.block}.{r.port}")[1:]}
-
-
-def _limit_stop(comp: NumbaCompiled, crossing):
-    """(rows kept, status, message, (time, block, port)) of the first bound crossed."""
-    from ..limits import unit_of
-
-    msg = crossing.message(unit_of(comp, crossing.block, crossing.signal), comp.B)
-    port = crossing.signal.rpartition(".")[2]
-    return crossing.row + 1, "limit", msg, (crossing.time, crossing.block, port)
-
-
-def _diverged(comp: NumbaCompiled, bad, k1: int):
-    row, name, blk, port, variant = bad
-    dt, L = comp.system.sim.dt, comp.L
-    var = f" (variant {variant})" if comp.B > 1 else ""
-    if row == -1:  # only a state went bad, between records
-        t = min(k1, comp.N) * dt
-        return (
-            (min(k1, comp.N) - 1) // L + 1,
-            "diverged",
-            f"diverged by t = {t:.6g} s: state {name} of block {blk} became non-finite{var}",
-            (t, blk, port),
-        )
-    t = row * L * dt
-    return (
-        row,
-        "diverged",
-        f"diverged at t = {t:.6g} s: {name} became non-finite in block {blk}{var}; "
-        "results kept up to the last finite sample",
-        (t, blk, port),
-    )

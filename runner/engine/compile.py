@@ -37,6 +37,8 @@ class Compiled:
     bindings: dict[str, Any]  # F0, P0, ... as the loop reads them
     scalar: bool
     line_origin: dict[int, tuple[str, str, tuple[str, ...]]] = field(default_factory=dict)
+    variant_ids: tuple[int, ...] | None = None  # in a sweep's structural group: its variants' numbers
+    batch_of: int | None = None  # ... and the sweep's number of variants
 
     @property
     def B(self) -> int:
@@ -125,6 +127,8 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
     parts = [
         (g.variants, _compile_group(system.group(k), log=log, group=k)) for k, g in enumerate(system.groups)
     ]
+    for cols, c in parts:
+        c.variant_ids, c.batch_of = tuple(cols), system.batch
     records: dict[str, Record] = {}
     for _, c in parts:
         for r in c.records:

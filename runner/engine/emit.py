@@ -9,6 +9,7 @@ blockrun (:func:`runner.engine.standalone.main`) and runs the loop.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 
@@ -244,6 +245,18 @@ class _Writer:
         self.save_state("    ")
 
 
+def _literal(v) -> str:
+    """Python source of a value of plain data, non-finite floats included (``float('inf')``)."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return f"float({str(v)!r})"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_literal(k)}: {_literal(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, (list, tuple)):
+        inner = ", ".join(_literal(x) for x in v)
+        return f"[{inner}]" if isinstance(v, list) else f"({inner}{',' if len(v) == 1 else ''})"
+    return repr(v)
+
+
 def _header(plan: Plan, system: System, group: int) -> list[str]:
     where = f" ({system.file})" if system.file else ""
     path = os.path.abspath(system.file) if system.file and os.path.isfile(system.file) else ""
@@ -261,8 +274,8 @@ def _header(plan: Plan, system: System, group: int) -> list[str]:
         "",
         f"DIAGRAM = {path!r}",
         f"SOURCE = {system.source!r}",
-        f"SETS = {dict(system.sets)!r}",
-        f"SIM = {system.sim.model_dump()!r}",
+        f"SETS = {_literal(dict(system.sets))}",
+        f"SIM = {_literal(system.sim.model_dump())}",
         f"GROUP = {group}",
         "_E = ()",
         "",

@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import signal as _signal
 import time
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
 from ..diagram import System
-from ..limits import checker_for, unit_of
 from ..results import Results
+from ..watch import ScenarioWatch, summarize, watch_for
 from .compile import Compiled, GroupedCompiled
 
 __all__ = ["run", "install_sigint"]
@@ -53,43 +52,24 @@ def _where_raised(comp: Compiled, exc: BaseException) -> tuple[str | None, str |
     return block, None, "its derivatives" if kind == "D" else "its discrete update"
 
 
-def _first_bad(comp: Compiled, R, S, lo: int, hi: int):
-    """First non-finite recorded row in [lo, hi): (row, signal, block, port, variant) or None."""
-    best = None
-    for r, arr in zip(comp.records, R):
-        seg = arr[lo:hi]
-        if seg.shape[0] == 0:
-            continue
-        fin = np.isfinite(seg.reshape(seg.shape[0], -1))
-        ok_rows = fin.all(axis=1)
-        if not ok_rows.all():
-            row = lo + int(np.argmin(ok_rows))
-            if best is None or row < best[0]:
-                variant = int(np.argmin(fin[row - lo])) if not comp.scalar else 0
-                best = (row, r.name, r.block, r.port, variant)
-    if best is not None:
-        return best
+def _bad_states(comp: Compiled, S) -> list[tuple[str, np.ndarray]]:
+    """``[("block.state", (B,) bool)]`` of the states that are not finite (columns per scenario)."""
+    out = []
     for (blk, sname, _kind), v in zip(comp.layout, S[: comp.n_states]):
-        if not np.all(np.isfinite(v)):
-            return (-1, f"{blk}.{sname}", blk, sname, 0)
-    return None
+        a = np.asarray(v, dtype=float)
+        if np.all(np.isfinite(a)):
+            continue
+        cols = ~np.isfinite(a.reshape(1 if comp.scalar else comp.B, -1)).all(axis=1)
+        out.append((f"{blk}.{sname}", cols))
+    return out
 
 
-@dataclass
-class _Stop:
-    """How and where a run ended."""
-
-    status: str = "ok"
-    message: str = ""
-    time: float | None = None
-    block: str | None = None
-    port: str | None = None
-
-
-def _stop_by_exception(comp: Compiled, exc: BaseException, k_stop: int) -> _Stop:
+def _stop_by_exception(comp: Compiled, exc: BaseException, k_stop: int) -> tuple:
+    """``ScenarioWatch.stop_all`` arguments for an exception raised in the loop at step ``k_stop``."""
     t_stop = k_stop * comp.system.sim.dt
+    rows = (k_stop - 1) // comp.L + 1 if k_stop > 0 else 0
     if isinstance(exc, KeyboardInterrupt):
-        return _Stop("interrupted", f"interrupted at t = {t_stop:.6g} s (step {k_stop})", t_stop)
+        return "interrupted", f"interrupted at t = {t_stop:.6g} s (step {k_stop})", rows, t_stop
     diverged = isinstance(exc, ArithmeticError | ValueError)
     blk, port, what = _where_raised(comp, exc)
     at_port = f", port {port}" if port else ""
@@ -97,47 +77,11 @@ def _stop_by_exception(comp: Compiled, exc: BaseException, k_stop: int) -> _Stop
         f"{'diverged' if diverged else 'failed'} at t = {t_stop:.6g} s in block {blk or '?'}{at_port} "
         f"({type(exc).__name__} in {what}: {exc}); results kept up to the previous step"
     )
-    return _Stop("diverged" if diverged else "failed", message, t_stop, blk, port)
+    return "diverged" if diverged else "failed", message, rows, t_stop, blk, port
 
 
-def _stop_by_value(comp: Compiled, bad: tuple, k1: int) -> tuple[_Stop, int]:
-    """The stop of a non-finite value found after a chunk, and the rows to keep."""
-    row, name, blk, port, variant = bad
-    dt, L = comp.system.sim.dt, comp.L
-    var = f" (variant {variant})" if comp.B > 1 else ""
-    if row == -1:  # only a state went bad, between records
-        stop_t = k1 * dt
-        return _Stop(
-            "diverged",
-            f"diverged by t = {stop_t:.6g} s: state {name} of block {blk} became non-finite{var}",
-            stop_t,
-            blk,
-            port,
-        ), (k1 - 1) // L + 1
-    stop_t = row * L * dt
-    return _Stop(
-        "diverged",
-        f"diverged at t = {stop_t:.6g} s: {name} became non-finite in block {blk}{var}; "
-        "results kept up to the last finite sample",
-        stop_t,
-        blk,
-        port,
-    ), row
-
-
-def _stop_by_limit(comp: Compiled, checker, R, lo: int, hi: int) -> tuple[_Stop, int] | None:
-    """The stop at the first bound crossed in rows [lo, hi) (``runner.limits``), and the rows kept."""
-    if not checker:
-        return None
-    c = checker.check(R, lo, hi)
-    if c is None:
-        return None
-    msg = c.message(unit_of(comp, c.block, c.signal), comp.B)
-    return _Stop("limit", msg, c.time, c.block, c.signal.rpartition(".")[2]), c.row + 1
-
-
-def _loop(comp: Compiled, S, R, recorder, progress, chunk: int, checker=None) -> tuple[_Stop, int, int, int]:
-    """Run the chunks: (stop, rows kept, steps done, rows sent to the recorder)."""
+def _loop(comp: Compiled, S, R, recorder, progress, chunk: int, watch: ScenarioWatch) -> tuple[int, int]:
+    """Run the chunks until the end or until every scenario stopped: (steps done, rows sent)."""
     N, L = comp.N, comp.L
     T = N // L + 1
     k, rows_sent = 0, 0
@@ -146,50 +90,30 @@ def _loop(comp: Compiled, S, R, recorder, progress, chunk: int, checker=None) ->
             k1 = min(N, k + chunk)
             k_stop, exc = comp.chunk_fn(k, k1, S, _draw(comp, k1 - k), R)
             if exc is not None:
-                rows = (k_stop - 1) // L + 1 if k_stop > 0 else 0
-                return _stop_by_exception(comp, exc, k_stop), rows, k, rows_sent
-            bad = _first_bad(comp, R, S, k // L, (k1 - 1) // L + 1)
-            if bad is not None:
-                stop, rows = _stop_by_value(comp, bad, k1)
-                return stop, rows, k1, rows_sent
-            hit = _stop_by_limit(comp, checker, R, k // L, (k1 - 1) // L + 1)
-            if hit is not None:
-                return hit[0], hit[1], k1, rows_sent
+                watch.stop_all(*_stop_by_exception(comp, exc, k_stop))
+                watch.mask(R, k // L, T)
+                return k, rows_sent
+            lo, hi = k // L, (k1 - 1) // L + 1
+            watch.check(R, lo, hi, k1, lambda: _bad_states(comp, S))
+            watch.mask(R, lo, hi)
+            if watch.all_stopped:
+                return k1, rows_sent
             if recorder is not None:
-                hi = (k1 - 1) // L + 1
                 recorder.write(rows_sent, hi)
                 rows_sent = hi
             k = k1
             if progress is not None:
                 progress(k, N)
         comp.final_fn(N, S, _draw(comp, 1), R)
-        bad = _first_bad(comp, R, S, (N - 1) // L + 1, T)
-        if bad is not None and bad[0] >= 0:
-            stop_t = bad[0] * L * comp.system.sim.dt
-            return (
-                _Stop(
-                    "diverged",
-                    f"diverged at t = {stop_t:.6g} s: {bad[1]} became non-finite in block {bad[2]}",
-                    stop_t,
-                    bad[2],
-                    bad[3],
-                ),
-                bad[0],
-                N,
-                rows_sent,
-            )
-        hit = _stop_by_limit(comp, checker, R, (N - 1) // L + 1, T)
-        if hit is not None:
-            return hit[0], hit[1], N, rows_sent
-        return _Stop(), T, N, rows_sent
+        watch.check(R, (N - 1) // L + 1, T, N)
+        watch.mask(R, (N - 1) // L + 1, T)
+        return N, rows_sent
     except KeyboardInterrupt:
         stop_t = k * comp.system.sim.dt
-        return (
-            _Stop("interrupted", f"interrupted at t = {stop_t:.6g} s (step {k})", stop_t),
-            min(T, k // L + 1) if k else 0,
-            k,
-            rows_sent,
-        )
+        rows = min(T, k // L + 1) if k else 0
+        watch.stop_all("interrupted", f"interrupted at t = {stop_t:.6g} s (step {k})", rows, stop_t)
+        watch.mask(R, 0, T)
+        return k, rows_sent
 
 
 def run(
@@ -222,11 +146,14 @@ def run(
     t_wall = time.perf_counter()
     old = np.seterr(all="ignore")
     try:
-        checker = checker_for(comp) if limits else None
-        stop, rows_kept, k, rows_sent = _loop(comp, S, R, recorder, progress, chunk, checker)
+        watch = watch_for(comp, limits, scalar=comp.scalar)
+        k, rows_sent = _loop(comp, S, R, recorder, progress, chunk, watch)
     finally:
         np.seterr(**old)
     wall = time.perf_counter() - t_wall
+    rows_kept = watch.rows_kept(T)
+    per = watch.variant_status()
+    status, message, stop_time, stop_block, stop_port = summarize(per)
     steps = np.arange(rows_kept) * comp.L
     signals = {}
     for r, arr in zip(comp.records, R):
@@ -240,14 +167,15 @@ def run(
         seeds=system.variant_seeds,
         dt=system.sim.dt,
         steps=steps,
-        status=stop.status,
-        message=stop.message,
-        stop_time=stop.time,
-        stop_block=stop.block,
-        stop_port=stop.port,
+        status=status,
+        message=message,
+        stop_time=stop_time,
+        stop_block=stop_block,
+        stop_port=stop_port,
         wall_time=wall,
-        n_steps=k if stop.status != "ok" else comp.N,
+        n_steps=k,
         aliases=_result_aliases(system, comp.records),
+        variant_status=per,
     )
     if recorder is not None:
         recorder.end(res, rows_sent)
@@ -286,7 +214,11 @@ def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=No
     longest = max((r for _, r in parts), key=lambda r: len(r.t))
     T = len(longest.t)
     signals = _merge(comp, parts, T)
-    first = next((r for _, r in parts if r.status != "ok"), parts[0][1])
+    per: list[dict] = [{}] * comp.B
+    for cols, r in parts:
+        for j, c in enumerate(cols):
+            per[c] = r.variant_status[j]
+    status, message, stop_time, stop_block, stop_port = summarize(per)
     res = Results(
         name=system.name,
         t=longest.t,
@@ -295,14 +227,15 @@ def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=No
         seeds=system.variant_seeds,
         dt=system.sim.dt,
         steps=longest.steps,
-        status=first.status,
-        message=first.message,
-        stop_time=first.stop_time,
-        stop_block=first.stop_block,
-        stop_port=first.stop_port,
+        status=status,
+        message=message,
+        stop_time=stop_time,
+        stop_block=stop_block,
+        stop_port=stop_port,
         wall_time=sum(r.wall_time for _, r in parts),
-        n_steps=min(r.n_steps for _, r in parts),
+        n_steps=max(r.n_steps for _, r in parts),
         aliases=_result_aliases(system, comp.records),
+        variant_status=per,
     )
     res.meta["structural_groups"] = [list(cols) for cols, _ in parts]
     if recorder is not None:  # the groups ran apart: the recording gets the merged rows at the end

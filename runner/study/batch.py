@@ -1,21 +1,18 @@
 """Running one chunk: a variant on a block of seeds as ONE batch, then the measures of every seed.
 
-A seed on which the variant diverges (or crosses a ``limits:`` bound) is marked failed (status,
-time, signal) and the other seeds of the batch still get their numbers. When the engine reports
-a status per scenario (``Results.variant_status``, see the proposal in ``runner/study/__init__.py``)
-that is used directly; today's engine stops the whole batch at the first failure, so the chunk
-falls back to re-running the rest: without the failed seed when the engine named it, else in two
-halves, down to single runs. A failed seed is run once more on its own with every signal recorded,
-so its status, time and signal are what ``blockrun DIAGRAM --seed S`` reports. Every number is the same as a run of that seed on its own: a batch
-computes each scenario with the same operations (checked by the tests against ``blockrun
-DIAGRAM --seed S --set ...``).
+A seed on which the variant diverges (or crosses a bound) is marked failed (status, time,
+signal) and the other seeds of the batch still get their numbers: the engine masks a failed
+scenario and carries on with the rest (``Results.variant_status``, :mod:`runner.watch`). A
+failed seed is run once more on its own with every signal recorded, so its status, time and
+signal are what ``blockrun DIAGRAM --seed S`` reports. Every number is the same as a run of that
+seed on its own: a batch computes each scenario with the same operations (checked by the tests
+against ``blockrun DIAGRAM --seed S --set ...``).
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
-import re
 import time
 from pathlib import Path
 from typing import Any
@@ -31,8 +28,6 @@ __all__ = ["DIE_ONCE_ENV", "run_chunk"]
 DIE_ONCE_ENV = "BLOCKRUN_STUDY_DIE_ONCE"
 """Fault injection for the tests: a marker file path; the first worker process (never the main
 process) to start a chunk creates it and exits hard, as a crashed worker would."""
-
-_VARIANT_IN_MESSAGE = re.compile(r"\(variant (\d+)\)")
 
 
 def _maybe_die() -> None:
@@ -65,44 +60,39 @@ def _simulate(task: ChunkTask, seeds: list[int], log: list[str] | None | str = "
     return simulate(system, log=task.log if log == "task" else log)
 
 
-def _failure_of(task: ChunkTask, seed: int, res) -> dict[str, Any]:
+def _failure_of(task: ChunkTask, seed: int, in_batch: dict[str, Any]) -> dict[str, Any]:
     """Status, time and signal of a failed seed as its own run reports them.
 
-    The batch records only the study's signals, so it may see the failure a sample later than a
-    run recording everything; the seed is run once more on its own, every signal recorded.
+    The batch records only the study's signals, so it may see the failure later (or a bound
+    before a divergence) than a run recording everything; the seed is run once more on its own,
+    every signal recorded. ``in_batch`` (the engine's status of the scenario) stands if that run
+    does not fail.
     """
     alone = _simulate(task, [seed], log=None)
-    return _failure(alone if alone.status != "ok" else res)
+    return _failure(alone) if alone.status != "ok" else in_batch
 
 
-def _failure(res, signal: str | None = None) -> dict[str, Any]:
-    sig = signal or (
-        f"{res.stop_block}.{res.stop_port}" if res.stop_block and res.stop_port else res.stop_block
-    )
+def _failure(res) -> dict[str, Any]:
+    sig = f"{res.stop_block}.{res.stop_port}" if res.stop_block and res.stop_port else res.stop_block
     return {"status": res.status, "time": res.stop_time, "signal": sig, "message": res.message}
 
 
-def _engine_status(res, n: int) -> list[dict | None] | None:
-    """Per-scenario failures (None = ok) if the engine gives them, else None when the batch stopped."""
-    per = getattr(res, "variant_status", None)
-    if per is not None and len(per) == n:
-        out = []
-        for s in per:
-            st = s if isinstance(s, dict) else {"status": s}
-            out.append(
-                None
-                if st.get("status", "ok") == "ok"
-                else {
-                    "status": st.get("status"),
-                    "time": st.get("time"),
-                    "signal": st.get("signal") or st.get("block"),
-                    "message": st.get("message", ""),
-                }
-            )
-        return out
-    if res.status == "ok":
-        return [None] * n
-    return None
+def _engine_status(res, n: int) -> list[dict | None]:
+    """Per scenario its failure (None = ok), from ``Results.variant_status``."""
+    per = res.variant_status
+    if len(per) != n:
+        raise RuntimeError(f"the engine gave {len(per)} scenario statuses for a batch of {n}")
+    return [
+        None
+        if st["status"] == "ok"
+        else {
+            "status": st["status"],
+            "time": st["time"],
+            "signal": st.get("signal") or st.get("block"),
+            "message": st.get("message", ""),
+        }
+        for st in per
+    ]
 
 
 def _limit_failure(task: ChunkTask, t: np.ndarray, res, i: int) -> dict | None:
@@ -137,27 +127,12 @@ def _measure(task: ChunkTask, res, i: int) -> dict[str, Any]:
 def _run_seeds(task: ChunkTask, seeds: list[int], outcomes: dict[int, dict], batches: list[int]) -> None:
     res = _simulate(task, seeds)
     batches.append(len(seeds))
-    if res.status == "interrupted":
-        raise KeyboardInterrupt
     per = _engine_status(res, len(seeds))
-    if per is None:  # the batch stopped at the first failure: find it, run the rest again
-        if len(seeds) == 1:
-            outcomes[seeds[0]] = _failure_of(task, seeds[0], res)
-            return
-        m = _VARIANT_IN_MESSAGE.search(res.message or "")
-        if m and int(m.group(1)) < len(seeds):
-            k = int(m.group(1))
-            outcomes[seeds[k]] = _failure_of(task, seeds[k], res)
-            rest = seeds[:k] + seeds[k + 1 :]
-            _run_seeds(task, rest, outcomes, batches)
-        else:
-            half = len(seeds) // 2
-            _run_seeds(task, seeds[:half], outcomes, batches)
-            _run_seeds(task, seeds[half:], outcomes, batches)
-        return
+    if any(p is not None and p["status"] == "interrupted" for p in per):
+        raise KeyboardInterrupt
     with np.errstate(all="ignore"):
         for i, s in enumerate(seeds):
-            outcomes[s] = per[i] if per[i] is not None else _measure(task, res, i)
+            outcomes[s] = _measure(task, res, i) if per[i] is None else _failure_of(task, s, per[i])
 
 
 def run_chunk(task: ChunkTask) -> dict[str, Any]:
@@ -165,7 +140,7 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
 
     ``outcomes`` holds one entry per seed, in the chunk's order: ``{"status": "ok", "values":
     {window.measure: v}, "passive": {...}}`` or ``{"status", "time", "signal", "message"}``.
-    ``batches`` lists the size of every batch run (one entry unless a seed failed).
+    ``batches`` lists the size of every batch run (one per chunk).
     """
     _maybe_die()
     if task.plugins:

@@ -69,7 +69,7 @@ def assemble(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
         "seeds": list(seeds),
         "sim": dict(plan.sim),
         "windows": {w: list(span) for w, span in plan.windows[first].items()},
-        "variants": {v.name: dict(v.sets) for v in study.variants},
+        "variants": {v.name: {k: _yaml_number(x) for k, x in v.sets.items()} for v in study.variants},
         "measures": measures,
         "passive": passive,
         "objective": objectives,
@@ -86,6 +86,13 @@ def assemble(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
         if odd_passive
         else {}
     )
+
+
+def _yaml_number(x: Any) -> Any:
+    """A non-finite float as YAML spells it (``.inf``, ``-.inf``, ``.nan``): JSON has no such number."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return ".nan" if math.isnan(x) else (".inf" if x > 0 else "-.inf")
+    return x
 
 
 def ratios(data: dict[str, Any], variant: str, key: str) -> list[float | None]:

@@ -144,28 +144,14 @@ def _simulate(task, scenarios: list[_Scenario], log="task"):
 
 
 def _run_scenarios(task, scen: list[_Scenario], out: dict[int, dict], ids: list[int], nbatch: list) -> None:
-    """Outcomes of scenarios ``ids``; a batch stopped by one failure is run again without it."""
-    from .batch import _VARIANT_IN_MESSAGE, _engine_status, _failure, _measure
+    """Outcomes of scenarios ``ids`` as one batch (a failed scenario is masked, the rest carry on)."""
+    from .batch import _engine_status, _measure
 
     res = _simulate(task, [scen[i] for i in ids])
     nbatch.append(len(ids))
-    if res.status == "interrupted":
-        raise KeyboardInterrupt
     per = _engine_status(res, len(ids))
-    if per is None:
-        if len(ids) == 1:
-            out[ids[0]] = _failure(res)
-            return
-        m = _VARIANT_IN_MESSAGE.search(res.message or "")
-        if m and int(m.group(1)) < len(ids):
-            k = int(m.group(1))
-            out[ids[k]] = _failure(res)
-            _run_scenarios(task, scen, out, ids[:k] + ids[k + 1 :], nbatch)
-        else:
-            half = len(ids) // 2
-            _run_scenarios(task, scen, out, ids[:half], nbatch)
-            _run_scenarios(task, scen, out, ids[half:], nbatch)
-        return
+    if any(p is not None and p["status"] == "interrupted" for p in per):
+        raise KeyboardInterrupt
     with np.errstate(all="ignore"):
         for j, i in enumerate(ids):
             out[i] = per[j] if per[j] is not None else _measure(task, res, j)
