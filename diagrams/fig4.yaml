@@ -3,7 +3,7 @@
 # road disturbance, for the closed loop regulating the body position (alpha held at 0).
 # The road disturbance is the paper's (1 - cos) bump (5 m long at 54 km/h, starting at 1 s) with
 # its height h swept from 1 cm to 10 cm; all ten variants run as one batch. alpha = 0 is imposed by
-# the subsystem's final saturation (lower = upper = 0), so the adaptation chain is cut off.
+# the subsystem's alpha switch (alpha_sw.fixed = 0), so the adaptation chain is cut off.
 #
 #   blockrun diagrams/fig4.yaml
 name: fig4
@@ -14,7 +14,7 @@ blocks:
   road: {type: bump_road, params: {bumps: [1.0], h: 0.1, length: 5.0, v: 15.0}}
   car:  {type: quarter_car}
   ctrl: {type: subsystem, file: subsystems/adaptive_adrc.yaml,
-         params: {sat.lower: 0.0, sat.upper: 0.0}}      # alpha = 0
+         params: {alpha_sw.fixed: 0.0}}                 # alpha = 0
 
 connections:
   - {from: road.zr, to: car.zr}

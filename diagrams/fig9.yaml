@@ -49,6 +49,6 @@ metrics:
 views:
   - {name: body acceleration (m/s^2), signals: [passive.zs_ddot, car.zs_ddot]}
   - {name: suspension deflection (m), signals: [passive.deflection, car.deflection]}
-  - {name: alpha, signals: [ctrl.sat.y]}
+  - {name: alpha, signals: [ctrl.alpha]}
   - {name: road (m), signals: [road.y]}
   - {name: actuator force (N), signals: [car.force, loop.error]}

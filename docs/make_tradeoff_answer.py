@@ -57,7 +57,7 @@ def transmissibility(out: Path) -> None:
 
     curves = {}
     for a in (0.0, 1.0):
-        curves[a] = _lin({"ctrl.sat.lower": a, "ctrl.sat.upper": a}, f"fixed alpha {a:g}")
+        curves[a] = _lin({"ctrl.alpha_sw.fixed": a}, f"fixed alpha {a:g}")
     passive_hand = passive_transmissibility(F_GRID)
     K, _, _ = lqr_gain(1.0, 1.0)
     lqr = tr(*closed_loop_ss(K), F_GRID)

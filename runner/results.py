@@ -17,7 +17,7 @@ class Results:
     """``t`` of shape (T,); ``signals[name]`` of shape (T, B) or (T, B, N).
 
     Signals are stored under their public names (a subsystem output's, ``ctrl.alpha``; else
-    ``block.port``); ``aliases`` maps every other name (``ctrl.sat.y``) to the stored one, so
+    ``block.port``); ``aliases`` maps every other name (``ctrl.alpha_sw.y``) to the stored one, so
     lookups by either work without a second copy of the array.
 
     ``status`` is ``"ok"``, ``"diverged"``, ``"failed"`` or ``"interrupted"``; on anything but

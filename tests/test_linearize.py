@@ -127,7 +127,7 @@ def test_adrc_closed_loop_at_fixed_alpha_matches_a_small_sine_simulation():
     the linear model's |G| at 1.5 Hz (fal is in its linear zone at these amplitudes)."""
     data = yaml.safe_load((ROOT / "diagrams" / "fig9_linear.yaml").read_text())
     data["blocks"]["ctrl"]["file"] = str(ROOT / "diagrams" / "subsystems" / "adaptive_adrc.yaml")
-    sets = {"ctrl.sat.lower": 0.5, "ctrl.sat.upper": 0.5}
+    sets = {"ctrl.alpha_sw.fixed": 0.5}
     sets |= {f"ctrl.{s}.std": 0.0 for s in ("acc_s", "acc_us", "pot")}
     # at = 3 s: the Kalman filter's covariance has settled to its stationary gain (from p0 = 1)
     lin = linearize(load(data, sets=sets), ["car.zr"], ["car.zs_ddot", "car.deflection"], at=3.0)

@@ -23,7 +23,7 @@ BASE = """\
 name: t
 diagram: {diagram}
 seeds: {{train: [1, 4], test: [10, 19]}}
-switch: {{fixed_alpha: [ctrl.sat.lower, ctrl.sat.upper]}}
+switch: {{fixed_alpha: [ctrl.alpha_sw.fixed]}}
 variants:
   adaptive: {{}}
   alpha: {{fixed_alpha: [0.0, 0.25, 1.0]}}
@@ -51,7 +51,7 @@ def test_shipped_studies_expand_to_adaptive_and_five_fixed_alphas():
             "alpha_1",
         ]
         v = st.variants[2]
-        assert v.sets["ctrl.sat.lower"] == v.sets["ctrl.sat.upper"] == 0.25
+        assert v.sets["ctrl.alpha_sw.fixed"] == 0.25 and "ctrl.alpha_sw.fixed" not in st.variants[0].sets
         # the seed varies the sensor noise too: every variant unpins the three sensor seeds
         assert all(v.sets[f"ctrl.{s}.seed"] is None for v in st.variants for s in ("acc_s", "acc_us", "pot"))
         assert st.seeds() == list(range(1000, 1100))
@@ -96,7 +96,7 @@ def test_bump_window_of_explicit_bumps():
         ("mesures: [rms_acc]\n", "s.yaml:11: mesures:", "unknown key"),
         ("", "s.yaml:9: measures[1]:", "unknown measure 'rms_deflection'; did you mean 'rms_defl'"),
         ("", "objective.bumps.rms_tyree:", "no window.measure"),
-        ("", "variants.alpha:", "unknown parameter 'lowr'"),
+        ("", "variants.alpha:", "unknown parameter 'fixd'"),
         ("", "variants.alpha.fixed_alph:", "neither a diagram parameter"),
         ("", "seeds.test", "must not exceed"),
         ("", "windows.plain", "must start at t >= 0"),
@@ -110,7 +110,7 @@ def test_bad_study_is_one_line_with_file_line_path_and_exit_2(tmp_path, capsys, 
     elif "objective" in where:
         text = text.replace("all.peak_defl", "bumps.rms_tyree")
     elif "variants.alpha:" in where:
-        text = text.replace("ctrl.sat.upper]", "ctrl.sat.lowr]")
+        text = text.replace("ctrl.alpha_sw.fixed]", "ctrl.alpha_sw.fixd]")
     elif "fixed_alph" in where:
         text = text.replace("{fixed_alpha: [0.0", "{fixed_alph: [0.0")
     elif "seeds" in where:

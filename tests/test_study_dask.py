@@ -18,7 +18,7 @@ STUDY = f"""\
 name: dask_small
 diagram: {ROOT / "diagrams" / "fig9_linear.yaml"}
 seeds: {{test: [3, 6]}}
-switch: {{fixed_alpha: [ctrl.sat.lower, ctrl.sat.upper]}}
+switch: {{fixed_alpha: [ctrl.alpha_sw.fixed]}}
 variants:
   adaptive: {{}}
   alpha: {{fixed_alpha: [0.0, 1.0]}}

@@ -28,7 +28,7 @@ name: small
 diagram: {diagram}
 seeds: {{test: [3, 4]}}
 overrides: {{ctrl.acc_s.seed: null, ctrl.acc_us.seed: null, ctrl.pot.seed: null}}
-switch: {{fixed_alpha: [ctrl.sat.lower, ctrl.sat.upper]}}
+switch: {{fixed_alpha: [ctrl.alpha_sw.fixed]}}
 variants:
   adaptive: {{ctrl.env.threshold: 0.05}}
   alpha: {{fixed_alpha: [0.0, 1.0]}}
@@ -72,8 +72,8 @@ def test_every_number_equals_the_single_run_of_that_seed_and_variant(tmp_path, d
                 "acc": res["car.zs_ddot"][:, 0],
                 "defl": res["car.deflection"][:, 0],
                 "tyre": res["car.tire_force"][:, 0],
-                "alpha": res["ctrl.sat.y"][:, 0],
-            }  # ctrl.alpha (npz keeps no aliases)
+                "alpha": res["ctrl.alpha"][:, 0],
+            }
             mine = measure_values(
                 t, car, ["rms_acc", "rms_defl", "peak_defl", "rms_tyre", "max_alpha"], {"plain": (0.0, 0.25)}
             )

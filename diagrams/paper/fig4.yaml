@@ -16,7 +16,7 @@ blocks:
   ctrl: {type: subsystem, file: ../subsystems/adaptive_adrc.yaml,
          params: {eso.b0: 0.15, drs.b0: 0.15, eso.w: 0.5, nlsef.w: 0.5,    # printed ADRC numbers
                   mit.rho: 200.0, env.threshold: 0.0,
-                  sat.lower: 0.0, sat.upper: 0.0}}      # alpha = 0
+                  alpha_sw.fixed: 0.0}}                 # alpha = 0
 
 connections:
   - {from: road.zr, to: car.zr}

@@ -6,14 +6,14 @@
 #
 # The seed varies the road AND the sensor noise: the overrides unpin the subsystem's sensor
 # seeds (adaptive_adrc.yaml pins them today; once it stops, the three lines do nothing).
-# fixed_alpha holds alpha through the saturation's bounds (lower = upper = alpha); once the
-# subsystem has its alpha switch, map it there instead: switch: {fixed_alpha: [ctrl.fixed_alpha]}.
+# fixed_alpha holds alpha with the subsystem's alpha switch (ctrl.alpha_sw.fixed; null, the
+# default, is the adaptive controller); the adaptation chain still runs, its output is not used.
 name: tradeoff_fig9
 description: adaptive ADRC against fixed alpha on Fig. 9's random road + bumps, hydraulic plant
 diagram: ../fig9.yaml
 seeds: {train: [1, 20], test: [1000, 1099]}     # inclusive; --seeds A:B overrides test
 overrides: {ctrl.acc_s.seed: null, ctrl.acc_us.seed: null, ctrl.pot.seed: null}
-switch: {fixed_alpha: [ctrl.sat.lower, ctrl.sat.upper]}
+switch: {fixed_alpha: [ctrl.alpha_sw.fixed]}
 variants:
   adaptive: {}
   alpha: {fixed_alpha: [0.0, 0.25, 0.5, 0.75, 1.0]}   # alpha_0, alpha_0.25, ..., alpha_1

@@ -3,11 +3,13 @@
 #
 #   sensors -> Kalman filter -> y = zs - alpha zus -> ESO --+--> NLSEF -> DRS -> u
 #                                                          z3
-#                                                           +--> T_{K,w} -> MIT rule -> envelope -> sat -> alpha
+#                                                           +--> T_{K,w} -> MIT rule -> envelope -> sat -> alpha_sw -> alpha
 #
 # Inputs are the true car signals the three sensors measure; outputs are the control force u (N)
-# and alpha. Every figure uses this file; presets differ only in the parameter overrides given
-# where the subsystem is instantiated, e.g.
+# and alpha. alpha_sw passes the saturated alpha through (fixed: null, the default) or holds alpha
+# at a number (`--set ctrl.alpha_sw.fixed=0.25`: the same controller at a fixed trade-off).
+# Every figure uses this file; presets differ only in the parameter overrides given where the
+# subsystem is instantiated, e.g.
 #
 #   ctrl: {type: subsystem, file: subsystems/adaptive_adrc.yaml, params: {eso.b0: 0.15}}
 #
@@ -17,7 +19,7 @@
 # pseudo-measurement std of 0.01 m (was 0.1 m). The paper's printed numbers are substituted in
 # diagrams/paper/; parameters the paper does not print keep these values there.
 name: adaptive_adrc
-description: Sensors, Kalman filter, trade-off output, TD, ESO, NLSEF, DRS, LPF, MIT rule, envelope, saturation (Fig. 5)
+description: Sensors, Kalman filter, trade-off output, TD, ESO, NLSEF, DRS, LPF, MIT rule, envelope, saturation, alpha switch (Fig. 5)
 
 inputs:
   zs_ddot: acc_s.a          # body acceleration (true), measured by the sprung-mass accelerometer
@@ -26,7 +28,7 @@ inputs:
 
 outputs:
   u: drs.u                  # control force (N)
-  alpha: sat.y              # comfort/handling trade-off parameter in [0, 1]
+  alpha: alpha_sw.y         # comfort/handling trade-off parameter in [0, 1]
   alpha_dot: mit.alpha_dot
   f: eso.z3                 # ESO estimate of the total disturbance (m/s^2)
   y: y.y                    # the regulated output zs - alpha zus (estimated)
@@ -51,6 +53,7 @@ blocks:
   mit:    {type: mit_rule, params: {rho: 2.0}}
   env:    {type: envelope, params: {wc: 4.0, order: 2, threshold: 2.3}}
   sat:    {type: saturation, params: {lower: 0.0, upper: 1.0}}
+  alpha_sw: {type: fixed_switch}                     # fixed: null = adaptive; a number holds alpha
 
 connections:
   - {from: acc_s.m, to: kf.m1}
@@ -58,7 +61,7 @@ connections:
   - {from: pot.m, to: kf.m3}
   - {from: kf.zs, to: y.zs}
   - {from: kf.zus, to: y.zus}
-  - {from: sat.y, to: y.alpha}
+  - {from: alpha_sw.y, to: y.alpha}
   - {from: ref.y, to: td.v0}
   - {from: y.y, to: eso.y}
   - {from: drs.u, to: eso.u}
@@ -73,3 +76,4 @@ connections:
   - {from: lpf.y_dot, to: mit.Tf_dot}
   - {from: mit.alpha_dot, to: env.u}
   - {from: env.y, to: sat.u}
+  - {from: sat.y, to: alpha_sw.u}

@@ -6,7 +6,7 @@
 # than f or the MIT output does (docs/tradeoff.md, separability). Everything else, including the
 # defaults below, is adaptive_adrc.yaml's; presets set rho, the envelope and its threshold.
 name: adaptive_adrc_rate
-description: Sensors, Kalman filter, trade-off output, TD, ESO, NLSEF, DRS, LPF, MIT rule, envelope, saturation (Fig. 5)
+description: Sensors, Kalman filter, trade-off output, TD, ESO, NLSEF, DRS, LPF, MIT rule, envelope, saturation, alpha switch (Fig. 5)
 
 inputs:
   zs_ddot: acc_s.a          # body acceleration (true), measured by the sprung-mass accelerometer
@@ -15,7 +15,7 @@ inputs:
 
 outputs:
   u: drs.u                  # control force (N)
-  alpha: sat.y              # comfort/handling trade-off parameter in [0, 1]
+  alpha: alpha_sw.y         # comfort/handling trade-off parameter in [0, 1]
   alpha_dot: mit.alpha_dot
   f: eso.z3                 # ESO estimate of the total disturbance (m/s^2)
   y: y.y                    # the regulated output zs - alpha zus (estimated)
@@ -40,6 +40,7 @@ blocks:
   mit:    {type: mit_rule, params: {rho: 2.0}}
   env:    {type: envelope, params: {wc: 4.0, order: 2, threshold: 2.3}}
   sat:    {type: saturation, params: {lower: 0.0, upper: 1.0}}
+  alpha_sw: {type: fixed_switch}                     # fixed: null = adaptive; a number holds alpha
 
 connections:
   - {from: acc_s.m, to: kf.m1}
@@ -47,7 +48,7 @@ connections:
   - {from: pot.m, to: kf.m3}
   - {from: kf.zs, to: y.zs}
   - {from: kf.zus, to: y.zus}
-  - {from: sat.y, to: y.alpha}
+  - {from: alpha_sw.y, to: y.alpha}
   - {from: ref.y, to: td.v0}
   - {from: y.y, to: eso.y}
   - {from: drs.u, to: eso.u}
@@ -62,3 +63,4 @@ connections:
   - {from: eso.z3_dot, to: mit.Tf_dot}      # alpha_dot = rho |z3'| (T_{K,w} is left unread)
   - {from: mit.alpha_dot, to: env.u}
   - {from: env.y, to: sat.u}
+  - {from: sat.y, to: alpha_sw.u}

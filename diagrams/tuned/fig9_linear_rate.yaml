@@ -57,6 +57,6 @@ views:
 - name: suspension deflection (m)
   signals: [passive.deflection, car.deflection]
 - name: alpha
-  signals: [ctrl.sat.y]
+  signals: [ctrl.alpha]
 - name: road (m)
   signals: [road.y]

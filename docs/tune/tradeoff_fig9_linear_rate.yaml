@@ -8,7 +8,7 @@ seeds:
   test: [1000, 1099]
 overrides: {ctrl.acc_s.seed: null, ctrl.acc_us.seed: null, ctrl.pot.seed: null}
 switch:
-  fixed_alpha: [ctrl.sat.lower, ctrl.sat.upper]
+  fixed_alpha: [ctrl.alpha_sw.fixed]
 variants:
   adaptive: {}
 reference: adaptive

@@ -1,7 +1,7 @@
 """Connections: endpoints resolved through exposed subsystem ports to block ports, then checked.
 
 Every input is driven exactly once, from an output of the same width and unit. A subsystem's
-``outputs:`` become aliases (``ctrl.alpha`` -> ``ctrl.sat.y``), resolved here once, nested
+``outputs:`` become aliases (``ctrl.alpha`` -> ``ctrl.alpha_sw.y``), resolved here once, nested
 chains included; its ``inputs:`` fan out to the blocks they name.
 """
 

@@ -7,7 +7,7 @@ windows, measures and an objective::
     diagram: ../fig9.yaml                       # relative to the study file
     seeds: {train: [1, 20], test: [1000, 1099]} # inclusive ranges
     overrides: {ctrl.acc_s.seed: null}          # on top of the diagram, for every variant
-    switch: {fixed_alpha: [ctrl.sat.lower, ctrl.sat.upper]}   # a study name -> diagram params
+    switch: {fixed_alpha: [ctrl.alpha_sw.fixed]}   # a study name -> diagram params
     variants:
       adaptive: {}
       alpha: {fixed_alpha: [0.0, 0.5, 1.0]}     # a list expands: alpha_0, alpha_0.5, alpha_1
