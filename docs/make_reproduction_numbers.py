@@ -297,8 +297,8 @@ def search_section() -> None:
             put(f"search.4.eso_w_2.5.thr_{thr}.{fig}", changes(fig, s15, sets))
     kf = kf_feedforward_fig9()
     put("search.5.kf_feedforward.fig9", changes("fig9", s15, {}, diagram=kf))
-    put("search.5.kf_feedforward.eso_w_2.fig9", changes("fig9", s15, {"ctrl.eso.w": 2.0}, diagram=kf))
-    put("search.5.kf_feedforward.paper_notes_set.fig9", changes("fig9", s15, pn, diagram=kf))
+    # paper-notes, checked: the loop with the estimates' feed-forward and the ESO at w = 2 (step 3's set)
+    put("search.5.kf_feedforward.step3.fig9", changes("fig9", s15, step3, diagram=kf))
     put("search.6.fig9_linear_all", changes("fig9_linear", s110, {}))
 
 

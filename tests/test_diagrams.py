@@ -158,6 +158,30 @@ def test_subsystem_defaults_are_the_tuned_preset():
     assert p["ctrl.kf"].sample_time == 1e-3 and system.sim.dt == 2e-4 and system.sim.solver == "rk4"
 
 
+SENSORS = (("acc_s", "car.zs_ddot", 0.05), ("acc_us", "car.zus_ddot", 0.05), ("pot", "car.deflection", 5e-4))
+
+
+def _sensor_noise(seed: int, sets: dict | None = None) -> dict[str, np.ndarray]:
+    """(measurement - true signal) / std of the three sensors over fig7's first 0.2 s."""
+    res = simulate(load(DIAGRAMS / "fig7.yaml", seed=seed, t_end=0.2, sets=sets or {}), backend="python")
+    return {s: (res[f"ctrl.{s}.m"][:, 0] - res[true][:, 0]) / std for s, true, std in SENSORS}
+
+
+def test_the_run_seed_drives_the_sensor_noise_unless_a_diagram_pins_it():
+    """No sensor of the subsystem pins a seed: two run seeds give two noise realisations (each a
+    standard normal sequence), a seed pinned from the diagram (--set) gives one for every run seed."""
+    one, two = _sensor_noise(1), _sensor_noise(2)
+    for s, w in one.items():
+        assert w.size == 1001 and abs(w.mean()) < 4 / np.sqrt(w.size) and abs(w.std() - 1) < 0.1, s
+        assert np.corrcoef(w, two[s])[0, 1] < 0.15, s  # independent draws, not one stream
+        assert np.corrcoef(w, one["acc_s" if s != "acc_s" else "pot"])[0, 1] < 0.15, s
+    pin = {f"ctrl.{s}.seed": 11 + i for i, (s, _, _) in enumerate(SENSORS)}
+    p1, p2 = _sensor_noise(1, pin), _sensor_noise(2, pin)
+    for s in p1:
+        np.testing.assert_allclose(p1[s], p2[s], rtol=0, atol=1e-9)  # the same draws up to rounding
+        assert np.corrcoef(p1[s], one[s])[0, 1] < 0.15
+
+
 def _paper_fig9(tmp_path_factory, *extra: str):
     key = "paper_fig9" + "".join(extra)
     if key not in _RUNS:

@@ -52,8 +52,9 @@ def test_shipped_studies_expand_to_adaptive_and_five_fixed_alphas():
         ]
         v = st.variants[2]
         assert v.sets["ctrl.alpha_sw.fixed"] == 0.25 and "ctrl.alpha_sw.fixed" not in st.variants[0].sets
-        # the seed varies the sensor noise too: every variant unpins the three sensor seeds
-        assert all(v.sets[f"ctrl.{s}.seed"] is None for v in st.variants for s in ("acc_s", "acc_us", "pot"))
+        # the seed varies the sensor noise too: the subsystem pins no sensor seed, so no study
+        # needs to unpin them (tests/test_study_switch.py checks the subsystem files)
+        assert not any(k.endswith(".seed") for v in st.variants for k in v.sets)
         assert st.seeds() == list(range(1000, 1100))
         assert st.seeds("train") == list(range(1, 21))
         assert st.diagram_path.exists()

@@ -27,7 +27,6 @@ STUDY = """\
 name: small
 diagram: {diagram}
 seeds: {{test: [3, 4]}}
-overrides: {{ctrl.acc_s.seed: null, ctrl.acc_us.seed: null, ctrl.pot.seed: null}}
 switch: {{fixed_alpha: [ctrl.alpha_sw.fixed]}}
 variants:
   adaptive: {{ctrl.env.threshold: 0.05}}

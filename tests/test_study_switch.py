@@ -56,6 +56,8 @@ def test_shipped_subsystems_route_alpha_through_the_switch(name):
     wires = [(c["from"], c["to"]) for c in sub["connections"]]
     assert ("sat.y", "alpha_sw.u") in wires and ("alpha_sw.y", "y.alpha") in wires
     assert [w for w in wires if w[0] == "sat.y"] == [("sat.y", "alpha_sw.u")]
+    for sensor in ("acc_s", "acc_us", "pot"):  # no pinned seed: the run seed drives the noise
+        assert "seed" not in sub["blocks"][sensor].get("params", {})
 
 
 def without_switch(tmp_path: Path, fig: str, sub: str = "adaptive_adrc.yaml") -> Path:

@@ -4,15 +4,14 @@
 #
 #   blockrun study diagrams/studies/tradeoff_fig9.yaml [--workers 2] [--seeds 1000:1009]
 #
-# The seed varies the road AND the sensor noise: the overrides unpin the subsystem's sensor
-# seeds (adaptive_adrc.yaml pins them today; once it stops, the three lines do nothing).
+# The seed varies the road AND the sensor noise: no block of the diagram pins its noise seed, so
+# every stream derives from the run seed and the block's path.
 # fixed_alpha holds alpha with the subsystem's alpha switch (ctrl.alpha_sw.fixed; null, the
 # default, is the adaptive controller); the adaptation chain still runs, its output is not used.
 name: tradeoff_fig9
 description: adaptive ADRC against fixed alpha on Fig. 9's random road + bumps, hydraulic plant
 diagram: ../fig9.yaml
 seeds: {train: [1, 20], test: [1000, 1099]}     # inclusive; --seeds A:B overrides test
-overrides: {ctrl.acc_s.seed: null, ctrl.acc_us.seed: null, ctrl.pot.seed: null}
 switch: {fixed_alpha: [ctrl.alpha_sw.fixed]}
 variants:
   adaptive: {}

@@ -8,6 +8,9 @@
 # Inputs are the true car signals the three sensors measure; outputs are the control force u (N)
 # and alpha. alpha_sw passes the saturated alpha through (fixed: null, the default) or holds alpha
 # at a number (`--set ctrl.alpha_sw.fixed=0.25`: the same controller at a fixed trade-off).
+# The sensors pin no seed: their noise streams derive from the run seed and their block path, as
+# the road's does, so `--seed` and seed sweeps vary the road and the sensor noise together (a
+# diagram can still pin one: `params: {acc_s.seed: 11}` where the subsystem is instantiated).
 # Every figure uses this file; presets differ only in the parameter overrides given where the
 # subsystem is instantiated, e.g.
 #
@@ -38,9 +41,9 @@ outputs:
   zus_dot_hat: kf.zus_dot
 
 blocks:
-  acc_s:  {type: accelerometer, params: {std: 0.05, seed: 11}}
-  acc_us: {type: accelerometer, params: {std: 0.05, seed: 12}}
-  pot:    {type: potentiometer, params: {std: 0.0005, seed: 13}}
+  acc_s:  {type: accelerometer, params: {std: 0.05}}       # no seed: the noise stream derives
+  acc_us: {type: accelerometer, params: {std: 0.05}}       # from the run seed and the block path
+  pot:    {type: potentiometer, params: {std: 0.0005}}
   kf:     {type: kalman_filter, params: {sample_time: 0.001, sigma_acc_s: 0.05, sigma_acc_us: 0.05,
                                          sigma_defl: 0.0005, sigma_pseudo: 0.01, p0: 1.0}}
   y:      {type: tradeoff_output}

@@ -25,9 +25,9 @@ outputs:
   zus_dot_hat: kf.zus_dot
 
 blocks:
-  acc_s:  {type: accelerometer, params: {std: 0.05, seed: 11}}
-  acc_us: {type: accelerometer, params: {std: 0.05, seed: 12}}
-  pot:    {type: potentiometer, params: {std: 0.0005, seed: 13}}
+  acc_s:  {type: accelerometer, params: {std: 0.05}}       # no seed: the noise stream derives
+  acc_us: {type: accelerometer, params: {std: 0.05}}       # from the run seed and the block path
+  pot:    {type: potentiometer, params: {std: 0.0005}}
   kf:     {type: kalman_filter, params: {sample_time: 0.001, sigma_acc_s: 0.05, sigma_acc_us: 0.05,
                                          sigma_defl: 0.0005, sigma_pseudo: 0.01, p0: 1.0}}
   y:      {type: tradeoff_output}

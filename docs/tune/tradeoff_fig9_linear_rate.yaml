@@ -6,7 +6,6 @@ diagram: ../../diagrams/tuned/fig9_linear_rate.yaml
 seeds:
   train: [1, 20]
   test: [1000, 1099]
-overrides: {ctrl.acc_s.seed: null, ctrl.acc_us.seed: null, ctrl.pot.seed: null}
 switch:
   fixed_alpha: [ctrl.alpha_sw.fixed]
 variants:

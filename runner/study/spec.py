@@ -6,7 +6,7 @@ windows, measures and an objective::
     name: tradeoff_fig9
     diagram: ../fig9.yaml                       # relative to the study file
     seeds: {train: [1, 20], test: [1000, 1099]} # inclusive ranges
-    overrides: {ctrl.acc_s.seed: null}          # on top of the diagram, for every variant
+    overrides: {ctrl.kf.sigma_pseudo: 0.02}     # on top of the diagram, for every variant
     switch: {fixed_alpha: [ctrl.alpha_sw.fixed]}   # a study name -> diagram params
     variants:
       adaptive: {}
