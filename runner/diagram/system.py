@@ -90,6 +90,21 @@ class System:
             block_params={n: [ps[v] for v in pick] for n, ps in self.block_params.items()},
         )
 
+    def scenario(self, i: int) -> "System":
+        """Variant ``i`` of a system of one structural group, as a system of its own (batch 1).
+
+        Its blocks, numbers and seed are variant ``i``'s, so it runs as ``i``'s single run would.
+        """
+        if self.n_groups > 1:
+            raise ValueError("scenario(i) takes a system of one structural group (see group(k))")
+        return dataclasses.replace(
+            self,
+            groups=[],
+            variants=[self.variants[i]],
+            variant_seeds=[self.variant_seeds[i]],
+            block_params={n: [ps[i]] for n, ps in self.block_params.items()},
+        )
+
     def resolve(self, name: str) -> str:
         """The internal ``block.port`` of a signal given by its public or internal name."""
         return self.aliases.get(name, name)

@@ -6,7 +6,7 @@
 (a saved loop run on its own). Print a loop with ``blockrun graph --code``.
 """
 
-from .compile import Compiled, GroupedCompiled, compile_system
+from .compile import SCALAR_LOOPS_UP_TO, Compiled, GroupedCompiled, compile_system
 from .plan import Plan, plan_system
 from .run import install_sigint, run
 from .values import stream_seed
@@ -15,6 +15,7 @@ __all__ = [
     "compile_system",
     "Compiled",
     "GroupedCompiled",
+    "SCALAR_LOOPS_UP_TO",
     "run",
     "install_sigint",
     "Plan",

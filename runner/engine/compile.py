@@ -3,12 +3,19 @@
 One scenario runs on Python floats (batch shape ``()``, the fast path); a batch of ``B`` variants
 runs the same block code on arrays of shape ``(B,)``. A sweep over structural parameters compiles
 one loop per structural group (:class:`GroupedCompiled`).
+
+A small batch runs as one float loop per scenario instead (``SCALAR_LOOPS_UP_TO``): numpy's cost
+per call makes the array loop of a few scenarios cost about ``B_even`` single runs per step, so
+below that the float loops are faster. The loop's source is planned, written and compiled once
+per structural group; each scenario binds its own numbers to the same code object. Every
+scenario then runs exactly as its single run does, and has its own status.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from types import CodeType
 from typing import Any, Callable
 
 import numpy as np
@@ -17,11 +24,21 @@ from ..diagram import System
 from ..errors import SimulationError
 from ..graph import Unit
 from ..solvers import get_solver
-from .emit import binding_names, emit_source
+from .emit import Source, binding_names, emit_source
 from .plan import Plan, Record, plan_system
 from .values import Values, bind_values
 
-__all__ = ["Compiled", "GroupedCompiled", "compile_system"]
+__all__ = ["Compiled", "GroupedCompiled", "compile_system", "SCALAR_LOOPS_UP_TO"]
+
+SCALAR_LOOPS_UP_TO = 15
+"""Batches of at most this many scenarios (of one structural group) run as one float loop each.
+
+Measured with ``bench/small_batch.py`` on the shipped diagrams: the array loop of ``B`` scenarios
+costs per step what ``B_even`` = 5-11 single runs cost (fig8 5, fig9 8, peer quarter car 10,
+fig7 11), almost independently of ``B`` up to ~10. Above ``B_even`` the arrays win; 15 keeps the
+array path at or below ~0.75 of a single run's cost per scenario on every shipped diagram where
+it takes over, and the float loops cost exactly a single run's below.
+"""
 
 
 @dataclass
@@ -77,19 +94,27 @@ class Compiled:
     def noise_blocks(self):
         return self.values.noise
 
+    @property
+    def meta(self) -> dict[str, Any]:
+        """What :class:`~runner.results.Results.meta` says of this loop: ``batch_path``."""
+        return {"batch_path": "scalar" if self.scalar else "vector"}
+
 
 @dataclass
 class GroupedCompiled:
-    """A sweep over structural parameters: one :class:`Compiled` per structural group.
+    """A batch run in parts: one :class:`Compiled` per structural group, or per scenario.
 
-    ``run`` runs the groups one after the other and merges their results back into the order of
-    the variants. ``records`` is the union of the groups' records (what the recorder sees).
+    A sweep over structural parameters compiles one loop per structural group; a group of at
+    most ``SCALAR_LOOPS_UP_TO`` scenarios runs as one float loop per scenario. ``run`` runs the
+    parts one after the other and merges their results back into the order of the variants.
+    ``records`` is the union of the parts' records (what the recorder sees).
     """
 
     system: System
-    parts: list[tuple[tuple[int, ...], Compiled]]  # (variant indices, compiled group)
+    parts: list[tuple[tuple[int, ...], Compiled]]  # (variant indices, compiled loop)
     records: list[Record]
     scalar: bool = False
+    groups: list[list[int]] | None = None  # the structural groups' variants (None: one per part)
 
     @property
     def B(self) -> int:
@@ -115,51 +140,106 @@ class GroupedCompiled:
     def source(self) -> str:
         return self.parts[0][1].source
 
+    @property
+    def meta(self) -> dict[str, Any]:
+        """``structural_groups`` (a structural sweep) and ``batch_path``: ``scalar`` (one float
+        loop per scenario), ``vector`` (array loops) or ``mixed`` (Python backend only)."""
+        out: dict[str, Any] = {}
+        if self.system.n_groups > 1:
+            groups = self.groups if self.groups is not None else [list(c) for c, _ in self.parts]
+            out["structural_groups"] = groups
+        if all(isinstance(c, Compiled) for _, c in self.parts):
+            paths = {"scalar" if c.scalar else "vector" for _, c in self.parts}
+            out["batch_path"] = paths.pop() if len(paths) == 1 else "mixed"
+        return out
+
 
 def compile_system(system: System, *, scalar: bool | None = None, log: list[str] | None = None):
-    """Generate and compile the step loop of ``system`` (one per structural group of a sweep)."""
-    if system.n_groups == 1:
+    """Generate and compile the step loop of ``system`` (one per structural group of a sweep).
+
+    ``scalar``: ``None`` runs a batch of at most ``SCALAR_LOOPS_UP_TO`` scenarios (per structural
+    group) as one float loop per scenario and a larger one on arrays; ``True`` runs every
+    scenario on floats, ``False`` every batch on arrays (a single scenario on arrays of shape (1,)).
+    """
+    if system.n_groups == 1 and not _as_scalar_loops(system.batch, scalar):
         return _compile_group(system, scalar=scalar, log=log)
-    if scalar:
-        raise ValueError("the scalar fast path runs one scenario only")
-    parts = [
-        (g.variants, _compile_group(system.group(k), log=log, group=k)) for k, g in enumerate(system.groups)
-    ]
+    parts: list[tuple[tuple[int, ...], Compiled]] = []
+    groups = []
+    for k in range(system.n_groups):
+        sub = system.group(k)
+        cols = system.groups[k].variants if system.groups else tuple(range(system.batch))
+        groups.append(list(cols))
+        if _as_scalar_loops(sub.batch, scalar):
+            parts += _scalar_loops(sub, cols, log, k)
+        else:
+            parts.append((cols, _compile_group(sub, scalar=scalar, log=log, group=k)))
     records: dict[str, Record] = {}
     for _, c in parts:
         for r in c.records:
             records.setdefault(r.name, r)
-    return GroupedCompiled(system, parts, list(records.values()))
+    return GroupedCompiled(system, parts, list(records.values()), groups=groups)
+
+
+def _as_scalar_loops(batch: int, scalar: bool | None) -> bool:
+    """Whether a batch of ``batch`` scenarios of one structural group runs as one float loop each."""
+    return batch > 1 and (scalar is True or (scalar is None and batch <= SCALAR_LOOPS_UP_TO))
+
+
+def _scalar_loops(
+    system: System, cols: tuple[int, ...], log: list[str] | None, group: int
+) -> list[tuple[tuple[int, ...], Compiled]]:
+    """One float loop per scenario of a structural group, all from one planned and compiled loop."""
+    loop = _loop_of(system, log, group)
+    return [((col,), _instantiate(system.scenario(i), loop, scalar=True)) for i, col in enumerate(cols)]
+
+
+@dataclass(frozen=True)
+class _Loop:
+    """A group's loop before any numbers: its plan, its source and the source's code object."""
+
+    plan: Plan
+    source: Source
+    code: CodeType
+
+
+def _loop_of(system: System, log: list[str] | None, group: int) -> _Loop:
+    """Plan and write the loop of a system of one structural group, and compile its source."""
+    plan = plan_system(system, log=log)
+    src = emit_source(plan, system, get_solver(system.sim.solver), group)
+    return _Loop(plan, src, compile(src.text, f"<blockrun:{system.name}>", "exec"))
+
+
+def _instantiate(system: System, loop: _Loop, scalar: bool) -> Compiled:
+    """The loop bound to ``system``'s numbers: the code object run in globals of its own."""
+    values = bind_values(system, loop.plan, scalar)
+    bindings = _bindings(loop.plan, system, values)
+    glb = {"math": math, "np": np, "_E": (), "__name__": "blockrun_loop"}
+    glb.update({f"_G_{k}": v for k, v in bindings.items()})
+    exec(loop.code, glb)  # noqa: S102 - our own source
+    comp = Compiled(
+        system=system,
+        plan=loop.plan,
+        values=values,
+        source=loop.source.text,
+        chunk_fn=glb["_chunk"],
+        final_fn=glb["_final"],
+        bindings=bindings,
+        scalar=scalar,
+        line_origin=loop.source.origin,
+    )
+    _dry_run(comp)
+    return comp
 
 
 def _compile_group(
     system: System, *, scalar: bool | None = None, log: list[str] | None = None, group: int = 0
 ) -> Compiled:
-    """Plan, bind, emit and compile the loop of a system of one structural group."""
+    """Plan, bind, emit and compile the loop of a system of one structural group (one loop)."""
     if scalar is None:
         scalar = system.batch == 1
     if scalar and system.batch != 1:
-        raise ValueError("the scalar fast path runs one scenario only")
-    plan = plan_system(system, log=log)
-    values = bind_values(system, plan, scalar)
-    src = emit_source(plan, system, get_solver(system.sim.solver), group)
-    bindings = _bindings(plan, system, values)
-    glb = {"math": math, "np": np, "_E": (), "__name__": "blockrun_loop"}
-    glb.update({f"_G_{k}": v for k, v in bindings.items()})
-    exec(compile(src.text, f"<blockrun:{system.name}>", "exec"), glb)  # noqa: S102 - our own source
-    comp = Compiled(
-        system=system,
-        plan=plan,
-        values=values,
-        source=src.text,
-        chunk_fn=glb["_chunk"],
-        final_fn=glb["_final"],
-        bindings=bindings,
-        scalar=scalar,
-        line_origin=src.origin,
-    )
-    _dry_run(comp)
-    return comp
+        raise ValueError("one loop on floats runs one scenario only (compile_system splits a batch)")
+    return _instantiate(system, _loop_of(system, log, group), scalar)
 
 
 def _bindings(plan: Plan, system: System, values: Values) -> dict[str, Any]:

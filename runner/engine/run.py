@@ -14,6 +14,7 @@ from ..diagram import System
 from ..limits import checker_for, unit_of
 from ..results import Results
 from .compile import Compiled, GroupedCompiled
+from .parts import batch_stop, part_progress
 
 __all__ = ["run", "install_sigint"]
 
@@ -249,6 +250,7 @@ def run(
         n_steps=k if stop.status != "ok" else comp.N,
         aliases=_result_aliases(system, comp.records),
     )
+    res.meta.update(comp.meta)
     if recorder is not None:
         recorder.end(res, rows_sent)
     return res
@@ -269,8 +271,7 @@ def _merge(
     """Each group's signals written into the columns of its variants (NaN where a group lacks one)."""
     signals: dict[str, np.ndarray] = {}
     for rec in comp.records:
-        shape = next(r[rec.name].shape for _, r in parts if rec.name in r.signals)
-        merged = np.full((T, comp.B) + shape[2:], np.nan)
+        merged = np.full((T, comp.B) + rec.shape, np.nan)  # NaN too for parts not run (Ctrl-C)
         for cols, r in parts:
             if rec.name in r.signals:
                 a = r.signals[rec.name]
@@ -282,11 +283,15 @@ def _merge(
 def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=None, limits=True) -> Results:
     """Run every structural group, then merge the results in the order of the variants."""
     system = comp.system
-    parts = [(cols, run(c, progress=progress, chunk=chunk, limits=limits)) for cols, c in comp.parts]
+    parts = []
+    bars = part_progress(progress, [len(cols) for cols, _ in comp.parts])
+    for (cols, c), bar in zip(comp.parts, bars):
+        parts.append((cols, run(c, progress=bar, chunk=chunk, limits=limits)))
+        if parts[-1][1].status == "interrupted":
+            break  # Ctrl-C stops the batch; the parts not run stay NaN
     longest = max((r for _, r in parts), key=lambda r: len(r.t))
     T = len(longest.t)
     signals = _merge(comp, parts, T)
-    first = next((r for _, r in parts if r.status != "ok"), parts[0][1])
     res = Results(
         name=system.name,
         t=longest.t,
@@ -295,16 +300,12 @@ def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=No
         seeds=system.variant_seeds,
         dt=system.sim.dt,
         steps=longest.steps,
-        status=first.status,
-        message=first.message,
-        stop_time=first.stop_time,
-        stop_block=first.stop_block,
-        stop_port=first.stop_port,
+        **batch_stop(parts, comp.B),
         wall_time=sum(r.wall_time for _, r in parts),
         n_steps=min(r.n_steps for _, r in parts),
         aliases=_result_aliases(system, comp.records),
     )
-    res.meta["structural_groups"] = [list(cols) for cols, _ in parts]
+    res.meta.update(comp.meta)
     if recorder is not None:  # the groups ran apart: the recording gets the merged rows at the end
         recorder.begin(comp, [signals[r.name] for r in comp.records])
         recorder.write(0, T)
