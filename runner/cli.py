@@ -517,6 +517,22 @@ def _short(v) -> str:
     return f"{v:.6g}" if isinstance(v, float) else repr(v)
 
 
+def _batch_path_lines(res) -> list[str]:
+    """How a batch ran under the Python backend when not as one array loop (``meta["batch_path"]``)."""
+    from .engine import SCALAR_LOOPS_UP_TO as n
+
+    path = res.meta.get("batch_path")
+    if res.batch == 1 or path not in ("scalar", "mixed"):
+        return []
+    if path == "scalar":
+        return [
+            f"  its {res.batch} scenarios ran one after the other on floats (cheaper than arrays up to {n})"
+        ]
+    return [
+        f"  structural groups of up to {n} scenarios ran scenario by scenario on floats, larger ones on arrays"
+    ]
+
+
 def summary(system, comp, res, npz, extras, table: str) -> str:
     """The one-screen summary: the run line, the variants, the report's table, the files."""
     lines = []
@@ -531,6 +547,7 @@ def summary(system, comp, res, npz, extras, table: str) -> str:
             f"  {system.n_groups} structural groups ran, each its own compiled batch "
             "(a sweep over parameters that set the structure or the code path)"
         )
+    lines.extend(_batch_path_lines(res))
     lines.append(f"  wall {res.wall_time:.3f} s ({us:.2f} us/step), {len(res.signals)} signals recorded")
     from .backends import backend_note
 

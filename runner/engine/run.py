@@ -268,13 +268,16 @@ def _result_aliases(system: System, records) -> dict[str, str]:
 def _merge(
     comp: GroupedCompiled, parts: list[tuple[tuple[int, ...], Results]], T: int
 ) -> dict[str, np.ndarray]:
-    """Each group's signals written into the columns of its variants (NaN where a group lacks one)."""
+    """Each group's signals written into the columns of its variants (NaN where a group lacks one).
+
+    A part's array is dropped once copied, so the merge holds about one copy of the results.
+    """
     signals: dict[str, np.ndarray] = {}
     for rec in comp.records:
         merged = np.full((T, comp.B) + rec.shape, np.nan)  # NaN too for parts not run (Ctrl-C)
         for cols, r in parts:
             if rec.name in r.signals:
-                a = r.signals[rec.name]
+                a = r.signals.pop(rec.name)
                 merged[: a.shape[0], list(cols)] = a
         signals[rec.name] = merged
     return signals
