@@ -60,24 +60,20 @@ def peer_batch(batch: int, t_end: float):
     return load(data)
 
 
-def timed(comp, repeat: int) -> tuple[float, object]:
-    """Best wall time of ``repeat`` runs of ``comp`` and the first run's result.
-
-    A compiled loop's noise generators go on where the previous run stopped: only the first run
-    of a freshly compiled loop draws what a fresh run does.
-    """
-    best, first = float("inf"), None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        res = run(comp)
-        best = min(best, time.perf_counter() - t0)
-        assert res.ok, res.message
-        first = first or res
-    return best, first
+def wall(comp) -> tuple[float, object]:
+    """Wall time of one run of ``comp`` (compiled already) and its result."""
+    t0 = time.perf_counter()
+    res = run(comp)
+    return time.perf_counter() - t0, res
 
 
 def check_equal(system, res) -> None:
-    """The batch's first and last scenario against their own single runs, bit for bit."""
+    """The batch's first and last scenario against their own single runs, bit for bit.
+
+    ``res`` must come from the first run of a freshly compiled loop: a compiled loop's noise
+    generators go on where its previous run stopped.
+    """
+    assert res.ok, res.message
     for i in sorted({0, system.batch - 1}):
         alone = run(compile_system(system.scenario(i)))
         for name, a in res.signals.items():
@@ -86,42 +82,70 @@ def check_equal(system, res) -> None:
             )
 
 
+SEPARATE_UP_TO = 30
+"""Up to this batch size the reference is the B scenarios' own single runs, timed between the batch's
+runs (the same load); above it, B times the best single run of scenario 0."""
+
+
+def one_size(make, B: int, repeat: int) -> dict:
+    """Best-of-``repeat`` times (s) of the array loop, the chosen path and B separate single runs."""
+    system = make(B)
+    vector = compile_system(system, scalar=False)
+    t0 = time.perf_counter()
+    chosen = compile_system(system)
+    t_compile = time.perf_counter() - t0
+    path = chosen.meta["batch_path"]
+    singles = [compile_system(system.scenario(i)) for i in range(B)] if B <= SEPARATE_UP_TO else []
+    best = {"vector": float("inf"), "chosen": float("inf"), "separate": float("inf")}
+    for r in range(repeat):
+        t, res = wall(vector)
+        best["vector"] = min(best["vector"], t)
+        if r == 0:
+            check_equal(system, res)
+        if path != "vector":  # else the same loop as the arrays
+            t, res = wall(chosen)
+            best["chosen"] = min(best["chosen"], t)
+            if r == 0:
+                check_equal(system, res)
+        if singles:
+            best["separate"] = min(best["separate"], sum(wall(c)[0] for c in singles))
+    if path == "vector":
+        best["chosen"] = best["vector"]
+    return dict(best, path=path, compile=t_compile, N=chosen.N)
+
+
 def one_diagram(name: str, sizes: list[int], t_end: float | None, repeat: int) -> None:
-    """The table of one diagram: arrays and the chosen path per B, against the single run."""
+    """The table of one diagram: arrays and the chosen path per B, against separate single runs."""
     if t_end is None:
         t_end = 2.0 if name == "peer" else 0.1
     make = (lambda b: peer_batch(b, t_end)) if name == "peer" else (lambda b: figure_batch(name, b, t_end))
     single = compile_system(make(1).scenario(0))
-    t_single, _ = timed(single, 2 * repeat + 1)
-    n = single.N
+    t_single = min(wall(single)[0] for _ in range(2 * repeat + 1))
     rows = []
     for B in sizes:
-        system = make(B)
-        vector = compile_system(system, scalar=False)
-        t0 = time.perf_counter()
-        chosen = compile_system(system)
-        t_compile = time.perf_counter() - t0
-        t_vec, res_vec = timed(vector, repeat)
-        path = chosen.meta["batch_path"]
-        if path == "vector":  # the same loop as the arrays column
-            t_cho, res_cho = t_vec, res_vec
-        else:
-            t_cho, res_cho = timed(chosen, repeat)
-        check_equal(system, res_cho)
-        if B > 1:
-            check_equal(system, res_vec)
-        t_single = min(t_single, timed(single, 1)[0])  # the reference, measured between the batches
-        rows.append((B, 1e6 * t_vec / n / B, 1e6 * t_cho / n / B, path, t_compile))
+        rows.append((B, one_size(make, B, repeat)))
+        t_single = min(t_single, wall(single)[0])
+    n = single.N
     us_single = 1e6 * t_single / n
     print(
-        f"\n{name}: {n} steps, single run on floats {us_single:.2f} us/step (best of {2 * repeat + 1 + len(sizes)})"
+        f"\n{name}: {n} steps; one run on floats {us_single:.2f} us/step (best of {2 * repeat + 1 + len(sizes)})"
     )
-    print(f"  {'B':>4s}  {'arrays':>9s} {'x single':>8s}   {'chosen':>9s} {'x single':>8s}  path    compile")
-    for B, v, c, path, t_compile in rows:
+    print(
+        f"  {'B':>4s}  {'arrays':>8s} {'ratio':>6s}   {'chosen':>8s} {'ratio':>6s}  {'path':7s} {'runs apart':>10s}  compile"
+    )
+    for B, r in rows:
+        sep = r["separate"] if r["separate"] < float("inf") else B * t_single
+        ref = 1e6 * sep / n / B
+        v, c = 1e6 * r["vector"] / n / B, 1e6 * r["chosen"] / n / B
         print(
-            f"  {B:4d}  {v:9.2f} {v / us_single:8.2f}   {c:9.2f} {c / us_single:8.2f}  {path:7s} {t_compile:.3f} s"
+            f"  {B:4d}  {v:8.2f} {v / ref:6.2f}   {c:8.2f} {c / ref:6.2f}  {r['path']:7s} {ref:10.2f}"
+            f"{'' if r['separate'] < float('inf') else '*'} {r['compile']:6.3f} s"
         )
-    print(f"  (load average {os.getloadavg()[0]:.1f})", flush=True)
+    print(
+        f"  us per step and scenario; ratio: to the B scenarios run apart (their single runs, timed between\n"
+        f"  the batch's runs; * above {SEPARATE_UP_TO}: B x the best single run) (load average {os.getloadavg()[0]:.1f})",
+        flush=True,
+    )
 
 
 def main() -> None:

@@ -38,10 +38,13 @@ def simulate(
 ) -> Results:
     """Run a diagram (path, YAML text, dict or loaded System) and return its :class:`Results`.
 
-    ``scalar=None`` picks the float fast path for a single scenario; ``False`` forces arrays of
-    shape (1,). ``backend`` is ``python``, ``numba`` or ``auto`` (default: the diagram's
-    ``sim.backend``, else ``$BLOCKRUN_BACKEND``, else auto). The run never raises on divergence:
-    check ``res.status`` / ``res.message``. ``limits=False`` runs through the signal bounds
+    ``scalar=None`` picks the float fast path for a single scenario and, under the Python backend,
+    for each scenario of a batch of at most ``runner.engine.SCALAR_LOOPS_UP_TO`` (arrays above);
+    ``True`` runs every scenario on floats, ``False`` forces arrays (of shape (1,) for one
+    scenario), both under the Python backend. ``backend`` is ``python``, ``numba`` or ``auto``
+    (default: the diagram's ``sim.backend``, else ``$BLOCKRUN_BACKEND``, else auto). The run never
+    raises on divergence: check ``res.status`` / ``res.message``. ``limits=False`` runs through
+    the signal bounds
     (``--no-limits``).
     """
     system = (

@@ -20,8 +20,9 @@ Signals and shapes
 Every function receives ``t`` (float, s), ``x`` (tuple of state values: the continuous states in
 declaration order, then the discrete ones), ``u`` (tuple of input values in port order) and ``p``
 (the prepared parameter namespace), and returns a tuple. A scalar signal has the *batch shape*:
-``()`` when a single scenario runs on the scalar fast path (values are Python floats) or ``(B,)``
-for a batch of ``B`` variants. A port of width ``N`` adds a trailing axis: ``batch + (N,)``.
+``()`` when a single scenario runs on the scalar fast path (values are Python floats; also each
+scenario of a small batch, see ``runner.engine.SCALAR_LOOPS_UP_TO``) or ``(B,)`` for a batch of
+``B`` variants. A port of width ``N`` adds a trailing axis: ``batch + (N,)``.
 Block code is written to broadcast over the leading axes, so the same code runs one scenario or a
 thousand: use arithmetic operators and :mod:`runner.ops` (``sqrt``, ``sign``, ``clip`` ...),
 which pick ``math`` for floats and ``numpy`` for arrays. Parameters that vary across a batch
