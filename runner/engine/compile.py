@@ -5,8 +5,8 @@ runs the same block code on arrays of shape ``(B,)``. A sweep over structural pa
 one loop per structural group (:class:`GroupedCompiled`).
 
 A small batch runs as one float loop per scenario instead (``SCALAR_LOOPS_UP_TO``): numpy's cost
-per call makes the array loop of a few scenarios cost about ``B_even`` single runs per step, so
-below that the float loops are faster. The loop's source is planned, written and compiled once
+per call makes the array loop of a few scenarios cost per step about what 8-12 single runs cost,
+so below that the float loops are faster. The loop's source is planned, written and compiled once
 per structural group; each scenario binds its own numbers to the same code object. Every
 scenario then runs exactly as its single run does, and has its own status.
 """
@@ -33,11 +33,13 @@ __all__ = ["Compiled", "GroupedCompiled", "compile_system", "SCALAR_LOOPS_UP_TO"
 SCALAR_LOOPS_UP_TO = 15
 """Batches of at most this many scenarios (of one structural group) run as one float loop each.
 
-Measured with ``bench/small_batch.py`` on the shipped diagrams: the array loop of ``B`` scenarios
-costs per step what ``B_even`` = 5-11 single runs cost (fig8 5, fig9 8, peer quarter car 10,
-fig7 11), almost independently of ``B`` up to ~10. Above ``B_even`` the arrays win; 15 keeps the
-array path at or below ~0.75 of a single run's cost per scenario on every shipped diagram where
-it takes over, and the float loops cost exactly a single run's below.
+Measured with ``bench/small_batch.py`` (README, Speed): the array loop of B scenarios costs per
+step about what 8 single runs cost on fig4, fig7, fig8 and fig9 and 9-12 on the peer quarter car
+(small gain and sum blocks), nearly flat in B up to ~10. At B = 10 the arrays cost 0.8-0.96 of
+the single runs per scenario, at 16 0.4-0.8. Arrays from 16 on keep a margin over the highest
+break-even measured (peer) and the timing noise of a shared machine; the figures give up at most
+~1.5x at B = 10-15, where their arrays would already win. A fixed number, so that the path (and
+``Results.meta["batch_path"]``) never depends on the machine's load.
 """
 
 
