@@ -215,12 +215,17 @@ class ScenarioWatch:
 def summarize(per: Sequence[dict[str, Any]]) -> tuple[str, str, float | None, str | None, str | None]:
     """(status, message, time, block, port) of a run from the status of its scenarios.
 
-    All ok: ``"ok"``. One scenario: its own. Several: the earliest stop's status, and a message
-    that counts them and names the first few.
+    All ok: ``"ok"``. A Ctrl-C: ``"interrupted"``. One scenario: its own. Several: the earliest
+    stop's status, and a message that counts them and names the first few.
     """
     bad = [(i, s) for i, s in enumerate(per) if s["status"] != "ok"]
     if not bad:
         return "ok", "", None, None, None
+    stopped = [s for _, s in bad if s["status"] == "interrupted"]
+    if stopped:  # Ctrl-C ends the run, whatever else happened
+        others = len(bad) - len(stopped)
+        more = f"; {others} variant(s) had stopped before" if others else ""
+        return "interrupted", stopped[0]["message"] + more, stopped[0]["time"], None, None
     first_i, first = min(bad, key=lambda p: (p[1]["time"] if p[1]["time"] is not None else np.inf, p[0]))
     port = first.get("port")
     if len(per) == 1:

@@ -13,6 +13,7 @@ from ..diagram import System
 from ..results import Results
 from ..watch import ScenarioWatch, summarize, watch_for
 from .compile import Compiled, GroupedCompiled
+from .parts import part_progress
 
 __all__ = ["run", "install_sigint"]
 
@@ -177,6 +178,7 @@ def run(
         aliases=_result_aliases(system, comp.records),
         variant_status=per,
     )
+    res.meta.update(comp.meta)
     if recorder is not None:
         recorder.end(res, rows_sent)
     return res
@@ -194,30 +196,44 @@ def _result_aliases(system: System, records) -> dict[str, str]:
 def _merge(
     comp: GroupedCompiled, parts: list[tuple[tuple[int, ...], Results]], T: int
 ) -> dict[str, np.ndarray]:
-    """Each group's signals written into the columns of its variants (NaN where a group lacks one)."""
+    """Each group's signals written into the columns of its variants (NaN where a group lacks one).
+
+    A part's array is dropped once copied, so the merge holds about one copy of the results.
+    """
     signals: dict[str, np.ndarray] = {}
     for rec in comp.records:
-        shape = next(r[rec.name].shape for _, r in parts if rec.name in r.signals)
-        merged = np.full((T, comp.B) + shape[2:], np.nan)
+        merged = np.full((T, comp.B) + rec.shape, np.nan)  # NaN too for parts not run (Ctrl-C)
         for cols, r in parts:
             if rec.name in r.signals:
-                a = r.signals[rec.name]
+                a = r.signals.pop(rec.name)
                 merged[: a.shape[0], list(cols)] = a
         signals[rec.name] = merged
     return signals
 
 
-def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=None, limits=True) -> Results:
-    """Run every structural group, then merge the results in the order of the variants."""
-    system = comp.system
-    parts = [(cols, run(c, progress=progress, chunk=chunk, limits=limits)) for cols, c in comp.parts]
-    longest = max((r for _, r in parts), key=lambda r: len(r.t))
-    T = len(longest.t)
-    signals = _merge(comp, parts, T)
-    per: list[dict] = [{}] * comp.B
+def _statuses(comp: GroupedCompiled, parts: list[tuple[tuple[int, ...], Results]]) -> list[dict]:
+    """Each variant's status from the part that ran it; a part not run (Ctrl-C) is interrupted."""
+    per: list[dict | None] = [None] * comp.B
     for cols, r in parts:
         for j, c in enumerate(cols):
             per[c] = r.variant_status[j]
+    stop = next((st for _, r in parts for st in r.variant_status if st["status"] == "interrupted"), None)
+    return [p if p is not None else dict(stop or {"status": "interrupted"}) for p in per]
+
+
+def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=None, limits=True) -> Results:
+    """Run every structural group, then merge the results in the order of the variants."""
+    system = comp.system
+    parts = []
+    bars = part_progress(progress, [len(cols) for cols, _ in comp.parts])
+    for (cols, c), bar in zip(comp.parts, bars):
+        parts.append((cols, run(c, progress=bar, chunk=chunk, limits=limits)))
+        if parts[-1][1].status == "interrupted":
+            break  # Ctrl-C stops the batch; the parts not run stay NaN
+    longest = max((r for _, r in parts), key=lambda r: len(r.t))
+    T = len(longest.t)
+    signals = _merge(comp, parts, T)
+    per = _statuses(comp, parts)
     status, message, stop_time, stop_block, stop_port = summarize(per)
     res = Results(
         name=system.name,
@@ -237,7 +253,7 @@ def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=No
         aliases=_result_aliases(system, comp.records),
         variant_status=per,
     )
-    res.meta["structural_groups"] = [list(cols) for cols, _ in parts]
+    res.meta.update(comp.meta)
     if recorder is not None:  # the groups ran apart: the recording gets the merged rows at the end
         recorder.begin(comp, [signals[r.name] for r in comp.records])
         recorder.write(0, T)
