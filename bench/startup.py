@@ -40,6 +40,14 @@ round robin, one run of each per repeat. ``imports`` is the time spent in
 imports (``-X importtime``, top-level imports only, so nothing counts twice) inside each phase,
 and the last table the import time per top-level package (sums of each module's own time).
 ``-X importtime`` itself adds a few ms; ``--no-importtime`` leaves it out (no import columns).
+The children run with bytecode caching on (``$PYTHONDONTWRITEBYTECODE`` removed from their
+environment, so the warm-up writes ``__pycache__``, ignored by git), as an installed blockrun
+runs; ``--keep-env-bytecode`` keeps the variable, and every run then compiles blockrun's own
+sources again (pip compiles site-packages at install, so those have their .pyc either way).
+Modules imported with ``importlib.import_module`` (the block libraries from their entry points,
+the generated loop module) are not seen by ``-X importtime``: their time shows in their phase
+but not in its imports column.
+
 The machine's load average is printed first: figures taken while other jobs run are slower,
 the shares and the differences between configurations hold better.
 """
@@ -249,6 +257,8 @@ def one_run(args, backend: str, record: bool, out_dir: str) -> dict:
     if not record:
         cmd.append("--no-rerun")
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    if not args.keep_env_bytecode:  # an installed blockrun reads its .pyc files; see the docstring
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
     spawn = time.time()
     p = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
     end = time.time() - spawn
@@ -310,6 +320,11 @@ def main() -> int:
     ap.add_argument("--backends", default="numba,python")
     ap.add_argument("--python", default=sys.executable, help="the interpreter (default: this one)")
     ap.add_argument("--no-importtime", dest="importtime", action="store_false")
+    ap.add_argument(
+        "--keep-env-bytecode",
+        action="store_true",
+        help="keep $PYTHONDONTWRITEBYTECODE if set (every run then compiles blockrun's sources)",
+    )
     ap.add_argument("--top", type=int, default=12, help="packages listed in the import table")
     ap.add_argument("--json", help="also write every run's events to this file")
     args = ap.parse_args()

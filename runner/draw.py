@@ -260,13 +260,13 @@ def _back_edges(boxes: dict[str, Box], wires: list[Wire]) -> set[tuple[str, str]
 
 
 def _assign_layers(boxes: dict[str, Box], wires: list[Wire]) -> None:
-    """Topological generations of the forward wires (networkx)."""
-    import networkx as nx
+    """Topological generations of the forward wires."""
+    from .graph import generations
 
-    g = nx.DiGraph()
-    g.add_nodes_from(boxes)
-    g.add_edges_from((w.src, w.dst) for w in wires if not w.feedback)
-    for layer, members in enumerate(nx.topological_generations(g)):
+    gens = generations(boxes, [(w.src, w.dst) for w in wires if not w.feedback])
+    if gens is None:  # _back_edges marks a wire of every cycle as feedback
+        raise ValueError("the forward wires of the picture form a cycle")
+    for layer, members in enumerate(gens):
         for bid in members:
             boxes[bid].layer = layer
 

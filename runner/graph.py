@@ -1,4 +1,4 @@
-"""The diagram as a networkx graph: algebraic-loop detection and the evaluation order.
+"""The diagram as a graph of ports: algebraic-loop detection and the evaluation order.
 
 Ports are the nodes: an edge runs from an output to each input it drives, and inside a block
 from an input to each output that reads it directly (its declared feedthrough). A cycle in this
@@ -7,29 +7,72 @@ graph is an algebraic loop; feedback through an output that reads only the state
 The runner evaluates *units*: a block's outputs grouped by their feedthrough set. A plant whose
 accelerations read ``u`` but whose positions do not is two units, so a controller can sit between
 its positions and its input. The order is computed once (topological generations), never per step.
+
+The graphs are plain successor dicts walked by :func:`generations` (Kahn's algorithm): networkx
+(0.1 s to import) is imported only to describe an algebraic loop that was found, so that the
+message names the same cycle it always did.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-
-import networkx as nx
+from typing import Hashable, Iterable
 
 from .errors import DiagramError
 
 
-def port_graph(system) -> nx.DiGraph:
-    g = nx.DiGraph()
+def _port_edges(system) -> tuple[list[tuple], list[tuple[tuple, tuple]]]:
+    """Nodes and edges of the port graph, in the order :func:`port_graph` adds them."""
+    nodes, edges = [], []
     for name, b in system.blocks.items():
-        for q in b.inputs:
-            g.add_node((name, q.name, "in"))
+        nodes.extend((name, q.name, "in") for q in b.inputs)
         for o in b.outputs:
-            g.add_node((name, o.name, "out"))
-            for i in sorted(b.feedthrough_of(o.name)):
-                g.add_edge((name, i, "in"), (name, o.name, "out"))
-    for c in system.connections:
-        g.add_edge((c.src_block, c.src_port, "out"), (c.dst_block, c.dst_port, "in"))
+            nodes.append((name, o.name, "out"))
+            edges.extend(((name, i, "in"), (name, o.name, "out")) for i in sorted(b.feedthrough_of(o.name)))
+    edges.extend(
+        ((c.src_block, c.src_port, "out"), (c.dst_block, c.dst_port, "in")) for c in system.connections
+    )
+    return nodes, edges
+
+
+def port_graph(system):
+    """The port graph as a ``networkx.DiGraph`` (imports networkx)."""
+    import networkx as nx  # noqa: PLC0415 - only for a loop's description (see the module's docstring)
+
+    g = nx.DiGraph()
+    nodes, edges = _port_edges(system)
+    g.add_nodes_from(nodes)
+    g.add_edges_from(edges)
     return g
+
+
+def generations(nodes: Iterable[Hashable], edges: Iterable[tuple[Hashable, Hashable]]) -> list[list] | None:
+    """Topological generations (as ``networkx.topological_generations``), or None on a cycle.
+
+    Generation 0 holds the nodes without a predecessor, generation k those whose longest path
+    from one has k edges; within a generation the nodes keep the order of ``nodes``.
+    """
+    succ: dict = {n: [] for n in nodes}
+    indeg: dict = dict.fromkeys(succ, 0)
+    for a, b in edges:
+        succ.setdefault(a, []).append(b)
+        succ.setdefault(b, [])
+        indeg[b] = indeg.get(b, 0) + 1
+        indeg.setdefault(a, 0)
+    order = {n: k for k, n in enumerate(succ)}
+    gen = [n for n in succ if indeg[n] == 0]
+    out, seen = [], 0
+    while gen:
+        out.append(gen)
+        seen += len(gen)
+        nxt = []
+        for n in gen:
+            for m in succ[n]:
+                indeg[m] -= 1
+                if indeg[m] == 0:
+                    nxt.append(m)
+        gen = sorted(nxt, key=order.__getitem__)
+    return out if seen == len(succ) else None
 
 
 def describe_cycle(cycle) -> str:
@@ -45,11 +88,11 @@ def describe_cycle(cycle) -> str:
 
 
 def check_loops(system) -> None:
-    g = port_graph(system)
-    try:
-        cycle = nx.find_cycle(g)
-    except nx.NetworkXNoCycle:
+    if generations(*_port_edges(system)) is not None:
         return
+    import networkx as nx  # noqa: PLC0415 - the same cycle in the message as before
+
+    cycle = nx.find_cycle(port_graph(system))
     ports = sorted({f"{n[0]}.{n[1]}" for e in cycle for n in e[:2]})
     raise DiagramError(
         f"algebraic loop: {describe_cycle(cycle)} (ports on the cycle: {', '.join(ports)})",
@@ -87,14 +130,11 @@ def schedule(system) -> list[Unit]:
         groups[name] = sorted(by_ft.items(), key=lambda kv: (len(kv[0]), sorted(kv[0])))
 
     def build(parts: dict[str, list[tuple[frozenset, list[str]]]]):
+        """The units and their generations (None when they form a loop)."""
         units = [Unit(n, tuple(outs), ft) for n in names for ft, outs in parts[n]]
         producer = {(u.block, o): u for u in units for o in u.outputs}
-        g = nx.DiGraph()
-        g.add_nodes_from(units)
-        for u in units:
-            for i in u.feedthrough:
-                g.add_edge(producer[driver[(u.block, i)]], u)
-        return units, g
+        edges = [(producer[driver[(u.block, i)]], u) for u in units for i in u.feedthrough]
+        return units, generations(units, edges)
 
     def merged(gs, keep_stateless_apart: bool):
         if keep_stateless_apart and gs and not gs[0][0]:
@@ -114,13 +154,10 @@ def schedule(system) -> list[Unit]:
         for keep_apart in (False, True):
             trial = dict(parts)
             trial[name] = merged(groups[name], keep_apart)
-            _, g = build(trial)
-            if nx.is_directed_acyclic_graph(g):
+            if build(trial)[1] is not None:
                 parts = trial
                 break
-    units, g = build(parts)
-    index = {u: k for k, u in enumerate(units)}
-    order: list[Unit] = []
-    for gen in nx.topological_generations(g):
-        order.extend(sorted(gen, key=index.__getitem__))
-    return order
+    units, gens = build(parts)
+    if gens is None:  # check_loops ran at load: only a broken System gets here
+        raise RuntimeError("the evaluation units form a loop")
+    return [u for gen in gens for u in gen]
