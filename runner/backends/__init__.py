@@ -5,7 +5,7 @@
 when every block of the diagram can be compiled and otherwise runs the Python backend, saying in
 one line which block could not be compiled and why. :mod:`.numba_backend` compiles the same loop
 as the Python engine, calling the blocks' own functions (``numba_ops`` teaches numba
-:mod:`runner.ops`).
+:mod:`runner.ops`); :mod:`.blas` gives numba scipy's BLAS and LAPACK without ``scipy.linalg``.
 """
 
 from __future__ import annotations
@@ -53,6 +53,9 @@ def compile_with(
     name = chosen_backend(system, backend)
     if name == "python" or scalar is False:  # scalar=False: arrays of shape (1,), a Python-only mode
         return compile_system(system, scalar=scalar, log=log)
+    from .blas import preload
+
+    preload()  # numba's BLAS and LAPACK without importing scipy.linalg (see runner.backends.blas)
     try:
         from .numba_backend import NotCompilable, compile_numba
     except ImportError as e:  # numba missing or broken on this platform
