@@ -34,6 +34,7 @@ from numba.core.errors import NumbaPerformanceWarning
 from runner.results import Results
 
 from .loop_plan import LoopPlan, plan_loop
+from .numba_cache import light_cache_load
 from .numba_emit import Layout, Slot, emit_module
 from .numba_params import BlockParamsData, NotCompilable, block_params_data, initial_states
 
@@ -359,7 +360,8 @@ def _compile_group(system, log: list[str] | None) -> NumbaCompiled:
         if not hit:
             _check_blocks(mod, plan, params, init, layout)
         try:  # a run of zero steps: compiles the loop, or loads it from numba's cache
-            _call(comp, 0, 0, *_fresh(comp), np.zeros((plan.n_noise, 1, comp.B)), _buffers(comp))
+            with light_cache_load(mod.chunk, hit):
+                _call(comp, 0, 0, *_fresh(comp), np.zeros((plan.n_noise, 1, comp.B)), _buffers(comp))
         except Exception as e:  # numba's typing and lowering errors of the loop as a whole
             raise NotCompilable(
                 "(the loop)", system.name, f"the loop cannot be compiled: {_reason(e)}"
