@@ -468,7 +468,7 @@ def _run_into(args, system, comp, out, staging: Path):
             from .recording import make_recorder
 
             mode = "spawn" if args.spawn else ("serve" if args.serve else "file")
-            recorder = make_recorder(system, staging, mode=mode)
+            recorder = make_recorder(system, staging, mode=mode, background=True)
         except Exception as e:  # a recording that cannot be set up costs nothing else
             rec_error = f"{type(e).__name__}: {e}"
             recorder = None

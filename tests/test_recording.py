@@ -340,6 +340,73 @@ def test_columns_sent_in_chunks_during_the_run(tmp_path):
     assert np.array_equal(bits(vals[:, 0]), bits(res["x.y"][:, 0]))
 
 
+@pytest.mark.parametrize("setup_done", ["after_the_first_write", "at_the_end"])
+def test_background_setup_beside_a_compiled_loop(tmp_path, setup_done):
+    """The CLI's recorder sets up beside a numba loop: the same file as one set up before it.
+
+    The set-up is held until the first write has been called (rows then wait in the buffers and
+    go out with the next write) or until the end (every row goes out at the end).
+    """
+    from runner.backends import compile_with
+
+    d = oscillator(t_end=20.0, dt=1e-3, recording={"rate_hz": "full", "chunk_rows": 2000})
+    system = load(d)
+    comp = compile_with(system, "numba")
+    assert comp.backend == "numba"
+    rec = make_recorder(system, tmp_path / "bg", background=True)
+    go, deferred = __import__("threading").Event(), []
+    real_begin, real_write, real_end = rec._begin, rec.write, rec.end
+
+    def begin(comp, R):
+        assert go.wait(60)
+        real_begin(comp, R)
+
+    def write(lo, hi):
+        deferred.append(rec._setup is not None and rec._setup.is_alive())
+        real_write(lo, hi)
+        if setup_done == "after_the_first_write":
+            go.set()
+            rec._setup.join() if rec._setup is not None else None
+
+    def end(res, rows_sent):
+        go.set()
+        real_end(res, rows_sent)
+
+    rec._begin, rec.write, rec.end = begin, write, end
+    res = run(comp, recorder=rec)
+    assert res.status == "ok" and rec.error is None and rec.warnings == []
+    assert deferred[0] is True and len(deferred) > 3  # the loop ran on while the set-up waited
+    ref_rec = make_recorder(system, tmp_path / "fg")  # set up before the loop, as before
+    ref = run(comp, recorder=ref_rec)
+    assert ref_rec.error is None and ref_rec._setup is None
+    series, static, raw = read_back(rec.path)
+    ref_series, ref_static, _ = read_back(ref_rec.path)
+    assert set(series) == set(ref_series) == {expected_entity(n) for n in res.signals}
+    for name, arr in res.signals.items():
+        steps, ns, vals = series[expected_entity(name)]
+        np.testing.assert_array_equal(steps, np.arange(len(res.t)))  # every row once, in order
+        np.testing.assert_array_equal(ns, ref_series[expected_entity(name)][1])
+        assert np.array_equal(bits(vals), bits(arr[:, 0].reshape(len(res.t), -1))), name
+        assert np.array_equal(bits(ref.signals[name]), bits(arr)), name
+    if setup_done == "after_the_first_write":
+        assert len(raw["/x/y"]) >= 3  # later rows still went out in chunks during the run
+    assert set(static) == set(ref_static)
+    for ent in ("/blockrun/diagram", "/blockrun/meta", "/blockrun/graph"):
+        strip = lambda cols: {k: v for k, v in cols.items() if not k.startswith("rerun.controls.")}  # noqa: E731
+        assert strip(static[ent]) == strip(ref_static[ent]), ent  # (row ids are random)
+    (views, kinds), (ref_views, ref_kinds) = blueprint_of(rec.path), blueprint_of(ref_rec.path)
+    assert views == ref_views and sorted(kinds) == sorted(ref_kinds)  # (the chunks' order is free)
+
+
+def test_background_setup_runs_inline_under_the_python_backend(tmp_path):
+    system = load(oscillator())
+    rec = make_recorder(system, tmp_path, background=True)
+    comp = compile_system(system)
+    rec.begin(comp, [np.zeros((len(range(comp.N // comp.L + 1)),) + r.shape) for r in comp.records])
+    assert rec._setup is None and rec._rec is not None  # set up at once: the loop holds the GIL
+    rec.close()
+
+
 def test_nested_subsystem_paths(tmp_path):
     main_file = write_nested(tmp_path / "src")
     system, comp, recorder, res = record(main_file, tmp_path / "out")

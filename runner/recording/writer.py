@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import atexit
 import fnmatch
+import importlib.util
 import json
 import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import uuid
 from dataclasses import dataclass
@@ -137,11 +139,16 @@ class RerunRecorder:
         mode: str = "file",
         config: RecordingConfig | None = None,
         print_warnings: bool = True,
+        background: bool = False,
     ):
         if mode not in ("file", "spawn", "serve"):
             raise ValueError(f"unknown recording mode {mode!r} (file, spawn, serve)")
-        import rerun  # noqa: F401, PLC0415 - imported here so that a run's timing excludes it
-        import rerun.blueprint  # noqa: F401, PLC0415
+        self.background = background and mode == "file"
+        if not self.background:
+            import rerun  # noqa: F401, PLC0415 - imported here so that a run's timing excludes it
+            import rerun.blueprint  # noqa: F401, PLC0415
+        elif importlib.util.find_spec("rerun") is None:  # the same error as the import's, early
+            raise ModuleNotFoundError("No module named 'rerun'", name="rerun")
 
         self.system = system
         self.mode = mode
@@ -163,17 +170,46 @@ class RerunRecorder:
         self._next = 0  # first result row not yet sent (a multiple of the stride)
         self._last_send = 0.0
         self._created = False
+        self._setup: threading.Thread | None = None  # the set-up running beside a compiled loop
 
     # -- the engine's interface -------------------------------------------------------------
     def begin(self, comp, R) -> None:
+        """Set the recording up: import rerun, open the file, send the layout and the documents.
+
+        With ``background`` and a loop that runs without the GIL (the numba backend runs its
+        chunks in a worker thread), this runs in a thread of its own while the first chunks
+        run: :meth:`write` leaves the finished rows in ``R`` until it is done, the next
+        :meth:`write` (or :meth:`end`) sends them, so the recording holds the same rows in the
+        same order. Under the Python backend, whose loop holds the GIL, it runs here.
+        """
+        if self.background and getattr(comp, "backend", None) == "numba":
+            self._setup = threading.Thread(
+                target=self._begin_or_fail, args=(comp, R), name="blockrun-recorder-setup", daemon=True
+            )
+            self._setup.start()
+            return
+        self._begin_or_fail(comp, R)
+
+    def _begin_or_fail(self, comp, R) -> None:
         try:
             self._begin(comp, R)
         except Exception as e:  # noqa: BLE001 - a recording never stops a run
             self._fail(e)
 
+    def _set_up(self, wait: bool) -> bool:
+        """True once the set-up is done (``wait``: after waiting for it)."""
+        t = self._setup
+        if t is None:
+            return True
+        if not wait and t.is_alive():
+            return False
+        t.join()
+        self._setup = None
+        return True
+
     def write(self, lo: int, hi: int) -> None:
-        if self._rec is None:
-            return
+        if not self._set_up(wait=False) or self._rec is None:
+            return  # rows stay in R: the first write after the set-up sends them
         try:
             pending = (hi - self._next + self.stride - 1) // self.stride
             live = self._proc is not None and time.perf_counter() - self._last_send > 1.0
@@ -183,6 +219,7 @@ class RerunRecorder:
             self._fail(e)
 
     def end(self, res, rows_sent: int) -> None:
+        self._set_up(wait=True)
         if self._rec is None:
             return
         try:
@@ -212,6 +249,7 @@ class RerunRecorder:
 
     def close(self) -> None:
         """Stop the web-viewer server (a spawned native viewer stays open) and release the stream."""
+        self._set_up(wait=True)
         if self._rec is not None:
             try:
                 self._rec.disconnect()
@@ -537,13 +575,18 @@ def _rerun_version() -> str:
         return "?"
 
 
-def make_recorder(system: System, out_dir: str | Path, mode: str = "file"):
+def make_recorder(system: System, out_dir: str | Path, mode: str = "file", background: bool = False):
     """The recorder the CLI hands to the engine: ``mode`` is ``file``, ``spawn``, ``serve`` or
-    ``off`` (a :class:`NullRecorder`, as is ``recording: {enabled: false}``)."""
+    ``off`` (a :class:`NullRecorder`, as is ``recording: {enabled: false}``).
+
+    ``background`` (the CLI's choice, ``file`` mode only): rerun is imported and the recording
+    set up beside the first chunks of a compiled loop instead of before them (see
+    :meth:`RerunRecorder.begin`); the recording is the same.
+    """
     cfg = recording_config(system)
     if mode == "off" or not cfg.enabled:
         return NullRecorder()
-    return RerunRecorder(system, out_dir, mode=mode, config=cfg)
+    return RerunRecorder(system, out_dir, mode=mode, config=cfg, background=background)
 
 
 # ---------------------------------------------------------------------------------------------
