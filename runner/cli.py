@@ -12,21 +12,37 @@ Exit codes: 0 ok, 1 simulation failure (divergence, interruption), 2 bad input.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
-import secrets
 import shutil
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from . import __version__
 from .errors import BlockrunError, DiagramError
-from .strict import seed_arg
-from .yamlio import printable
+
+# Importing this module is cheap (no numpy, pydantic, yaml): the console script's start-up runs
+# inside entry(), with the cyclic garbage collector paused (see entry), and each command imports
+# what it needs. bench/startup.py measures the start-up; tests/test_startup.py keeps the heavy
+# modules out of it.
+
+
+def printable(text) -> str:
+    """:func:`runner.yamlio.printable` (imported when an error is printed)."""
+    from .yamlio import printable as _printable
+
+    return _printable(text)
+
+
+def seed_arg(text: str) -> int:
+    """``--seed``'s type: :func:`runner.strict.seed_arg` (its messages, its name in argparse's)."""
+    from .strict import seed_arg as _seed_arg
+
+    return _seed_arg(text)
+
 
 SUBCOMMANDS = (
     "run",
@@ -73,10 +89,23 @@ def _diagram_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The command line; ``only``: with just that subcommand (the others' modules stay unimported).
+
+    ``main`` builds the whole parser for ``--help`` and anything it cannot tell apart, and only
+    the command's own parser when the first word names it (a run imports no ``draw``, ``study``,
+    ``view``, ``linearize``).
+    """
     ap = argparse.ArgumentParser(prog="blockrun", description="Run block diagrams written in YAML.")
     ap.add_argument("--version", action="version", version=f"blockrun {__version__}")
     sub = ap.add_subparsers(dest="cmd")
+    for name in SUBCOMMANDS:
+        if only is None or name == only:
+            _ADD[name](ap, sub)
+    return ap
+
+
+def _add_run(ap, sub) -> None:
     r = sub.add_parser("run", help="run a diagram (the default command)")
     ap.set_defaults(_run_parser=r)
     _diagram_args(r)
@@ -98,9 +127,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="loop backend: numba (compiled), python, or auto (numba where every block compiles; default)",
     )
     r.add_argument("--quiet", "-q", action="store_true", help="print only errors")
+
+
+def _add_validate(ap, sub) -> None:
     v = sub.add_parser("validate", help="load and check a diagram without running it")
     _diagram_args(v)
     _common(v)
+
+
+def _add_blocks(ap, sub) -> None:
     b = sub.add_parser(
         "blocks",
         help="list every block type with ports, units and parameters (defaults are the block's own; "
@@ -110,6 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true", help="machine-readable output")
     b.add_argument("--markdown", action="store_true", help="the block reference (docs/blocks.md)")
     _common(b)
+
+
+def _add_graph(ap, sub) -> None:
     gr = sub.add_parser("graph", help="print the execution order and the state layout")
     _diagram_args(gr)
     _common(gr)
@@ -118,27 +156,64 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also print the generated step loop (the whole output is then a Python module)",
     )
+
+
+def _add_solvers(ap, sub) -> None:
     sub.add_parser("solvers", help="list the integrators")
-    from . import draw, schema  # editor help and pictures (issue 12)
+
+
+def _add_schema(ap, sub) -> None:
+    from . import schema  # editor help and pictures (issue 12)
 
     schema.add_subcommand(sub)
+
+
+def _add_draw(ap, sub) -> None:
+    from . import draw
+
     draw.add_subcommand(sub)
+
+
+def _add_study(ap, sub) -> None:
     from .study.cli import add_subcommand as add_study
 
     add_study(sub)
+
+
+def _add_view(ap, sub) -> None:
     from . import view
 
     vw = sub.add_parser(
         "view", help="open an existing recording (.rrd) in the rerun viewer, every server on 127.0.0.1"
     )
     view.add_arguments(vw)
+
+
+def _add_tune(ap, sub) -> None:
     from .study.tune import add_subcommand as add_tune
 
     add_tune(sub)
+
+
+def _add_linearize(ap, sub) -> None:
     from .linearize import add_subcommand as add_linearize
 
     add_linearize(sub)
-    return ap
+
+
+_ADD = {
+    "run": _add_run,
+    "validate": _add_validate,
+    "blocks": _add_blocks,
+    "graph": _add_graph,
+    "solvers": _add_solvers,
+    "schema": _add_schema,
+    "draw": _add_draw,
+    "study": _add_study,
+    "view": _add_view,
+    "tune": _add_tune,
+    "linearize": _add_linearize,
+}
 
 
 def _parse_sets(items: list[str]) -> dict[str, Any]:
@@ -153,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         argv.insert(0, "run")
     elif argv and argv[0].startswith("-") and argv[0] not in ("-h", "--help", "--version"):
         argv.insert(0, "run")
-    ap = build_parser()
+    ap = build_parser(only=argv[0] if argv and argv[0] in SUBCOMMANDS else None)
     if argv and argv[0] in ("-h", "--help"):  # the top-level help shows the run's options too
         run_parser = ap.get_default("_run_parser")
         print(ap.format_help())
@@ -175,6 +250,8 @@ def main(argv: list[str] | None = None) -> int:
                 file="<command line>",
                 suggestion="check --blocks and that the module is on PYTHONPATH",
             ) from None
+        if args.cmd != "run":  # a run resumes it before its loop (see _run_into)
+            resume_gc()
         if args.cmd == "study":
             from .study.cli import run_subcommand as run_study
 
@@ -206,6 +283,36 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 1
+    finally:
+        resume_gc()
+
+
+_gc_paused = False
+"""True while :func:`entry` holds the cyclic garbage collector (the start-up of one command)."""
+
+
+def pause_gc() -> None:
+    """Hold the cyclic garbage collector during the start-up (imports, loading, compiling).
+
+    The start-up allocates some 150 000 objects that all live on, and the collector would walk
+    them over and over as they accumulate (about 40 ms of a cached fig9 start on this project's
+    machine). Only :func:`entry`, the console script, pauses it: ``main`` called in-process
+    (tests, other programs) leaves the collector alone.
+    """
+    global _gc_paused
+    if gc.isenabled():
+        gc.disable()
+        _gc_paused = True
+
+
+def resume_gc() -> None:
+    """Undo :func:`pause_gc` (no-op otherwise): what the start-up made is moved out of the
+    collector's way (``gc.freeze``: it lives until the end anyway), and collection goes on."""
+    global _gc_paused
+    if _gc_paused:
+        _gc_paused = False
+        gc.freeze()
+        gc.enable()
 
 
 def _load(args):
@@ -391,6 +498,8 @@ STAGING = ".blockrun-staging-"
 
 def _need_bytes(system, comp) -> int:
     """The recorded arrays' size: what results.npz (and about as much the .rrd) will take."""
+    import numpy as np
+
     rows = comp.N // comp.L + 1
     width = sum(int(np.prod(r.shape)) if r.shape else 1 for r in comp.records)
     return int(rows * width * system.batch * 8)
@@ -401,7 +510,7 @@ def _staging(out) -> Path:
     for p in out.path.glob(f"{STAGING}*"):
         if p.is_dir() and not p.is_symlink():
             shutil.rmtree(p, ignore_errors=True)
-    staging = out.path / f"{STAGING}{os.getpid()}-{secrets.token_hex(4)}"
+    staging = out.path / f"{STAGING}{os.getpid()}-{os.urandom(4).hex()}"
     staging.mkdir()
     return staging
 
@@ -474,6 +583,7 @@ def _run_into(args, system, comp, out, staging: Path):
             recorder = None
     install_sigint()
     prog = _Progress(enabled=sys.stderr.isatty() and not args.quiet)
+    resume_gc()  # the start-up is over
     res = run(comp, recorder=recorder, progress=prog, limits=not args.no_limits)
     prog.done()
     res.meta["diagram_file"] = args.diagram
@@ -556,6 +666,7 @@ def entry() -> None:
     """The console script: :func:`main`, quiet when stdout's reader goes away (``| head``)."""
     from .pipes import guarded
 
+    pause_gc()
     sys.exit(guarded(main))
 
 
