@@ -5,7 +5,7 @@
     python bench/startup.py --diagram diagrams/fig4.yaml --top 20
 
 Every run is a fresh interpreter (``python bench/startup.py --child ...``), the same as the
-``blockrun`` console script: the child imports :mod:`runner.cli` and calls its ``main`` with
+``blockrun`` console script: the child imports :mod:`runner.cli` and calls ``entry()`` with
 ``DIAGRAM --t-end T --no-plots --out TMP --backend B`` (and ``--no-rerun`` for the runs without
 the recording). One warm-up run per configuration comes first and is not counted (it fills the
 numba cache if it is cold and the OS file cache); the figures are medians over ``--repeats``.
@@ -188,7 +188,12 @@ def child(argv: list[str]) -> int:
     import runner.cli
 
     _mark("cli")
-    return runner.cli.main(argv)
+    sys.argv = ["blockrun", *argv]
+    entry = getattr(runner.cli, "entry", None)
+    if entry is None:  # pragma: no cover - an old checkout
+        return runner.cli.main(argv)
+    entry()  # what the console script calls: exits with main's code
+    return 0
 
 
 # -- the parent: spawn, parse, summarise -------------------------------------------------------
