@@ -34,7 +34,8 @@ def light_cache_load(dispatcher, enabled: bool = True):
     """
     cache = getattr(dispatcher, "_cache", None)
     load = getattr(cache, "_load_overload", None)
-    if not enabled or load is None:
+    guard = getattr(cache, "_guard_against_spurious_io_errors", None)
+    if not enabled or load is None or guard is None:  # (another numba: its own load, unchanged)
         yield
         return
 
@@ -42,7 +43,7 @@ def light_cache_load(dispatcher, enabled: bool = True):
         from numba.core.runtime import rtsys  # noqa: PLC0415
 
         rtsys.initialize(target_context)  # the NRT, which compiled code allocating arrays calls
-        with cache._guard_against_spurious_io_errors():
+        with guard():
             return load(sig, target_context)
 
     cache.load_overload = load_overload
