@@ -35,6 +35,7 @@ def simulate(
     progress=None,
     limits: bool = True,
     backend: str | None = None,
+    threads: int | None = None,
 ) -> Results:
     """Run a diagram (path, YAML text, dict or loaded System) and return its :class:`Results`.
 
@@ -42,10 +43,11 @@ def simulate(
     shape (1,). ``backend`` is ``python``, ``numba`` or ``auto`` (default: the diagram's
     ``sim.backend``, else ``$BLOCKRUN_BACKEND``, else auto). The run never raises on divergence:
     check ``res.status`` / ``res.message``. ``limits=False`` runs through the signal bounds
-    (``--no-limits``).
+    (``--no-limits``). ``threads`` (default: ``sim.threads``, else 1) runs a batch's scenarios
+    on that many threads under the numba backend; the numbers do not depend on it.
     """
     system = (
         diagram if isinstance(diagram, System) else load(diagram, sets=sets, t_end=t_end, dt=dt, seed=seed)
     )
-    comp = compile_with(system, backend, scalar=scalar, log=log)
+    comp = compile_with(system, backend, scalar=scalar, log=log, threads=threads)
     return run(comp, recorder=recorder, progress=progress, limits=limits)

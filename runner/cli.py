@@ -97,6 +97,12 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("python", "numba", "auto"),
         help="loop backend: numba (compiled), python, or auto (numba where every block compiles; default)",
     )
+    r.add_argument(
+        "--threads",
+        metavar="N",
+        help="threads a batch runs on under the numba backend (default: sim.threads, else 1); "
+        "the numbers do not depend on it",
+    )
     r.add_argument("--quiet", "-q", action="store_true", help="print only errors")
     v = sub.add_parser("validate", help="load and check a diagram without running it")
     _diagram_args(v)
@@ -425,12 +431,13 @@ def _adopt(out, staging: Path) -> list[str]:
 
 
 def cmd_run(args) -> int:
-    from .backends import compile_with
+    from .backends import compile_with, parse_threads
     from .outdir import OutputFolder, resolve_out_dir
 
+    threads = parse_threads(args.threads)
     system = _load(args)
     folder = resolve_out_dir("out", system.name, args.out)
-    comp = compile_with(system, args.backend)
+    comp = compile_with(system, args.backend, threads=threads)
     with OutputFolder(
         folder,
         command=sys.argv,

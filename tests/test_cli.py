@@ -728,3 +728,40 @@ def test_progress_bar_appears_only_after_two_seconds(monkeypatch, capsys):
     clock[0] += 10.0
     off(50, 100)
     assert capsys.readouterr().err == ""
+
+
+def test_bad_threads_is_one_line_and_exit_2(tmp_path):
+    """``--threads 0``, ``x`` or ``2.5`` and ``sim: {threads: 0}``: one error line, exit 2, no traceback."""
+    good = write(tmp_path, "ramp.yaml", RAMP)
+    bad_sim = write(tmp_path, "bad_sim.yaml", RAMP.replace("seed: 1}", "seed: 1, threads: 0}"))
+    cases = [
+        ([str(good), "--threads", "0"], "--threads 0: the number of threads is a whole number, at least 1"),
+        ([str(good), "--threads", "x"], "--threads x: the number of threads is a whole number"),
+        ([str(good), "--threads", "2.5"], "--threads 2.5: the number of threads is a whole number"),
+        ([str(bad_sim)], "sim.threads"),
+    ]
+    for argv, want in cases:
+        p = subprocess.run(
+            [*blockrun_cmd(), *argv, "--no-rerun", "--no-plots", "--out", str(tmp_path / "o")],
+            capture_output=True,
+            text=True,
+            cwd=tmp_path,
+            timeout=120,
+        )
+        lines = p.stderr.splitlines()
+        assert p.returncode == 2 and len(lines) == 1 and lines[0].startswith("error: "), (argv, p.stderr)
+        assert want in lines[0] and "Traceback" not in p.stdout, (argv, lines)
+    assert not (tmp_path / "o").exists()  # nothing ran
+
+
+def test_threads_under_the_python_backend_is_one_note_and_the_same_run(here, capsys):
+    write(here, "ramp.yaml", RAMP)
+    rc, out, err = run_cli(
+        capsys, "ramp.yaml", "--no-rerun", "--no-plots", "--backend", "python", "--threads", "2"
+    )
+    assert rc == 0 and err.strip() == "note: threads 2 not used: the Python backend runs on one thread"
+    np.testing.assert_allclose(
+        Results.load(here / "out" / "ramp" / "results.npz")["i.y"][:, 0],
+        2.0 * np.arange(101) * 0.01,
+        atol=1e-12,
+    )

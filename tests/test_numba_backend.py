@@ -399,3 +399,107 @@ def test_ctrl_c_between_chunks_keeps_the_rows_so_far(monkeypatch):
     kept = len(res.t)
     assert 0 < kept == calls[2] and kept < 20001  # the rows of the two chunks that finished
     np.testing.assert_allclose(res["i.y"][:, 0], (1 - np.cos(2 * np.pi * res.t)) / (2 * np.pi), atol=1e-9)
+
+
+# -- threads ----------------------------------------------------------------------------------------
+
+
+def noisy_batch(n_seeds: int, orders=(3,)) -> dict:
+    """The multirate diagram (noise every step, a Kalman filter's matrix states) swept over seeds."""
+    d = generic_diagram()
+    d["name"] = "threads"
+    d["sim"] = {"t_end": 1.0, "dt": 2e-4, "solver": "rk4"}
+    d["blocks"]["acc"] = {"type": "accelerometer", "params": {"std": 0.2}}
+    d["blocks"]["pot"] = {"type": "potentiometer", "params": {"std": 0.01}}
+    d["blocks"]["kf"] = {"type": "kalman_filter", "params": {"sample_time": 1e-3}}
+    d["blocks"]["zoh"]["params"]["sample_time"] = 0.002
+    d["connections"] += [
+        {"from": "lp.y", "to": "acc.a"},
+        {"from": "acc.m", "to": "kf.m1"},
+        {"from": "sat.y", "to": "kf.m2"},
+        {"from": "int.y", "to": "pot.d"},
+        {"from": "pot.m", "to": "kf.m3"},
+    ]
+    d["sweep"] = {
+        "mode": "grid",
+        "params": {"sim.seed": list(range(1, n_seeds + 1)), "bw.order": list(orders)},
+    }
+    return d
+
+
+def spy_on_slices(comp) -> list[tuple[int, int]]:
+    """Wrap the compiled loop to note (thread id, scenarios) of every call; returns the list."""
+    import threading
+
+    calls, real = [], comp.chunk_fn
+
+    def spy(k0, k1, n, XS, *rest):
+        calls.append((threading.get_ident(), XS.shape[0]))
+        return real(k0, k1, n, XS, *rest)
+
+    comp.chunk_fn = spy
+    return calls
+
+
+def assert_same_bits(a, b) -> None:
+    assert a.status == b.status == "ok" and sorted(a.signals) == sorted(b.signals)
+    for name in a.signals:
+        assert np.array_equal(a[name], b[name], equal_nan=True), name
+
+
+def test_two_threads_give_the_same_bits_as_one_on_a_noisy_batch():
+    """Every signal of a 7-scenario noisy batch, split 4 + 3, is the one-thread batch bit for bit.
+
+    Also with a recorder, when the chunk runs in the run's worker thread and starts its own.
+    """
+    from runner.recording.writer import NullRecorder
+
+    system = load(noisy_batch(7))
+    one = run(compile_with(system, "numba", threads=1))
+    assert not np.array_equal(one["acc.m"][:, 0], one["acc.m"][:, 1])  # the seeds' noise differs
+    for recorder in (None, NullRecorder()):
+        comp = compile_with(system, "numba", threads=2)
+        assert comp.threads == 2
+        calls = spy_on_slices(comp)
+        assert_same_bits(one, run(comp, recorder=recorder))
+        assert len({tid for tid, _ in calls}) >= 2 and sorted({b for _, b in calls}) == [3, 4]
+    assert len(compile_with(system, "numba", threads=2).chunk_fn.signatures) == 1  # one compiled loop
+
+
+def test_threads_on_a_structural_sweep_and_the_summary_says_so(tmp_path, capsys):
+    import yaml
+
+    from runner.cli import main
+
+    d = noisy_batch(3, orders=(2, 3))  # two structural groups of three scenarios
+    one = simulate(d, backend="numba")
+    assert_same_bits(one, simulate(d, backend="numba", threads=2))
+    path = tmp_path / "d.yaml"
+    d["sim"]["threads"] = 2
+    path.write_text(yaml.safe_dump(d))
+    args = [str(path), "--no-rerun", "--no-plots", "--out", str(tmp_path / "out"), "--backend", "numba"]
+    assert main(args) == 0
+    assert "; 2 threads" in capsys.readouterr().out
+    assert main(args + ["--threads", "1"]) == 0  # the command line overrides sim.threads
+    assert "; 2 threads" not in capsys.readouterr().out
+
+
+def test_threads_are_capped_and_ignored_where_they_cannot_help(monkeypatch):
+    from runner.backends import numba_backend
+
+    monkeypatch.setattr(numba_backend, "thread_limit", lambda: 2)
+    said = []
+    comp = compile_with(load(noisy_batch(3)), "numba", threads=5, say=said.append)
+    assert comp.threads == 2 and said == [
+        "note: threads 5 is more than the 2 this process may use (numba's NUMBA_NUM_THREADS); running 2"
+    ]
+    said.clear()
+    compile_with(load(PYTHON_ONLY), "python", threads=2, say=said.append)
+    assert said == ["note: threads 2 not used: the Python backend runs on one thread"]
+    said.clear()
+    single = {k: v for k, v in noisy_batch(1).items() if k != "sweep"}
+    assert compile_with(load(single), "numba", threads=2, say=said.append).threads == 1
+    assert said == ["note: threads 2 not used: a single scenario runs on one thread"]
+    said.clear()
+    compile_with(load(PYTHON_ONLY), "auto", threads=2, say=said.append)  # falls back: two notes
+    assert len(said) == 2 and "block odd" in said[0] and said[1].endswith("runs on one thread")

@@ -6,6 +6,11 @@ when every block of the diagram can be compiled and otherwise runs the Python ba
 one line which block could not be compiled and why. :mod:`.numba_backend` compiles the same loop
 as the Python engine, calling the blocks' own functions (``numba_ops`` teaches numba
 :mod:`runner.ops`).
+
+Threads (``--threads N``, ``sim: {threads: N}``, default 1): the numba backend runs a batch's
+scenarios in N slices at once; a scenario's numbers are the same for every N. The Python
+backend and a single scenario run on one thread, saying so in one line (never an error: threads
+change no number, and ``auto`` may fall back to Python).
 """
 
 from __future__ import annotations
@@ -14,9 +19,17 @@ import os
 import sys
 from typing import Callable
 
-from ..errors import BlockrunError
+from ..errors import BlockrunError, DiagramError
 
-__all__ = ["BACKENDS", "BackendError", "backend_note", "chosen_backend", "compile_with"]
+__all__ = [
+    "BACKENDS",
+    "BackendError",
+    "backend_note",
+    "chosen_backend",
+    "chosen_threads",
+    "compile_with",
+    "parse_threads",
+]
 
 BACKENDS = ("python", "numba", "auto")
 
@@ -35,6 +48,46 @@ def chosen_backend(system, backend: str | None = None) -> str:
     return name
 
 
+def parse_threads(text: str | None, option: str = "--threads") -> int | None:
+    """The value of ``--threads`` (None when not given): a whole number >= 1, else a DiagramError."""
+    if text is None:
+        return None
+    try:
+        value = int(str(text).strip(), 10)
+    except ValueError:
+        value = None
+    if value is None or value < 1:
+        raise DiagramError(
+            f"{option} {text}: the number of threads is a whole number, at least 1",
+            file="<command line>",
+            suggestion=f"e.g. {option} 2 (1, the default, runs one thread)",
+        )
+    return value
+
+
+def chosen_threads(system, threads: int | None = None) -> int:
+    """The threads asked for: argument (``--threads``), then ``sim.threads``, then 1."""
+    n = threads if threads is not None else getattr(system.sim, "threads", None) or 1
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise BackendError(f"threads must be a whole number of at least 1, not {n!r}")
+    return n
+
+
+def _numba_threads(system, threads: int) -> tuple[int, list[str]]:
+    """``threads`` capped at what numba may use, and 1 for a single scenario; a note line each."""
+    from .numba_backend import thread_limit
+
+    if threads > 1 and system.batch == 1:
+        return 1, [f"note: threads {threads} not used: a single scenario runs on one thread"]
+    cap = thread_limit()
+    if threads > cap:
+        return cap, [
+            f"note: threads {threads} is more than the {cap} this process may use "
+            f"(numba's NUMBA_NUM_THREADS); running {cap}"
+        ]
+    return threads, []
+
+
 def _say(line: str) -> None:
     print(line, file=sys.stderr)
 
@@ -46,27 +99,43 @@ def compile_with(
     log: list[str] | None = None,
     scalar: bool | None = None,
     say: Callable[[str], None] = _say,
+    threads: int | None = None,
 ):
-    """Compile ``system`` with the chosen backend; ``auto`` falls back to Python with one line."""
+    """Compile ``system`` with the chosen backend; ``auto`` falls back to Python with one line.
+
+    ``threads`` (default: ``sim.threads``, else 1) is the numba backend's thread count for a
+    batch; the Python backend ignores it with one line.
+    """
     from ..engine import compile_system
 
     name = chosen_backend(system, backend)
-    if name == "python" or scalar is False:  # scalar=False: arrays of shape (1,), a Python-only mode
+    n_threads = chosen_threads(system, threads)
+
+    def python(why: str | None = None):
+        if why:
+            say(why)
+        if n_threads > 1:
+            say(f"note: threads {n_threads} not used: the Python backend runs on one thread")
         return compile_system(system, scalar=scalar, log=log)
+
+    if name == "python" or scalar is False:  # scalar=False: arrays of shape (1,), a Python-only mode
+        return python()
     try:
         from .numba_backend import NotCompilable, compile_numba
     except ImportError as e:  # numba missing or broken on this platform
         if name == "numba":
             raise BackendError(f"the numba backend is not available: {e}") from None
-        say(f"note: numba is not available ({e}); running the Python backend")
-        return compile_system(system, scalar=scalar, log=log)
+        return python(f"note: numba is not available ({e}); running the Python backend")
+    used, notes = _numba_threads(system, n_threads)
     try:
-        return compile_numba(system, log=log)
+        comp = compile_numba(system, log=log, threads=used)
     except NotCompilable as e:
         if name == "numba":
             raise BackendError(f"backend numba: {e}; use --backend python (or auto)") from None
-        say(f"note: {e}; running the Python backend")
-        return compile_system(system, scalar=scalar, log=log)
+        return python(f"note: {e}; running the Python backend")
+    for line in notes:
+        say(line)
+    return comp
 
 
 def backend_note(comp) -> str | None:
@@ -76,4 +145,6 @@ def backend_note(comp) -> str | None:
         return None
     seconds = sum(c.compile_time for c in loops)
     cached = " (from the cache)" if all(c.cache_hit for c in loops) else ""
-    return f"backend numba: compiled in {seconds:.2f} s{cached}, not counted in the wall time"
+    threads = max(getattr(c, "threads", 1) for c in loops)
+    on = f"; {threads} threads" if threads > 1 else ""
+    return f"backend numba: compiled in {seconds:.2f} s{cached}, not counted in the wall time{on}"

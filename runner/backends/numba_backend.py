@@ -68,6 +68,7 @@ class NumbaCompiled:
     compile_time: float = 0.0  # s spent compiling (or loading the cache) in this process
     cache_hit: bool = False
     state_labels: list[str] = field(default_factory=list)  # "block.state" per state slot
+    threads: int = 1  # threads a chunk runs on, each on its own slice of the scenarios
 
     @property
     def records(self):
@@ -290,18 +291,29 @@ def _self_arg(b) -> bool:
     return not isinstance(inspect.getattr_static(type(b), "output"), staticmethod)
 
 
-def compile_numba(system, *, log: list[str] | None = None):
+def thread_limit() -> int:
+    """The most threads a loop may use: numba's ``NUMBA_NUM_THREADS`` (the usable cores by default)."""
+    import numba
+
+    return int(numba.config.NUMBA_NUM_THREADS)
+
+
+def compile_numba(system, *, log: list[str] | None = None, threads: int = 1):
     """Compile ``system``'s loop with numba (raises :class:`NotCompilable` naming the block).
 
     A sweep over structural parameters gives one compiled loop per structural group, wrapped in
     the engine's :class:`~runner.engine.GroupedCompiled` (groups of the same structure share
-    the compiled code: their differences are data).
+    the compiled code: their differences are data). ``threads`` (1 to :func:`thread_limit`)
+    splits a batch into that many slices of scenarios that the one compiled loop runs at the
+    same time (it holds no GIL); a scenario's numbers do not depend on it.
     """
+    if not 1 <= threads <= thread_limit():
+        raise ValueError(f"threads must be in [1, {thread_limit()}], not {threads}")
     if system.n_groups == 1:
-        return _compile_group(system, log)
+        return _compile_group(system, log, threads)
     from runner.engine import GroupedCompiled
 
-    parts = [(g.variants, _compile_group(system.group(k), log)) for k, g in enumerate(system.groups)]
+    parts = [(g.variants, _compile_group(system.group(k), log, threads)) for k, g in enumerate(system.groups)]
     records: dict[str, Any] = {}
     for _, c in parts:
         for r in c.records:
@@ -324,7 +336,7 @@ def _importable(plan: LoopPlan) -> None:
             )
 
 
-def _compile_group(system, log: list[str] | None) -> NumbaCompiled:
+def _compile_group(system, log: list[str] | None, threads: int = 1) -> NumbaCompiled:
     plan = plan_loop(system, log)
     _importable(plan)
     h = system.sim.dt
@@ -353,6 +365,7 @@ def _compile_group(system, log: list[str] | None) -> NumbaCompiled:
         noise_blocks=_noise_blocks(system, plan),
         B=system.batch,
         state_labels=labels,
+        threads=min(threads, system.batch),
     )
     with warnings.catch_warnings():  # numba's performance hints are not the user's business
         warnings.simplefilter("ignore", NumbaPerformanceWarning)
@@ -389,10 +402,37 @@ def _buffers(comp: NumbaCompiled) -> list[np.ndarray]:
 
 
 def _call(comp: NumbaCompiled, k0: int, k1: int, XS, XA, SS, SA, NZ, R) -> None:
+    """Run steps ``k0`` to ``k1`` of every scenario; with ``comp.threads`` > 1 in slices at once.
+
+    Each thread calls the same compiled loop (no GIL held) on a contiguous slice of the
+    scenarios: views of the state, signal, record and parameter arrays (row slices of
+    scenario-major memory stay C-contiguous, so no second compilation) and a contiguous copy of
+    the slice's noise. A scenario runs the same machine code whatever the thread count, so the
+    results are bit-identical. (numba's ``prange`` cannot take this loop's arguments: its
+    parallel kernels accept no nested tuples.)
+    """
     PA = tuple(p.array for p in comp.params)
     PS = tuple(p.static for p in comp.params)
     scenario_major = tuple(np.swapaxes(a, 0, 1) for a in R)  # the contiguous memory behind R
-    comp.chunk_fn(k0, k1, comp.N, XS, XA, SS, SA, NZ, scenario_major, PA, PS)
+    if comp.threads == 1:
+        comp.chunk_fn(k0, k1, comp.N, XS, XA, SS, SA, NZ, scenario_major, PA, PS)
+        return
+
+    def part(a: int, b: int) -> None:
+        def cut(arrays):
+            return tuple(x[a:b] for x in arrays)
+
+        nz = np.ascontiguousarray(NZ[:, :, a:b])
+        comp.chunk_fn(
+            k0, k1, comp.N, XS[a:b], cut(XA), SS[a:b], cut(SA), nz, cut(scenario_major), cut(PA), PS
+        )
+
+    edges = np.linspace(0, comp.B, comp.threads + 1).round().astype(int)
+    with ThreadPoolExecutor(comp.threads - 1, thread_name_prefix="blockrun-slice") as pool:
+        others = [pool.submit(part, int(a), int(b)) for a, b in zip(edges[1:-1], edges[2:])]
+        part(int(edges[0]), int(edges[1]))  # the first slice in this thread
+        for f in others:
+            f.result()
 
 
 def _draw(comp: NumbaCompiled, gens, n_steps: int) -> np.ndarray:

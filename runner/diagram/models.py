@@ -30,6 +30,12 @@ class SimConfig(StrictParams, _Model):
     backend: Literal["python", "numba", "auto"] | None = Field(
         None, description="loop backend (default: $BLOCKRUN_BACKEND, else auto); --backend overrides"
     )
+    threads: int = Field(
+        1,
+        ge=1,
+        description="threads a batch runs on under the numba backend (its scenarios split between "
+        "them; the numbers do not depend on it); --threads overrides",
+    )
 
     @field_validator("seed", mode="before")
     @classmethod
