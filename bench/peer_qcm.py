@@ -6,9 +6,11 @@ Model (the same one peer frameworks are timed on): quarter car ms 285, mus 41, K
 Kus 190125; u = -1000 zs - 500 zs' from separate gain and sum blocks; road 0.05 sin(2 pi 1.5 t);
 RK4, dt 1 ms, 20 s, every signal recorded. Prints, in one process, us per step at batch 1 and
 per scenario at batch 1000 (recording only ``car.zs``: a large batch records what its ``log:``
-names) under both backends (python, numba), the hand-written plain-Python loop of the same
-equations, the same hand loop under ``numba.njit`` (the limit), and peak memory. The numba
-backend's compile time is printed apart (cold, or loaded from the cache in the user's cache folder).
+names) under both backends (python, numba; the batch under numba on 1 and on 2 threads,
+``--threads``), the hand-written plain-Python loop of the same equations, the same hand loop
+under ``numba.njit`` (the limit; the batch also under ``numba.prange`` on 1 and 2 threads), and
+peak memory. The numba backend's compile time is printed apart (cold, or loaded from the cache
+in the user's cache folder).
 """
 
 from __future__ import annotations
@@ -167,7 +169,12 @@ def _hand_numba_functions():
         for s in range(kps.shape[0]):
             one(n, h, kps[s], rec[s], False)
 
-    return one, batch
+    @numba.njit(parallel=True)
+    def batch_prange(n, h, kps, rec):
+        for s in numba.prange(kps.shape[0]):
+            one(n, h, kps[s], rec[s], False)
+
+    return one, batch, batch_prange
 
 
 def best(fn, repeat):
@@ -179,12 +186,31 @@ def best(fn, repeat):
     return min(times), out
 
 
-def _compile(system, backend):
+def _compile(system, backend, threads=1):
     from runner.backends import compile_with
 
     t0 = time.perf_counter()
-    comp = compile_with(system, backend)
+    comp = compile_with(system, backend, threads=threads)
     return comp, time.perf_counter() - t0
+
+
+def _hand_batches(batch, batch_prange, B: int, n: int, repeat: int, us) -> None:
+    """The hand loop on the batch: one thread, then numba.prange on 1 and 2 threads."""
+    import numba
+
+    kps = np.linspace(-1000.0, -500.0, B)
+    brec = np.empty((B, 1, n + 1))
+    batch(n, DT, kps[:2], brec[:2])
+    tnb, _ = best(lambda: batch(n, DT, kps, brec), max(1, repeat - 1))
+    print(f"the hand loop under numba.njit, batch {B}, one thread: {us(tnb, B):7.3f} us/step per scenario")
+    batch_prange(n, DT, kps[:2], brec[:2])
+    for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+        numba.set_num_threads(threads)
+        tp, _ = best(lambda: batch_prange(n, DT, kps, brec), max(1, repeat - 1))
+        print(
+            f"the hand loop under numba.prange, batch {B}, {threads} thread(s): {us(tp, B):7.3f} us/step "
+            f"per scenario (threading layer {numba.threading_layer()})"
+        )
 
 
 def main() -> None:
@@ -223,7 +249,7 @@ def main() -> None:
         f"hand-written plain-Python RK4: {us(th):7.3f} us/step recording the same signals, "
         f"{us(th_norec):.2f} without (max |zs difference| to blockrun {diff:.1e} m)"
     )
-    one, batch = _hand_numba_functions()
+    one, batch, batch_prange = _hand_numba_functions()
     hrec = np.empty((13, n + 1))
     one(n, DT, -1000.0, hrec, True)  # compile
     tn, _ = best(lambda: one(n, DT, -1000.0, hrec, True), args.repeat)
@@ -233,19 +259,21 @@ def main() -> None:
     )
 
     B = args.batch
-    for backend in ("python", "numba"):
-        comp, tc = _compile(load(diagram(B)), backend)
+    batch_zs = {}
+    for backend, threads in (("python", 1), ("numba", 1), ("numba", 2)):
+        comp, tc = _compile(load(diagram(B)), backend, threads)
         tb, r = best(lambda: run(comp), max(1, args.repeat - 1))
         assert r.ok, r.message
         assert np.max(np.abs(r["car.zs"][:, 0] - res["python"]["car.zs"][:, 0])) < 1e-12
+        batch_zs[(backend, threads)] = r["car.zs"]
+        on = f", {getattr(comp, 'threads', 1)} thread(s)" if backend == "numba" else ""
         print(
-            f"blockrun {backend:6s} batch {B}: {us(tb, B):7.3f} us/step per scenario ({tb:.2f} s, recording car.zs)"
+            f"blockrun {backend:6s} batch {B}: {us(tb, B):7.3f} us/step per scenario ({tb:.2f} s, "
+            f"recording car.zs{on})"
         )
-    kps = np.linspace(-1000.0, -500.0, B)
-    brec = np.empty((B, 1, n + 1))
-    batch(n, DT, kps[:2], brec[:2])
-    tnb, _ = best(lambda: batch(n, DT, kps, brec), max(1, args.repeat - 1))
-    print(f"the hand loop under numba.njit, batch {B}, one thread: {us(tnb, B):7.3f} us/step per scenario")
+    same = np.array_equal(batch_zs[("numba", 1)], batch_zs[("numba", 2)])
+    print(f"  numba batch on 1 and 2 threads: car.zs {'bit-identical' if same else 'DIFFERS'}")
+    _hand_batches(batch, batch_prange, B, n, args.repeat, us)
 
     comp, _ = _compile(load(diagram()), "python")
     compb, _ = _compile(load(diagram(B)), "python")
