@@ -499,7 +499,7 @@ def test_threads_are_capped_and_ignored_where_they_cannot_help(monkeypatch):
     said.clear()
     single = {k: v for k, v in noisy_batch(1).items() if k != "sweep"}
     assert compile_with(load(single), "numba", threads=2, say=said.append).threads == 1
-    assert said == ["note: threads 2 not used: a single scenario runs on one thread"]
+    assert said == []  # a single scenario runs on one thread, silently (a study's re-runs)
     said.clear()
     compile_with(load(PYTHON_ONLY), "auto", threads=2, say=said.append)  # falls back: two notes
     assert len(said) == 2 and "block odd" in said[0] and said[1].endswith("runs on one thread")

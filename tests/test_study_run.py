@@ -242,3 +242,38 @@ objective: {{all.rms_acc: 1.0}}
         assert data["objective"]["rough"][i] == float(np.sqrt(np.mean(car * car))) / float(
             np.sqrt(np.mean(base * base))
         )
+
+
+def test_threads_reach_every_batch_and_the_python_backend_notes_them_once(tmp_path, monkeypatch, capsys):
+    """``--threads 2``: each chunk's batch is compiled with 2 threads under numba (the thread
+    count changes no number: tests/test_numba_backend.py); under Python one note, 1 thread."""
+    import runner.api
+    from runner.study.plan import make_plan
+    from runner.study.spec import load_study
+
+    real, asked = runner.api.compile_with, []
+
+    def spy(system, backend=None, *, threads=None, **kw):
+        asked.append(threads)
+        return real(system, "python", **kw)  # the numbers of the Python reference, fast
+
+    monkeypatch.setattr(runner.api, "compile_with", spy)
+    monkeypatch.setenv("BLOCKRUN_BACKEND", "numba")
+    said: list[str] = []
+    run_study(
+        study_file(tmp_path, chunk=2),
+        tmp_path / "a",
+        t_end=0.3,
+        dt=0.001,
+        plots=False,
+        threads=2,
+        log=said.append,
+    )
+    assert asked == [2] * 3 and "2 threads per batch" in said[0]  # 3 variants, one chunk each
+    monkeypatch.setenv("BLOCKRUN_BACKEND", "python")
+    plan = make_plan(load_study(study_file(tmp_path)), [3, 4], threads=2)
+    assert plan.threads == 1 and {t.threads for t in plan.tasks} == {1}
+    assert plan.notes == ["note: threads 2 not used: the Python backend runs on one thread"]
+    assert main(["study", str(study_file(tmp_path)), "--threads", "0", "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "--threads 0: the number of threads is a whole number, at least 1" in err[0]

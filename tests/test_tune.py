@@ -182,3 +182,20 @@ def test_bad_tune_section_is_one_line_exit_2(tmp_path, capsys):
     assert main(["tune", str(s), "--no-test", "-q"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "tune.k.k" in err[0] and "low < high" in err[0]
+
+
+def test_threads_change_no_objective_and_a_bad_count_is_one_line(tmp_path, monkeypatch, capsys):
+    """The same candidates under numba on 1 and 2 threads: the same objectives, bit for bit."""
+    monkeypatch.setenv("BLOCKRUN_BACKEND", "numba")
+    study = load_study(_files(tmp_path))
+    w = {"all.rms_acc": 1.0, "all.rms_defl": 1.0}
+    cands = [{"k.k": -500.0}, {"k.k": 0.0}, {"k.k": -1500.0}]
+    got = {}
+    for threads in (1, 2):
+        task = tune_mod._reference_task(study, [1, 2], None, None, (), threads)
+        assert task.threads == threads
+        got[threads] = tune_mod.evaluate(task, w, cands, [1, 2])[:2]
+    assert got[1] == got[2] and got[1][1][1] == pytest.approx([2.0, 2.0], rel=1e-12)  # k = 0: passive
+    assert main(["tune", str(_files(tmp_path)), "--no-test", "-q", "--threads", "x"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--threads x" in err[0]

@@ -8,9 +8,9 @@ as the Python engine, calling the blocks' own functions (``numba_ops`` teaches n
 :mod:`runner.ops`).
 
 Threads (``--threads N``, ``sim: {threads: N}``, default 1): the numba backend runs a batch's
-scenarios in N slices at once; a scenario's numbers are the same for every N. The Python
-backend and a single scenario run on one thread, saying so in one line (never an error: threads
-change no number, and ``auto`` may fall back to Python).
+scenarios in N slices at once; a scenario's numbers are the same for every N. A single scenario
+runs on one thread. The Python backend runs on one thread and says so in one line (never an
+error: threads change no number, and ``auto`` may fall back to Python).
 """
 
 from __future__ import annotations
@@ -74,11 +74,11 @@ def chosen_threads(system, threads: int | None = None) -> int:
 
 
 def _numba_threads(system, threads: int) -> tuple[int, list[str]]:
-    """``threads`` capped at what numba may use, and 1 for a single scenario; a note line each."""
+    """``threads`` capped at what numba may use (with a note line); a single scenario runs on one."""
     from .numba_backend import thread_limit
 
-    if threads > 1 and system.batch == 1:
-        return 1, [f"note: threads {threads} not used: a single scenario runs on one thread"]
+    if system.batch == 1:
+        return 1, []
     cap = thread_limit()
     if threads > cap:
         return cap, [

@@ -62,7 +62,7 @@ def _simulate(task: ChunkTask, seeds: list[int], log: list[str] | None | str = "
     from ..api import load, simulate
 
     system = load(_diagram_data(task, seeds), sets=task.sets, t_end=task.t_end, dt=task.dt, label=task.label)
-    return simulate(system, log=task.log if log == "task" else log)
+    return simulate(system, log=task.log if log == "task" else log, threads=task.threads)
 
 
 def _failure_of(task: ChunkTask, seed: int, res) -> dict[str, Any]:

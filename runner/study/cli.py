@@ -1,7 +1,8 @@
 """``blockrun study STUDY.yaml``: every variant on every seed, as batches; study.json, table, plots.
 
     blockrun study STUDY.yaml [--out DIR] [--seeds A:B] [--train] [--workers N | --scheduler ADDRESS]
-                              [--resume] [--chunk K] [--t-end T] [--dt H] [--no-plots] [--quiet]
+                              [--threads N] [--resume] [--chunk K] [--t-end T] [--dt H] [--no-plots]
+                              [--quiet]
 
 Exit codes: 0 ok (also when some variants failed on some seeds: study.json marks them), 1 a
 chunk could not be computed or the run was interrupted, 2 bad input.
@@ -29,6 +30,12 @@ def add_subcommand(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--workers", type=int, default=1, metavar="N", help="local worker processes (default 1)")
     g.add_argument(
         "--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786"
+    )
+    p.add_argument(
+        "--threads",
+        metavar="N",
+        help="threads of each batch under the numba backend (default: the diagram's sim.threads, else 1; "
+        "with --workers W the study uses W x N)",
     )
     p.add_argument("--resume", action="store_true", help="keep the chunks already saved in the output folder")
     p.add_argument("--chunk", type=int, metavar="K", help="seeds per chunk (default: the file's chunk, 50)")
@@ -84,6 +91,7 @@ def run_study(
     plots: bool = True,
     plugins: tuple[str, ...] = (),
     log=None,
+    threads: int | None = None,
 ) -> dict:
     """Run a study and write its outputs; return ``{"data", "table", "files", "wall"}``."""
     from .execute import ChunkStore, run_tasks
@@ -94,15 +102,21 @@ def run_study(
     t0 = time.perf_counter()
     study = load_study(study_file)
     seed_list = study.seeds("train" if train else "test", parse_seed_range(seeds) if seeds else None)
-    plan = make_plan(study, seed_list, t_end=t_end, dt=dt, chunk=chunk, plugins=tuple(plugins))
+    plan = make_plan(
+        study, seed_list, t_end=t_end, dt=dt, chunk=chunk, plugins=tuple(plugins), threads=threads
+    )
     out_dir = Path(out) if out else Path("out") / study.name
     out_dir.mkdir(parents=True, exist_ok=True)
     if log:
         n_runs = len(seed_list) * len(study.variants)
         log(
             f"{study.name}: {len(study.variants)} variants x {len(seed_list)} seeds = {n_runs} runs "
-            f"in {len(plan.tasks)} chunks, " + (f"on {scheduler}" if scheduler else f"{workers} worker(s)")
+            f"in {len(plan.tasks)} chunks, "
+            + (f"on {scheduler}" if scheduler else f"{workers} worker(s)")
+            + (f", {plan.threads} threads per batch" if plan.threads > 1 else "")
         )
+        for note in plan.notes:
+            log(note)
     results = run_tasks(
         plan.tasks, ChunkStore(out_dir), workers=workers, scheduler=scheduler, resume=resume, log=log
     )
@@ -125,6 +139,9 @@ def run_study(
 def run_subcommand(args) -> int:
     """``blockrun study ...``; DiagramError (exit 2) and BlockrunError propagate to the caller."""
     _check_args(args)
+    from ..backends import parse_threads
+
+    threads = parse_threads(args.threads)
 
     def log(msg: str) -> None:
         if not args.quiet:
@@ -147,6 +164,7 @@ def run_subcommand(args) -> int:
         plots=not args.no_plots,
         plugins=tuple(args.blocks or []),
         log=log,
+        threads=threads,
     )
     if not args.quiet:
         print(out["table"])

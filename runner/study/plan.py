@@ -42,6 +42,7 @@ class ChunkTask:
     windows: dict[str, tuple[float, float]]
     limits: dict[str, float]
     plugins: tuple[str, ...] = ()
+    threads: int = 1  # of a batch under the numba backend; no number depends on it (not in key)
 
     @property
     def file_name(self) -> str:
@@ -61,6 +62,8 @@ class Plan:
     windows: dict[str, dict[str, tuple[float, float]]]  # variant -> resolved windows
     tasks: list[ChunkTask] = field(default_factory=list)
     sim: dict[str, Any] = field(default_factory=dict)  # t_end, dt, solver of the runs
+    threads: int = 1  # of each batch (1 under the Python backend)
+    notes: list[str] = field(default_factory=list)  # said once by the caller
 
 
 def _err(study: Study, msg: str, loc: tuple, sugg: str) -> DiagramError:
@@ -189,8 +192,12 @@ def make_plan(
     dt: float | None = None,
     chunk: int | None = None,
     plugins: tuple[str, ...] = (),
+    threads: int | None = None,
 ) -> Plan:
     """Check every variant against the diagram and cut the seeds into chunks.
+
+    ``threads`` (default: the diagram's ``sim.threads``) is each batch's thread count under the
+    numba backend; under the Python backend it is 1, with one note in ``plan.notes``.
 
     Raises DiagramError (exit 2) for a bad override, car, window, signal or a diagram that
     sweeps already.
@@ -215,6 +222,7 @@ def make_plan(
         car_sig, base_sig = _signals(study, system, car, base)
         wins = _windows(study, system, v)
         plan.windows[v.name] = wins
+        plan.threads = _threads(system, threads, plan.notes)
         for i in range(0, len(seeds), size):
             block = tuple(seeds[i : i + size])
             key = _fingerprint(study, system, v, block, t_end, dt, wins, plugins, [car_sig, base_sig])
@@ -235,9 +243,23 @@ def make_plan(
                     wins,
                     dict(spec.limits),
                     tuple(plugins),
+                    plan.threads,
                 )
             )
     return plan
+
+
+def _threads(system, threads: int | None, notes: list[str]) -> int:
+    """The threads of a batch: ``threads``, else ``sim.threads``; 1 under the Python backend."""
+    from ..backends import chosen_backend, chosen_threads
+
+    n = chosen_threads(system, threads)
+    if n > 1 and chosen_backend(system) == "python":
+        note = f"note: threads {n} not used: the Python backend runs on one thread"
+        if note not in notes:
+            notes.append(note)
+        return 1
+    return n
 
 
 def task_dict(task: ChunkTask) -> dict[str, Any]:

@@ -140,7 +140,7 @@ def _simulate(task, scenarios: list[_Scenario], log="task"):
     sets = {k: v for k, v in task.sets.items() if k not in searched}
     data = _sweep_data(task, scenarios)
     system = load(data, sets=sets, t_end=task.t_end, dt=task.dt, label=task.label)
-    return simulate(system, log=task.log if log == "task" else log)
+    return simulate(system, log=task.log if log == "task" else log, threads=task.threads)
 
 
 def _run_scenarios(task, scen: list[_Scenario], out: dict[int, dict], ids: list[int], nbatch: list) -> None:
@@ -363,7 +363,8 @@ def _test_study(study, preset: Path, out_dir: Path) -> Path:
     return f
 
 
-def _reference_task(study, seeds, t_end, dt, plugins):
+def _reference_task(study, seeds, t_end, dt, plugins, threads=None, notes=None):
+    """The reference variant's one chunk of every train seed; ``notes`` gets the plan's notes."""
     from .plan import make_plan
 
     ref = study.spec.reference
@@ -371,9 +372,11 @@ def _reference_task(study, seeds, t_end, dt, plugins):
     saved = study.variants
     study.variants = only  # check and plan the reference variant alone
     try:
-        plan = make_plan(study, seeds, t_end=t_end, dt=dt, chunk=len(seeds), plugins=plugins)
+        plan = make_plan(study, seeds, t_end=t_end, dt=dt, chunk=len(seeds), plugins=plugins, threads=threads)
     finally:
         study.variants = saved
+    if notes is not None:
+        notes.extend(plan.notes)
     return plan.tasks[0]
 
 
@@ -395,6 +398,7 @@ def run_tune(
     plugins: tuple[str, ...] = (),
     log=None,
     progress: bool = True,
+    threads: int | None = None,
 ) -> dict[str, Any]:
     """Search the study's ``tune:`` ranges; write log, best.json, preset, test study. Return a summary."""
     from scipy.optimize import differential_evolution
@@ -407,7 +411,8 @@ def run_tune(
     seeds = study.seeds("train", parse_seed_range(train_seeds) if train_seeds else None)
     if not study.spec.objective:
         raise _space_error(study, None, "the study has no objective: to minimise", "add objective: {...}")
-    task = _reference_task(study, seeds, t_end, dt, plugins)
+    notes: list[str] = []
+    task = _reference_task(study, seeds, t_end, dt, plugins, threads, notes)
     out_dir = Path(out) if out else Path("out") / f"{study.name}_tune"
     out_dir.mkdir(parents=True, exist_ok=True)
     log_path = out_dir / LOG_NAME
@@ -422,8 +427,11 @@ def run_tune(
             f"{study.name}: tune {len(space.names)} parameters, population {population}, "
             f"{maxiter} generations, train seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}): "
             f"{population * len(seeds)} runs per batch"
+            + (f" on {task.threads} threads" if task.threads > 1 else "")
             + (f"; {len(search.cache)} candidates in the log" if search.cache else "")
         )
+        for note in notes:
+            log(note)
     init = _initial_population(space, population, de_seed)
     res = differential_evolution(
         search, space.bounds(), maxiter=maxiter, init=init, seed=de_seed, vectorized=True,
@@ -453,7 +461,7 @@ def run_tune(
     summary["preset"] = str(preset_path)
     if test:
         summary["test"] = _run_test_study(
-            study, preset_path, out_dir, test_seeds, workers, t_end, dt, plugins, log
+            study, preset_path, out_dir, test_seeds, workers, t_end, dt, plugins, log, threads
         )
     summary["wall"] = time.perf_counter() - t0
     (out_dir / "best.json").write_text(json.dumps(summary, indent=1))
@@ -502,7 +510,9 @@ def _write_best_preset(study, preset, summary: dict[str, Any]) -> Path:
     return path
 
 
-def _run_test_study(study, preset_path: Path, out_dir: Path, test_seeds, workers, t_end, dt, plugins, log):
+def _run_test_study(
+    study, preset_path: Path, out_dir: Path, test_seeds, workers, t_end, dt, plugins, log, threads=None
+):
     """The study of the preset on the test seeds: ``{"study", "out", "table"}``."""
     from .cli import run_study
 
@@ -516,6 +526,7 @@ def _run_test_study(study, preset_path: Path, out_dir: Path, test_seeds, workers
         dt=dt,
         plugins=plugins,
         log=log,
+        threads=threads,
     )
     return {"study": str(tfile), "out": str(out_dir / "test"), "table": tres["table"]}
 
@@ -540,6 +551,11 @@ def add_subcommand(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--no-test", action="store_true", help="do not run the test-seed study of the result")
     p.add_argument("--workers", type=int, default=1, metavar="N", help="local processes for the test study")
+    p.add_argument(
+        "--threads",
+        metavar="N",
+        help="threads of each batch under the numba backend (default: the diagram's sim.threads, else 1)",
+    )
     p.add_argument("--quiet", "-q", action="store_true", help="print only errors")
     p.add_argument(
         "--blocks", action="append", default=[], metavar="MODULE", help="import block types (repeatable)"
@@ -569,6 +585,9 @@ def _check(args) -> None:
 def run_subcommand(args) -> int:
     """``blockrun tune ...``; DiagramError (exit 2) propagates to the caller."""
     _check(args)
+    from ..backends import parse_threads
+
+    threads = parse_threads(args.threads)
 
     def log(msg: str) -> None:
         if not args.quiet:
@@ -591,6 +610,7 @@ def run_subcommand(args) -> int:
         plugins=tuple(args.blocks or []),
         log=log,
         progress=not args.quiet,
+        threads=threads,
     )
     if not args.quiet:
         print(
