@@ -143,3 +143,12 @@ def test_the_command_line_names_the_failed_variants_and_exits_1(tmp_path, capsys
     bad = [i for i, st in enumerate(info["variant_status"]) if st["status"] != "ok"]
     assert bad and len(bad) < len(SEEDS)
     assert all(f"variant {i}" in info["variant_status"][i]["message"] for i in bad)
+
+
+def test_masking_is_the_same_on_two_threads():
+    one = simulate(_sweep(SEEDS, FREE), backend="numba")
+    two = simulate(_sweep(SEEDS, FREE), backend="numba", threads=2)
+    assert two.variant_status == one.variant_status and two.status == one.status
+    assert two.message == one.message
+    for name, a in one.signals.items():
+        np.testing.assert_array_equal(two[name], a, err_msg=name)
