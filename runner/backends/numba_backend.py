@@ -31,13 +31,14 @@ from typing import Any, Callable
 import numpy as np
 from numba.core.errors import NumbaPerformanceWarning
 
+from runner.engine.values import initial_states
 from runner.results import Results
 from runner.watch import summarize, watch_for
 
 from .loop_plan import LoopPlan, plan_loop
 from .numba_cache import light_cache_load
 from .numba_emit import Layout, Slot, emit_module
-from .numba_params import BlockParamsData, NotCompilable, block_params_data, initial_states
+from .numba_params import BlockParamsData, NotCompilable, block_params_data
 
 __all__ = ["NotCompilable", "NumbaCompiled", "cache_dir", "compile_numba", "run_numba"]
 
@@ -114,7 +115,7 @@ def _layout(plan: LoopPlan, system, params: dict[str, BlockParamsData]):
     labels: dict[str, str] = {}
     for n in plan.names:
         b = plan.blocks[n]
-        xs, ds = initial_states(n, b, params[n].namespaces)
+        xs, ds = initial_states(b, list(params[n].namespaces))
         for j, i in enumerate(plan.cont[n]):
             cont_vals[i] = [x[j] for x in xs]
             labels[f"x{i}"] = f"{n}.{b.states[j]}"
@@ -147,18 +148,10 @@ def _layout(plan: LoopPlan, system, params: dict[str, BlockParamsData]):
 
 
 def _noise_blocks(system, plan: LoopPlan):
-    from runner.engine import stream_seed
+    """Per noisy block: (block, channels, [(stream seed, variant columns)]), as the Python engine's."""
+    from runner.engine.values import noise_seeds
 
-    out = []
-    for n in plan.noise:
-        groups: dict[tuple, list[int]] = {}
-        for vi, pv in enumerate(system.block_params[n]):
-            own = getattr(pv, "seed", None)
-            groups.setdefault((own, None if own is not None else system.variant_seeds[vi]), []).append(vi)
-        out.append(
-            (n, len(plan.noise[n]), [(stream_seed(k[1] or 0, n, k[0]), cols) for k, cols in groups.items()])
-        )
-    return out
+    return [(n, len(plan.noise[n]), seeds) for n, seeds in noise_seeds(system, list(plan.noise))]
 
 
 # -- the module file ----------------------------------------------------------------------------

@@ -16,7 +16,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["NotCompilable", "BlockParamsData", "block_params_data", "numba_value", "initial_states"]
+from runner.engine.values import same_value
+
+__all__ = ["NotCompilable", "BlockParamsData", "block_params_data", "numba_value"]
 
 
 class NotCompilable(Exception):
@@ -64,15 +66,6 @@ def _unsupported(v: Any, where: str):
     )
 
 
-def _equal(a: Any, b: Any) -> bool:
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return np.shape(a) == np.shape(b) and bool(np.array_equal(a, b))
-    try:
-        return bool(a == b)
-    except Exception:
-        return a is b
-
-
 def block_params_data(name: str, block, per_variant: list[dict[str, Any]]) -> BlockParamsData:
     """Split the prepared parameters of ``block`` (one dict per variant) into array and constants."""
     keys = tuple(per_variant[0])
@@ -87,7 +80,7 @@ def block_params_data(name: str, block, per_variant: list[dict[str, Any]]) -> Bl
             columns.append([float(v) for v in vals])
             static.append(None)
             continue
-        if not all(_equal(vals[0], v) for v in vals[1:]):
+        if not all(same_value(vals[0], v) for v in vals[1:]):
             raise NotCompilable(
                 name,
                 block.type_name,
@@ -107,19 +100,3 @@ def block_params_data(name: str, block, per_variant: list[dict[str, Any]]) -> Bl
         static=tuple(static),
         namespaces=tuple(SimpleNamespace(**p) for p in per_variant),
     )
-
-
-def initial_states(name: str, block, namespaces) -> tuple[list[tuple], list[tuple]]:
-    """Per variant: the initial continuous and discrete states, checked for count."""
-    xs = [tuple(block.initial_state(v)) for v in namespaces]
-    ds = [tuple(block.initial_discrete_state(v)) for v in namespaces]
-    if any(len(v) != len(block.states) for v in xs):
-        raise ValueError(
-            f"block {name}: initial_state gives {len(xs[0])} values for {len(block.states)} states"
-        )
-    if any(len(v) != len(block.discrete_states) for v in ds):
-        raise ValueError(
-            f"block {name}: initial_discrete_state gives {len(ds[0])} values for "
-            f"{len(block.discrete_states)} discrete states"
-        )
-    return xs, ds

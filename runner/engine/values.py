@@ -19,10 +19,11 @@ from ..diagram import System
 from ..errors import SimulationError
 from .plan import Plan
 
-__all__ = ["Values", "bind_values", "stream_seed"]
+__all__ = ["Values", "bind_values", "initial_states", "noise_seeds", "same_value", "stream_seed"]
 
 
-def _same(a: Any, b: Any) -> bool:
+def same_value(a: Any, b: Any) -> bool:
+    """Whether two parameter values are equal (arrays by shape and content)."""
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         return np.shape(a) == np.shape(b) and bool(np.array_equal(a, b))
     try:
@@ -38,7 +39,7 @@ def _merge_params(block: Block, prepared: list[dict[str, Any]], scalar: bool) ->
     merged = {}
     for key in prepared[0]:
         vals = [p[key] for p in prepared]
-        if all(_same(vals[0], v) for v in vals[1:]):
+        if all(same_value(vals[0], v) for v in vals[1:]):
             merged[key] = vals[0]
             continue
         try:
@@ -79,9 +80,10 @@ class Values:
     noise: list[tuple[str, int, list[tuple[np.random.Generator, list[int]]]]]
 
 
-def _initial(b: Block, variants: list[SimpleNamespace]) -> tuple[list[tuple], list[tuple]]:
-    xi = [b.initial_state(v) for v in variants]
-    di = [b.initial_discrete_state(v) for v in variants]
+def initial_states(b: Block, variants: list[SimpleNamespace]) -> tuple[list[tuple], list[tuple]]:
+    """Per variant: the block's initial continuous and discrete states, checked for count."""
+    xi = [tuple(b.initial_state(v)) for v in variants]
+    di = [tuple(b.initial_discrete_state(v)) for v in variants]
     if any(len(v) != len(b.states) for v in xi):
         raise SimulationError(
             f"block {b.name}: initial_state gives {len(xi[0])} values for {len(b.states)} states"
@@ -94,23 +96,30 @@ def _initial(b: Block, variants: list[SimpleNamespace]) -> tuple[list[tuple], li
     return xi, di
 
 
-def _noise_streams(system: System) -> list[tuple[str, int, list[tuple[np.random.Generator, list[int]]]]]:
-    """One generator per distinct (own seed, run seed) of a noisy block, with the variants it serves."""
+def noise_seeds(system: System, names) -> list[tuple[str, list[tuple[np.random.SeedSequence, list[int]]]]]:
+    """Per noisy block of ``names``: one stream seed per distinct (own seed, run seed), with the
+    variants it serves (both backends draw from these)."""
     out = []
-    for n, b in system.blocks.items():
-        if not b.noise:
-            continue
+    for n in names:
         groups: dict[tuple, list[int]] = {}
         for vi, pv in enumerate(system.block_params[n]):
             own = getattr(pv, "seed", None)
-            key = (own, None if own is not None else system.variant_seeds[vi])
-            groups.setdefault(key, []).append(vi)
-        gens = [
-            (np.random.Generator(np.random.PCG64(stream_seed(k[1] or 0, n, k[0]))), cols)
-            for k, cols in groups.items()
-        ]
-        out.append((n, len(b.noise), gens))
+            groups.setdefault((own, None if own is not None else system.variant_seeds[vi]), []).append(vi)
+        out.append((n, [(stream_seed(k[1] or 0, n, k[0]), cols) for k, cols in groups.items()]))
     return out
+
+
+def _noise_streams(system: System) -> list[tuple[str, int, list[tuple[np.random.Generator, list[int]]]]]:
+    """One generator per distinct (own seed, run seed) of a noisy block, with the variants it serves."""
+    noisy = [n for n, b in system.blocks.items() if b.noise]
+    return [
+        (
+            n,
+            len(system.blocks[n].noise),
+            [(np.random.Generator(np.random.PCG64(ss)), cols) for ss, cols in seeds],
+        )
+        for n, seeds in noise_seeds(system, noisy)
+    ]
 
 
 def bind_values(system: System, plan: Plan, scalar: bool) -> Values:
@@ -120,7 +129,7 @@ def bind_values(system: System, plan: Plan, scalar: bool) -> Values:
     for n, b in system.blocks.items():
         per_variant = [b.prepare(pv, h) for pv in system.block_params[n]]
         namespaces[n] = _merge_params(b, per_variant, scalar)
-        initial[n] = _initial(b, [SimpleNamespace(**p) for p in per_variant])
+        initial[n] = initial_states(b, [SimpleNamespace(**p) for p in per_variant])
     state_init = []
     for which, slots in ((0, plan.continuous), (1, plan.discrete)):
         for s in slots:
