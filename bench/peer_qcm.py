@@ -213,10 +213,35 @@ def _hand_batches(batch, batch_prange, B: int, n: int, repeat: int, us) -> None:
         )
 
 
+def _pathsim(res, t_end: float, numba_us: float) -> None:
+    """PathSim 0.27 on the same model (bench/pathsim_qcm.py), if installed: us/step and agreement."""
+    if t_end <= 0:
+        return
+    try:
+        import pathsim
+    except ImportError:
+        print('PathSim: not installed (pip install -e ".[bench]"), not measured')
+        return
+    sys.path.insert(0, os.path.dirname(__file__))
+    from pathsim_qcm import time_pathsim
+
+    ref_t = res["python"].t
+    ref = res["python"]["car.zs"][:, 0]
+    for form, what in (("blocks", "car one ODE block, gains and sum apart"), ("terms", "every term a block")):
+        us_ps, t, zs = time_pathsim(t_end, form)
+        k = ref_t <= t[-1]
+        diff = np.max(np.abs(np.interp(ref_t[k], t, zs) - ref[k]))
+        print(
+            f"PathSim {pathsim.__version__} ({what}): {us_ps:8.1f} us/step over {t_end:g} s "
+            f"(max |zs difference| to blockrun {diff:.1e} m); blockrun numba is {us_ps / numba_us:.0f}x faster"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--batch", type=int, default=1000)
+    ap.add_argument("--pathsim-t-end", type=float, default=2.0, help="seconds simulated by PathSim (0: skip)")
     args = ap.parse_args()
     n = int(round(T_END / DT))
     load1 = os.getloadavg()[0]
@@ -232,6 +257,7 @@ def main() -> None:
         t1, r = best(lambda: run(comp), args.repeat)
         assert r.ok, r.message
         res[backend] = r
+        t_numba1 = t1
         note = (
             f"; compile {tc:.2f} s{' (cached)' if getattr(comp, 'cache_hit', False) else ''}"
             if backend == "numba"
@@ -257,6 +283,8 @@ def main() -> None:
         f"the same hand loop under numba.njit: {us(tn):7.3f} us/step recording the same signals "
         f"(max |zs difference| {np.max(np.abs(hrec[1] - rec[1])):.1e} m)"
     )
+
+    _pathsim(res, args.pathsim_t_end, us(t_numba1))
 
     B = args.batch
     batch_zs = {}
