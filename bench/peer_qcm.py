@@ -194,23 +194,60 @@ def _compile(system, backend, threads=1):
     return comp, time.perf_counter() - t0
 
 
-def _hand_batches(batch, batch_prange, B: int, n: int, repeat: int, us) -> None:
-    """The hand loop on the batch: one thread, then numba.prange on 1 and 2 threads."""
+def _batch_runs(batch, batch_prange, B: int, n: int) -> dict[str, tuple]:
+    """label -> (function timed, what it prints after the figure) for the batch, numba side."""
     import numba
 
     kps = np.linspace(-1000.0, -500.0, B)
     brec = np.empty((B, 1, n + 1))
-    batch(n, DT, kps[:2], brec[:2])
-    tnb, _ = best(lambda: batch(n, DT, kps, brec), max(1, repeat - 1))
-    print(f"the hand loop under numba.njit, batch {B}, one thread: {us(tnb, B):7.3f} us/step per scenario")
+    batch(n, DT, kps[:2], brec[:2])  # compile
     batch_prange(n, DT, kps[:2], brec[:2])
+    runs = {}
     for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
-        numba.set_num_threads(threads)
-        tp, _ = best(lambda: batch_prange(n, DT, kps, brec), max(1, repeat - 1))
-        print(
-            f"the hand loop under numba.prange, batch {B}, {threads} thread(s): {us(tp, B):7.3f} us/step "
-            f"per scenario (threading layer {numba.threading_layer()})"
+        comp, tc = _compile(load(diagram(B)), "numba", threads)
+        runs[f"blockrun numba  batch {B}, {comp.threads} thread(s)"] = (
+            lambda c=comp: run(c),
+            "recording car.zs",
         )
+
+    def prange(threads):
+        numba.set_num_threads(threads)
+        batch_prange(n, DT, kps, brec)
+
+    runs[f"the hand loop under numba.njit, batch {B}, one thread"] = (lambda: batch(n, DT, kps, brec), "")
+    for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+        runs[f"the hand loop under numba.prange, batch {B}, {threads} thread(s)"] = (
+            lambda t=threads: prange(t),
+            "threading layer {layer}",
+        )
+    return runs
+
+
+def _batches(batch, batch_prange, B: int, n: int, repeat: int, us, reference) -> None:
+    """The batch under numba on 1 and 2 threads and the hand loops, timed in turns (best of each).
+
+    The machine is shared: taking the runs in turns, each round, gives every variant the same
+    chance of an idle core (the ratios are what counts).
+    """
+    import numba
+
+    runs = _batch_runs(batch, batch_prange, B, n)
+    times = {label: [] for label in runs}
+    zs = {}
+    for _ in range(max(2, repeat)):
+        for label, (fn, _) in runs.items():
+            t0 = time.perf_counter()
+            out = fn()
+            times[label].append(time.perf_counter() - t0)
+            if out is not None:
+                assert out.ok and np.max(np.abs(out["car.zs"][:, 0] - reference)) < 1e-12
+                zs[label] = out["car.zs"]
+    for label, (_, note) in runs.items():
+        extra = f" ({note.format(layer=numba.threading_layer())})" if note else ""
+        print(f"{label}: {us(min(times[label]), B):7.3f} us/step per scenario{extra}")
+    first, *others = zs.values()
+    same = all(np.array_equal(first, z) for z in others)
+    print(f"  numba batch on 1 and 2 threads: car.zs {'bit-identical' if same else 'DIFFERS'}")
 
 
 def main() -> None:
@@ -259,21 +296,12 @@ def main() -> None:
     )
 
     B = args.batch
-    batch_zs = {}
-    for backend, threads in (("python", 1), ("numba", 1), ("numba", 2)):
-        comp, tc = _compile(load(diagram(B)), backend, threads)
-        tb, r = best(lambda: run(comp), max(1, args.repeat - 1))
-        assert r.ok, r.message
-        assert np.max(np.abs(r["car.zs"][:, 0] - res["python"]["car.zs"][:, 0])) < 1e-12
-        batch_zs[(backend, threads)] = r["car.zs"]
-        on = f", {getattr(comp, 'threads', 1)} thread(s)" if backend == "numba" else ""
-        print(
-            f"blockrun {backend:6s} batch {B}: {us(tb, B):7.3f} us/step per scenario ({tb:.2f} s, "
-            f"recording car.zs{on})"
-        )
-    same = np.array_equal(batch_zs[("numba", 1)], batch_zs[("numba", 2)])
-    print(f"  numba batch on 1 and 2 threads: car.zs {'bit-identical' if same else 'DIFFERS'}")
-    _hand_batches(batch, batch_prange, B, n, args.repeat, us)
+    comp, tc = _compile(load(diagram(B)), "python")
+    tb, r = best(lambda: run(comp), max(1, args.repeat - 1))
+    assert r.ok, r.message
+    assert np.max(np.abs(r["car.zs"][:, 0] - res["python"]["car.zs"][:, 0])) < 1e-12
+    print(f"blockrun python batch {B}: {us(tb, B):7.3f} us/step per scenario ({tb:.2f} s, recording car.zs)")
+    _batches(batch, batch_prange, B, n, args.repeat, us, res["python"]["car.zs"][:, 0])
 
     comp, _ = _compile(load(diagram()), "python")
     compb, _ = _compile(load(diagram(B)), "python")
