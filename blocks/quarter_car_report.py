@@ -319,7 +319,14 @@ def compute_metrics(system: System, res) -> dict[str, Any]:
     notes: list[str] = []
     t = np.asarray(res.t, dtype=float)
     t_hi = float(t[-1]) if t.size else 0.0
-    if res.status != "ok":
+    stopped = [i for i, st in enumerate(res.variant_status) if st.get("status", "ok") != "ok"]
+    if res.status != "ok" and res.batch > 1 and len(stopped) < res.batch:
+        notes.append(
+            f"{len(stopped)} of {res.batch} variants stopped early (variants {', '.join(map(str, stopped[:10]))}"
+            f"{', ...' if len(stopped) > 10 else ''}; each one's status is in results.npz): their "
+            "measures are left out, the others ran to the end"
+        )
+    elif res.status != "ok":
         notes.append(f"the run {res.status} ({res.message}); measures cover t <= {t_hi:g} s only")
     win = spec.window
     m = _mask(t, win)

@@ -143,6 +143,11 @@ def test_the_command_line_names_the_failed_variants_and_exits_1(tmp_path, capsys
     bad = [i for i, st in enumerate(info["variant_status"]) if st["status"] != "ok"]
     assert bad and len(bad) < len(SEEDS)
     assert all(f"variant {i}" in info["variant_status"][i]["message"] for i in bad)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert any(n.startswith(f"{len(bad)} of {len(SEEDS)} variants stopped early") for n in metrics["notes"])
+    for v in metrics["variants"]:  # a stopped variant has no measure, the others have theirs
+        acc = v["cars"]["car"].get("acc_rms")
+        assert (acc is None) == (v["index"] in bad), v
 
 
 def test_masking_is_the_same_on_two_threads():
