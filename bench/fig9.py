@@ -46,7 +46,7 @@ def blockrun_once(out_dir: Path, record: bool = True, backend: str = "python"):
     if record:
         from runner.recording import make_recorder
 
-        recorder = make_recorder(system, out_dir, mode="file")
+        recorder = make_recorder(system, out_dir, mode="file", background=True)  # as the CLI does
     res = run(comp, recorder=recorder)
     if recorder is not None and hasattr(recorder, "close"):
         recorder.close()

@@ -44,6 +44,12 @@ __all__ = ["NotCompilable", "NumbaCompiled", "cache_dir", "compile_numba", "run_
 
 _HERE = Path(__file__).resolve().parent
 
+RECORDING_CHUNKS = 4
+"""With a recorder, a run is cut into at least this many chunks: each chunk's rows are sent while
+the next chunk runs. Few long chunks overlap best: a send costs mostly per call (one per signal),
+and one that outlasts its chunk makes the loop wait (fig9 with the recording, numba: +43 % over
+the run without it at 16 chunks, +27 % at 8, +22-24 % at 4; see README, Speed)."""
+
 
 def cache_dir() -> Path:
     """``$BLOCKRUN_CACHE_DIR``, else ``$XDG_CACHE_HOME/blockrun/numba``, else ``~/.cache/blockrun/numba``."""
@@ -165,9 +171,7 @@ def _key(source: str, plan: LoopPlan) -> str:
     import numba
 
     files = {type(b).__module__: inspect.getsourcefile(type(b)) for b in plan.blocks.values()}
-    files.update(
-        {f"runner.backends.{f}": str(_HERE / f"{f}.py") for f in ("numba_ops", "numba_emit", "numba_backend")}
-    )
+    files.update({f"runner.backends.{f}": str(_HERE / f"{f}.py") for f in ("numba_ops", "numba_emit")})
     files["runner.ops"] = str(_HERE.parent / "ops.py")
     h = hashlib.sha256(source.encode())
     h.update(numba.__version__.encode())
@@ -531,7 +535,7 @@ def _chunks(
     """The chunk loop: draw noise, run a chunk, check it, send the rows; ``at`` follows along.
 
     With a recorder the loop runs in a worker thread (the compiled code holds no GIL) while this
-    thread sends the previous chunk's rows; chunks then stay below N / 16 so that most overlap.
+    thread sends the previous chunk's rows; chunks then stay below N / ``RECORDING_CHUNKS``.
     """
     N, L = comp.N, comp.L
     T = N // L + 1
@@ -541,11 +545,14 @@ def _chunks(
         for _n, _c, groups in comp.noise_blocks
     ]
     pool = ThreadPoolExecutor(1, thread_name_prefix="blockrun-loop") if recorder is not None else None
-    cap = max(64, N // 16) if recorder is not None else N + 1
+    cap = max(64, N // RECORDING_CHUNKS) if recorder is not None else N + 1
+    tail = max(64, N // (16 * RECORDING_CHUNKS))
     steps, pending, future = 64, None, None
     try:
         while at.k <= N:
             k, k1 = at.k, min(N + 1, at.k + steps)
+            if recorder is not None and k < N + 1 - tail < k1:
+                k1 = N + 1 - tail  # a short last chunk: its rows are all that is sent after the loop
             t0 = time.perf_counter()
             NZ = _draw(comp, gens, k1 - k)
             if pool is None:

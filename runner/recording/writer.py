@@ -162,6 +162,7 @@ class RerunRecorder:
         self.series: list[_Series] = []
         self.variants: list[int] = []
         self.stride = 1
+        self._send_rows = self.config.chunk_rows
         self.rows_recorded = 0
         self._rec = None
         self._proc: _Proc | None = None
@@ -213,7 +214,7 @@ class RerunRecorder:
         try:
             pending = (hi - self._next + self.stride - 1) // self.stride
             live = self._proc is not None and time.perf_counter() - self._last_send > 1.0
-            if pending >= self.config.chunk_rows or (live and pending > 0):
+            if pending >= self._send_rows or (live and pending > 0):
                 self._send(hi)
         except Exception as e:  # noqa: BLE001
             self._fail(e)
@@ -335,6 +336,9 @@ class RerunRecorder:
         rows = comp.N // comp.L + 1
         per_row = sum(s.width for s in self.series)
         self.stride = row_stride(cfg, comp.L * system.sim.dt, rows, per_row)
+        # rows per send: the configured chunk, but at least ~8 sends over the run, so that a
+        # compiled loop's rows go out while its next chunks run rather than all at the end
+        self._send_rows = max(1, min(cfg.chunk_rows, -(-rows // (8 * self.stride))))
         if not comp.scalar and B != system.batch:  # pragma: no cover - engine invariant
             raise RuntimeError("batch size mismatch between the compiled system and the diagram")
 
