@@ -20,7 +20,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-__all__ = ["ScenarioStop", "ScenarioWatch", "summarize", "watch_for"]
+__all__ = ["ScenarioStop", "ScenarioWatch", "record_aliases", "results_of", "summarize", "watch_for"]
 
 
 @dataclass(frozen=True)
@@ -182,6 +182,11 @@ class ScenarioWatch:
                 msg = f"diverged by t = {t:.6g} s: state {label} of block {blk} became non-finite{var(b)}"
                 self.stops[b] = ScenarioStop("diverged", msg, (k - 1) // self.L + 1, t, blk, st)
 
+    def interrupt(self, k: int, rows: int) -> None:
+        """Ctrl-C after step ``k``: every scenario still running stops, ``rows`` rows kept."""
+        t = k * self.dt
+        self.stop_all("interrupted", f"interrupted at t = {t:.6g} s (step {k})", rows, t)
+
     def stop_all(
         self, status: str, message: str, row: int, time: float | None, block=None, port=None
     ) -> None:
@@ -261,4 +266,47 @@ def watch_for(comp: Any, limits: bool, *, scalar: bool) -> ScenarioWatch:
         unit_of=lambda block, signal: unit_of(comp, block, signal),
         ids=getattr(comp, "variant_ids", None),
         of=getattr(comp, "batch_of", None),
+    )
+
+
+def record_aliases(system: Any, records) -> dict[str, str]:
+    """Every other name of a recorded signal -> the public name it is stored under."""
+    return {other: r.name for r in records for other in system.names_of(f"{r.block}.{r.port}")[1:]}
+
+
+def results_of(comp: Any, watch: ScenarioWatch, R, *, wall: float, n_steps: int, scalar: bool, meta=None):
+    """The :class:`~runner.results.Results` of a finished run of either backend.
+
+    ``R``: the record buffers (``(T, ...)`` on the scalar path, else ``(T, B, ...)``); the rows kept
+    and the status come from ``watch``.
+    """
+    from .results import Results
+
+    system, T = comp.system, comp.N // comp.L + 1
+    rows = watch.rows_kept(T)
+    per = watch.variant_status()
+    status, message, stop_time, stop_block, stop_port = summarize(per)
+    steps = np.arange(rows) * comp.L
+    signals = {}
+    for r, arr in zip(comp.records, R):
+        a = arr[:rows]
+        signals[r.name] = a.reshape((rows, 1) + r.shape) if scalar else a
+    return Results(
+        name=system.name,
+        t=steps * system.sim.dt,
+        signals=signals,
+        variants=system.variants,
+        seeds=system.variant_seeds,
+        dt=system.sim.dt,
+        steps=steps,
+        status=status,
+        message=message,
+        stop_time=stop_time,
+        stop_block=stop_block,
+        stop_port=stop_port,
+        wall_time=wall,
+        n_steps=n_steps,
+        aliases=record_aliases(system, comp.records),
+        variant_status=per,
+        meta=dict(meta or {}),
     )

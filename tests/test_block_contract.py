@@ -115,56 +115,6 @@ def test_unknown_parameters_are_rejected_and_described(type_name):
         assert prm["unit"] is not None
 
 
-def test_every_figure_block_type_is_registered():
-    want = {
-        "constant",
-        "step",
-        "sine",
-        "clock",
-        "gain",
-        "sum",
-        "product",
-        "integrator",
-        "saturation",
-        "mux",
-        "demux",
-        "transfer_function",
-        "state_space",
-        "iso8608_road",
-        "bump_road",
-        "quarter_car",
-        "hydraulic_quarter_car",
-        "hydraulic_force_loop",
-        "accelerometer",
-        "potentiometer",
-        "kalman_filter",
-        "tracking_differentiator",
-        "extended_state_observer",
-        "nlsef",
-        "disturbance_rejection",
-        "tradeoff_output",
-        "low_pass",
-        "butterworth",
-        "mit_rule",
-        "envelope",
-    }
-    missing = want - set(registry())
-    assert not missing, missing
-
-
-@pytest.mark.parametrize("type_name", [t for t in PUBLIC if instance(t).state_outputs])
-def test_declared_state_outputs_equal_their_states(type_name):
-    """The runner reads a declared state output from the stage state without calling output()."""
-    b = instance(type_name)
-    p = namespace(b, 1e-3)
-    rng = np.random.default_rng(3)
-    for _ in range(5):
-        x = sample_state(b, p, rng)
-        y = call(b.output, b, 0.1, x, sample_inputs(b, rng), p, tuple(0.1 for _ in b.noise))
-        for o, st in b.state_outputs.items():
-            assert y[b.output_names().index(o)] == x[b.states.index(st)], (type_name, o)
-
-
 PAPER_TYPES = (
     "iso8608_road",
     "bump_road",
@@ -184,6 +134,39 @@ PAPER_TYPES = (
     "mit_rule",
     "envelope",
 )
+
+
+def test_every_figure_block_type_is_registered():
+    want = {
+        "constant",
+        "step",
+        "sine",
+        "clock",
+        "gain",
+        "sum",
+        "product",
+        "integrator",
+        "saturation",
+        "mux",
+        "demux",
+        "transfer_function",
+        "state_space",
+    } | set(PAPER_TYPES)
+    missing = want - set(registry())
+    assert not missing, missing
+
+
+@pytest.mark.parametrize("type_name", [t for t in PUBLIC if instance(t).state_outputs])
+def test_declared_state_outputs_equal_their_states(type_name):
+    """The runner reads a declared state output from the stage state without calling output()."""
+    b = instance(type_name)
+    p = namespace(b, 1e-3)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        x = sample_state(b, p, rng)
+        y = call(b.output, b, 0.1, x, sample_inputs(b, rng), p, tuple(0.1 for _ in b.noise))
+        for o, st in b.state_outputs.items():
+            assert y[b.output_names().index(o)] == x[b.states.index(st)], (type_name, o)
 
 
 @pytest.mark.parametrize("type_name", PUBLIC)

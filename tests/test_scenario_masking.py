@@ -93,8 +93,9 @@ def test_a_batch_in_which_every_scenario_fails_stops_at_the_last_stop(backend):
 def test_no_limits_runs_a_crossing_scenario_through():
     batch = simulate(_sweep(SEEDS), limits=False, backend="python")
     free = simulate(_sweep(SEEDS, FREE), backend="python")
-    for i in range(len(SEEDS)):
-        assert batch.variant_status[i]["status"] == free.variant_status[i]["status"]
+    kinds = [st["status"] for st in free.variant_status]
+    assert "diverged" in kinds and "ok" in kinds  # without the bound, some seeds diverge
+    assert [st["status"] for st in batch.variant_status] == kinds  # no "limit" among them
 
 
 def test_one_scenario_keeps_its_stop_and_statuses_survive_save_and_load(tmp_path):

@@ -33,7 +33,7 @@ from numba.core.errors import NumbaPerformanceWarning
 
 from runner.engine.values import initial_states
 from runner.results import Results
-from runner.watch import summarize, watch_for
+from runner.watch import results_of, watch_for
 
 from .loop_plan import LoopPlan, plan_loop
 from .numba_cache import light_cache_load
@@ -483,7 +483,7 @@ def run_numba(
     With ``limits`` a recorded signal leaving its bound stops the run (status ``"limit"``), as
     under the Python backend (:mod:`runner.limits`).
     """
-    system, N, L = comp.system, comp.N, comp.L
+    N, L = comp.N, comp.L
     T = N // L + 1
     watch = watch_for(comp, limits, scalar=False)
     state = _fresh(comp)
@@ -495,34 +495,11 @@ def run_numba(
     try:
         _chunks(comp, state, R, at, recorder, progress, chunk_seconds, watch)
     except KeyboardInterrupt:
-        k = min(at.k, N)
-        rows = min(T, (at.k - 1) // L + 1) if at.k else 0
-        stop_t = k * system.sim.dt
-        watch.stop_all("interrupted", f"interrupted at t = {stop_t:.6g} s (step {k})", rows, stop_t)
+        watch.interrupt(min(at.k, N), min(T, (at.k - 1) // L + 1) if at.k else 0)
         watch.mask(R, 0, T)
-    wall = time.perf_counter() - t_wall
-    rows_kept = watch.rows_kept(T)
-    per = watch.variant_status()
-    status, message, stop_time, stop_block, stop_port = summarize(per)
-    steps_idx = np.arange(rows_kept) * L
-    res = Results(
-        name=system.name,
-        t=steps_idx * system.sim.dt,
-        signals={r.name: a[:rows_kept] for r, a in zip(comp.records, R)},
-        variants=system.variants,
-        seeds=system.variant_seeds,
-        dt=system.sim.dt,
-        steps=steps_idx,
-        status=status,
-        message=message,
-        stop_time=stop_time,
-        stop_block=stop_block,
-        stop_port=stop_port,
-        wall_time=wall,
-        n_steps=min(at.k, N),
-        aliases=_result_aliases(system, comp.records),
-        variant_status=per,
-        meta={"backend": "numba", "compile_time": comp.compile_time, "cache_hit": comp.cache_hit},
+    meta = {"backend": "numba", "compile_time": comp.compile_time, "cache_hit": comp.cache_hit}
+    res = results_of(
+        comp, watch, R, wall=time.perf_counter() - t_wall, n_steps=min(at.k, N), scalar=False, meta=meta
     )
     if recorder is not None:
         recorder.end(res, at.rows_sent)
@@ -592,8 +569,3 @@ def _chunks(
             wait([future])
         if pool is not None:
             pool.shutdown(wait=True)
-
-
-def _result_aliases(system, records) -> dict[str, str]:
-    """Every other name of a recorded signal -> the public name it is stored under."""
-    return {other: r.name for r in records for other in system.names_of(f"{r.block}.{r.port}")[1:]}

@@ -9,9 +9,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..diagram import System
 from ..results import Results
-from ..watch import ScenarioWatch, summarize, watch_for
+from ..watch import ScenarioWatch, record_aliases, results_of, summarize, watch_for
 from .compile import Compiled, GroupedCompiled
 from .parts import part_progress
 
@@ -110,9 +109,7 @@ def _loop(comp: Compiled, S, R, recorder, progress, chunk: int, watch: ScenarioW
         watch.mask(R, (N - 1) // L + 1, T)
         return N, rows_sent
     except KeyboardInterrupt:
-        stop_t = k * comp.system.sim.dt
-        rows = min(T, k // L + 1) if k else 0
-        watch.stop_all("interrupted", f"interrupted at t = {stop_t:.6g} s (step {k})", rows, stop_t)
+        watch.interrupt(k, min(T, k // L + 1) if k else 0)
         watch.mask(R, 0, T)
         return k, rows_sent
 
@@ -135,7 +132,7 @@ def run(
         return own_run(recorder=recorder, progress=progress, limits=limits)
     if isinstance(comp, GroupedCompiled):
         return _run_groups(comp, recorder=recorder, progress=progress, chunk=chunk, limits=limits)
-    system, B = comp.system, comp.B
+    B = comp.B
     T = comp.N // comp.L + 1
     R = [np.full((T,) + (() if comp.scalar else (B,)) + r.shape, np.nan) for r in comp.records]
     S = [v.copy() if isinstance(v, np.ndarray) else v for v in comp.state_init]
@@ -152,45 +149,10 @@ def run(
     finally:
         np.seterr(**old)
     wall = time.perf_counter() - t_wall
-    rows_kept = watch.rows_kept(T)
-    per = watch.variant_status()
-    status, message, stop_time, stop_block, stop_port = summarize(per)
-    steps = np.arange(rows_kept) * comp.L
-    signals = {}
-    for r, arr in zip(comp.records, R):
-        a = arr[:rows_kept]
-        signals[r.name] = a.reshape((rows_kept, 1) + r.shape) if comp.scalar else a
-    res = Results(
-        name=system.name,
-        t=steps * system.sim.dt,
-        signals=signals,
-        variants=system.variants,
-        seeds=system.variant_seeds,
-        dt=system.sim.dt,
-        steps=steps,
-        status=status,
-        message=message,
-        stop_time=stop_time,
-        stop_block=stop_block,
-        stop_port=stop_port,
-        wall_time=wall,
-        n_steps=k,
-        aliases=_result_aliases(system, comp.records),
-        variant_status=per,
-    )
-    res.meta.update(comp.meta)
+    res = results_of(comp, watch, R, wall=wall, n_steps=k, scalar=comp.scalar, meta=comp.meta)
     if recorder is not None:
         recorder.end(res, rows_sent)
     return res
-
-
-def _result_aliases(system: System, records) -> dict[str, str]:
-    """Every other name of a recorded signal -> the public name it is stored under."""
-    out = {}
-    for r in records:
-        for other in system.names_of(f"{r.block}.{r.port}")[1:]:
-            out[other] = r.name
-    return out
 
 
 def _merge(
@@ -250,7 +212,7 @@ def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=No
         stop_port=stop_port,
         wall_time=sum(r.wall_time for _, r in parts),
         n_steps=max(r.n_steps for _, r in parts),
-        aliases=_result_aliases(system, comp.records),
+        aliases=record_aliases(system, comp.records),
         variant_status=per,
     )
     res.meta.update(comp.meta)
