@@ -17,9 +17,10 @@ from typing import Any
 from .backends import compile_with
 from .diagram import System, load
 from .engine import run
+from .graph import port_graph, schedule, unit_graph
 from .results import Results
 
-__all__ = ["load", "simulate", "System", "Results"]
+__all__ = ["load", "simulate", "System", "Results", "port_graph", "unit_graph", "schedule"]
 
 
 def simulate(

@@ -1,24 +1,48 @@
-"""The diagram as a graph of ports: algebraic-loop detection and the evaluation order.
+"""The diagram as a networkx graph of ports: algebraic-loop detection and the evaluation order.
 
-Ports are the nodes: an edge runs from an output to each input it drives, and inside a block
-from an input to each output that reads it directly (its declared feedthrough). A cycle in this
-graph is an algebraic loop; feedback through an output that reads only the state is not.
+Ports are the nodes of :func:`port_graph` (a ``networkx.DiGraph``): an edge runs from an output
+to each input it drives, and inside a block from an input to each output that reads it directly
+(its declared feedthrough). A cycle in this graph is an algebraic loop
+(``networkx.find_cycle`` names it); feedback through an output that reads only the state is not.
 
 The runner evaluates *units*: a block's outputs grouped by their feedthrough set. A plant whose
 accelerations read ``u`` but whose positions do not is two units, so a controller can sit between
-its positions and its input. The order is computed once (topological generations), never per step.
+its positions and its input. :func:`unit_graph` is the graph of the units (an edge from the unit
+that computes a signal to each unit that reads it directly), and the order is its
+``networkx.topological_generations``, each generation in the blocks' order: computed once per
+structure, never per step.
 
-The graphs are plain successor dicts walked by :func:`generations` (Kahn's algorithm): networkx
-(0.1 s to import) is imported only to describe an algebraic loop that was found, so that the
-message names the same cycle it always did.
+networkx costs 0.1 s to import, which a cached run's start-up should not pay. The order of a
+structure is therefore kept in a small cache beside the compiled loops (``order/`` in the cache
+folder, one JSON file per structure, keyed by a hash of the blocks, their outputs' feedthrough
+sets and the connections): a structure met before is loaded, checked to be a valid order of its
+units (every unit after the units it reads, each unit once: linear in the diagram), and used
+without importing networkx; a structure met for the first time, or a cache entry that does not
+check, is ordered by networkx and stored. A cached order also says that the structure has no
+algebraic loop: it could not have been ordered otherwise.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Hashable, Iterable
 
 from .errors import DiagramError
+
+__all__ = [
+    "Unit",
+    "check_loops",
+    "describe_cycle",
+    "generations",
+    "order_cache_dir",
+    "port_graph",
+    "schedule",
+    "unit_graph",
+]
 
 
 def _port_edges(system) -> tuple[list[tuple], list[tuple[tuple, tuple]]]:
@@ -36,43 +60,40 @@ def _port_edges(system) -> tuple[list[tuple], list[tuple[tuple, tuple]]]:
 
 
 def port_graph(system):
-    """The port graph as a ``networkx.DiGraph`` (imports networkx)."""
-    import networkx as nx  # noqa: PLC0415 - only for a loop's description (see the module's docstring)
+    """The port graph as a ``networkx.DiGraph``: nodes ``(block, port, "in"|"out")``.
 
-    g = nx.DiGraph()
+    Each node carries ``block``, ``port`` and ``kind``; an edge inside a block has
+    ``kind="feedthrough"``, a wire ``kind="connection"``.
+    """
+    import networkx as nx  # noqa: PLC0415 - 0.1 s: not on a cached run's start-up (module docstring)
+
+    g = nx.DiGraph(name=getattr(system, "name", ""))
     nodes, edges = _port_edges(system)
-    g.add_nodes_from(nodes)
-    g.add_edges_from(edges)
+    g.add_nodes_from((n, {"block": n[0], "port": n[1], "kind": n[2]}) for n in nodes)
+    g.add_edges_from(
+        (a, b, {"kind": "feedthrough" if a[0] == b[0] and a[2] == "in" else "connection"}) for a, b in edges
+    )
     return g
 
 
 def generations(nodes: Iterable[Hashable], edges: Iterable[tuple[Hashable, Hashable]]) -> list[list] | None:
-    """Topological generations (as ``networkx.topological_generations``), or None on a cycle.
+    """``networkx.topological_generations`` of the graph, or None when it has a cycle.
 
     Generation 0 holds the nodes without a predecessor, generation k those whose longest path
     from one has k edges; within a generation the nodes keep the order of ``nodes``.
     """
-    succ: dict = {n: [] for n in nodes}
-    indeg: dict = dict.fromkeys(succ, 0)
-    for a, b in edges:
-        succ.setdefault(a, []).append(b)
-        succ.setdefault(b, [])
-        indeg[b] = indeg.get(b, 0) + 1
-        indeg.setdefault(a, 0)
-    order = {n: k for k, n in enumerate(succ)}
-    gen = [n for n in succ if indeg[n] == 0]
-    out, seen = [], 0
-    while gen:
-        out.append(gen)
-        seen += len(gen)
-        nxt = []
-        for n in gen:
-            for m in succ[n]:
-                indeg[m] -= 1
-                if indeg[m] == 0:
-                    nxt.append(m)
-        gen = sorted(nxt, key=order.__getitem__)
-    return out if seen == len(succ) else None
+    import networkx as nx  # noqa: PLC0415
+
+    nodes = list(nodes)
+    g = nx.DiGraph()
+    g.add_nodes_from(nodes)
+    g.add_edges_from(edges)
+    order = {n: k for k, n in enumerate(g)}
+    try:
+        gens = list(nx.topological_generations(g))
+    except nx.NetworkXUnfeasible:
+        return None
+    return [sorted(gen, key=order.__getitem__) for gen in gens]
 
 
 def describe_cycle(cycle) -> str:
@@ -88,11 +109,15 @@ def describe_cycle(cycle) -> str:
 
 
 def check_loops(system) -> None:
-    if generations(*_port_edges(system)) is not None:
+    """Refuse an algebraic loop (a cycle of the port graph), naming the cycle."""
+    if _load_order(system) is not None:  # ordered before: no loop
         return
-    import networkx as nx  # noqa: PLC0415 - the same cycle in the message as before
+    import networkx as nx  # noqa: PLC0415
 
-    cycle = nx.find_cycle(port_graph(system))
+    g = port_graph(system)
+    if nx.is_directed_acyclic_graph(g):
+        return
+    cycle = nx.find_cycle(g)
     ports = sorted({f"{n[0]}.{n[1]}" for e in cycle for n in e[:2]})
     raise DiagramError(
         f"algebraic loop: {describe_cycle(cycle)} (ports on the cycle: {', '.join(ports)})",
@@ -112,29 +137,58 @@ class Unit:
     feedthrough: frozenset[str]
 
 
+def _unit_edges(system, units: list[Unit]) -> list[tuple[Unit, Unit]]:
+    driver = system.driver_of()
+    producer = {(u.block, o): u for u in units for o in u.outputs}
+    return [(producer[driver[(u.block, i)]], u) for u in units for i in u.feedthrough]
+
+
+def unit_graph(system, units: list[Unit] | None = None):
+    """The evaluation units as a ``networkx.DiGraph`` (default: the units of :func:`schedule`).
+
+    An edge runs from the unit that computes a signal to every unit that reads it directly; the
+    runner's order is this graph's topological generations.
+    """
+    import networkx as nx  # noqa: PLC0415
+
+    units = schedule(system) if units is None else units
+    g = nx.DiGraph()
+    g.add_nodes_from(units)
+    g.add_edges_from(_unit_edges(system, units))
+    return g
+
+
+def _ordered(system, units: list[Unit]) -> list[Unit] | None:
+    gens = generations(units, _unit_edges(system, units))
+    return None if gens is None else [u for gen in gens for u in gen]
+
+
+def _groups(system) -> dict[str, list[tuple[frozenset, list[str]]]]:
+    groups: dict[str, list[tuple[frozenset, list[str]]]] = {}
+    for name, b in system.blocks.items():
+        by_ft: dict[frozenset, list[str]] = {}
+        for o in b.output_names():
+            by_ft.setdefault(b.feedthrough_of(o), []).append(o)
+        groups[name] = sorted(by_ft.items(), key=lambda kv: (len(kv[0]), sorted(kv[0])))
+    return groups
+
+
 def schedule(system) -> list[Unit]:
     """All units in an order where every unit comes after the units its direct inputs need.
 
     A block's outputs are grouped by feedthrough set, then the groups are merged back as far as
     the graph allows (all in one call when no loop passes through the block; else the state-only
     outputs in one call and the rest in another), so a block is called as few times as possible.
+    The order of a structure met before comes from the order cache (module docstring).
     """
-    driver = system.driver_of()
+    cached = _load_order(system)
+    if cached is not None:
+        return cached
     names = list(system.blocks)
-    groups: dict[str, list[tuple[frozenset, list[str]]]] = {}
-    for name in names:
-        b = system.blocks[name]
-        by_ft: dict[frozenset, list[str]] = {}
-        for o in b.output_names():
-            by_ft.setdefault(b.feedthrough_of(o), []).append(o)
-        groups[name] = sorted(by_ft.items(), key=lambda kv: (len(kv[0]), sorted(kv[0])))
+    groups = _groups(system)
 
-    def build(parts: dict[str, list[tuple[frozenset, list[str]]]]):
-        """The units and their generations (None when they form a loop)."""
-        units = [Unit(n, tuple(outs), ft) for n in names for ft, outs in parts[n]]
-        producer = {(u.block, o): u for u in units for o in u.outputs}
-        edges = [(producer[driver[(u.block, i)]], u) for u in units for i in u.feedthrough]
-        return units, generations(units, edges)
+    def units_of(parts) -> list[Unit]:
+        return [Unit(n, tuple(outs), ft) for n in names for ft, outs in parts[n]]
 
     def merged(gs, keep_stateless_apart: bool):
         if keep_stateless_apart and gs and not gs[0][0]:
@@ -154,10 +208,100 @@ def schedule(system) -> list[Unit]:
         for keep_apart in (False, True):
             trial = dict(parts)
             trial[name] = merged(groups[name], keep_apart)
-            if build(trial)[1] is not None:
+            if _ordered(system, units_of(trial)) is not None:
                 parts = trial
                 break
-    units, gens = build(parts)
-    if gens is None:  # check_loops ran at load: only a broken System gets here
+    order = _ordered(system, units_of(parts))
+    if order is None:  # check_loops ran at load: only a broken System gets here
         raise RuntimeError("the evaluation units form a loop")
-    return [u for gen in gens for u in gen]
+    _store_order(system, order)
+    return order
+
+
+# -- the order cache -----------------------------------------------------------------------------
+
+ORDER_FORMAT = 1
+
+
+def order_cache_dir() -> Path:
+    """``$BLOCKRUN_CACHE_DIR/order``, else ``$XDG_CACHE_HOME/blockrun/order``, else ``~/.cache/...``."""
+    env = os.environ.get("BLOCKRUN_CACHE_DIR")
+    if env:
+        return Path(env) / "order"
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "blockrun" / "order"
+
+
+def _structure(system) -> list:
+    """What the order depends on, as plain data: blocks in order, their outputs' feedthrough, wires."""
+    blocks = [
+        [name, [q.name for q in b.inputs], [[o, sorted(b.feedthrough_of(o))] for o in b.output_names()]]
+        for name, b in system.blocks.items()
+    ]
+    wires = sorted([c.dst_block, c.dst_port, c.src_block, c.src_port] for c in system.connections)
+    return [ORDER_FORMAT, blocks, wires]
+
+
+def _key(structure: list) -> str:
+    return hashlib.sha256(json.dumps(structure, separators=(",", ":")).encode()).hexdigest()[:24]
+
+
+def _valid(system, order: list[Unit]) -> bool:
+    """Every output computed exactly once, each unit after the units it reads (linear time).
+
+    A unit of several outputs must be outputs of its block whose feedthrough sets make up the
+    unit's; the outputs must exist (``b.feedthrough_of`` of an unknown name is checked by the
+    count at the end: every output of every block, each once)."""
+    seen: set[tuple[str, str]] = set()
+    driver = system.driver_of()
+    for u in order:
+        b = system.blocks.get(u.block)
+        if b is None:
+            return False
+        if not u.outputs or not set(u.outputs) <= set(b.output_names()):
+            return False
+        reads: frozenset[str] = frozenset().union(*(b.feedthrough_of(o) for o in u.outputs))
+        if reads != u.feedthrough or any((u.block, o) in seen for o in u.outputs):
+            return False  # a merged unit reads the union of its outputs' feedthrough
+        for i in u.feedthrough:
+            if driver.get((u.block, i)) not in seen:
+                return False
+        seen.update((u.block, o) for o in u.outputs)
+    return len(seen) == sum(len(b.outputs) for b in system.blocks.values())
+
+
+def _load_order(system) -> list[Unit] | None:
+    try:
+        structure = _structure(system)
+        path = order_cache_dir() / f"{_key(structure)}.json"
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if data.get("structure") != json.loads(json.dumps(structure)):
+            return None
+        order = [
+            Unit(str(b), tuple(str(o) for o in outs), frozenset(str(i) for i in ft))
+            for b, outs, ft in data["order"]
+        ]
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        return None
+    return order if _valid(system, order) else None
+
+
+def _store_order(system, order: list[Unit]) -> None:
+    """Best effort: a cache that cannot be written costs the next start-up 0.1 s, nothing else."""
+    structure = _structure(system)
+    folder = order_cache_dir()
+    path = folder / f"{_key(structure)}.json"
+    data = {
+        "structure": structure,
+        "order": [[u.block, list(u.outputs), sorted(u.feedthrough)] for u in order],
+    }
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+        tmp.write_text(json.dumps(data, separators=(",", ":")), encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass

@@ -69,10 +69,12 @@ def test_importing_the_cli_imports_nothing_heavy():
     assert [m for m in ("numpy", "pydantic", "yaml", "numba") if m in out["mods"]] == []
 
 
-def test_a_run_up_to_its_first_step_imports_nothing_heavy():
+def test_a_run_up_to_its_first_step_imports_nothing_heavy(tmp_path):
     """``import runner.cli, runner.engine``, the block libraries, loading and validating fig9,
-    the command line of a run and compiling its loop (Python backend)."""
-    out = modules_after(f"""
+    the command line of a run and compiling its loop (Python backend). The first process orders
+    the structure with networkx and caches the order (runner.graph); the second, the start-up
+    of every later run, loads it and imports nothing heavy."""
+    code = f"""
         import runner.cli, runner.engine
         from runner.block import load_plugins
         from runner.diagram import load
@@ -83,7 +85,12 @@ def test_a_run_up_to_its_first_step_imports_nothing_heavy():
         system = load(args.diagram, t_end=args.t_end)
         comp = compile_with(system, "python")
         print(json.dumps({{"mods": sorted(sys.modules)}}))
-        """)
+        """
+    env = {"BLOCKRUN_CACHE_DIR": str(tmp_path / "cache")}
+    first = modules_after(code, env)
+    assert "networkx" in first["mods"]  # a structure met for the first time: networkx orders it
+    assert len(list((tmp_path / "cache" / "order").glob("*.json"))) == 1  # fig9 is one group
+    out = modules_after(code, env)
     assert heavy_in(out["mods"]) == []
     # a run builds only its own parser: the other commands' modules stay out
     assert [
