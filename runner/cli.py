@@ -477,8 +477,20 @@ def cmd_graph(args) -> int:
 class _Progress:
     """A one-line progress bar on stderr for runs longer than a couple of seconds."""
 
-    def __init__(self, enabled: bool):
+    def __init__(self, enabled: bool, compiling: tuple[str, float] | None = None):
         self.enabled, self.t0, self.shown = enabled, time.perf_counter(), False
+        self.compiling = compiling  # (key, since): the numba loop compiles in the background
+
+    def label(self) -> str:
+        """Which loop runs; while the compiled one is being built apart, for how long it has been."""
+        if self.compiling is None:
+            return ""
+        from .backends.background import compiling_since
+
+        since = compiling_since(self.compiling[0])
+        if since is None:
+            return "  python loop (numba loop compiled for the next run)"
+        return f"  python loop (numba compiling for {time.time() - since:.0f} s)"
 
     def __call__(self, k: int, n: int) -> None:
         if not self.enabled:
@@ -490,7 +502,9 @@ class _Progress:
         frac = k / max(n, 1)
         eta = el / frac - el if frac > 0 else 0.0
         bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r  [{bar:<30s}] {100 * frac:5.1f}%  {el:5.1f} s, {eta:5.1f} s left")
+        sys.stderr.write(
+            f"\r  [{bar:<30s}] {100 * frac:5.1f}%  {el:5.1f} s, {eta:5.1f} s left{self.label()}\033[K"
+        )
         sys.stderr.flush()
 
     def done(self) -> None:
@@ -546,7 +560,14 @@ def cmd_run(args) -> int:
     threads = parse_threads(args.threads)
     system = _load(args)
     folder = resolve_out_dir("out", system.name, args.out)
-    comp = compile_with(system, args.backend, threads=threads)
+    recipe = {  # how a background compile loads the same structure (runner.backends.background)
+        "source": str(Path(args.diagram).resolve()),
+        "sets": dict(system.sets),
+        "t_end": args.t_end,
+        "dt": args.dt,
+        "plugins": list(args.blocks or []),
+    }
+    comp = compile_with(system, args.backend, threads=threads, background=recipe)
     with OutputFolder(
         folder,
         command=sys.argv,
@@ -589,7 +610,9 @@ def _run_into(args, system, comp, out, staging: Path):
             rec_error = f"{type(e).__name__}: {e}"
             recorder = None
     install_sigint()
-    prog = _Progress(enabled=sys.stderr.isatty() and not args.quiet)
+    prog = _Progress(
+        enabled=sys.stderr.isatty() and not args.quiet, compiling=getattr(comp, "compiling", None)
+    )
     resume_gc()  # the start-up is over
     res = run(comp, recorder=recorder, progress=prog, limits=not args.no_limits)
     prog.done()

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import os
 import sys
-from typing import Callable
+import time
+from typing import Any, Callable
 
 from ..errors import BlockrunError, DiagramError
 
@@ -100,11 +101,15 @@ def compile_with(
     scalar: bool | None = None,
     say: Callable[[str], None] = _say,
     threads: int | None = None,
+    background: dict[str, Any] | None = None,
 ):
     """Compile ``system`` with the chosen backend; ``auto`` falls back to Python with one line.
 
     ``threads`` (default: ``sim.threads``, else 1) is the numba backend's thread count for a
-    batch; the Python backend ignores it with one line.
+    batch; the Python backend ignores it with one line. ``background`` (a recipe to load the same
+    structure, see :func:`runner.backends.background.ensure_compiling`): under ``auto``, a loop
+    that is not in the cache is compiled in a separate process while this run takes the Python
+    loop (the compiled object then has ``compiling`` set: ``(key, since)``).
     """
     from ..engine import compile_system
 
@@ -124,13 +129,30 @@ def compile_with(
 
     preload()  # numba's BLAS and LAPACK without importing scipy.linalg (see runner.backends.blas)
     try:
-        from .numba_backend import NotCompilable, compile_numba
+        from .numba_backend import NotCached, NotCompilable, compile_numba
     except ImportError as e:  # numba missing or broken on this platform
         if name == "numba":
             raise BackendError(f"the numba backend is not available: {e}") from None
         return python(f"note: numba is not available ({e}); running the Python backend")
     used, notes = _numba_threads(system, n_threads)
     try:
+        if name == "auto" and background is not None:
+            from . import background as bg
+
+            if bg.enabled():
+                try:
+                    comp = compile_numba(system, log=log, threads=used, only_cached=True)
+                except NotCached as e:
+                    since = bg.ensure_compiling(e.key, background)
+                    comp = python(
+                        "note: the compiled loop of this structure is not cached yet: it compiles in the "
+                        "background (the next run uses it); this run takes the Python loop"
+                    )
+                    comp.compiling = (e.key, since)
+                    return comp
+                for line in notes:
+                    say(line)
+                return comp
         comp = compile_numba(system, log=log, threads=used)
     except NotCompilable as e:
         if name == "numba":
@@ -145,7 +167,14 @@ def backend_note(comp) -> str | None:
     """``backend numba: compiled in 1.23 s (from the cache)`` for a compiled loop; None for Python."""
     loops = [c for _, c in comp.parts] if hasattr(comp, "parts") else [comp]
     if getattr(loops[0], "backend", "python") == "python":
-        return None
+        if getattr(comp, "compiling", None) is None:
+            return None
+        from .background import compiling_since
+
+        key, since = comp.compiling
+        now = compiling_since(key)
+        state = f"still compiling ({time.time() - now:.0f} s so far)" if now is not None else "compiled"
+        return f"backend python while numba compiles apart: the compiled loop is {state}, for the next run"
     seconds = sum(c.compile_time for c in loops)
     cached = " (from the cache)" if all(c.cache_hit for c in loops) else ""
     threads = max(getattr(c, "threads", 1) for c in loops)

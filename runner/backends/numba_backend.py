@@ -40,7 +40,7 @@ from .numba_cache import light_cache_load
 from .numba_emit import Layout, Slot, emit_module
 from .numba_params import BlockParamsData, NotCompilable, block_params_data
 
-__all__ = ["NotCompilable", "NumbaCompiled", "cache_dir", "compile_numba", "run_numba"]
+__all__ = ["NotCached", "NotCompilable", "NumbaCompiled", "cache_dir", "compile_numba", "run_numba"]
 
 _HERE = Path(__file__).resolve().parent
 
@@ -299,22 +299,34 @@ def thread_limit() -> int:
     return int(numba.config.NUMBA_NUM_THREADS)
 
 
-def compile_numba(system, *, log: list[str] | None = None, threads: int = 1):
+class NotCached(Exception):
+    """``compile_numba(..., only_cached=True)`` of a structure whose loop is not in the cache."""
+
+    def __init__(self, key: str):
+        self.key = key
+        super().__init__(f"the compiled loop {key} is not in the cache")
+
+
+def compile_numba(system, *, log: list[str] | None = None, threads: int = 1, only_cached: bool = False):
     """Compile ``system``'s loop with numba (raises :class:`NotCompilable` naming the block).
 
     A sweep over structural parameters gives one compiled loop per structural group, wrapped in
     the engine's :class:`~runner.engine.GroupedCompiled` (groups of the same structure share
     the compiled code: their differences are data). ``threads`` (1 to :func:`thread_limit`)
     splits a batch into that many slices of scenarios that the one compiled loop runs at the
-    same time (it holds no GIL); a scenario's numbers do not depend on it.
+    same time (it holds no GIL); a scenario's numbers do not depend on it. ``only_cached``: raise
+    :class:`NotCached` instead of compiling a loop that is not in the cache (runner.backends.background).
     """
     if not 1 <= threads <= thread_limit():
         raise ValueError(f"threads must be in [1, {thread_limit()}], not {threads}")
     if system.n_groups == 1:
-        return _compile_group(system, log, threads)
+        return _compile_group(system, log, threads, only_cached)
     from runner.engine import GroupedCompiled
 
-    parts = [(g.variants, _compile_group(system.group(k), log, threads)) for k, g in enumerate(system.groups)]
+    parts = [
+        (g.variants, _compile_group(system.group(k), log, threads, only_cached))
+        for k, g in enumerate(system.groups)
+    ]
     for cols, c in parts:
         c.variant_ids, c.batch_of = tuple(cols), system.batch
     records: dict[str, Any] = {}
@@ -339,7 +351,9 @@ def _importable(plan: LoopPlan) -> None:
             )
 
 
-def _compile_group(system, log: list[str] | None, threads: int = 1) -> NumbaCompiled:
+def _compile_group(
+    system, log: list[str] | None, threads: int = 1, only_cached: bool = False
+) -> NumbaCompiled:
     plan = plan_loop(system, log)
     _importable(plan)
     h = system.sim.dt
@@ -355,6 +369,8 @@ def _compile_group(system, log: list[str] | None, threads: int = 1) -> NumbaComp
     mod, path = _import(source, system.name, key)
     marker = path.with_suffix(".ok")
     hit = marker.exists()
+    if only_cached and not hit:
+        raise NotCached(key)
     _register_helpers(plan)
     comp = NumbaCompiled(
         system=system,
@@ -383,8 +399,10 @@ def _compile_group(system, log: list[str] | None, threads: int = 1) -> NumbaComp
             ) from None
     comp.compile_time = time.perf_counter() - t0
     comp.cache_hit = hit
-    if not hit:
-        marker.write_text("compiled\n")
+    if not hit:  # under a temporary name first: a marker is never half-written
+        tmp = marker.with_name(f".{marker.name}.{os.getpid()}.tmp")
+        tmp.write_text("compiled\n")
+        os.replace(tmp, marker)
     return comp
 
 

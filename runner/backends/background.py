@@ -1,0 +1,173 @@
+"""The numba compile apart from the run: no run waits for the compiler.
+
+Under ``--backend auto`` a run whose compiled loop is not in the cache does not compile it
+first (fig9: ~20 s, longer on a busy machine). It starts the compile in a separate, detached
+process and runs the Python loop at once; the compiled loop is ready for the next run of the
+same structure (and for the next chunk of a study or a tune generation, each of which compiles
+anew). The numbers do not depend on the loop: the backends are bit-identical.
+
+* **One compile per structure at a time.** The child holds an exclusive lock on
+  ``<cache>/<key>.compiling`` for the whole compile (the kernel drops it when the process ends,
+  however it ends); a run that finds it held does not start another, and reads from the file
+  since when the compile has been running (the progress line shows it).
+* **Never a half-written entry.** numba writes its own cache files atomically, and the marker
+  that makes a later run trust the entry (``<module>.ok``, :mod:`.numba_backend`) is written
+  (under a temporary name, then renamed) only after the loop compiled and ran its zero-step
+  check; a child killed before that leaves no marker, and the next run starts a new compile.
+* **No text from the user reaches a shell or code.** The child is ``python -m
+  runner.backends.background SPEC`` without a shell; SPEC is a JSON file in the cache folder
+  holding how to load the diagram (its path or its data, the overrides, the plug-in modules),
+  which the child loads with the same safe loader as the run.
+* The child runs at a lower priority (``nice`` 10), with its output in ``<key>.log``.
+  ``$BLOCKRUN_BACKGROUND_COMPILE=0`` turns all this off: ``auto`` then compiles before the run,
+  as ``--backend numba`` always does.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["ENV", "enabled", "ensure_compiling", "compiling_since", "main"]
+
+ENV = "BLOCKRUN_BACKGROUND_COMPILE"
+
+
+def enabled() -> bool:
+    """False when ``$BLOCKRUN_BACKGROUND_COMPILE`` is ``0``/``no``/``off``/``false``."""
+    return os.environ.get(ENV, "1").strip().lower() not in ("0", "no", "off", "false")
+
+
+def _lock_path(key: str) -> Path:
+    from .numba_backend import cache_dir
+
+    return cache_dir() / f"{key}.compiling"
+
+
+def _try_lock(path: Path):
+    """An open file holding the exclusive lock on ``path``, or None when another process holds it."""
+    import fcntl
+
+    path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+    f = open(path, "a+", encoding="utf-8")  # noqa: SIM115 - the lock lives as long as the file
+    try:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.close()
+        return None
+    return f
+
+
+def compiling_since(key: str) -> float | None:
+    """The wall time (``time.time()``) since which a compile of ``key`` runs, else None."""
+    path = _lock_path(key)
+    if not path.exists():
+        return None
+    held = _try_lock(path)
+    if held is not None:  # nobody compiles it now
+        held.close()
+        return None
+    try:
+        return float(json.loads(path.read_text(encoding="utf-8"))["since"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return time.time()
+
+
+def ensure_compiling(key: str, recipe: dict[str, Any]) -> float:
+    """Start the compile of ``key`` in the background unless one runs; return since when it runs.
+
+    ``recipe``: ``{"source": path or diagram data, "sets": {...}, "t_end", "dt", "plugins": [...]}``
+    (JSON-able), what the child needs to load the same structure. This process takes the lock
+    and hands its open file to the child (``pass_fds``: the lock belongs to the open file, so it
+    is the child's from then on), so no second compile can start in between.
+    """
+    from .numba_backend import cache_dir
+
+    held = _try_lock(_lock_path(key))
+    if held is None:
+        return compiling_since(key) or time.time()
+    folder = cache_dir()
+    since = time.time()
+    try:
+        held.seek(0)
+        held.truncate()
+        held.write(json.dumps({"since": since, "parent": os.getpid()}))
+        held.flush()
+        spec = folder / f"{key}.spec.json"
+        tmp = spec.with_name(f".{spec.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({"key": key, **recipe}, default=str), encoding="utf-8")
+        os.replace(tmp, spec)
+        with open(folder / f"{key}.log", "ab") as log:
+            subprocess.Popen(  # noqa: S603 - a fixed argument list, no shell
+                [sys.executable, "-m", "runner.backends.background", str(spec), str(held.fileno())],
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=log,
+                pass_fds=(held.fileno(),),
+                start_new_session=True,  # a Ctrl-C of the run does not stop the compile
+                env=dict(os.environ, BLOCKRUN_BACKEND="numba", **{ENV: "0"}),
+            )
+    finally:
+        held.close()  # the child's copy keeps the lock
+    return since
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The child: load the recipe's diagram and compile its loop into the cache, holding the lock."""
+    argv = sys.argv[1:] if argv is None else argv
+    spec_path = Path(argv[0])
+    recipe = json.loads(spec_path.read_text(encoding="utf-8"))
+    key = str(recipe["key"])
+    if len(argv) > 1:  # the lock handed over by the run that started this compile
+        held = os.fdopen(int(argv[1]), "a+", encoding="utf-8")
+    else:  # started by hand
+        held = _try_lock(_lock_path(key))
+        if held is None:
+            print(f"{key}: another process compiles it", flush=True)
+            return 0
+    try:
+        held.seek(0)
+        try:
+            since = float(json.loads(held.read() or "{}").get("since", time.time()))
+        except ValueError:
+            since = time.time()
+        held.seek(0)
+        held.truncate()
+        held.write(json.dumps({"since": since, "pid": os.getpid()}))
+        held.flush()
+        try:
+            os.nice(10)
+        except OSError:
+            pass
+        from ..block import load_plugins
+        from ..diagram import load
+        from .numba_backend import compile_numba
+
+        load_plugins(list(recipe.get("plugins") or []))
+        t0 = time.perf_counter()
+        system = load(
+            recipe["source"], sets=recipe.get("sets") or None, t_end=recipe.get("t_end"), dt=recipe.get("dt")
+        )
+        comp = compile_numba(system)
+        hit = all(c.cache_hit for _, c in comp.parts) if hasattr(comp, "parts") else comp.cache_hit
+        print(
+            f"{key}: {'already cached' if hit else 'compiled'} in {time.perf_counter() - t0:.1f} s "
+            f"({system.name})",
+            flush=True,
+        )
+        try:
+            spec_path.unlink()
+        except OSError:
+            pass
+        return 0
+    finally:
+        held.close()
+
+
+if __name__ == "__main__":  # pragma: no cover - the child process
+    sys.exit(main())
