@@ -143,3 +143,26 @@ def test_progress_line_names_the_loop_and_the_compile_time(tmp_path, monkeypatch
     held.close()
     assert "compiled for the next run" in _Progress(enabled=True, compiling=(key, 0.0)).label()
     assert _Progress(enabled=True).label() == ""
+
+
+def test_a_run_longer_interpreted_than_the_compile_compiles_first(tmp_path):
+    cache = tmp_path / "cache"
+    p = _run(tmp_path / "a", _env(cache), "--t-end", "300")  # 300 000 steps: ~10 s interpreted
+    assert p.returncode == 0, p.stderr
+    assert "note: compiling the loop of this structure" in p.stderr
+    assert "backend numba: compiled in" in p.stdout and "(from the cache)" not in p.stdout
+    assert not list(cache.glob("*.log"))  # no background compile was needed
+
+
+def test_python_first_decides_by_the_estimated_times(tmp_path):
+    import yaml
+
+    from runner.diagram import load
+
+    first, py, cc = bg.python_first(load(ROOT / "diagrams" / "fig9.yaml"))
+    assert first and py < cc  # one fig9 run: ~11 s interpreted against ~14 s to compile
+    data = yaml.safe_load(MSD.read_text())
+    data["sweep"] = {"params": {"k.k": [10.0 + i for i in range(100)]}}
+    data["sim"]["t_end"] = 100.0
+    first, py, cc = bg.python_first(load(data))
+    assert not first and py > 10 * cc  # 100 variants of 100 000 steps: compile first

@@ -143,6 +143,16 @@ def compile_with(
                 try:
                     comp = compile_numba(system, log=log, threads=used, only_cached=True)
                 except NotCached as e:
+                    first, py_s, cc_s = bg.python_first(system)
+                    if not first:
+                        say(
+                            f"note: compiling the loop of this structure (its first run; about {cc_s:.0f} s "
+                            f"here, interpreted it would take about {py_s:.0f} s)"
+                        )
+                        comp = compile_numba(system, log=log, threads=used)
+                        for line in notes:
+                            say(line)
+                        return comp
                     since = bg.ensure_compiling(e.key, background)
                     comp = python(
                         "note: the compiled loop of this structure is not cached yet: it compiles in the "

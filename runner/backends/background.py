@@ -1,10 +1,12 @@
 """The numba compile apart from the run: no run waits for the compiler.
 
-Under ``--backend auto`` a run whose compiled loop is not in the cache does not compile it
-first (fig9: ~20 s, longer on a busy machine). It starts the compile in a separate, detached
-process and runs the Python loop at once; the compiled loop is ready for the next run of the
-same structure (and for the next chunk of a study or a tune generation, each of which compiles
-anew). The numbers do not depend on the loop: the backends are bit-identical.
+Under ``--backend auto`` a ``blockrun`` run whose compiled loop is not in the cache does not
+wait for the compiler (fig9: ~20 s, longer on a busy machine) when the interpreted run would be
+over first (:func:`python_first`): it starts the compile in a separate, detached process and
+runs the Python loop at once; the compiled loop is ready for the next run of the same
+structure. A run that would take longer interpreted than the compile takes compiles first, as
+before, saying so: a run keeps the loop it started on (there is no hand-over in the middle of a
+run). The numbers do not depend on the loop: the backends are bit-identical.
 
 * **One compile per structure at a time.** The child holds an exclusive lock on
   ``<cache>/<key>.compiling`` for the whole compile (the kernel drops it when the process ends,
@@ -33,7 +35,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ENV", "enabled", "ensure_compiling", "compiling_since", "main"]
+__all__ = ["ENV", "compiling_since", "enabled", "ensure_compiling", "main", "python_first"]
 
 ENV = "BLOCKRUN_BACKGROUND_COMPILE"
 
@@ -41,6 +43,40 @@ ENV = "BLOCKRUN_BACKGROUND_COMPILE"
 def enabled() -> bool:
     """False when ``$BLOCKRUN_BACKGROUND_COMPILE`` is ``0``/``no``/``off``/``false``."""
     return os.environ.get(ENV, "1").strip().lower() not in ("0", "no", "off", "false")
+
+
+PY_UNIT_STEP = 5e-6
+"""Seconds per unit and step of the Python loop on floats (fig9: 128 us per step for 22 units on
+this project's machine, the peer quarter car 16 us for 7: 5.8 and 2.3 us; the larger taken)."""
+PY_ARRAYS = (20e-6, 1.1e-6)
+"""Per unit and step of the Python loop on arrays of B scenarios: a + b B seconds (fig9, B = 100:
+22.9 us per step and scenario for 22 units, 1.04 us per unit and scenario)."""
+COMPILE_UNIT = 0.6
+"""Seconds of a cold numba compile per unit (fig9: 18 s for 22 units, the peer car 2.2 s for 7)."""
+
+
+def python_first(system) -> tuple[bool, float, float]:
+    """Whether the Python loop would finish before the compile does: (yes, its estimate, the compile's).
+
+    Without a hand-over in the middle of a run (a run keeps the loop it started on), a long
+    interpreted run would cost more than waiting for the compiler: a 100-seed sweep of fig9 is
+    ~230 s interpreted against ~35 s compiled. So the run takes the Python loop only when its
+    estimated time is at most the compile's; otherwise it compiles first (saying so) and the
+    background compile is not needed. The estimates are coarse (the constants above, measured on
+    this project's machine kind); what matters is their ratio, which the machine's load scales alike.
+    """
+    from ..engine import SCALAR_LOOPS_UP_TO
+    from ..graph import schedule
+
+    units = sum(len(schedule(system.group(k))) for k in range(system.n_groups))
+    steps = round(system.sim.t_end / system.sim.dt)
+    B = system.batch
+    if B <= SCALAR_LOOPS_UP_TO:
+        py = PY_UNIT_STEP * units * steps * B
+    else:
+        py = (PY_ARRAYS[0] + PY_ARRAYS[1] * B) * units * steps
+    cc = 1.0 + COMPILE_UNIT * units
+    return py <= cc, py, cc
 
 
 def _lock_path(key: str) -> Path:
