@@ -19,7 +19,7 @@ import shutil
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from . import __version__
 from .errors import BlockrunError, DiagramError
@@ -42,21 +42,6 @@ def seed_arg(text: str) -> int:
     from .strict import seed_arg as _seed_arg
 
     return _seed_arg(text)
-
-
-SUBCOMMANDS = (
-    "run",
-    "validate",
-    "blocks",
-    "graph",
-    "solvers",
-    "schema",
-    "draw",
-    "study",
-    "view",
-    "tune",
-    "linearize",
-)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -101,7 +86,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd")
     for name in SUBCOMMANDS:
         if only is None or name == only:
-            _ADD[name](ap, sub)
+            COMMANDS[name][0](ap, sub)
     return ap
 
 
@@ -207,21 +192,6 @@ def _add_linearize(ap, sub) -> None:
     add_linearize(sub)
 
 
-_ADD = {
-    "run": _add_run,
-    "validate": _add_validate,
-    "blocks": _add_blocks,
-    "graph": _add_graph,
-    "solvers": _add_solvers,
-    "schema": _add_schema,
-    "draw": _add_draw,
-    "study": _add_study,
-    "view": _add_view,
-    "tune": _add_tune,
-    "linearize": _add_linearize,
-}
-
-
 def _parse_sets(items: list[str]) -> dict[str, Any]:
     from .strict import parse_set
 
@@ -258,28 +228,7 @@ def main(argv: list[str] | None = None) -> int:
             ) from None
         if args.cmd != "run":  # a run resumes it before its loop (see _run_into)
             resume_gc()
-        if args.cmd == "study":
-            from .study.cli import run_subcommand as run_study
-
-            return run_study(args)
-        if args.cmd == "linearize":
-            from .linearize import run_subcommand as run_linearize
-
-            return run_linearize(args)
-        if args.cmd == "tune":
-            from .study.tune import run_subcommand as run_tune
-
-            return run_tune(args)
-        return {
-            "run": cmd_run,
-            "validate": cmd_validate,
-            "blocks": cmd_blocks,
-            "graph": cmd_graph,
-            "solvers": cmd_solvers,
-            "schema": _run_schema,
-            "draw": _run_draw,
-            "view": _run_view,
-        }[args.cmd](args)
+        return COMMANDS[args.cmd][1](args)
     except DiagramError as e:
         print(f"error: {printable(e)}", file=sys.stderr)
         return 2
@@ -710,6 +659,42 @@ def summary(system, comp, res, npz, extras, table: str) -> str:
     lines.append(f"  results: {npz}")
     lines.extend(f"  {e}" for e in extras)
     return "\n".join(lines)
+
+
+def _run_study(args) -> int:
+    from .study.cli import run_subcommand
+
+    return run_subcommand(args)
+
+
+def _run_tune(args) -> int:
+    from .study.tune import run_subcommand
+
+    return run_subcommand(args)
+
+
+def _run_linearize(args) -> int:
+    from .linearize import run_subcommand
+
+    return run_subcommand(args)
+
+
+COMMANDS: dict[str, tuple[Callable, Callable[[Any], int]]] = {
+    # name: (add its parser to the subparsers, run it); the one table of subcommands, in the
+    # order of the help. A command's module is imported by these functions only when it is used.
+    "run": (_add_run, cmd_run),
+    "validate": (_add_validate, cmd_validate),
+    "blocks": (_add_blocks, cmd_blocks),
+    "graph": (_add_graph, cmd_graph),
+    "solvers": (_add_solvers, cmd_solvers),
+    "schema": (_add_schema, _run_schema),
+    "draw": (_add_draw, _run_draw),
+    "study": (_add_study, _run_study),
+    "view": (_add_view, _run_view),
+    "tune": (_add_tune, _run_tune),
+    "linearize": (_add_linearize, _run_linearize),
+}
+SUBCOMMANDS = tuple(COMMANDS)
 
 
 def entry() -> None:
