@@ -97,7 +97,7 @@ def child(case: str, mode: str, steps: int) -> dict:
         "wall": wall_compile,
         "us_step": 1e6 * res.wall_time / max(1, n_steps),
         "status": res.status,
-        "segmented": bool(getattr(comp, "segmented", False)),
+        "loop": getattr(comp, "loop", "python"),
     }
 
 

@@ -39,7 +39,7 @@ from .loop_plan import LoopPlan, plan_loop
 from .numba_cache import light_cache_load
 from .numba_emit import Layout, Slot, emit_module
 from .numba_params import BlockParamsData, NotCompilable, block_params_data
-from .numba_segments import emit_segmented, segmented
+from .numba_tape import compile_tape, tape_eligible, tape_mode
 
 __all__ = ["NotCached", "NotCompilable", "NumbaCompiled", "cache_dir", "compile_numba", "run_numba"]
 
@@ -77,7 +77,7 @@ class NumbaCompiled:
     B: int
     compile_time: float = 0.0  # s spent compiling (or loading the cache) in this process
     cache_hit: bool = False
-    segmented: bool = False  # the loop in compiled segments (runner.backends.numba_segments)
+    loop: str = "generated"  # or "tape" (runner.backends.numba_tape)
     state_labels: list[str] = field(default_factory=list)  # "block.state" per state slot
     variant_ids: tuple[int, ...] | None = None  # in a sweep's structural group: its variants' numbers
     batch_of: int | None = None  # ... and the sweep's number of variants
@@ -364,8 +364,17 @@ def _compile_group(
         b = plan.blocks[n]
         params[n] = block_params_data(n, b, [b.prepare(pv, h) for pv in system.block_params[n]])
     layout, init, labels = _layout(plan, system, params)
-    in_segments = segmented(plan, layout)
-    source = (emit_segmented if in_segments else emit_module)(plan, layout, "@KEY@")
+    if tape_eligible(plan, layout, params):  # a large scalar diagram: no per-diagram compile
+        try:
+            return compile_tape(system, plan, params, layout, init, labels, threads, only_cached)
+        except NotCached:
+            raise
+        except Exception as e:  # noqa: BLE001 - the generated loop below names a block that cannot compile
+            if tape_mode() == "tape":
+                raise NotCompilable(
+                    "(the tape)", system.name, f"the tape cannot be compiled: {_reason(e)}"
+                ) from None
+    source = emit_module(plan, layout, "@KEY@")
     key = _key(source, plan)
     source = source.replace("@KEY@", key)
     t0 = time.perf_counter()
@@ -402,7 +411,6 @@ def _compile_group(
             ) from None
     comp.compile_time = time.perf_counter() - t0
     comp.cache_hit = hit
-    comp.segmented = in_segments
     if not hit:  # under a temporary name first: a marker is never half-written
         tmp = marker.with_name(f".{marker.name}.{os.getpid()}.tmp")
         tmp.write_text("compiled\n")
