@@ -21,8 +21,9 @@ What it guarantees:
   is on a read-only or full device is reported before the simulation, as one
   :class:`OutputFolderError` (a DiagramError: exit code 2).
 * **One run per folder** (:class:`FolderLock`): an ``fcntl.flock`` on ``.blockrun.lock`` in the
-  folder, holding the pid and the command; a second run is refused naming the first. The kernel
-  drops the lock when the process ends, however it ends.
+  folder (:func:`runner.posix.lock_exclusive`: POSIX only, so Linux and macOS, not Windows),
+  holding the pid and the command; a second run is refused naming the first. The kernel drops
+  the lock when the process ends, however it ends. ``blockrun run``, ``study`` and ``tune`` take it.
 * **Nothing half-written**: every file is written under a hidden temporary name in the same folder
   and fsync'd; nothing replaces an earlier file until :meth:`OutputFolder.commit`. Leaving the
   ``with`` block without a commit (an exception, Ctrl-C, a full disk) deletes the temporaries
@@ -42,7 +43,6 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import errno
-import fcntl
 import fnmatch
 import hashlib
 import json
@@ -54,6 +54,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 from .errors import DiagramError
+from .posix import lock_exclusive
 from .yamlio import printable
 
 __all__ = [
@@ -258,7 +259,7 @@ class FolderLock:
         for _ in range(20):
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
             try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                lock_exclusive(fd)
             except BlockingIOError:
                 holder = _holder(fd)
                 os.close(fd)

@@ -6,6 +6,7 @@ Short runs (t_end 0.3-0.5 s, dt 1 ms) keep this fast; the equality holds for any
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -116,10 +117,12 @@ def test_resume_keeps_saved_chunks_and_reruns_only_the_missing(tmp_path):
     run_study(st, tmp_path / "o", **kw)
     chunks = sorted((tmp_path / "o" / "chunks").glob("*.json"))
     assert [c.name for c in chunks][:2] == ["adaptive__0000.json", "adaptive__0001.json"]
-    # mark a saved chunk (a value nobody computes) and delete another: resume must keep the mark
+    # mark a saved chunk (a value nobody computes, its checksum rewritten to match) and delete
+    # another: resume must keep the mark
     saved = json.loads(chunks[0].read_text())
     saved["result"]["outcomes"][0]["values"]["all.rms_acc"] = 12345.0
     chunks[0].write_text(json.dumps(saved))
+    chunks[0].with_suffix(".sha256").write_text(hashlib.sha256(chunks[0].read_bytes()).hexdigest())
     chunks[3].unlink()
     lines: list[str] = []
     out = run_study(st, tmp_path / "o", resume=True, log=lines.append, **kw)

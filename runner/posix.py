@@ -1,0 +1,111 @@
+"""What blockrun needs of a POSIX system, in one place: the folder lock, workers tied to their parent.
+
+blockrun runs on Linux (tested) and should on macOS and the BSDs; it does not run on Windows,
+because the output folder's lock is ``fcntl.flock`` (:func:`lock_exclusive`). Everything here
+that the system cannot do fails with one :class:`UnsupportedSystemError` line naming the system,
+never an ImportError at import time: ``import runner.posix`` works everywhere.
+
+* :func:`lock_exclusive` / :func:`unlock`: a non-blocking exclusive ``flock`` on an open file
+  (the kernel drops it when the process ends, however it ends).
+* :func:`die_with_parent`: called in a worker process (a ``ProcessPoolExecutor`` initializer), the
+  worker ends when its parent ends, even by SIGKILL: ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` on Linux,
+  elsewhere a daemon thread that polls ``os.getppid()`` every 0.5 s.
+* :func:`usable_cores`: the cores this process may run on (``os.sched_getaffinity`` where there
+  is one, else ``os.cpu_count``).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+import time
+
+from .errors import BlockrunError
+
+__all__ = [
+    "UnsupportedSystemError",
+    "die_with_parent",
+    "lock_exclusive",
+    "unlock",
+    "usable_cores",
+]
+
+try:  # absent on Windows
+    import fcntl as _fcntl
+except ImportError:  # pragma: no cover - not on the systems the tests run on
+    _fcntl = None
+
+PR_SET_PDEATHSIG = 1
+"""From <linux/prctl.h>."""
+
+WATCH_PERIOD = 0.5
+"""Seconds between two looks at the parent pid where there is no PR_SET_PDEATHSIG."""
+
+
+class UnsupportedSystemError(BlockrunError):
+    """A POSIX facility blockrun needs is missing on this system (exit code 2)."""
+
+    exit_code = 2
+
+
+def _require_fcntl():
+    if _fcntl is None:  # pragma: no cover
+        raise UnsupportedSystemError(
+            f"the output folder's lock needs fcntl.flock, which {sys.platform} does not have; "
+            "blockrun runs on Linux and macOS (on Windows use WSL)"
+        )
+    return _fcntl
+
+
+def lock_exclusive(fd: int) -> None:
+    """An exclusive ``flock`` on ``fd`` at once; BlockingIOError when another process holds it."""
+    f = _require_fcntl()
+    f.flock(fd, f.LOCK_EX | f.LOCK_NB)
+
+
+def unlock(fd: int) -> None:
+    """Release the ``flock`` on ``fd`` (closing the file does too)."""
+    f = _require_fcntl()
+    f.flock(fd, f.LOCK_UN)
+
+
+def usable_cores() -> int:
+    """The number of cores this process may run on (at least 1)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - macOS has no sched_getaffinity
+        return max(1, os.cpu_count() or 1)
+
+
+def _prctl_pdeathsig(sig: int) -> bool:
+    """``prctl(PR_SET_PDEATHSIG, sig)`` through libc; False where it is not available."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0) == 0
+    except (OSError, AttributeError):  # pragma: no cover - a libc without prctl
+        return False
+
+
+def _watch_parent(parent: int) -> None:  # pragma: no cover - the fallback of other systems
+    while True:
+        if os.getppid() != parent:
+            os._exit(1)
+        time.sleep(WATCH_PERIOD)
+
+
+def die_with_parent(parent: int) -> None:
+    """End this (worker) process when process ``parent`` ends, however the parent ends.
+
+    For a ``ProcessPoolExecutor(initializer=die_with_parent, initargs=(os.getpid(),))``. A parent
+    that ended before the call (the worker was re-parented already) ends the worker at once.
+    """
+    if not _prctl_pdeathsig(signal.SIGKILL):  # pragma: no cover - other systems
+        threading.Thread(target=_watch_parent, args=(parent,), daemon=True, name="blockrun-parent").start()
+    if os.getppid() != parent:  # the parent died before the prctl took effect
+        os._exit(1)
