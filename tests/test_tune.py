@@ -159,6 +159,7 @@ def test_resume_replays_the_log_without_simulating(tmp_path, monkeypatch):
         "-q",
         "--preset",
         str(tmp_path / "p.yaml"),
+        "--force",  # the second and third runs replace the preset of the first
     ]
     assert main(args + ["--maxiter", "2"]) == 0
     first = json.loads((out / "best.json").read_text())

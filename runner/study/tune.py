@@ -13,18 +13,33 @@ sweep over the seed and the searched parameters, through the study's chunk machi
 :mod:`.batch`). A candidate that fails on a seed (diverges, an exception, a ``limits:`` bound)
 gets :data:`FAILED_OBJECTIVE`, the worst value there is; the rest of its batch runs on.
 
-Outputs in ``--out`` (default ``out/<study>_tune``): ``tune_log.jsonl`` (a header line, then
-one JSON line per generation: its candidates, their objectives and per-seed values, failures,
-the best so far), ``best.json``, the preset (``diagrams/tuned/<figure>_tuned.yaml`` beside the
-study's diagram: the figure with the best values as its subsystem parameters), the test study
-``test_study.yaml`` and its results under ``test/``. ``--resume`` replays the search from the
-log: differential evolution is deterministic for a seed, so every logged generation is served
-from the log without running, and the search continues where it stopped.
+Outputs, all in the output folder (``--out``, default ``out/<study>_tune``; the run's folder
+machinery, :mod:`runner.outdir`: checked before the search, locked, one commit with
+``manifest.json``):
+
+* ``tune_log.jsonl``: a header line, then one JSON line per generation (its candidates, their
+  objectives and per-seed values, failures, the best so far). Written as the search goes, so that
+  it survives a kill and ``--resume`` can replay it; not listed in ``manifest.json``.
+* ``best.json``, the preset ``<figure>_tuned.yaml`` (the figure with the best values as its
+  subsystem parameters) and ``test_study.yaml`` (the study on that preset): committed together
+  when the search is done;
+* ``test/``: the test study's own output folder, run after that commit.
+
+Nothing is written outside the folder unless ``--preset PATH`` names a file: a copy of the preset
+goes there too, only if PATH does not exist yet, or with ``--force`` (then it is replaced; no
+backup is kept). PATH is checked before the search (a folder, a device such as ``/dev/full``,
+an existing file without ``--force``, a folder that cannot be written: one line, exit 2).
+
+``--resume`` replays the search from the log: differential evolution is deterministic for a
+seed, so every logged generation is served from the log without running, and the search
+continues where it stopped. A log line that cannot be read (cut by a kill, edited) is dropped with
+one note and its generation runs again; a log whose header cannot be read is one line, exit 2.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import math
@@ -39,6 +54,7 @@ import numpy as np
 import yaml
 
 from ..errors import DiagramError
+from ..yamlio import printable
 from .measures import objective
 
 __all__ = ["FAILED_OBJECTIVE", "TuneSpace", "add_subcommand", "load_space", "run_subcommand", "run_tune"]
@@ -268,24 +284,74 @@ def _fingerprint(study, space: TuneSpace, seeds, t_end, dt, population, de_seed)
     return hashlib.sha256(json.dumps(blob, sort_keys=True, default=str).encode()).hexdigest()[:20]
 
 
-def _read_log(path: Path, key: str) -> dict[tuple, tuple[float, list]]:
-    """The cache of a previous search's log (which must be of the same search)."""
+def _log_error(path: Path, what: str) -> DiagramError:
+    return DiagramError(
+        f"--resume: {printable(path)} {what}",
+        file=str(path),
+        suggestion="run without --resume to start afresh, or give another --out",
+    )
+
+
+def _good_record(rec: Any) -> bool:
+    """A generation line of the log: z, objective and per_seed of one length, numbers in z."""
+    if not isinstance(rec, dict):
+        return False
+    z, o, ps = rec.get("z"), rec.get("objective"), rec.get("per_seed")
+    if not (
+        isinstance(z, list) and isinstance(o, list) and isinstance(ps, list) and len(z) == len(o) == len(ps)
+    ):
+        return False
+    num = (int, float)
+    return all(
+        isinstance(zz, list) and all(isinstance(v, num) and not isinstance(v, bool) for v in zz) for zz in z
+    ) and all(isinstance(v, num) and not isinstance(v, bool) for v in o)
+
+
+def _read_log(path: Path, key: str, log=None) -> dict[tuple, tuple[float, list]]:
+    """The cache of a previous search's log (which must be of the same search).
+
+    The log is rewritten (atomically) with its header and its readable lines only, so that the
+    lines this search appends never follow a line cut off by a kill.
+    """
+    from ..outdir import atomic_path
+
     cache: dict[tuple, tuple[float, list]] = {}
-    lines = path.read_text(encoding="utf-8").splitlines()
-    head = json.loads(lines[0]) if lines else {}
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except OSError as e:
+        raise _log_error(path, f"cannot be read ({printable(e.strerror or e)})") from None
+    except UnicodeDecodeError:
+        raise _log_error(path, "is not a tune log (not UTF-8 text)") from None
+    lines = text.splitlines()
+    try:
+        head = json.loads(lines[0]) if lines else None
+    except ValueError:
+        head = None
+    if not isinstance(head, dict) or "key" not in head:
+        raise _log_error(path, "is not a tune log (its first line is no search header)")
     if head.get("key") != key:
-        raise DiagramError(
-            f"{path} is the log of another search (study, ranges, seeds, t_end, dt, population or seed differ)",
-            file=str(path),
-            suggestion="run without --resume to start afresh, or give another --out",
+        raise _log_error(
+            path, "is the log of another search (study, ranges, seeds, t_end, dt, population or seed differ)"
         )
+    kept, dropped = [lines[0]], 0
     for ln in lines[1:]:
         try:
             rec = json.loads(ln)
-        except ValueError:  # a line cut off by an interruption: that generation runs again
+        except ValueError:
+            rec = None
+        if not _good_record(rec):  # cut off by an interruption, or edited: that generation runs again
+            dropped += 1
             continue
+        kept.append(ln)
         for z, o, ps in zip(rec["z"], rec["objective"], rec["per_seed"]):
             cache[tuple(float(v) for v in z)] = (float(o), ps)
+    if dropped or not text.endswith("\n"):
+        if dropped and log:
+            log(
+                f"note: {dropped} unreadable line(s) of {printable(path)} dropped; their generations run again"
+            )
+        with atomic_path(path) as tmp:
+            tmp.write_text("\n".join(kept) + "\n", encoding="utf-8")
     return cache
 
 
@@ -303,11 +369,20 @@ def _round(v: float) -> float:
 
 
 def write_preset(study, values: dict[str, float], path: Path, header: list[str]) -> Path:
-    """The figure with ``values`` as its blocks' (subsystems') parameters, as a diagram file."""
+    """The figure with ``values`` as its blocks' (subsystems') parameters, as the diagram file ``path``."""
+    from ..outdir import atomic_path
+
+    text = preset_text(study, values, path, header)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return path
+
+
+def preset_text(study, values: dict[str, float], path: Path, header: list[str]) -> str:
+    """The text of the preset that will be at ``path`` (its file references relative to it)."""
     src = study.diagram_path
     data = yaml.safe_load(src.read_text(encoding="utf-8"))
     blocks = data.get("blocks") or {}
-    path.parent.mkdir(parents=True, exist_ok=True)
     for b in blocks.values():
         if isinstance(b, dict) and isinstance(b.get("file"), str):
             b["file"] = os.path.relpath((src.parent / b["file"]).resolve(), path.parent.resolve())
@@ -331,22 +406,18 @@ def write_preset(study, values: dict[str, float], path: Path, header: list[str])
     )
     text = f"# yaml-language-server: $schema={rel_schema}\n" + "".join(f"# {h}\n" for h in header)
     text += yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110)
-    path.write_text(text, encoding="utf-8")
-    return path
+    return text
 
 
-def _test_study(study, preset: Path, out_dir: Path) -> Path:
+def _test_study_text(study, preset_name: str) -> str:
+    """``test_study.yaml``: the study on the preset ``preset_name`` beside it, without tune:."""
     data = yaml.safe_load(study.text)
     data.pop("tune", None)
     data["name"] = f"{study.name}_tuned"
-    data["diagram"] = os.path.relpath(preset.resolve(), out_dir.resolve())
-    f = out_dir / "test_study.yaml"
-    f.write_text(
-        "# written by blockrun tune: the study on the tuned preset (test seeds)\n"
-        + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110),
-        encoding="utf-8",
+    data["diagram"] = preset_name
+    return "# written by blockrun tune: the study on the tuned preset (test seeds)\n" + yaml.safe_dump(
+        data, sort_keys=False, default_flow_style=None, width=110
     )
-    return f
 
 
 def _reference_task(study, seeds, t_end, dt, plugins, threads=None, notes=None):
@@ -366,6 +437,42 @@ def _reference_task(study, seeds, t_end, dt, plugins, threads=None, notes=None):
     return plan.tasks[0]
 
 
+def check_preset(preset: str | Path | None, force: bool = False) -> Path | None:
+    """``--preset PATH`` checked before the search: a regular file to create (or, with ``force``, replace).
+
+    Refused (DiagramError, exit 2): a folder, anything that is not a regular file (``/dev/full``),
+    an existing file without ``force``, a folder that cannot be created or written. The folder
+    of PATH is created; a probe file in it is removed again.
+    """
+    if preset is None:
+        return None
+    path = Path(preset)
+    where = printable(path)
+
+    def bad(what: str, todo: str) -> DiagramError:
+        return DiagramError(f"--preset {where}: {what}", file="<command line>", suggestion=todo)
+
+    if path.is_dir():
+        raise bad("is a folder", "name a file, e.g. --preset diagrams/tuned/fig9_tuned.yaml")
+    if path.exists() or path.is_symlink():
+        if not path.is_file() or path.is_symlink():
+            raise bad("is not a regular file", "name a plain file")
+        if not force:
+            raise bad("exists already", "add --force to replace it, or name another file")
+    from ..outdir import os_error_message
+
+    probe = path.parent / f".blockrun-probe-{os.getpid()}-{os.urandom(4).hex()}"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        probe.write_bytes(b"\0" * 4096)
+    except OSError as e:
+        raise bad(f"cannot be written: {os_error_message(e, path.parent)}", "name another file") from None
+    finally:
+        with contextlib.suppress(OSError):
+            probe.unlink()
+    return path
+
+
 def run_tune(
     study_file: str | Path,
     out: str | Path | None = None,
@@ -379,6 +486,7 @@ def run_tune(
     t_end: float | None = None,
     dt: float | None = None,
     preset: str | Path | None = None,
+    force: bool = False,
     test: bool = True,
     workers: int = 1,
     plugins: tuple[str, ...] = (),
@@ -386,26 +494,58 @@ def run_tune(
     progress: bool = True,
     threads: int | None = None,
 ) -> dict[str, Any]:
-    """Search the study's ``tune:`` ranges; write log, best.json, preset, test study. Return a summary."""
-    from scipy.optimize import differential_evolution
+    """Search the study's ``tune:`` ranges; write log, best.json, preset, test study. Return a summary.
 
+    Raises DiagramError (exit 2) for bad input, an unusable output folder or ``--preset`` (all
+    before the search), StudyRunError (exit 1) when a file cannot be written.
+    """
+    from .. import __version__
+    from ..outdir import OutputFolder, os_error_message, resolve_out_dir
+    from .cli import check_study_name
+    from .execute import StudyRunError
     from .spec import load_study, parse_seed_range
 
     t0 = time.perf_counter()
     study = load_study(study_file)
+    check_study_name(study)
     space = load_space(study)
     seeds = study.seeds("train", parse_seed_range(train_seeds) if train_seeds else None)
     if not study.spec.objective:
         raise _space_error(study, None, "the study has no objective: to minimise", "add objective: {...}")
     notes: list[str] = []
     task = _reference_task(study, seeds, t_end, dt, plugins, threads, notes)
-    out_dir = Path(out) if out else Path("out") / f"{study.name}_tune"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    log_path = out_dir / LOG_NAME
+    out_dir = resolve_out_dir("out", f"{study.name}_tune", out)
+    preset_path = check_preset(preset, force)
+    with OutputFolder(out_dir, command=list(sys.argv), seed=de_seed, version=__version__) as folder:
+        try:
+            summary = _search_into(
+                folder, study, space, task, seeds, notes, maxiter, population, de_seed, resume,
+                t_end, dt, preset_path, force, log, progress,
+            )  # fmt: skip
+        except OSError as e:
+            raise StudyRunError(f"not written: {os_error_message(e, out_dir)}") from None
+        summary["wall"] = time.perf_counter() - t0
+        if test:  # its own output folder, test/, after the search's commit
+            summary["test"] = _run_test_study(
+                Path(summary["test_study"]), out_dir, test_seeds, workers, t_end, dt, plugins, log, threads
+            )
+    return summary
+
+
+def _search_into(
+    folder, study, space, task, seeds, notes, maxiter, population, de_seed, resume, t_end, dt,
+    preset_path, force, log, progress,
+) -> dict[str, Any]:  # fmt: skip
+    """The search, its log in ``folder``, then best.json, the preset and test_study.yaml committed."""
+    from scipy.optimize import differential_evolution
+
+    from ..outdir import atomic_path
+
+    log_path = folder.path / LOG_NAME
     key = _fingerprint(study, space, seeds, t_end, dt, population, de_seed)
     search = _Search(task, dict(study.spec.objective), space, seeds, log_path, maxiter + 1, progress)
     if resume and log_path.is_file():
-        search.cache = _read_log(log_path, key)
+        search.cache = _read_log(log_path, key, log)
     else:
         _start_log(log_path, key, study.name, space, seeds, maxiter, population, de_seed, t_end, dt)
     if log:
@@ -443,19 +583,35 @@ def run_tune(
         "scipy_message": str(res.message),
         "wall": None,
     }
-    preset_path = _write_best_preset(study, preset, summary)
-    summary["preset"] = str(preset_path)
-    if test:
-        summary["test"] = _run_test_study(
-            study, preset_path, out_dir, test_seeds, workers, t_end, dt, plugins, log, threads
-        )
-    summary["wall"] = time.perf_counter() - t0
-    (out_dir / "best.json").write_text(json.dumps(summary, indent=1))
+    name = f"{study.diagram_path.stem}_tuned.yaml"
+    header = _preset_header(study, summary)
+    text = preset_text(study, best, folder.path_for(name), header)
+    folder.write_text(name, text)
+    summary["preset"] = str(folder.path / name)
+    if preset_path is not None:  # the copy the user asked for, checked before the search
+        if preset_path.exists() and not force:
+            raise DiagramError(
+                f"--preset {printable(preset_path)}: appeared during the search; not replaced",
+                file="<command line>",
+                suggestion="add --force to replace it, or name another file",
+            )
+        text_there = preset_text(study, best, preset_path, header)
+        with atomic_path(preset_path) as tmp:
+            tmp.write_text(text_there, encoding="utf-8")
+        summary["preset"] = str(preset_path)
+        summary["preset_copy"] = str(folder.path / name)
+    folder.write_text("test_study.yaml", _test_study_text(study, name))
+    summary["test_study"] = str(folder.path / "test_study.yaml")
+    summary["test"] = {"study": summary["test_study"], "out": str(folder.path / "test")}
+    folder.write_json("best.json", summary, allow_nan=True)
+    folder.commit(status="ok", study=str(study.file))
     return summary
 
 
 def _start_log(log_path: Path, key, name, space, seeds, maxiter, population, de_seed, t_end, dt) -> None:
     """The search log's first line: what the search is (a resume checks it against ``key``)."""
+    from ..outdir import atomic_path
+
     head = {
         "key": key,
         "study": name,
@@ -471,18 +627,14 @@ def _start_log(log_path: Path, key, name, space, seeds, maxiter, population, de_
         "dt": dt,
         "failed_objective": FAILED_OBJECTIVE,
     }
-    log_path.write_text(json.dumps(head) + "\n", encoding="utf-8")
+    with atomic_path(log_path) as tmp:
+        tmp.write_text(json.dumps(head) + "\n", encoding="utf-8")
 
 
-def _write_best_preset(study, preset, summary: dict[str, Any]) -> Path:
-    """Write the best set as a diagram preset (default ``<diagram dir>/tuned/<name>_tuned.yaml``)."""
-    path = (
-        Path(preset)
-        if preset
-        else study.diagram_path.parent / "tuned" / f"{study.diagram_path.stem}_tuned.yaml"
-    )
+def _preset_header(study, summary: dict[str, Any]) -> list[str]:
+    """The comment lines at the top of the preset: what found it, on which seeds."""
     seeds, t_end, dt, best = summary["train_seeds"], summary["t_end"], summary["dt"], summary["best"]
-    header = [
+    return [
         f"{os.path.normpath(study.diagram_label)} with the set `blockrun tune {study.file}` found (issue 13):",
         f"differential evolution, population {summary['population']}, {summary['maxiter']} generations, "
         f"seed {summary['de_seed']},",
@@ -492,17 +644,12 @@ def _write_best_preset(study, preset, summary: dict[str, Any]) -> Path:
         + f"; mean objective on them {summary['objective']:.4f} (values rounded to 4 digits).",
         "Tuned: " + ", ".join(f"{k} = {v:g}" for k, v in best.items()),
     ]
-    write_preset(study, best, path, header)
-    return path
 
 
-def _run_test_study(
-    study, preset_path: Path, out_dir: Path, test_seeds, workers, t_end, dt, plugins, log, threads=None
-):
+def _run_test_study(tfile: Path, out_dir: Path, test_seeds, workers, t_end, dt, plugins, log, threads=None):
     """The study of the preset on the test seeds: ``{"study", "out", "table"}``."""
     from .cli import run_study
 
-    tfile = _test_study(study, preset_path, out_dir)
     tres = run_study(
         tfile,
         out_dir / "test",
@@ -533,8 +680,12 @@ def add_subcommand(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--t-end", type=float, help="end time of every run [s]")
     p.add_argument("--dt", type=float, help="step [s]")
     p.add_argument(
-        "--preset", help="where to write the tuned diagram (default diagrams/tuned/<figure>_tuned.yaml)"
+        "--preset",
+        metavar="FILE",
+        help="also write the tuned diagram here (it is always in --out as <figure>_tuned.yaml); "
+        "only a new file, unless --force",
     )
+    p.add_argument("--force", action="store_true", help="let --preset replace an existing file (no backup)")
     p.add_argument("--no-test", action="store_true", help="do not run the test-seed study of the result")
     p.add_argument("--workers", type=int, default=1, metavar="N", help="local processes for the test study")
     p.add_argument(
@@ -560,6 +711,8 @@ def _check(args) -> None:
         bad = (f"--maxiter {args.maxiter}: must be >= 0", "e.g. --maxiter 5")
     elif args.workers < 1:
         bad = (f"--workers {args.workers}: need at least 1", "e.g. --workers 2")
+    elif not 0 <= args.de_seed < 2**32:
+        bad = (f"--de-seed {args.de_seed}: must be 0 ... 2**32 - 1", "e.g. --de-seed 1")
     for name in ("t_end", "dt"):
         v = getattr(args, name)
         if bad is None and v is not None and not v > 0:
@@ -591,6 +744,7 @@ def run_subcommand(args) -> int:
         t_end=args.t_end,
         dt=args.dt,
         preset=args.preset,
+        force=args.force,
         test=not args.no_test,
         workers=args.workers,
         plugins=tuple(args.blocks or []),
