@@ -647,7 +647,14 @@ def run_subcommand(args) -> int:
     system = load(Path(args.diagram), label=args.diagram)
     pic = picture(system, collapse=args.collapse, layers=args.layers)
     if not args.output:
-        sys.stdout.write(to_dot(pic))
+        try:
+            sys.stdout.write(to_dot(pic))
+            sys.stdout.flush()
+        except OSError as e:  # > /dev/full, a closed pipe: one line, no traceback at exit
+            from .outdir import stdout_failed
+
+            print(f"error: {stdout_failed(e)}", file=sys.stderr)
+            return 1
         return 0
     suffix = Path(args.output).suffix.lower()
     if suffix not in (".svg", ".png", ".dot", ".gv", ".mmd"):

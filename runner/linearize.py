@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -417,7 +418,15 @@ def run_subcommand(args) -> int:
     lin = linearize(
         system, split(args.inputs), split(args.outputs), at=args.at, step=args.step, prune=not args.no_prune
     )
-    _print(lin)
+    from .outdir import atomic_path, stdout_failed
+    from .yamlio import printable
+
+    try:
+        _print(lin)
+        sys.stdout.flush()
+    except OSError as e:  # > /dev/full, a closed pipe: one line, no traceback at exit
+        print(f"error: {stdout_failed(e)}", file=sys.stderr)
+        return 1
     if args.json:
         data = {k: np.asarray(getattr(lin.sys, k)).tolist() for k in "ABCD"}
         data |= {
@@ -427,7 +436,20 @@ def run_subcommand(args) -> int:
             "dt": lin.period,
             "dropped": lin.dropped,
         }
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(data, f, indent=1)
+        text = json.dumps(data, indent=1)
+        try:
+            target = Path(args.json)
+            if target.exists() and not target.is_file():  # /dev/full, a fifo: written in place
+                with open(target, "w", encoding="utf-8") as f:
+                    f.write(text)
+            else:  # a regular file: whole or not at all
+                with atomic_path(target) as tmp:
+                    tmp.write_text(text, encoding="utf-8")
+        except OSError as e:
+            raise DiagramError(
+                f"--json {printable(args.json)}: cannot be written ({printable(e.strerror or e)})",
+                file="<command line>",
+                suggestion="give another file",
+            ) from None
         print(f"  {args.json}", file=sys.stderr)
     return 0

@@ -49,6 +49,7 @@ import json
 import os
 import re
 import secrets
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -70,6 +71,7 @@ __all__ = [
     "preflight",
     "recover",
     "resolve_out_dir",
+    "stdout_failed",
     "verify",
 ]
 
@@ -185,6 +187,20 @@ def os_error_message(e: OSError, path: str | Path) -> str:
     """One line for an OSError on ``path``: ``<path> <problem>; <what to do>``."""
     problem, todo = _os_problem(e)
     return f"{printable(path)} {problem}; {todo}"
+
+
+def stdout_failed(e: OSError) -> str:
+    """After a failed write to stdout (``> /dev/full``, a closed pipe): one line to print, exit 1.
+
+    Points the stdout file descriptor at ``/dev/null`` first, so that Python's flush of stdout
+    at exit does not fail a second time with a traceback ("Exception ignored ...").
+    """
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    reason = printable(e.strerror or str(e))
+    return f"cannot write to the standard output ({reason}); write to a file instead (or free some space)"
 
 
 def _folder_error(e: OSError, folder: Path) -> OutputFolderError:
