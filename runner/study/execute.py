@@ -317,8 +317,8 @@ def connect_dask(scheduler: str | None, scheduler_file: str | None = None, timeo
     _probe(address, timeout)
     try:
         if scheduler_file is not None:
-            return Client(scheduler_file=scheduler_file, timeout=timeout, set_as_default=False)
-        return Client(address, timeout=timeout, set_as_default=False)
+            return Client(scheduler_file=scheduler_file, timeout=timeout)
+        return Client(address, timeout=timeout)
     except (OSError, TimeoutError) as e:
         raise StudyRunError(f"cannot reach the Dask scheduler at {printable(address)}: {e}") from None
 

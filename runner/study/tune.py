@@ -520,7 +520,7 @@ def run_tune(
         try:
             summary = _search_into(
                 folder, study, space, task, seeds, notes, maxiter, population, de_seed, resume,
-                t_end, dt, preset_path, force, log, progress,
+                t_end, dt, preset_path, force, log, progress, test,
             )  # fmt: skip
         except OSError as e:
             raise StudyRunError(f"not written: {os_error_message(e, out_dir)}") from None
@@ -534,7 +534,7 @@ def run_tune(
 
 def _search_into(
     folder, study, space, task, seeds, notes, maxiter, population, de_seed, resume, t_end, dt,
-    preset_path, force, log, progress,
+    preset_path, force, log, progress, test,
 ) -> dict[str, Any]:  # fmt: skip
     """The search, its log in ``folder``, then best.json, the preset and test_study.yaml committed."""
     from scipy.optimize import differential_evolution
@@ -602,7 +602,8 @@ def _search_into(
         summary["preset_copy"] = str(folder.path / name)
     folder.write_text("test_study.yaml", _test_study_text(study, name))
     summary["test_study"] = str(folder.path / "test_study.yaml")
-    summary["test"] = {"study": summary["test_study"], "out": str(folder.path / "test")}
+    if test:  # run after the commit, into its own folder
+        summary["test"] = {"study": summary["test_study"], "out": str(folder.path / "test")}
     folder.write_json("best.json", summary, allow_nan=True)
     folder.commit(status="ok", study=str(study.file))
     return summary
