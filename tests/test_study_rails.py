@@ -511,12 +511,14 @@ def _marked(marker: str) -> list[int]:
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
 def test_a_killed_study_leaves_no_worker_processes(tmp_path, sig):
+    """Chunks of ~20 s (t_end 150 s): a worker that only stops after its chunk outlives the wait."""
     s = _study(tmp_path)
     marker = f"BLOCKRUN_TEST_MARK={uuid.uuid4().hex}"
     key, _, value = marker.partition("=")
+    force = ["--force-workers"] if len(os.sched_getaffinity(0)) < 2 else []  # two workers in any case
     p = subprocess.Popen(
-        [*blockrun_cmd(), "study", str(s), "--out", str(tmp_path / "o"), "--seeds", "1:400", "--chunk", "1",
-         "--t-end", "0.5", "--no-plots", "-q", "--workers", "2", "--force-workers"],
+        [*blockrun_cmd(), "study", str(s), "--out", str(tmp_path / "o"), "--seeds", "1:8", "--chunk", "2",
+         "--t-end", "150", "--no-plots", "-q", "--workers", "2", *force],
         env=_env(**{key: value}), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
     try:
