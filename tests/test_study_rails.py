@@ -573,3 +573,30 @@ def test_the_chunk_checksum_is_of_the_saved_bytes(tmp_path):
     for j in (out / "chunks").glob("*.json"):
         want = hashlib.sha256(j.read_bytes()).hexdigest()
         assert j.with_suffix(".sha256").read_text().strip() == want
+
+
+class _FakeClient:
+    """Stands for a distributed.Client: its submit fails as the case asks; close is counted."""
+
+    def __init__(self, exc: BaseException):
+        self.exc, self.closed = exc, 0
+
+    def submit(self, *a, **k):
+        raise self.exc
+
+    def close(self):
+        self.closed += 1
+
+
+@pytest.mark.parametrize("exc", [KeyboardInterrupt(), OSError(errno.ENOSPC, "No space left on device")])
+def test_the_dask_client_is_closed_on_every_way_out(tmp_path, monkeypatch, exc):
+    from runner.study.plan import make_plan
+    from runner.study.spec import load_study
+
+    study = load_study(_study(tmp_path))
+    plan = make_plan(study, [5], t_end=0.05)
+    client = _FakeClient(exc)
+    monkeypatch.setattr(execute, "connect_dask", lambda *a, **k: client)
+    with pytest.raises(type(exc)):
+        execute.run_tasks(plan.tasks, execute.ChunkStore(tmp_path / "o"), scheduler="tcp://127.0.0.1:1")
+    assert client.closed == 1
