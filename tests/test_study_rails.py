@@ -600,3 +600,13 @@ def test_the_dask_client_is_closed_on_every_way_out(tmp_path, monkeypatch, exc):
     with pytest.raises(type(exc)):
         execute.run_tasks(plan.tasks, execute.ChunkStore(tmp_path / "o"), scheduler="tcp://127.0.0.1:1")
     assert client.closed == 1
+
+
+def test_a_system_without_flock_is_one_line_naming_it(tmp_path, monkeypatch, capsys):
+    """What Windows would see (no fcntl): one line that names the lock and the systems that work."""
+    from runner import posix
+
+    monkeypatch.setattr(posix, "_fcntl", None)
+    assert main(["study", str(_study(tmp_path)), "--out", str(tmp_path / "o"), *FAST]) == 2
+    line = _one_line(capsys)
+    assert "fcntl.flock" in line and "Linux and macOS" in line
