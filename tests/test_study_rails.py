@@ -76,8 +76,10 @@ def _no_simulation(monkeypatch):
 # --- the name and the output folder ------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", ["../../x", "/tmp/abs_study", "a b", ""])
+@pytest.mark.parametrize("name", ["../../x", "ABSOLUTE", "a b", ""])
 def test_a_study_name_that_is_no_plain_word_is_one_line_exit_2(tmp_path, monkeypatch, capsys, name):
+    absolute = tmp_path / "abs_study"
+    name = str(absolute) if name == "ABSOLUTE" else name
     run = tmp_path / "run"
     run.mkdir()
     monkeypatch.chdir(run)
@@ -90,7 +92,7 @@ def test_a_study_name_that_is_no_plain_word_is_one_line_exit_2(tmp_path, monkeyp
     _one_line(capsys)
     # nothing was written anywhere: not under out/, not above it, not at the absolute path
     assert list(run.iterdir()) == [] and not (tmp_path / "x").exists()
-    assert not Path("/tmp/abs_study").exists()
+    assert not absolute.exists()
 
 
 def test_the_default_folder_is_out_slash_name(tmp_path, monkeypatch, capsys):
