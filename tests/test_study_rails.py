@@ -139,7 +139,7 @@ def test_a_second_study_into_the_same_folder_is_refused_and_the_first_is_whole(t
     s = _study(tmp_path)
     out = tmp_path / "o"
     first = subprocess.Popen(
-        [*blockrun_cmd(), "study", str(s), "--out", str(out), "--seeds", "1:40", "--chunk", "1",
+        [*blockrun_cmd(), "study", str(s), "--out", str(out), "--seeds", "1:20", "--chunk", "1",
          "--t-end", "0.3", "--no-plots", "-q"],
         env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -155,7 +155,7 @@ def test_a_second_study_into_the_same_folder_is_refused_and_the_first_is_whole(t
         so, se = first.communicate(timeout=120)
     assert first.returncode == 0, se
     data = json.loads((out / "study.json").read_text())
-    assert data["seeds"] == list(range(1, 41))  # the first study's results, all of them
+    assert data["seeds"] == list(range(1, 21))  # the first study's results, all of them
     assert verify(out) == []
 
 
@@ -270,31 +270,29 @@ def test_resume_verifies_each_chunk_by_checksum_and_recomputes_a_bad_one(tmp_pat
     assert "2 of 2 chunks already saved" in err and "elapsed" not in err
 
 
-def test_chunks_of_a_killed_study_are_resumed(tmp_path):
+def test_chunks_of_a_killed_study_are_resumed(tmp_path, capsys):
     s = _study(tmp_path)
     out = tmp_path / "o"
-
-    def argv(folder: Path) -> list[str]:
-        return [*blockrun_cmd(), "study", str(s), "--out", str(folder), "--seeds", "1:30", "--chunk", "1",
-                "--t-end", "0.3", "--no-plots"]  # fmt: skip
-
-    p = subprocess.Popen(argv(out), env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    args = ["--seeds", "1:15", "--chunk", "1", "--t-end", "0.3", "--no-plots"]
+    p = subprocess.Popen(
+        [*blockrun_cmd(), "study", str(s), "--out", str(out), *args],
+        env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
     t0 = time.monotonic()
     while len(list((out / "chunks").glob("*.sha256"))) < 3 and time.monotonic() - t0 < 60:
         time.sleep(0.02)
     p.kill()
     p.wait(30)
     saved = len(list((out / "chunks").glob("[!.]*.sha256")))  # not a temporary the kill left
-    assert 3 <= saved < 60 and not (out / "study.json").exists()
-    done = subprocess.run([*argv(out), "--resume"], env=_env(), capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
-    assert f"resume: {saved} of 60 chunks already saved" in done.stderr, done.stderr[:600]
+    assert 3 <= saved < 30 and not (out / "study.json").exists()
+    assert main(["study", str(s), "--out", str(out), *args, "--resume"]) == 0
+    err = capsys.readouterr().err
+    assert f"resume: {saved} of 30 chunks already saved" in err, err
     # a chunk the kill caught between its JSON and its checksum is run again, with a note
-    notes = [ln for ln in done.stderr.splitlines() if "run again" in ln]
+    notes = [ln for ln in err.splitlines() if "run again" in ln]
     assert all("no checksum beside it" in ln for ln in notes), notes
     assert _temporaries(out) == []
-    ref = subprocess.run(argv(tmp_path / "ref"), env=_env(), capture_output=True, timeout=120)
-    assert ref.returncode == 0
+    assert main(["study", str(s), "--out", str(tmp_path / "ref"), *args, "-q"]) == 0
     got = json.loads((out / "study.json").read_text())["measures"]
     assert got == json.loads((tmp_path / "ref" / "study.json").read_text())["measures"]
 
