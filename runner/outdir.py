@@ -21,8 +21,9 @@ What it guarantees:
   is on a read-only or full device is reported before the simulation, as one
   :class:`OutputFolderError` (a DiagramError: exit code 2).
 * **One run per folder** (:class:`FolderLock`): an ``fcntl.flock`` on ``.blockrun.lock`` in the
-  folder, holding the pid and the command; a second run is refused naming the first. The kernel
-  drops the lock when the process ends, however it ends.
+  folder (:func:`runner.posix.lock_exclusive`: POSIX only, so Linux and macOS, not Windows),
+  holding the pid and the command; a second run is refused naming the first. The kernel drops
+  the lock when the process ends, however it ends. ``blockrun run``, ``study`` and ``tune`` take it.
 * **Nothing half-written**: every file is written under a hidden temporary name in the same folder
   and fsync'd; nothing replaces an earlier file until :meth:`OutputFolder.commit`. Leaving the
   ``with`` block without a commit (an exception, Ctrl-C, a full disk) deletes the temporaries
@@ -42,18 +43,19 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import errno
-import fcntl
 import fnmatch
 import hashlib
 import json
 import os
 import re
 import secrets
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
 from .errors import DiagramError
+from .posix import lock_exclusive
 from .yamlio import printable
 
 __all__ = [
@@ -69,6 +71,7 @@ __all__ = [
     "preflight",
     "recover",
     "resolve_out_dir",
+    "stdout_failed",
     "verify",
 ]
 
@@ -186,6 +189,20 @@ def os_error_message(e: OSError, path: str | Path) -> str:
     return f"{printable(path)} {problem}; {todo}"
 
 
+def stdout_failed(e: OSError) -> str:
+    """After a failed write to stdout (``> /dev/full``, a closed pipe): one line to print, exit 1.
+
+    Points the stdout file descriptor at ``/dev/null`` first, so that Python's flush of stdout
+    at exit does not fail a second time with a traceback ("Exception ignored ...").
+    """
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    reason = printable(e.strerror or str(e))
+    return f"cannot write to the standard output ({reason}); write to a file instead (or free some space)"
+
+
 def _folder_error(e: OSError, folder: Path) -> OutputFolderError:
     problem, todo = _os_problem(e)
     return OutputFolderError(problem, file=str(folder), suggestion=todo)
@@ -258,7 +275,7 @@ class FolderLock:
         for _ in range(20):
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
             try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                lock_exclusive(fd)
             except BlockingIOError:
                 holder = _holder(fd)
                 os.close(fd)
