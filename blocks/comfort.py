@@ -29,8 +29,17 @@ import numpy as np
 
 from runner import ops
 from runner.block import Block, BlockParams, Port, param, register
+from runner.measures import Samples, lti_filter, register_measure
 
-__all__ = ["WK_PARAMETERS", "WkFilter", "apply_wk", "wk_filter_ss", "wk_sections", "wk_weighting"]
+__all__ = [
+    "WK_PARAMETERS",
+    "WkFilter",
+    "apply_wk",
+    "wk_filter_ss",
+    "wk_sections",
+    "wk_weighted",
+    "wk_weighting",
+]
 
 SQRT1_2 = 1.0 / math.sqrt(2.0)
 
@@ -192,6 +201,37 @@ def apply_wk(a, dt: float, **over: float) -> np.ndarray:
         if k + 1 < u.shape[0]:
             x = phi @ x + g0 * u[k] + g1 * du[k]
     return y.reshape(a.shape)
+
+
+def wk_weighted(a, dt: float) -> np.ndarray:
+    """The Wk-weighted acceleration of samples ``a`` (shape (T,) or (T, N)) every ``dt`` s.
+
+    The same numbers as :func:`apply_wk` (the filter at rest, input linear between samples), run
+    in modal form by :func:`runner.measures.lti_filter`: a recursion per pole instead of a
+    matrix product per sample, the start-state response cached per (dt, T), so a study filters
+    every seed's signal for the cost of eight first-order recursions. Each column on its own.
+    """
+    return lti_filter(_wk_ss_default(), a, dt)
+
+
+_WK_SS: list = []
+
+
+def _wk_ss_default():
+    if not _WK_SS:
+        _WK_SS.append(wk_filter_ss())
+    return _WK_SS[0]
+
+
+def _rms_acc_wk(x: Samples) -> float:
+    """RMS of the body acceleration through Wk: filtered over the whole run from rest, windowed."""
+    if "wk:acc" not in x.cache:
+        x.cache["wk:acc"] = wk_weighted(x.whole("acc"), x.dt)
+    a = x.cache["wk:acc"][x.mask]
+    return float(np.sqrt(np.mean(a * a)))
+
+
+register_measure("rms_acc_wk", ("acc",), _rms_acc_wk, "m/s^2", "RMS Wk-weighted body acceleration")
 
 
 @register("wk_filter")

@@ -49,6 +49,15 @@ from runner.diagram import System, register_section
 from runner.diagram.source import Wording, from_validation
 from runner.errors import DiagramError
 from runner.jsonutil import json_default
+from runner.measures import (
+    Binding,
+    BindingError,
+    Samples,
+    get_measure,
+    register_measure,
+    register_roles,
+    register_window,
+)
 from runner.report import ReportOutput, register_report, save_figure
 
 __all__ = [
@@ -404,24 +413,120 @@ def compute_metrics(system: System, res) -> dict[str, Any]:
     return out
 
 
+# The report's measure keys (metrics.json) -> the registered measures computing them.
+REPORT_MEASURES = {
+    "acc_rms": "rms_acc",
+    "defl_rms": "rms_defl",
+    "defl_peak": "peak_defl",
+    "tire_rms": "rms_tyre",
+}
+ROLE_PORTS = {"acc": "zs_ddot", "defl": "deflection", "tyre": "tire_force"}  # role -> car output
+
+
 def _car_measures(
     system: System, car: str, sig: dict[str, np.ndarray], m: np.ndarray, vi: int
 ) -> dict[str, float]:
-    """The measures of one car in one variant over the window mask ``m``."""
+    """The measures of one car in one variant over the window mask ``m`` (the registered
+    functions the study uses, under the report's keys)."""
     vals: dict[str, float] = {}
     if not m.any():
         return vals
-    if "zs_ddot" in sig:
-        vals["acc_rms"] = float(rms(sig["zs_ddot"][m, vi]))
-    if "deflection" in sig:
-        d = sig["deflection"][m, vi]
-        vals["defl_rms"] = float(rms(d))
-        vals["defl_peak"] = float(np.max(np.abs(d)))
-    if "tire_force" in sig:
-        vals["tire_rms"] = float(rms(sig["tire_force"][m, vi]))
+    t = np.arange(m.size, dtype=float)  # the car measures read no times
+    roles = {r: sig[p][:, vi] for r, p in ROLE_PORTS.items() if p in sig}
+    x = Samples(t, roles, m)
+    for key, name in REPORT_MEASURES.items():
+        meas = get_measure(name)
+        if all(r in roles for r in meas.roles):
+            vals[key] = float(meas.fn(x))
+    if "tire_rms" in vals:
         pv = system.block_params[car][vi]
         vals["load_ratio"] = vals["tire_rms"] / ((float(pv.ms) + float(pv.mus)) * G)
     return vals
+
+
+# -- the quarter car's study measures, roles and the bump window (runner.measures) ----------------
+
+
+def _rms_of(role: str):
+    def fn(x: Samples) -> float:
+        return float(rms(x[role]))
+
+    return fn
+
+
+register_measure("rms_acc", ("acc",), _rms_of("acc"), "m/s^2", "RMS body acceleration")
+register_measure("rms_defl", ("defl",), _rms_of("defl"), "m", "RMS deflection")
+register_measure("peak_defl", ("defl",), lambda x: float(np.max(np.abs(x["defl"]))), "m", "peak deflection")
+register_measure("rms_tyre", ("tyre",), _rms_of("tyre"), "N", "RMS dynamic tyre force")
+register_measure(
+    "mean_alpha", ("alpha",), lambda x: float(np.mean(x["alpha"])), "-", "mean alpha", relative=False
+)
+register_measure(
+    "max_alpha", ("alpha",), lambda x: float(np.max(x["alpha"])), "-", "max alpha", relative=False
+)
+
+
+def study_roles(system: System, needed: set, hints: dict) -> Binding:
+    """The quarter-car roles of a study: ``acc``/``defl``/``tyre`` of the controlled car and of
+    the passive one (the study's ``car:``/``baseline:``, else the diagram's ``metrics:``, else a
+    car driven by a constant 0 is the passive one), ``alpha`` of the controller."""
+    spec, base, cars, alpha = resolve(system)
+    all_cars = [n for n in system.blocks if _is_car(system, n)]
+    base = hints.get("baseline") or base
+    car = hints.get("car") or next((c for c in cars if c != base), None)
+    out = Binding()
+    if needed & set(ROLE_PORTS):
+        for role, name, key in (("passive", base, "baseline"), ("controlled", car, "car")):
+            if name is None or name not in all_cars:
+                raise BindingError(
+                    f"the {role} car {name!r} is no quarter car of the diagram",
+                    key,
+                    f"name it with {key}: (cars: {', '.join(all_cars) or 'none'})",
+                )
+        for r in needed & set(ROLE_PORTS):
+            out.run[r], out.passive[r] = f"{car}.{ROLE_PORTS[r]}", f"{base}.{ROLE_PORTS[r]}"
+    if "alpha" in needed:
+        alpha = hints.get("alpha") or alpha
+        if alpha is None:
+            raise BindingError(
+                "an alpha measure is asked for, but the diagram has no alpha signal",
+                "alpha",
+                "name it with alpha: (e.g. ctrl.alpha)",
+            )
+        out.run["alpha"] = alpha
+    return out
+
+
+register_roles(("acc", "defl", "tyre", "alpha"), study_roles)
+
+
+def bump_window(params) -> tuple[float, float]:
+    """(first bump start, last bump end) of a ``bump_road`` block's validated parameters."""
+    spans = []
+    for b in params.bumps:
+        dur = (
+            b.duration
+            if b.duration is not None
+            else (b.length if b.length is not None else params.length) / params.v
+        )
+        spans.append((float(b.t1), float(b.t1) + dur))
+    return min(s for s, _ in spans), max(e for _, e in spans)
+
+
+def study_bump_window(system: System, text: str) -> tuple[float, float]:
+    """A study window ``bumps`` (the diagram's one bump road) or the name of a bump_road block."""
+    blocks = [n for n, b in system.blocks.items() if b.type_name == "bump_road"]
+    block = text if text in blocks else (blocks[0] if text == "bumps" and len(blocks) == 1 else None)
+    if block is None:
+        raise BindingError(
+            f"{text!r} is no bump_road block of the diagram",
+            "windows",
+            f"bump_road blocks: {', '.join(blocks) or 'none'}; or give [t0, t1]",
+        )
+    return bump_window(system.block_params[block][0])
+
+
+register_window("bumps", study_bump_window)
 
 
 def bump_span(system: System) -> tuple[float, float] | None:

@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import math
-import sys
-import types
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from runner.cli import main
-from runner.study.measures import bump_window, measure_values, objective
+from blocks.quarter_car_report import bump_window
+from runner.measures import ObjectiveUndefined, lti_filter, measure_values, objective
 from runner.study.plan import make_plan
 from runner.study.spec import load_study, parse_seed_range
 from runner.study.summary import mean_ci, paired
@@ -146,12 +145,12 @@ def test_command_line_seed_range():
             parse_seed_range(bad)
 
 
-def test_rms_acc_wk_without_the_filter_is_an_error_not_a_silent_gap(tmp_path, capsys, monkeypatch):
-    monkeypatch.setitem(sys.modules, "blocks.comfort", None)  # importing it fails
-    p = write(tmp_path, BASE.replace("rms_tyre]", "rms_tyre, rms_acc_wk]"))
+def test_an_unregistered_measure_is_an_error_naming_the_registered_ones(tmp_path, capsys):
+    """A measure no library registered (a missing blocks/comfort.py leaves rms_acc_wk out)."""
+    p = write(tmp_path, BASE.replace("rms_tyre]", "rms_tyre, rms_acc_wq]"))
     assert main(["study", str(p), "-q"]) == 2
     err = capsys.readouterr().err
-    assert "s.yaml:" in err and "measures:" in err and "rms_acc_wk" in err and "wk_filter" in err
+    assert "s.yaml:" in err and "measures[4]:" in err and "'rms_acc_wq'" in err and "rms_acc_wk" in err
 
 
 # --- numbers ---------------------------------------------------------------------------------
@@ -183,24 +182,26 @@ def test_measures_of_sines_in_windows():
     assert v["b.mean_alpha"] == pytest.approx(0.25, abs=1e-3)  # 0 on [2, 3], ramp 0..1 on [3, 4]
 
 
-def test_rms_acc_wk_runs_the_weighting_as_an_lti_filter(monkeypatch):
-    """With a stand-in filter 1 / (s / wc + 1) the weighted RMS of a sine is |H(j w)| A / sqrt 2."""
+def test_lti_filter_of_a_first_order_lag_gives_its_gain_on_a_sine():
+    """With 1 / (s / wc + 1) the filtered RMS of a sine is |H(j w)| A / sqrt 2."""
     wc = 2 * np.pi * 3.0
-    fake = types.ModuleType("blocks.comfort")
-    fake.wk_filter_ss = lambda: (np.array([[-wc]]), np.array([[wc]]), np.array([[1.0]]), np.array([[0.0]]))
-    monkeypatch.setitem(sys.modules, "blocks.comfort", fake)
+    sys_ = (np.array([[-wc]]), np.array([[wc]]), np.array([[1.0]]), np.array([[0.0]]))
     dt, A, f = 2e-4, 1.5, 5.0
     t = np.arange(0, 6.0 + dt / 2, dt)
-    v = measure_values(t, {"acc": A * np.sin(2 * np.pi * f * t)}, ["rms_acc_wk"], {"late": (2.0, 6.0)})
+    y = lti_filter(sys_, A * np.sin(2 * np.pi * f * t), dt)[t >= 2.0]
     gain = 1.0 / abs(1j * 2 * np.pi * f / wc + 1.0)
-    assert v["late.rms_acc_wk"] == pytest.approx(gain * A / math.sqrt(2), rel=1e-4)
+    assert math.sqrt(np.mean(y * y)) == pytest.approx(gain * A / math.sqrt(2), rel=1e-4)
 
 
 def test_objective_is_the_weighted_sum_of_ratios():
     vals = {"a.x": 2.0, "b.y": 3.0}
     base = {"a.x": 4.0, "b.y": 2.0}
     assert objective(vals, base, {"a.x": 1.0, "b.y": 0.5}) == 0.5 + 0.75
-    assert objective({"a.x": None, "b.y": 3.0}, base, {"a.x": 1.0}) is None
+    with pytest.raises(ObjectiveUndefined, match="a.x"):  # no value: an error, never a score
+        objective({"a.x": None, "b.y": 3.0}, base, {"a.x": 1.0})
+    with pytest.raises(ObjectiveUndefined, match="passive"):
+        objective(vals, {"a.x": 0.0}, {"a.x": 1.0})
+    assert objective(vals, {}, {"a.x": 1.0, "b.y": 2.0}) == 2.0 + 6.0  # no passive run: the values
 
 
 def test_paired_counts_failures_as_losses_and_uses_the_exact_sign_test():
@@ -222,33 +223,25 @@ def test_mean_ci_is_the_student_t_interval():
     assert lo == pytest.approx(3.0 - half, rel=1e-12) and hi == pytest.approx(3.0 + half, rel=1e-12)
 
 
-def test_rms_acc_wk_filter_is_the_exact_response_to_a_signal_linear_between_samples(monkeypatch):
-    """Against scipy.signal.lsim (first-order hold, from rest) with a stand-in 4th-order band-pass."""
+def test_lti_filter_is_the_exact_response_to_a_signal_linear_between_samples():
+    """Against scipy.signal.lsim (first-order hold, from rest) with a 4th-order band-pass."""
     from scipy import signal
 
     A, B, C, D = signal.tf2ss(*signal.butter(2, [2 * np.pi * 0.4, 2 * np.pi * 20.0], "bandpass", analog=True))
-    fake = types.ModuleType("blocks.comfort")
-    fake.wk_filter_ss = lambda: (A, B, C, D)
-    monkeypatch.setitem(sys.modules, "blocks.comfort", fake)
-    from runner.study.measures import wk_weighted
-
     dt = 2e-4
     a = np.random.default_rng(5).normal(size=(20000, 2)) + 3.0  # a start off zero, two columns
     t = np.arange(a.shape[0]) * dt
     ref = np.column_stack([signal.lsim((A, B, C, D), a[:, j], t)[1] for j in range(2)])
-    y = wk_weighted(a, dt)
+    y = lti_filter((A, B, C, D), a, dt)
     assert np.max(np.abs(y - ref)) <= 1e-10 * np.max(np.abs(ref))
-    assert np.array_equal(wk_weighted(a[:, 1], dt), y[:, 1])  # a column alone: the same numbers
+    assert np.array_equal(lti_filter((A, B, C, D), a[:, 1], dt), y[:, 1])  # a column alone: the same
 
 
-def test_every_shipped_study_loads_and_plans(monkeypatch):
-    """Each file in diagrams/studies/ is a valid study against its diagram (Wk filter stood in)."""
-    fake = types.ModuleType("blocks.comfort")
-    fake.wk_filter_ss = lambda: (np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.0]]))
-    monkeypatch.setitem(sys.modules, "blocks.comfort", fake)
+def test_every_shipped_study_loads_and_plans():
+    """Each quarter-car file in diagrams/studies/ is a valid study against its diagram."""
     files = sorted(STUDIES.glob("*.yaml"))
-    assert [f.name for f in files] == ["tradeoff_fig9.yaml", "tradeoff_fig9_linear.yaml"]
-    for f in files:
+    assert [f.name for f in files] == ["pid_tf_study.yaml", "tradeoff_fig9.yaml", "tradeoff_fig9_linear.yaml"]
+    for f in files[1:]:
         st = load_study(f)
         plan = make_plan(st, st.seeds())
         assert len(plan.tasks) == 6 and all(len(t.seeds) == 100 for t in plan.tasks)

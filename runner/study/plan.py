@@ -15,12 +15,10 @@ from typing import Any
 
 from .. import __version__
 from ..errors import DiagramError
-from .measures import CAR_PORTS, MEASURES, bump_window, check_wk
+from ..measures import BindingError, get_measure, resolve_roles, resolve_window
 from .spec import Study, Variant
 
 __all__ = ["ChunkTask", "Plan", "make_plan"]
-
-CAR_TYPES = ("quarter_car", "hydraulic_quarter_car")
 
 
 @dataclass(frozen=True)
@@ -36,8 +34,8 @@ class ChunkTask:
     seeds: tuple[int, ...]
     t_end: float | None
     dt: float | None
-    car: dict[str, str]  # role -> signal of the controlled car (acc, defl, tyre, alpha)
-    passive: dict[str, str]  # role -> signal of the passive car
+    car: dict[str, str]  # role -> signal of the measured run (acc, defl, ..., signal, reference)
+    passive: dict[str, str]  # role -> signal of the passive run on the same road (may be empty)
     measures: tuple[str, ...]
     windows: dict[str, tuple[float, float]]
     limits: dict[str, float]
@@ -64,6 +62,7 @@ class Plan:
     sim: dict[str, Any] = field(default_factory=dict)  # t_end, dt, solver of the runs
     threads: int = 1  # of each batch (1 under the Python backend)
     notes: list[str] = field(default_factory=list)  # said once by the caller
+    objective: dict[str, float] = field(default_factory=dict)  # the terms computed (see make_plan)
 
 
 def _err(study: Study, msg: str, loc: tuple, sugg: str) -> DiagramError:
@@ -86,38 +85,9 @@ def _load_variant(study: Study, v: Variant, t_end, dt):
         ) from None
 
 
-def _drives_zero(system, car: str) -> bool:
-    src = system.driver_of().get((car, "u"))
-    if src is None or system.blocks[src[0]].type_name != "constant":
-        return False
-    return all(float(p.value) == 0.0 for p in system.block_params[src[0]])
-
-
-def _cars(study: Study, system) -> tuple[str, str]:
-    """(controlled car, passive car): the study's names, else the diagram's metrics, else guessed."""
-    spec, metrics = study.spec, system.metrics or {}
-    cars = [n for n, b in system.blocks.items() if b.type_name in CAR_TYPES]
-    base = (
-        spec.baseline or metrics.get("baseline") or next((c for c in cars if _drives_zero(system, c)), None)
-    )
-    car = spec.car or (metrics.get("cars") or [None])[0] or next((c for c in cars if c != base), None)
-    for role, name, key in (("passive", base, "baseline"), ("controlled", car, "car")):
-        if name is None or name not in cars:
-            raise _err(
-                study,
-                f"the {role} car {name!r} is no quarter car of {study.diagram_label}",
-                (key,),
-                f"name it with {key}: (cars: {', '.join(cars) or 'none'})",
-            )
-    return car, base
-
-
-def _alpha_signal(study: Study, system) -> str | None:
-    alpha = study.spec.alpha or (system.metrics or {}).get("alpha")
-    if alpha is None:
-        cands = sorted(a for a in system.aliases if a.rsplit(".", 1)[-1] == "alpha")
-        alpha = cands[0] if cands else None
-    return alpha
+def _binding_error(study: Study, e: BindingError, where: str) -> DiagramError:
+    loc = (e.key,) if e.key in type(study.spec).model_fields else ()
+    return _err(study, f"{where}{e.message} ({study.diagram_label})", loc or ("measures",), e.suggestion)
 
 
 def _windows(study: Study, system, v: Variant) -> dict[str, tuple[float, float]]:
@@ -126,44 +96,92 @@ def _windows(study: Study, system, v: Variant) -> dict[str, tuple[float, float]]
         if not isinstance(w, str):
             out[name] = (float(w[0]), float(w[1]))
             continue
-        blocks = [n for n, b in system.blocks.items() if b.type_name == "bump_road"]
-        block = w if w in blocks else (blocks[0] if w == "bumps" and len(blocks) == 1 else None)
-        if block is None:
+        try:
+            out[name] = tuple(float(x) for x in resolve_window(system, w))
+        except BindingError as e:
             raise _err(
-                study,
-                f"window {name}: {w!r} is no bump_road block of {study.diagram_label}",
-                ("windows", name),
-                f"bump_road blocks: {', '.join(blocks) or 'none'}; or give [t0, t1]",
+                study, f"window {name}: {e.message} {study.diagram_label}", ("windows", name), e.suggestion
             )
-        out[name] = bump_window(system.block_params[block][0])
     return out
 
 
-def _signals(study: Study, system, car: str, base: str) -> tuple[dict, dict]:
-    roles = {MEASURES[m].role for m in study.spec.measures}
-    car_sig = {r: f"{car}.{CAR_PORTS[r]}" for r in roles if r in CAR_PORTS}
-    base_sig = {r: f"{base}.{CAR_PORTS[r]}" for r in roles if r in CAR_PORTS}
-    if "alpha" in roles:
-        alpha = _alpha_signal(study, system)
-        if alpha is None:
-            raise _err(
-                study,
-                "an alpha measure is asked for, but the diagram has no alpha signal",
-                ("alpha",),
-                "name it with alpha: (e.g. ctrl.alpha)",
-            )
-        car_sig["alpha"] = alpha
-    names = {f"{b}.{q.name}" for b, blk in system.blocks.items() for q in blk.outputs} | set(system.aliases)
-    for sig in list(car_sig.values()) + list(study.spec.limits):
+def _signals(study: Study, system) -> tuple[dict, dict]:
+    """(role -> signal of the measured run, role -> signal of the passive run), every one checked."""
+    spec = study.spec
+    roles = {r for m in spec.measures for r in get_measure(m).roles}
+    hints = {"car": spec.car, "baseline": spec.baseline, "alpha": spec.alpha}
+    try:
+        b = resolve_roles(system, roles, spec.signals, hints)
+    except BindingError as e:
+        raise _binding_error(study, e, "") from None
+    names = set(system.signal_names()) if hasattr(system, "signal_names") else set()
+    names |= {f"{b_}.{q.name}" for b_, blk in system.blocks.items() for q in blk.outputs} | set(
+        system.aliases
+    )
+    checks = [
+        (s, ("signals", r) if r in spec.signals else ((spec.alpha and "alpha") or "measures",))
+        for r, s in b.run.items()
+    ]
+    checks += [(s, ("measures",)) for s in b.passive.values()]
+    checks += [(s, ("limits", s)) for s in spec.limits]
+    for sig, where in checks:
         if sig not in names:
-            where = ("limits", sig) if sig in study.spec.limits else ("alpha",)
             raise _err(
                 study,
                 f"signal {sig!r} is no output of {study.diagram_label}",
-                where,
+                tuple(w for w in where if w),
                 "use block.port (or a subsystem output)",
             )
-    return car_sig, base_sig
+    return b.run, b.passive
+
+
+def _check_windows(study: Study, wins: dict, t_run: float, shortened: bool, plan: Plan, v: Variant) -> dict:
+    """Windows within the run: an error, or with ``--t-end`` a note and the window's terms dropped."""
+    keep = {}
+    for name, (w0, w1) in wins.items():
+        if w1 <= t_run + 1e-9:
+            keep[name] = (w0, w1)
+            continue
+        if not shortened:
+            raise _err(
+                study,
+                f"window {name} [{w0:g}, {w1:g}] s ends after the run's end t_end = {t_run:g} s",
+                ("windows", name),
+                "end the window by t_end, or raise t_end (the study's t_end: or the diagram's sim.t_end)",
+            )
+        note = (
+            f"note: window {name} [{w0:g}, {w1:g}] s ends after --t-end {t_run:g} s: its measures are left out"
+            + (
+                ", and its objective terms dropped"
+                if any(k.startswith(name + ".") for k in study.spec.objective)
+                else ""
+            )
+        )
+        if note not in plan.notes:
+            plan.notes.append(note)
+    return keep
+
+
+def _bounds(study: Study, n_seeds: int, size: int, steps: int, n_log: int) -> None:
+    bd = study.spec.bounds
+    runs = n_seeds * len(study.variants)
+    if runs * steps > bd.scenario_steps:
+        raise _err(
+            study,
+            f"{runs} runs x {steps} steps = {runs * steps:.3g} scenario-steps passes "
+            f"bounds.scenario_steps = {bd.scenario_steps:.3g}",
+            ("bounds",),
+            "run fewer seeds or a shorter t_end, or raise bounds: {scenario_steps: N}",
+        )
+    mb = min(size, n_seeds) * (steps + 1) * max(1, n_log) * 8 / 1e6
+    if mb > bd.chunk_mb:
+        raise _err(
+            study,
+            f"a chunk of {min(size, n_seeds)} seeds records {n_log} signals x {steps + 1} samples = "
+            f"{mb:.0f} MB, more than bounds.chunk_mb = {bd.chunk_mb:g}",
+            ("chunk",),
+            "lower chunk: (or --chunk), or raise bounds: {chunk_mb: N}",
+        )
 
 
 def _fingerprint(study: Study, system, v: Variant, seeds, t_end, dt, windows, plugins, signals) -> str:
@@ -206,7 +224,7 @@ def make_plan(
     t_end = t_end if t_end is not None else spec.t_end
     dt = dt if dt is not None else spec.dt
     size = chunk or spec.chunk
-    check_wk(spec.measures, study.file, study.lines.line(("measures",)))
+    shortened = t_end is not None and t_end != spec.t_end  # --t-end: windows past it are dropped
     plan = Plan(study, list(seeds), t_end, dt, {})
     for v in study.variants:
         system = _load_variant(study, v, t_end, dt)
@@ -218,10 +236,12 @@ def make_plan(
                 "a study sweeps the seeds itself: use a diagram without sweep:",
             )
         plan.sim = {"t_end": system.sim.t_end, "dt": system.sim.dt, "solver": system.sim.solver}
-        car, base = _cars(study, system)
-        car_sig, base_sig = _signals(study, system, car, base)
-        wins = _windows(study, system, v)
+        car_sig, base_sig = _signals(study, system)
+        wins = _check_windows(study, _windows(study, system, v), float(system.sim.t_end), shortened, plan, v)
         plan.windows[v.name] = wins
+        steps = round(system.sim.t_end / system.sim.dt)
+        logged = set(car_sig.values()) | set(base_sig.values()) | set(spec.limits)
+        _bounds(study, len(seeds), size, steps, len(logged))
         plan.threads = _threads(system, threads, plan.notes)
         for i in range(0, len(seeds), size):
             block = tuple(seeds[i : i + size])
@@ -240,12 +260,23 @@ def make_plan(
                     car_sig,
                     base_sig,
                     tuple(spec.measures),
-                    wins,
+                    dict(wins),
                     dict(spec.limits),
                     tuple(plugins),
                     plan.threads,
                 )
             )
+    first = study.variants[0].name
+    plan.objective = {
+        k: w for k, w in spec.objective.items() if k.split(".", 1)[0] in (*plan.windows[first], "all")
+    }
+    if spec.objective and not plan.objective:
+        raise _err(
+            study,
+            f"every objective term reads a window past the run's end t_end = {plan.sim['t_end']:g} s",
+            ("objective",),
+            "raise --t-end, or give the study an objective term in a window within the run",
+        )
     return plan
 
 

@@ -14,6 +14,12 @@ windows, measures and an objective::
     windows: {plain: [0.0, 7.0], bumps: bumps}  # "bumps": from the bump_road block's parameters
     measures: [rms_acc, rms_defl, peak_defl, rms_tyre]
     objective: {plain.rms_acc: 1.0, bumps.peak_defl: 1.0, all.rms_tyre: 0.5}  # ratios to passive
+    signals: {signal: plant.y, reference: ref.y}  # roles of the generic measures (runner.measures)
+    bounds: {runs: 100000}                      # raise a size bound (see Bounds)
+
+Measures are the registered ones (:mod:`runner.measures`). Sizes are bounded (:class:`Bounds`),
+booleans are no numbers, and ``sim.seed`` / ``sim.t_end`` / ``sim.dt`` cannot be set by a variant
+(the study owns the seeds, ``t_end:`` and ``dt:``).
 
 Every mistake is one :class:`~runner.errors.DiagramError` naming the study file, the line, the
 YAML path and what to do (exit code 2).
@@ -23,18 +29,32 @@ from __future__ import annotations
 
 import difflib
 import itertools
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
 
 from ..errors import DiagramError
 from ..yamlio import LineMap, parse_file
-from .measures import MEASURES, WINDOW_ALL
+from .measures import WINDOW_ALL, get_measure, known_measures
 
-__all__ = ["Study", "StudySpec", "Variant", "load_study", "parse_seed_range"]
+__all__ = ["Bounds", "Study", "StudySpec", "Variant", "load_study", "parse_seed_range"]
+
+SIM_OWNED = {"sim.seed": "seeds:", "sim.t_end": "t_end:", "sim.dt": "dt:"}
+"""``sim.*`` keys a variant may not set: the study runs them itself (a variant's would be lost)."""
+
+
+def _not_bool(v: Any) -> Any:
+    if isinstance(v, bool):
+        raise ValueError(f"{str(v).lower()} is a boolean, not a number")
+    return v
+
+
+Number = Annotated[float, BeforeValidator(_not_bool)]
+SeedInt = Annotated[int, Field(ge=0, strict=True)]
 
 
 def _ordered_pair(v: tuple[float, float]) -> tuple[float, float]:
@@ -49,10 +69,8 @@ def _ordered_window(v: tuple[float, float]) -> tuple[float, float]:
     return v
 
 
-SeedRange = Annotated[
-    tuple[Annotated[int, Field(ge=0)], Annotated[int, Field(ge=0)]], AfterValidator(_ordered_pair)
-]
-Window = Annotated[tuple[float, float], AfterValidator(_ordered_window)]
+SeedRange = Annotated[tuple[SeedInt, SeedInt], AfterValidator(_ordered_pair)]
+Window = Annotated[tuple[Number, Number], AfterValidator(_ordered_window)]
 
 
 class _Model(BaseModel):
@@ -74,6 +92,15 @@ class FrontSpec(_Model):
     tyre: str | None = None
 
 
+class Bounds(_Model):
+    """``bounds:``: the sizes a study may reach (each refused beyond, with the key to raise)."""
+
+    runs: int = Field(100_000, ge=1, strict=True, description="variants x seeds")
+    variants: int = Field(10_000, ge=1, strict=True, description="variants after expansion")
+    scenario_steps: Number = Field(2e10, gt=0, description="runs x steps of each run")
+    chunk_mb: Number = Field(4096.0, gt=0, description="recorded samples of one batch, MB")
+
+
 class StudySpec(_Model):
     """The study file's schema."""
 
@@ -81,8 +108,8 @@ class StudySpec(_Model):
     description: str = ""
     diagram: str = Field(description="the diagram, relative to the study file")
     seeds: SeedSets
-    t_end: float | None = Field(None, gt=0, description="end time override [s]")
-    dt: float | None = Field(None, gt=0, description="step override [s]")
+    t_end: Number | None = Field(None, gt=0, description="end time override [s]")
+    dt: Number | None = Field(None, gt=0, description="step override [s]")
     overrides: dict[str, Any] = Field(default_factory=dict)
     switch: dict[str, list[str]] = Field(default_factory=dict)
     variants: dict[str, dict[str, Any]]
@@ -91,10 +118,14 @@ class StudySpec(_Model):
     car: str | None = Field(None, description="the controlled car (default: the diagram's)")
     alpha: str | None = Field(None, description="the alpha signal (for the alpha measures)")
     windows: dict[str, Window | str] = Field(default_factory=dict)
-    measures: list[str]
-    objective: dict[str, float] = Field(default_factory=dict)
-    limits: dict[str, Annotated[float, Field(gt=0)]] = Field(default_factory=dict)
-    chunk: int = Field(50, ge=1, description="seeds per chunk (one batch)")
+    measures: list[str] = Field(min_length=1, description="registered measure names (runner.measures)")
+    signals: dict[str, str] = Field(
+        default_factory=dict, description="role -> signal for the measures' roles (signal, reference, ...)"
+    )
+    objective: dict[str, Number] = Field(default_factory=dict)
+    limits: dict[str, Annotated[Number, Field(gt=0)]] = Field(default_factory=dict)
+    chunk: int = Field(50, ge=1, strict=True, description="seeds per chunk (one batch)")
+    bounds: Bounds = Field(default_factory=Bounds)
     front: FrontSpec = Field(default_factory=FrontSpec)
     tune: dict[str, Any] = Field(
         default_factory=dict, description="blockrun tune: block.param -> [low, high] or [low, high, log]"
@@ -140,6 +171,18 @@ class Study:
                 path="seeds",
                 line=self.lines.line(("seeds",)),
                 suggestion=f"add seeds.{which}: [first, last] or give --seeds A:B",
+            )
+        n = int(rng[1]) - int(rng[0]) + 1
+        cap = self.spec.bounds.runs // max(1, len(self.variants))
+        if n > cap:
+            where = "--seeds" if override else f"seeds.{which}"
+            raise DiagramError(
+                f"{where} {rng[0]}..{rng[1]} is {n} seeds: x {len(self.variants)} variants passes "
+                f"bounds.runs = {self.spec.bounds.runs} runs",
+                file=self.file,
+                path="seeds" if not override else "bounds.runs",
+                line=self.lines.line(("seeds",)),
+                suggestion=f"run at most {cap} seeds, or raise bounds: {{runs: N}} in the study",
             )
         return list(range(int(rng[0]), int(rng[1]) + 1))
 
@@ -194,6 +237,8 @@ def _from_validation(e: ValidationError, label: str, lines: LineMap) -> DiagramE
             f"{loc[-1]!r} is required", file=label, path=_path(loc), line=lines.line(loc), suggestion="add it"
         )
     msg = err["msg"].removeprefix("Value error, ")
+    if err["type"] in ("int_type", "float_type") and isinstance(err.get("input"), bool):
+        msg = "a boolean is not a number"
     if "input" in err and not isinstance(err["input"], (dict, list)):
         msg += f" (got {err['input']!r})"
     return DiagramError(
@@ -234,6 +279,16 @@ def _expand(spec: StudySpec, label: str, lines: LineMap) -> list[Variant]:
                     line=lines.line(("variants", fam, k)),
                     suggestion="give at least one value (a list parameter: [[...]])",
                 )
+        size = math.prod(len(settings[k]) for k in listed)
+        if len(out) + size > spec.bounds.variants:
+            raise DiagramError(
+                f"variant {fam}: its grid of {size} combinations makes more than "
+                f"bounds.variants = {spec.bounds.variants} variants",
+                file=label,
+                path=f"variants.{fam}",
+                line=line,
+                suggestion="list fewer values, or raise bounds: {variants: N} in the study",
+            )
         combos = itertools.product(*(settings[k] for k in listed)) if listed else [()]
         for combo in combos:
             s = dict(settings)
@@ -256,6 +311,17 @@ def _expand(spec: StudySpec, label: str, lines: LineMap) -> list[Variant]:
 
 def _diagram_sets(spec: StudySpec, v: Variant, label: str, lines: LineMap) -> dict[str, Any]:
     """The diagram ``--set`` values of a variant: overrides, then its settings (switch names mapped)."""
+    for where, keys in (("overrides", spec.overrides), (f"variants.{v.family}", v.settings)):
+        for k in keys:
+            if k in SIM_OWNED:
+                loc = ("overrides", k) if where == "overrides" else ("variants", v.family, k)
+                raise DiagramError(
+                    f"{k} cannot be set here: the study runs it itself (a value here would be ignored)",
+                    file=label,
+                    path=f"{where}.{k}",
+                    line=lines.line(loc),
+                    suggestion=f"use the study's {SIM_OWNED[k]} (or --seeds / --t-end / --dt)",
+                )
     sets = dict(spec.overrides)
     for k, val in v.settings.items():
         if k in spec.switch:
@@ -283,13 +349,16 @@ def _check_names(spec: StudySpec, label: str, lines: LineMap, variants: list[Var
         return DiagramError(msg, file=label, path=_path(loc), line=lines.line(loc), suggestion=sugg)
 
     for i, m in enumerate(spec.measures):
-        if m not in MEASURES:
-            close = difflib.get_close_matches(m, list(MEASURES), n=1)
+        if get_measure(m) is None:
+            known = known_measures()
+            close = difflib.get_close_matches(m, known, n=1)
             raise err(
                 f"unknown measure {m!r}",
                 ("measures", i),
-                f"did you mean '{close[0]}'?" if close else f"known: {', '.join(MEASURES)}",
+                f"did you mean '{close[0]}'?" if close else f"registered: {', '.join(known)}",
             )
+        if spec.measures.index(m) != i:
+            raise err(f"measure {m!r} is listed twice", ("measures", i), "list it once")
     if WINDOW_ALL in spec.windows:
         raise err(
             f"window name {WINDOW_ALL!r} is reserved for the whole run", ("windows", WINDOW_ALL), "rename it"
@@ -303,7 +372,7 @@ def _check_names(spec: StudySpec, label: str, lines: LineMap, variants: list[Var
                 ("objective", key),
                 f"windows: {', '.join(wins)}; measures: {', '.join(spec.measures)}",
             )
-        if MEASURES[m].role == "alpha":
+        if not get_measure(m).relative:
             raise err(
                 f"objective term {key!r}: {m} has no passive value to divide by",
                 ("objective", key),

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .measures import MEASURES, objective
+from .measures import try_objective
 from .plan import Plan
 
 __all__ = ["assemble", "format_table", "mean_ci", "paired", "ratios", "table_data", "write_plots"]
@@ -37,9 +37,13 @@ def assemble(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
     study = plan.study
     seeds = plan.seeds
     pos = {s: i for i, s in enumerate(seeds)}
-    keys = study.window_keys()
-    car_keys = [k for k in keys if MEASURES[k.split(".", 1)[1]].role != "alpha"]
-    weights = study.spec.objective
+    first = study.variants[0].name
+    wins = [*plan.windows[first], "all"]  # the windows within the run (--t-end drops some)
+    keys = [k for k in study.window_keys() if k.split(".", 1)[0] in wins]
+    passive_measures = {m for m in study.spec.measures if all(r in plan.tasks[0].passive for r in _roles(m))}
+    car_keys = [k for k in keys if k.split(".", 1)[1] in passive_measures]
+    weights = plan.objective
+    undefined: list[str] = []
     measures = {v.name: {k: [None] * len(seeds) for k in keys} for v in study.variants}
     objectives = {v.name: [None] * len(seeds) for v in study.variants}
     passive: dict[str, list] = {k: [None] * len(seeds) for k in car_keys}
@@ -56,13 +60,20 @@ def assemble(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
                 continue
             for k in keys:
                 measures[t.variant][k][i] = out["values"].get(k)
-            objectives[t.variant][i] = objective(out["values"], out["passive"], weights) if weights else None
+            if weights:
+                objectives[t.variant][i], why = try_objective(out["values"], out["passive"], weights)
+                if why and len(undefined) < 20:
+                    undefined.append(f"variant {t.variant} seed {seed}: {why}; its objective is null")
             for k in car_keys:
                 if passive[k][i] is None:
                     passive[k][i] = out["passive"].get(k)
                 elif out["passive"].get(k) != passive[k][i] and t.variant not in odd_passive:
                     odd_passive.append(t.variant)
-    first = study.variants[0].name
+    notes = [
+        f"variant {v} changes the passive car's numbers (it overrides the road or the passive "
+        "car): its objective uses its own passive run, the table's ratios the first variant's"
+        for v in odd_passive
+    ] + undefined
     return {
         "study": study.name,
         "diagram": os.path.normpath(study.diagram_label),
@@ -75,17 +86,13 @@ def assemble(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
         "objective": objectives,
         "failed": {v: f for v, f in failed.items() if f},
         "objective_terms": dict(weights),
-    } | (
-        {
-            "notes": [
-                f"variant {v} changes the passive car's numbers (it overrides the road or the passive "
-                "car): its objective uses its own passive run, the table's ratios the first variant's"
-                for v in odd_passive
-            ]
-        }
-        if odd_passive
-        else {}
-    )
+    } | ({"notes": notes} if notes else {})
+
+
+def _roles(measure: str) -> tuple[str, ...]:
+    from .measures import get_measure
+
+    return get_measure(measure).roles
 
 
 def _yaml_number(x: Any) -> Any:
@@ -96,8 +103,11 @@ def _yaml_number(x: Any) -> Any:
 
 
 def ratios(data: dict[str, Any], variant: str, key: str) -> list[float | None]:
-    """Per seed: the variant's value over the passive car's (None where either is missing)."""
+    """Per seed: the variant's value over the passive car's (None where either is missing); the
+    value itself for a key the study has no passive run of (a generic measure)."""
     vals, base = data["measures"][variant][key], data["passive"].get(key)
+    if key not in data["passive"]:
+        return list(vals)
     if base is None:
         return [None] * len(vals)
     return [v / p if v is not None and p not in (None, 0.0) else None for v, p in zip(vals, base)]
@@ -141,7 +151,13 @@ def paired(ref: list[float | None], other: list[float | None]) -> dict[str, Any]
 
 def table_data(data: dict[str, Any], reference: str) -> dict[str, Any]:
     """The numbers of the table: ratio statistics per variant and key, paired comparisons."""
-    keys = [k for k in next(iter(data["measures"].values())) if k in data["passive"]]
+    from .measures import get_measure
+
+    keys = [  # ratios to passive; the values of measures the study has no passive run of (not alpha's)
+        k
+        for k in next(iter(data["measures"].values()))
+        if k in data["passive"] or get_measure(k.split(".", 1)[1]).relative
+    ]
     stats_ = {
         v: {k: dict(zip(("mean", "low", "high", "n"), mean_ci(ratios(data, v, k)))) for k in keys}
         for v in data["measures"]
@@ -176,7 +192,8 @@ def format_table(data: dict[str, Any], tab: dict[str, Any]) -> str:
             f"study {data['study']}: {data['diagram']}, {len(variants)} variants x {n} seeds "
             f"({data['seeds'][0]}-{data['seeds'][-1]})"
         ),
-        "  ratio to passive on the same road: mean [95 % interval of the mean] over seeds",
+        "  ratio to passive on the same road: mean [95 % interval of the mean] over seeds"
+        + ("" if all(k in data["passive"] for k in tab["keys"]) else " (the value where no passive run)"),
     ]
     rows = tab["keys"] + (
         ["objective"] if any(any(v is not None for v in o) for o in data["objective"].values()) else []

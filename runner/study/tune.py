@@ -39,7 +39,7 @@ import numpy as np
 import yaml
 
 from ..errors import DiagramError
-from .measures import objective
+from .measures import try_objective
 
 __all__ = ["FAILED_OBJECTIVE", "TuneSpace", "add_subcommand", "load_space", "run_subcommand", "run_tune"]
 
@@ -171,9 +171,9 @@ def evaluate(task, weights: dict[str, float], candidates: list[dict[str, float]]
     failed: dict[str, str] = {}
     for i, sc in enumerate(scen):
         o = out[i]
-        val = objective(o["values"], o["passive"], weights) if o["status"] == "ok" else None
+        val, why = try_objective(o["values"], o["passive"], weights) if o["status"] == "ok" else (None, None)
         if val is None or not math.isfinite(val):
-            failed[f"{sc.candidate}:{sc.seed}"] = o.get("status", "no value")
+            failed[f"{sc.candidate}:{sc.seed}"] = why or o.get("status", "no value")
             val = None
         per_seed[sc.candidate][seeds.index(sc.seed)] = val
     obj = [FAILED_OBJECTIVE if any(v is None for v in row) else float(np.mean(row)) for row in per_seed]
