@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runner.cli import main
 from blocks.quarter_car_report import bump_window
+from runner.cli import main
 from runner.measures import ObjectiveUndefined, lti_filter, measure_values, objective
 from runner.study.plan import make_plan
 from runner.study.spec import load_study, parse_seed_range
