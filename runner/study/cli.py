@@ -42,6 +42,13 @@ def add_subcommand(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--t-end", type=float, help="end time of every run [s]")
     p.add_argument("--dt", type=float, help="step [s]")
     p.add_argument("--no-plots", action="store_true", help="do not write front.png")
+    p.add_argument(  # runner/study/record.py
+        "--record",
+        nargs="?",
+        const="all",
+        metavar="SEED",
+        help="write recordings/<variant>.rrd: every seed, their mean and 95 %% band (or only SEED)",
+    )
     p.add_argument("--quiet", "-q", action="store_true", help="print only errors")
     p.add_argument(
         "--blocks",
@@ -92,8 +99,11 @@ def run_study(
     plugins: tuple[str, ...] = (),
     log=None,
     threads: int | None = None,
+    record: str | int | bool | None = None,
 ) -> dict:
-    """Run a study and write its outputs; return ``{"data", "table", "files", "wall"}``."""
+    """Run a study and write its outputs; return ``{"data", "table", "files", "wall"}``.
+
+    ``record``: True / ``"all"`` (every seed) or a seed: one rerun recording per variant."""
     from .execute import ChunkStore, run_tasks
     from .plan import make_plan
     from .spec import load_study, parse_seed_range
@@ -105,6 +115,9 @@ def run_study(
     plan = make_plan(
         study, seed_list, t_end=t_end, dt=dt, chunk=chunk, plugins=tuple(plugins), threads=threads
     )
+    from .record import parse_record, record_study
+
+    which = parse_record(record, seed_list)
     out_dir = Path(out) if out else Path("out") / study.name
     out_dir.mkdir(parents=True, exist_ok=True)
     if log:
@@ -127,6 +140,8 @@ def run_study(
     files[0].write_text(json.dumps(data, indent=1, allow_nan=False))
     files[1].write_text(table + "\n")
     files[2].write_text(json.dumps(tab, indent=1, allow_nan=False))
+    if which is not False:
+        files += record_study(plan, out_dir, which, data, log)
     if plots:
         try:
             files += write_plots(plan, data, out_dir)
@@ -165,6 +180,7 @@ def run_subcommand(args) -> int:
         plugins=tuple(args.blocks or []),
         log=log,
         threads=threads,
+        record=args.record,
     )
     if not args.quiet:
         print(out["table"])
