@@ -340,6 +340,39 @@ def _free_response(key: tuple, lam, start, n: int) -> np.ndarray:
     return _FREE_CACHE[fk]
 
 
+NUMBA_MIN_SAMPLES = 50_000
+"""From this many samples the modal recursions run compiled (numba, compiled once per process,
+~1-2 s): the same operations in the same order as ``scipy.signal.lfilter``'s, the same numbers."""
+
+_KERNEL: list = []
+
+
+def _modal_kernel():
+    """The compiled recursions ``out[k] += Re z_i[k]``, z_i[k+1] = p_i z_i[k] + r_i u[k] (mode by
+    mode, as lfilter runs them), or None without numba."""
+    if not _KERNEL:
+        try:
+            import numba
+        except ImportError:  # pragma: no cover - numba is a dependency; lfilter stands in
+            _KERNEL.append(None)
+            return None
+
+        @numba.njit(cache=False, nogil=True)
+        def modal(u, lam, res, out):  # pragma: no cover - compiled
+            T, N = u.shape
+            for j in range(N):
+                for i in range(lam.size):
+                    p = lam[i]
+                    r = res[i]
+                    z = 0j
+                    for k in range(T):
+                        out[k, j] += z.real
+                        z = p * z + r * u[k, j]
+
+        _KERNEL.append(modal)
+    return _KERNEL[0]
+
+
 def lti_filter(sys, u: np.ndarray, dt: float) -> np.ndarray:
     """The output of the SISO system ``sys = (A, B, C, D)`` driven by samples ``u`` every ``dt`` s.
 
@@ -354,8 +387,14 @@ def lti_filter(sys, u: np.ndarray, dt: float) -> np.ndarray:
     u = np.asarray(u, float)
     key, (lam, res, d, start) = _modes(sys, dt)
     y = d * u
-    for p_i, r_i in zip(lam, res):
-        y = y + signal.lfilter([0.0, r_i], [1.0, -p_i], u, axis=0).real
+    kernel = _modal_kernel() if u.size >= NUMBA_MIN_SAMPLES else None
+    if kernel is not None:
+        y2 = np.ascontiguousarray(y.reshape(u.shape[0], -1))
+        kernel(np.ascontiguousarray(u.reshape(u.shape[0], -1)), lam.astype(complex), res.astype(complex), y2)
+        y = y2.reshape(u.shape)
+    else:
+        for p_i, r_i in zip(lam, res):
+            y = y + signal.lfilter([0.0, r_i], [1.0, -p_i], u, axis=0).real
     free = _free_response(key, lam, start, u.shape[0])
     return y + (free if u.ndim == 1 else free[:, None]) * u[0]
 
