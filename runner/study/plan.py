@@ -101,7 +101,7 @@ def _windows(study: Study, system, v: Variant) -> dict[str, tuple[float, float]]
         except BindingError as e:
             raise _err(
                 study, f"window {name}: {e.message} {study.diagram_label}", ("windows", name), e.suggestion
-            )
+            ) from None
     return out
 
 
@@ -118,24 +118,27 @@ def _signals(study: Study, system) -> tuple[dict, dict]:
     names |= {f"{b_}.{q.name}" for b_, blk in system.blocks.items() for q in blk.outputs} | set(
         system.aliases
     )
-    checks = [
-        (s, ("signals", r) if r in spec.signals else ((spec.alpha and "alpha") or "measures",))
-        for r, s in b.run.items()
-    ]
+
+    def where(role: str) -> tuple:  # the study key that named the signal
+        if role in spec.signals:
+            return ("signals", role)
+        return ("alpha",) if role == "alpha" and spec.alpha else ("measures",)
+
+    checks = [(s, where(r)) for r, s in b.run.items()]
     checks += [(s, ("measures",)) for s in b.passive.values()]
     checks += [(s, ("limits", s)) for s in spec.limits]
-    for sig, where in checks:
+    for sig, loc in checks:
         if sig not in names:
             raise _err(
                 study,
                 f"signal {sig!r} is no output of {study.diagram_label}",
-                tuple(w for w in where if w),
+                loc,
                 "use block.port (or a subsystem output)",
             )
     return b.run, b.passive
 
 
-def _check_windows(study: Study, wins: dict, t_run: float, shortened: bool, plan: Plan, v: Variant) -> dict:
+def _check_windows(study: Study, wins: dict, t_run: float, shortened: bool, plan: Plan) -> dict:
     """Windows within the run: an error, or with ``--t-end`` a note and the window's terms dropped."""
     keep = {}
     for name, (w0, w1) in wins.items():
@@ -237,7 +240,7 @@ def make_plan(
             )
         plan.sim = {"t_end": system.sim.t_end, "dt": system.sim.dt, "solver": system.sim.solver}
         car_sig, base_sig = _signals(study, system)
-        wins = _check_windows(study, _windows(study, system, v), float(system.sim.t_end), shortened, plan, v)
+        wins = _check_windows(study, _windows(study, system, v), float(system.sim.t_end), shortened, plan)
         plan.windows[v.name] = wins
         steps = round(system.sim.t_end / system.sim.dt)
         logged = set(car_sig.values()) | set(base_sig.values()) | set(spec.limits)
