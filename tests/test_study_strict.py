@@ -167,3 +167,49 @@ connections:
     assert not np.array_equal(runs["set"], runs["three"])
     direct = simulate(str(d), seed=3)
     assert np.array_equal(np.asarray(direct["acc.m"]), runs["three"])
+
+
+def test_tune_with_t_end_scores_only_the_terms_within_the_run(tmp_path, capsys):
+    """Before: every candidate scored 1000 ("ok") when windows lay past --t-end."""
+    from runner.study.tune import FAILED_OBJECTIVE
+
+    text = BASE.replace("[0.0, 0.5]}", "[0.0, 0.8]}") + "tune: {kp.k: [2.0, 20.0]}\n"
+    p = _study(tmp_path, text)
+    out = tmp_path / "t"
+    argv = ["tune", str(p), "--out", str(out), "--seeds", "1:1", "--t-end", "0.5"]
+    argv += ["--maxiter", "1", "--population", "5", "--no-test", "--preset", str(out / "p.yaml")]
+    assert main(argv) == 0
+    assert "objective terms dropped" in capsys.readouterr().err
+    gens = [json.loads(x) for x in (out / "tune_log.jsonl").read_text().splitlines()[1:]]
+    seen = [o for g in gens for o in g["objective"]]
+    assert seen and all(o < FAILED_OBJECTIVE for o in seen)
+    assert json.loads((out / "best.json").read_text())["objective"] == min(seen)
+
+
+SHIPPED = ROOT / "diagrams" / "studies" / "tradeoff_fig9_linear.yaml"
+
+
+@pytest.mark.parametrize(
+    "old, new, words",
+    [
+        ("test: [1000, 1099]", "test: [true, 1099]", ("seeds.test[0]", "boolean")),
+        ("bumps.peak_defl: 1.0", "bumps.peak_defl: true", ("objective.bumps.peak_defl", "boolean")),
+        (
+            "measures: [rms_acc, rms_acc_wk, rms_defl, peak_defl, rms_tyre, mean_alpha, max_alpha]",
+            "measures: []",
+            ("measures", "at least 1"),
+        ),
+        ("adaptive: {}", "adaptive: {sim.seed: 7}", ("variants.adaptive.sim.seed", "seeds:")),
+        ("plain: [0.0, 7.0]", "plain: [0.0, 70.0]", ("windows.plain", "ends after", "t_end = 20 s")),
+    ],
+)
+def test_the_shipped_quarter_car_study_is_held_to_the_same_rules(tmp_path, capsys, old, new, words):
+    text = SHIPPED.read_text()
+    assert old in text
+    p = tmp_path / "q.yaml"
+    p.write_text(
+        text.replace(old, new).replace(
+            "diagram: ../fig9_linear.yaml", f"diagram: {ROOT / 'diagrams' / 'fig9_linear.yaml'}"
+        )
+    )
+    _one_line_exit_2(capsys, ["study", str(p), "--out", str(tmp_path / "o"), "-q"], *words, within=60)

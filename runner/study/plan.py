@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from .. import __version__
@@ -41,6 +41,7 @@ class ChunkTask:
     limits: dict[str, float]
     plugins: tuple[str, ...] = ()
     threads: int = 1  # of a batch under the numba backend; no number depends on it (not in key)
+    objective: dict[str, float] = field(default_factory=dict)  # the terms within the run (Plan.objective)
 
     @property
     def file_name(self) -> str:
@@ -273,6 +274,7 @@ def make_plan(
     plan.objective = {
         k: w for k, w in spec.objective.items() if k.split(".", 1)[0] in (*plan.windows[first], "all")
     }
+    plan.tasks = [replace(t, objective=dict(plan.objective)) for t in plan.tasks]
     if spec.objective and not plan.objective:
         raise _err(
             study,

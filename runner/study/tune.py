@@ -403,7 +403,7 @@ def run_tune(
     out_dir.mkdir(parents=True, exist_ok=True)
     log_path = out_dir / LOG_NAME
     key = _fingerprint(study, space, seeds, t_end, dt, population, de_seed)
-    search = _Search(task, dict(study.spec.objective), space, seeds, log_path, maxiter + 1, progress)
+    search = _Search(task, dict(task.objective), space, seeds, log_path, maxiter + 1, progress)
     if resume and log_path.is_file():
         search.cache = _read_log(log_path, key)
     else:
