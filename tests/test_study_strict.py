@@ -213,3 +213,18 @@ def test_the_shipped_quarter_car_study_is_held_to_the_same_rules(tmp_path, capsy
         )
     )
     _one_line_exit_2(capsys, ["study", str(p), "--out", str(tmp_path / "o"), "-q"], *words, within=60)
+
+
+def test_an_objective_term_without_a_value_is_null_with_a_note_never_a_score(tmp_path):
+    """A loop that has not settled by t_end has no settling time: its objective is null."""
+    text = BASE.replace("measures: [rms_error, overshoot]", "measures: [rms_error, settling_time]")
+    text = text.replace(
+        "objective: {early.rms_error: 1.0, all.overshoot: 1.0}", "objective: {all.settling_time: 1.0}"
+    )
+    p = _study(tmp_path, text.replace("t_end: 1.0", "t_end: 0.3").replace("[0.0, 0.5]}", "[0.0, 0.2]}"))
+    out = tmp_path / "o"
+    assert main(["study", str(p), "--out", str(out), "-q", "--no-plots"]) == 0
+    data = json.loads((out / "study.json").read_text())
+    assert data["measures"]["kp_8"]["all.settling_time"] == [None, None]
+    assert data["objective"]["kp_8"] == [None, None]
+    assert any("all.settling_time has no value" in n and "kp_8 seed 1" in n for n in data["notes"])
