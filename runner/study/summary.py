@@ -235,7 +235,7 @@ def _axes_keys(plan: Plan, keys: list[str]) -> dict[str, str | None]:
 
     def pick(given, measures):
         if given:
-            return given
+            return given if given in keys else None  # a window --t-end dropped: no axis
         for m in measures:
             for k in obj + keys:
                 if k.endswith("." + m):
