@@ -360,7 +360,7 @@ def probe(study_file: Path, seeds: list[int], t_end: float, dt: float, out: Path
     """Fast detectors on the train seeds: objective, alpha on the plain road, alpha against the bumps."""
     from runner.study import tune as tm
     from runner.study.batch import _measure
-    from runner.study.measures import objective
+    from runner.study.measures import try_objective
     from runner.study.spec import load_study
 
     study = load_study(study_file)
@@ -384,7 +384,7 @@ def probe(study_file: Path, seeds: list[int], t_end: float, dt: float, out: Path
     out_rows = []
     for i, sc in enumerate(scen):
         m = _measure(task, res, i)
-        obj = objective(m["values"], m["passive"], study.spec.objective) if m["status"] == "ok" else None
+        obj = try_objective(m["values"], m["passive"], study.spec.objective)[0] if m["status"] == "ok" else None
         a = np.asarray(res[task.car["alpha"]][:, i])
         d = np.abs(np.asarray(res[task.car["defl"]][:, i]))
         plain = t <= 7.0
@@ -466,7 +466,7 @@ def probe_rate(out: Path) -> None:
     """The rate detector (departure): rho over a grid on the train roads 1-3, objective and alpha."""
     from runner.study import tune as tm
     from runner.study.batch import _measure
-    from runner.study.measures import objective
+    from runner.study.measures import try_objective
     from runner.study.spec import load_study
 
     study = load_study(ROOT / "docs" / "tune" / "tradeoff_fig9_linear_rate.yaml")
@@ -480,7 +480,7 @@ def probe_rate(out: Path) -> None:
     rows = []
     for i, sc in enumerate(scen):
         m = _measure(task, res, i)
-        obj = objective(m["values"], m["passive"], study.spec.objective) if m["status"] == "ok" else None
+        obj = try_objective(m["values"], m["passive"], study.spec.objective)[0] if m["status"] == "ok" else None
         a = np.asarray(res[task.car["alpha"]][:, i])
         d = np.abs(np.asarray(res[task.car["defl"]][:, i]))
         rows.append(

@@ -19,6 +19,7 @@ chunk could not be computed, a file could not be written, or the run was interru
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -66,6 +67,13 @@ def add_subcommand(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--t-end", type=float, help="end time of every run [s]")
     p.add_argument("--dt", type=float, help="step [s]")
     p.add_argument("--no-plots", action="store_true", help="do not write front.png")
+    p.add_argument(  # runner/study/record.py
+        "--record",
+        nargs="?",
+        const="all",
+        metavar="SEED",
+        help="write record_<variant>.rrd: every seed, their mean and 95 %% band (or only SEED)",
+    )
     p.add_argument("--quiet", "-q", action="store_true", help="print only errors")
     p.add_argument(
         "--blocks",
@@ -158,12 +166,14 @@ def run_study(
     log=None,
     threads: int | None = None,
     command: list[str] | None = None,
+    record: str | int | bool | None = None,
 ) -> dict:
     """Run a study and write its outputs; return ``{"data", "table", "files", "wall"}``.
 
     Raises DiagramError (exit 2) for bad input or an unusable output folder (before any
     simulation), StudyRunError (exit 1) for a chunk that failed or a file that could not be
-    written (the previous study's files are then as they were).
+    written (the previous study's files are then as they were). ``record``: True / ``"all"``
+    (every seed) or a seed: one rerun recording per variant, ``record_<variant>.rrd``.
     """
     from .. import __version__
     from ..outdir import OutputFolder, os_error_message, resolve_out_dir
@@ -179,6 +189,9 @@ def run_study(
     plan = make_plan(
         study, seed_list, t_end=t_end, dt=dt, chunk=chunk, plugins=tuple(plugins), threads=threads
     )
+    from .record import parse_record
+
+    which = parse_record(record, seed_list)
     out_dir = resolve_out_dir("out", study.name, out)
     if not (scheduler or scheduler_file):
         workers = cap_workers(workers, force_workers, log)
@@ -214,6 +227,8 @@ def run_study(
             folder.write_json("study.json", data)
             folder.write_text("table.txt", table + "\n")
             folder.write_json("table.json", tab)
+            if which is not False:
+                _stage_recordings(folder, plan, which, data, log)
             if plots:
                 _stage_plots(folder, plan, data, log)
             folder.commit(status="ok", study=str(study_file))
@@ -221,6 +236,23 @@ def run_study(
             raise StudyRunError(f"not written: {os_error_message(e, out_dir)}") from None
     files = [out_dir / n for n in folder.manifest["files"]]
     return {"data": data, "table": table, "files": files, "wall": time.perf_counter() - t0}
+
+
+def _stage_recordings(folder, plan, which, data, log) -> None:
+    """``record_<variant>.rrd`` (study.record.record_study) written in a private folder, then staged."""
+    import shutil
+
+    from ..cli import _staging
+    from .record import record_study
+
+    staging = _staging(folder)
+    try:
+        for p in record_study(plan, staging, which, data, log):
+            name = f"record_{p.stem}.rrd"
+            os.replace(p, folder.reserve(name))
+            folder.done(name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 def _stage_plots(folder, plan, data, log) -> None:
@@ -277,6 +309,7 @@ def run_subcommand(args) -> int:
         plugins=tuple(args.blocks or []),
         log=log,
         threads=threads,
+        record=args.record,
     )
     if not args.quiet:
         print(out["table"])
