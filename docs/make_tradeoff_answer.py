@@ -384,7 +384,9 @@ def probe(study_file: Path, seeds: list[int], t_end: float, dt: float, out: Path
     out_rows = []
     for i, sc in enumerate(scen):
         m = _measure(task, res, i)
-        obj = try_objective(m["values"], m["passive"], study.spec.objective)[0] if m["status"] == "ok" else None
+        obj = (
+            try_objective(m["values"], m["passive"], study.spec.objective)[0] if m["status"] == "ok" else None
+        )
         a = np.asarray(res[task.car["alpha"]][:, i])
         d = np.abs(np.asarray(res[task.car["defl"]][:, i]))
         plain = t <= 7.0
@@ -480,7 +482,9 @@ def probe_rate(out: Path) -> None:
     rows = []
     for i, sc in enumerate(scen):
         m = _measure(task, res, i)
-        obj = try_objective(m["values"], m["passive"], study.spec.objective)[0] if m["status"] == "ok" else None
+        obj = (
+            try_objective(m["values"], m["passive"], study.spec.objective)[0] if m["status"] == "ok" else None
+        )
         a = np.asarray(res[task.car["alpha"]][:, i])
         d = np.abs(np.asarray(res[task.car["defl"]][:, i]))
         rows.append(
