@@ -39,7 +39,7 @@ from .loop_plan import LoopPlan, plan_loop
 from .numba_cache import light_cache_load
 from .numba_emit import Layout, Slot, emit_module
 from .numba_params import BlockParamsData, NotCompilable, block_params_data
-from .numba_tape import compile_tape, tape_eligible, tape_mode
+from .numba_tape import NotOnTape, compile_tape, record_buffers, tape_eligible, tape_mode
 
 __all__ = ["NotCached", "NotCompilable", "NumbaCompiled", "cache_dir", "compile_numba", "run_numba"]
 
@@ -369,6 +369,9 @@ def _compile_group(
             return compile_tape(system, plan, params, layout, init, labels, threads, only_cached)
         except NotCached:
             raise
+        except NotOnTape:  # a parameter the tape cannot hold: the generated loop
+            if tape_mode() == "tape":
+                raise
         except Exception as e:  # noqa: BLE001 - the generated loop below names a block that cannot compile
             if tape_mode() == "tape":
                 raise NotCompilable(
@@ -432,6 +435,8 @@ def _buffers(comp: NumbaCompiled) -> list[np.ndarray]:
     The compiled loop runs one scenario at a time, so each scenario's rows are contiguous.
     """
     T = comp.N // comp.L + 1
+    if comp.loop == "tape":  # one block for all records (runner.backends.numba_tape)
+        return record_buffers(comp.B, T, len(comp.records))
     return [np.swapaxes(np.full((comp.B, T) + r.shape, np.nan), 0, 1) for r in comp.records]
 
 

@@ -92,7 +92,9 @@ class Tape:
     rk_a: np.ndarray  # (stage, stage) a[s][j] * dt, 0 where the tableau has 0
     rk_b: np.ndarray  # b[j] * dt
     rk_c: np.ndarray  # c[s] * dt
-    kernels: list[tuple[str, str]]  # (module name, source) per kernel number
+    kernels: list[
+        tuple
+    ]  # per kernel number: (class, function, self, n_x, n_u, n_w, n_out, fields, source, statics)
     kernel_of: dict[int, tuple[int, int]]  # op index -> (kernel, instance)
     instances: list[list[str]]  # per kernel: the block paths of its instances, in order
     dt: float
@@ -102,45 +104,81 @@ class Tape:
 # -- kernels -------------------------------------------------------------------------------------
 
 
-def _kernel_source(
-    cls, attr: str, self_arg: bool, n_x: int, n_u: int, n_w: int, n_out: int, fields, source
-) -> str:
-    """The module of one kernel: load the arguments from W, call the block's function, store."""
+class NotOnTape(Exception):
+    """A block the tape cannot take (a parameter it cannot hold in an array): the generated loop runs."""
+
+
+def _static_spec(values: list) -> tuple[str, int]:
+    """(dtype, width) of one constant parameter field over a kernel's instances, as an array.
+
+    A bool, int or float is a column; a tuple of them of one length is a row of that width.
+    Anything else (a string, an array, None, a nested tuple) raises :class:`NotOnTape`.
+    """
+
+    def kind(v) -> str | None:
+        if isinstance(v, (bool, np.bool_)):
+            return "b"
+        if isinstance(v, (int, np.integer)):
+            return "i"
+        if isinstance(v, (float, np.floating)):
+            return "f"
+        return None
+
+    kinds = {kind(v) for v in values}
+    if len(kinds) == 1 and None not in kinds:
+        return kinds.pop(), 0
+    if all(isinstance(v, tuple) for v in values):
+        widths = {len(v) for v in values}
+        inner = {kind(e) for v in values for e in v}
+        if len(widths) == 1 and len(inner) == 1 and None not in inner and widths != {0}:
+            return inner.pop(), widths.pop()
+    raise NotOnTape(f"a constant parameter of type {type(values[0]).__name__}")
+
+
+def _kernel_code(
+    j: int, cls, attr: str, self_arg: bool, n_x: int, n_u: int, n_w: int, n_out: int, fields, source, statics
+) -> tuple[list[str], list[str]]:
+    """Module lines (the block function and its parameter type) and the branch body of kernel ``j``.
+
+    In the body: ``tt`` the time, ``r`` the instance, ``o`` the offset in ``io``; ``PA{j}`` the
+    float parameters (B, instances, fields), ``PS{j}_{f}`` one array per constant field.
+    """
     mod, qual = cls.__module__, cls.__qualname__.split(".")[0]
-    lines = [
-        '"""blockrun: one kernel of the tape interpreter (runner/backends/numba_tape.py); generated."""',
-        "import collections",
-        "import numba",
-        "import runner.backends.numba_ops  # noqa: F401",
-        f"from {mod} import {qual} as C",
-        f'J = numba.njit(error_model="numpy")(C.{attr})',
-        f"T = collections.namedtuple('T', {list(fields)!r})",
-        "",
-        "",
-        '@numba.njit(error_model="numpy", nogil=True, inline="always")',
-        "def run(t, W, io, o, PA, PS, r, s, NZ, i):",
+    head = [
+        f"from {mod} import {qual} as C{j}",
+        f'J{j} = numba.njit(error_model="numpy")(C{j}.{attr})',
+        f"T{j} = collections.namedtuple('T{j}', {list(fields)!r})",
     ]
-    args = [f"PA[s, r, {j}]" if kind == "a" else f"PS[r][{j}]" for kind, j in source]
-    lines.append(f"    P = T({', '.join(args)}{',' if len(args) == 1 else ''})" if args else "    P = T()")
-    x = "(" + "".join(f"W[io[o + {j}]], " for j in range(n_x)) + ")"
-    u = "(" + "".join(f"W[io[o + {n_x + j}]], " for j in range(n_u)) + ")"
-    w = "(" + "".join(f"NZ[io[o + {n_x + n_u + j}], i, s], " for j in range(n_w)) + ")"
+    args = []
+    for kind, idx in source:
+        if kind == "a":
+            args.append(f"PA{j}[s, r, {idx}]")
+        else:
+            _dtype, width = statics[idx]
+            if width == 0:
+                args.append(f"PS{j}_{idx}[r]")
+            else:
+                args.append("(" + "".join(f"PS{j}_{idx}[r, {e}], " for e in range(width)) + ")")
+    body = [f"P = T{j}({', '.join(args)}{',' if len(args) == 1 else ''})" if args else f"P = T{j}()"]
+    x = "(" + "".join(f"W[io[o + {e}]], " for e in range(n_x)) + ")"
+    u = "(" + "".join(f"W[io[o + {n_x + e}]], " for e in range(n_u)) + ")"
+    w = "(" + "".join(f"NZ[io[o + {n_x + n_u + e}], i, s], " for e in range(n_w)) + ")"
     me = "None, " if self_arg else ""
     noise = f", {w}" if n_w else ""
-    outs = [f"y{j}" for j in range(n_out)]
-    lines.append(f"    {''.join(o + ', ' for o in outs)}= J({me}t, {x}, {u}, P{noise})")
+    outs = "".join(f"y{e}, " for e in range(n_out))
+    body.append(f"{outs}= J{j}({me}tt, {x}, {u}, P{noise})")
     base = n_x + n_u + n_w
-    lines += [f"    W[io[o + {base + j}]] = y{j}" for j in range(n_out)]
-    lines.append("    return 0")
-    return "\n".join(lines) + "\n"
+    body += [f"W[io[o + {base + e}]] = y{e}" for e in range(n_out)]
+    return head, body
 
 
-def _source_hash(text: str, cls) -> str:
+def _source_hash(text: str, classes) -> str:
     import numba
 
     h = hashlib.sha256(text.encode())
     h.update(numba.__version__.encode())
-    for f in (inspect.getsourcefile(cls), str(Path(__file__).with_name("numba_ops.py"))):
+    files = {inspect.getsourcefile(c) for c in classes} | {str(Path(__file__).with_name("numba_ops.py"))}
+    for f in sorted(files):
         h.update(Path(f).read_bytes())
     h.update((Path(__file__).resolve().parent.parent / "ops.py").read_bytes())
     return h.hexdigest()[:20]
@@ -151,8 +189,6 @@ def _source_hash(text: str, cls) -> str:
 
 def build_tape(plan: LoopPlan, layout: Layout, params) -> Tape:
     """The step of ``plan`` as tape rows, in the order of the generated loops."""
-    import numba
-
     slots: dict[str, int] = {}
 
     def slot(var: str) -> int:
@@ -163,7 +199,7 @@ def build_tape(plan: LoopPlan, layout: Layout, params) -> Tape:
     dummy = slot("_")
     rows: list[list[int]] = []
     io: list[int] = []
-    kernels: list[tuple[str, str]] = []
+    kernels: list[tuple] = []
     kernel_ids: dict[tuple, int] = {}
     instances: list[list[str]] = []
     inst_of: dict[tuple[int, str], int] = {}
@@ -180,6 +216,7 @@ def build_tape(plan: LoopPlan, layout: Layout, params) -> Tape:
         chans = list(plan.noise.get(n, ())) if (b.noise and kind != "D") else []
         xs, us = xvars(n, stage), [f"s{v}" for v in plan.inputs_of(n)]
         pdata = params[n]
+        statics = {idx: _static_spec([pdata.static[idx]]) for kind_, idx in pdata.source if kind_ == "s"}
         key = (
             cls,
             attr,
@@ -190,14 +227,11 @@ def build_tape(plan: LoopPlan, layout: Layout, params) -> Tape:
             len(targets),
             pdata.fields,
             pdata.source,
-            str(numba.typeof(pdata.static)),
+            tuple(sorted(statics.items())),
         )
         if key not in kernel_ids:
-            src = _kernel_source(
-                cls, attr, key[2], len(xs), len(us), len(chans), len(targets), pdata.fields, pdata.source
-            )
             kernel_ids[key] = len(kernels)
-            kernels.append((f"blockrun_kern_{_source_hash(src, cls)}", src))
+            kernels.append(key)
             instances.append([])
         kid = kernel_ids[key]
         if (kid, n) not in inst_of:
@@ -285,22 +319,32 @@ def build_tape(plan: LoopPlan, layout: Layout, params) -> Tape:
 
 
 def kernel_params(tape: Tape, params) -> tuple[tuple, tuple]:
-    """Per kernel: the float parameters ``(B, instances, fields)`` and the instances' constants."""
+    """Per kernel: the float parameters ``(B, instances, fields)`` and one array per constant field."""
     PA, PS = [], []
-    for names in tape.instances:
-        arrays = [params[n].array for n in names]
-        PA.append(np.ascontiguousarray(np.stack(arrays, axis=1)))
-        PS.append(tuple(params[n].static for n in names))
+    for key, names in zip(tape.kernels, tape.instances):
+        PA.append(np.ascontiguousarray(np.stack([params[n].array for n in names], axis=1)))
+        statics = dict(key[9])
+        fields = []
+        for idx in sorted(statics):
+            dtype, _width = statics[idx]
+            fields.append(
+                np.array(
+                    [params[n].static[idx] for n in names],
+                    dtype={"b": np.bool_, "i": np.int64, "f": np.float64}[dtype],
+                )
+            )
+        PS.append(tuple(fields))
     return tuple(PA), tuple(PS)
 
 
 # -- the interpreter -----------------------------------------------------------------------------
 
-_INTERPRETER = """
+_LOOP = """
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
-def interp(k0, k1, n, XS, SS, NZ, R, PA, PS, rows, io, n_slots, state_slot, signal_slot, record_slot,
-           rk_x, rk_y, rk_k, rk_a, rk_b, rk_c, h, L):
+def interp(k0, k1, n, XS, SS, NZ, RB, PA, PS, rows, io, n_slots, state_slot, signal_slot,
+           record_slot, rk_x, rk_y, rk_k, rk_a, rk_b, rk_c, h, L):
+@UNPACK@
     W = np.empty(n_slots)
     tst = np.empty(rk_c.shape[0])
     nv = rk_x.shape[0]
@@ -322,11 +366,15 @@ def interp(k0, k1, n, XS, SS, NZ, R, PA, PS, rows, io, n_slots, state_slot, sign
                     per = rows[q, 4]
                     if per > 1 and k % per != 0:
                         continue
-                    dispatch(rows[q, 1], tst[rows[q, 5]], W, io, rows[q, 3], PA, PS, rows[q, 2], s, NZ, i)
+                    kid = rows[q, 1]
+                    r = rows[q, 2]
+                    o = rows[q, 3]
+                    tt = tst[rows[q, 5]]
+@DISPATCH@
                 elif op == 1:  # record
                     if k % L == 0:
                         for j in range(record_slot.shape[0]):
-                            R[j][s, k // L] = W[record_slot[j]]
+                            RB[j, s, k // L] = W[record_slot[j]]
                 elif op == 2:  # the last step evaluates and records its outputs only
                     if k == n:
                         last = True
@@ -369,25 +417,41 @@ def interp(k0, k1, n, XS, SS, NZ, R, PA, PS, rows, io, n_slots, state_slot, sign
 
 
 def interpreter_source(tape: Tape) -> str:
-    """The interpreter module: the fixed loop and the dispatch over this tape's kernels."""
-    lines = [
-        '"""blockrun: the tape interpreter for one set of kernels (runner/backends/numba_tape.py)."""',
+    """The interpreter module: the fixed loop, with one branch per kernel of this tape.
+
+    The kernels' code is written into the loop (not called: a call would count references to
+    every array it is passed, at each step of each block); what it holds is per kernel, so the
+    module grows with the diagram's kernels, not with its blocks. The arguments' types do not
+    depend on the diagram's size (its numbers are arrays), so diagrams with the same kernels
+    share the compiled interpreter.
+    """
+    head = [
+        '"""blockrun: the tape interpreter for one set of kernels (runner/backends/numba_tape.py); generated."""',
+        "import collections",
         "import numba",
         "import numpy as np",
+        "import runner.backends.numba_ops  # noqa: F401  (ops under numba)",
     ]
-    lines += [f"import {mod} as K{j}" for j, (mod, _src) in enumerate(tape.kernels)]
-    lines += ["", "", '@numba.njit(error_model="numpy", nogil=True, inline="always")']
-    lines.append("def dispatch(kid, t, W, io, o, PA, PS, r, s, NZ, i):")
-    for j in range(len(tape.kernels)):
-        word = "if" if j == 0 else "elif"
-        lines.append(f"    {word} kid == {j}:")
-        lines.append(f"        K{j}.run(t, W, io, o, PA[{j}], PS[{j}], r, s, NZ, i)")
-    lines.append("    return 0")
-    return "\n".join(lines) + _INTERPRETER
+    unpack, dispatch = [], []
+    ind = " " * 20
+    for j, key in enumerate(tape.kernels):
+        cls, attr, self_arg, n_x, n_u, n_w, n_out, fields, source, statics = key
+        mod_lines, body = _kernel_code(
+            j, cls, attr, self_arg, n_x, n_u, n_w, n_out, fields, source, dict(statics)
+        )
+        head += mod_lines
+        unpack.append(f"    PA{j} = PA[{j}]")
+        for f, idx in enumerate(sorted(dict(statics))):
+            unpack.append(f"    PS{j}_{idx} = PS[{j}][{f}]")
+        dispatch.append(f"{ind}{'if' if j == 0 else 'elif'} kid == {j}:  # {cls.__qualname__}.{attr}")
+        dispatch += [f"{ind}    {line}" for line in body]
+    return "\n".join(head) + _LOOP.replace("@UNPACK@", "\n".join(unpack) or "    pass").replace(
+        "@DISPATCH@", "\n".join(dispatch) or f"{ind}pass"
+    )
 
 
 def tape_args(tape: Tape) -> tuple[Any, ...]:
-    """The interpreter's arguments after ``(k0, k1, n, XS, SS, NZ, R, PA, PS)``."""
+    """The interpreter's arguments after ``(k0, k1, n, XS, SS, NZ, RB, PA, PS)``."""
     return (
         tape.rows,
         tape.io,
@@ -411,32 +475,34 @@ def tape_args(tape: Tape) -> tuple[Any, ...]:
 
 @dataclass(frozen=True)
 class KernelParams:
-    """What ``_call`` passes a kernel: ``array`` (B, instances, fields) and ``static`` per instance."""
+    """What ``_call`` passes per kernel: ``array`` (B, instances, fields) and ``static`` arrays."""
 
     array: np.ndarray
     static: tuple
 
 
-def _import_kernel(name: str, source: str, folder: Path):
-    import importlib.util
-    import sys
+def record_buffers(B: int, T: int, n_records: int) -> list[np.ndarray]:
+    """The recorded arrays as (row, scenario) views of one (record, scenario, row) block.
 
-    if name in sys.modules:
-        return sys.modules[name]
-    path = folder / f"{name}.py"
-    if not path.exists() or path.read_text() != source:
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_text(source)
-        os.replace(tmp, path)
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    try:
-        spec.loader.exec_module(mod)
-    except BaseException:
-        sys.modules.pop(name, None)
-        raise
-    return mod
+    The interpreter writes the block as one array (its type does not depend on the number of
+    records); the run sees the per-record views, as with the generated loop.
+    """
+    block = np.full((n_records, B, T), np.nan)
+    return [np.swapaxes(block[j], 0, 1) for j in range(n_records)]
+
+
+def _record_block(R, B: int) -> np.ndarray:
+    """The (record, scenario, row) array behind the scenario-major record views ``R`` (a slice of B)."""
+    if not R:
+        return np.zeros((0, B, 1))
+    first = R[0]
+    step = R[1].ctypes.data - first.ctypes.data if len(R) > 1 else first.nbytes
+    block = np.lib.stride_tricks.as_strided(
+        first, shape=(len(R), *first.shape), strides=(step, *first.strides)
+    )
+    if R[-1].ctypes.data != first.ctypes.data + (len(R) - 1) * step:  # views of one block, always
+        raise RuntimeError("the tape's record views are not one block")
+    return block
 
 
 def compile_tape(
@@ -454,20 +520,13 @@ def compile_tape(
         _import,
         _noise_blocks,
         _register_helpers,
-        cache_dir,
     )
     from .numba_cache import light_cache_load
 
     tape = build_tape(plan, layout, params)
     source = interpreter_source(tape)
-    h = hashlib.sha256(source.encode())
-    h.update(Path(__file__).read_bytes())
-    key = h.hexdigest()[:20]
-    folder = cache_dir()
-    folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+    key = _source_hash(source, [k[0] for k in tape.kernels])
     t0 = time.perf_counter()
-    for name, src in tape.kernels:
-        _import_kernel(name, src, folder)
     mod, path = _import(source, "tape", key)
     marker = path.with_suffix(".ok")
     hit = marker.exists()
@@ -479,9 +538,7 @@ def compile_tape(
     interp = mod.interp
 
     def chunk(k0, k1, n, XS, XA, SS, SA, NZ, R, PA, PS):
-        if not R:  # the interpreter indexes the records: give it one it never writes
-            R = (np.zeros((XS.shape[0], 1)),)
-        return interp(k0, k1, n, XS, SS, NZ, R, PA, PS, *args)
+        return interp(k0, k1, n, XS, SS, NZ, _record_block(R, XS.shape[0]), PA, PS, *args)
 
     comp = NumbaCompiled(
         system=system,
@@ -497,11 +554,11 @@ def compile_tape(
         state_labels=labels,
         threads=min(threads, system.batch),
     )
+    comp.loop = "tape"
     with light_cache_load(interp, hit):
         _call(comp, 0, 0, *_fresh(comp), np.zeros((plan.n_noise, 1, comp.B)), _buffers(comp))
     comp.compile_time = time.perf_counter() - t0
     comp.cache_hit = hit
-    comp.loop = "tape"
     if not hit:
         tmp = marker.with_name(f".{marker.name}.{os.getpid()}.tmp")
         tmp.write_text("compiled\n")
