@@ -49,7 +49,7 @@ from runner.diagram import System, register_section
 from runner.diagram.source import Wording, from_validation
 from runner.errors import DiagramError
 from runner.jsonutil import json_default
-from runner.report import ReportOutput, register_report, save_figure
+from runner.report import ReportOutput, plot_line, register_report, save_figure
 
 __all__ = [
     "MetricsSpec",
@@ -662,7 +662,8 @@ def _paper_figure(plt, res, metrics: dict[str, Any], t: np.ndarray, title: str):
     vi = 0
     for ax, (port, label) in zip(axes, rows):
         if base and f"{base}.{port}" in res:
-            ax.plot(
+            plot_line(
+                ax,
                 t,
                 res[f"{base}.{port}"][:, vi],
                 color=PASSIVE_COLOR,
@@ -671,7 +672,8 @@ def _paper_figure(plt, res, metrics: dict[str, Any], t: np.ndarray, title: str):
             )
         for j, car in enumerate(cars):
             if f"{car}.{port}" in res:
-                ax.plot(
+                plot_line(
+                    ax,
                     t,
                     res[f"{car}.{port}"][:, vi],
                     color=ADAPTIVE_COLOR if j == 0 else f"C{j + 2}",
@@ -684,7 +686,7 @@ def _paper_figure(plt, res, metrics: dict[str, Any], t: np.ndarray, title: str):
     axes[0].legend(loc="upper right", fontsize=8, ncol=2)
     if n_rows > len(rows):
         ax = axes[-1]
-        ax.plot(t, res[alpha][:, vi], color=ADAPTIVE_COLOR, lw=1.0)
+        plot_line(ax, t, res[alpha][:, vi], color=ADAPTIVE_COLOR, lw=1.0)
         ax.set_ylabel("$\\alpha$")
         ax.set_ylim(-0.05, 1.05)
         ax.grid(alpha=0.3)
@@ -712,7 +714,8 @@ def _sweep_figure(plt, system: System, res, metrics: dict[str, Any], t: np.ndarr
         cmap = plt.get_cmap("viridis")
         for vi in range(a.shape[1]):
             xv = metrics["variants"][vi]["params"].get(first["x"])
-            ax.plot(
+            plot_line(
+                ax,
                 t,
                 a[:, vi],
                 lw=0.8,
@@ -762,9 +765,11 @@ def write_plots(system: System, res, metrics: dict[str, Any], out_dir: str | Pat
     title = system.name + (f" ({res.status}: stopped at t = {t[-1]:.3g} s)" if res.status != "ok" else "")
     if kind == "paper":
         fig, title = _paper_figure(plt, res, metrics, t, title)
+        margins = {"left": 1.15}  # two-line axis labels
     else:
         fig = _sweep_figure(plt, system, res, metrics, t)
-    return [save_figure(fig, title, out / f"{system.name}.png")]
+        margins = {"left": 0.9, "wgap": 1.0, "bottom": 0.55}
+    return [save_figure(fig, title, out / f"{system.name}.png", **margins)]
 
 
 # ---------------------------------------------------------------------------------------------

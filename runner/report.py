@@ -16,10 +16,22 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["ReportOutput", "register_report", "after_run", "signal_table", "write_views_png", "save_figure"]
+__all__ = [
+    "ReportOutput",
+    "register_report",
+    "after_run",
+    "signal_table",
+    "write_views_png",
+    "save_figure",
+    "decimate",
+    "plot_line",
+]
 
 MAX_PANELS = 12  # panels of the views PNG without views: (up to) the first 12 blocks
 MAX_LINES = 8  # variants drawn per signal in the views PNG
+PLOT_BINS = 1000
+"""Bins of :func:`decimate` per plotted line: a PNG is some 800 pixels across (9 in at 90 dpi),
+so 1000 bins of at most 4 points each keep every pixel column's extremes."""
 
 
 @dataclass
@@ -62,13 +74,80 @@ def signal_table(res, npz: str | Path, limit: int = 12) -> list[str]:
     return lines
 
 
-def save_figure(fig, title: str, path: Path) -> Path:
-    """Title, lay out, write the PNG and free the figure."""
+def decimate(t: np.ndarray, y: np.ndarray, n_bins: int = PLOT_BINS) -> tuple[np.ndarray, np.ndarray]:
+    """A copy of the line ``(t, y)`` to draw: at most ``4 n_bins`` points (plus one per bin holding a NaN).
+
+    The samples are cut into ``n_bins`` runs of equal length (the last one shorter) and each run
+    keeps its first, smallest, largest and last sample, in time order (M4): drawn at a width of
+    at most ``n_bins`` pixels, the line covers the same pixels as the raw one, so a peak of one
+    sample stays visible. A run holding a NaN (a stopped run's tail, a gap) keeps its first NaN
+    as well, so the line breaks where the raw one does; NaNs are never a run's minimum or maximum.
+    A line of at most ``4 n_bins`` samples comes back unchanged. ``y`` is one line, shape ``(T,)``.
+    """
+    t, y = np.asarray(t), np.asarray(y)
+    n = len(y)
+    if n <= 4 * n_bins:
+        return t, y
+    size = -(-n // n_bins)  # samples per run: ceil, so at most n_bins runs
+    runs = -(-n // size)
+    pad = runs * size - n  # the last run padded with the last sample: never picked before it
+    idx = np.arange(runs)[:, None] * size
+    nan = np.isnan(y)
+    lo = np.pad(np.where(nan, np.inf, y), (0, pad), mode="edge").reshape(runs, size)
+    hi = np.pad(np.where(nan, -np.inf, y), (0, pad), mode="edge").reshape(runs, size)
+    picks = [idx[:, 0], idx[:, 0] + np.argmin(lo, axis=1), idx[:, 0] + np.argmax(hi, axis=1)]
+    picks.append(np.minimum(idx[:, 0] + size - 1, n - 1))
+    if nan.any():
+        picks.append(np.flatnonzero(nan))  # every NaN index, then keep the first per run below
+        first = np.unique(picks[-1] // size, return_index=True)[1]
+        picks[-1] = picks[-1][first]
+    keep = np.unique(np.concatenate(picks))
+    return t[keep], y[keep]
+
+
+def plot_line(ax, t, y, **kw):
+    """``ax.plot`` of the decimated line (:func:`decimate`): every PNG writer draws through this."""
+    td, yd = decimate(t, y)
+    return ax.plot(td, yd, **kw)
+
+
+def save_figure(
+    fig,
+    title: str,
+    path: Path,
+    *,
+    left: float = 1.0,
+    right: float = 0.2,
+    bottom: float = 0.5,
+    top: float = 0.45,
+    hgap: float = 0.15,
+    wgap: float = 1.0,
+) -> Path:
+    """Title, lay out, write the PNG and free the figure.
+
+    The margins and the gaps between panels are fixed, in inches (``left`` room for a tick label
+    of some 8 characters and a one-line axis label; ``hgap`` for panels sharing their x axis, whose
+    tick labels only the bottom one shows): ``tight_layout`` would measure every text by drawing
+    the figure once more before the save draws it, 0.1-0.25 s of CPU per figure of a run here
+    (``bench/warm_run.py``). The PNG is written with zlib level 1 (``compress_level``): a few
+    percent larger, its encoding a fraction of the default level's time.
+    """
     import matplotlib.pyplot as plt
 
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    w, h = fig.get_size_inches()
+    rows, cols = fig.axes[0].get_subplotspec().get_gridspec().get_geometry() if fig.axes else (1, 1)
+    ax_h = (h - top - bottom - hgap * (rows - 1)) / rows
+    ax_w = (w - left - right - wgap * (cols - 1)) / cols
+    fig.subplots_adjust(
+        left=left / w,
+        right=1 - right / w,
+        bottom=bottom / h,
+        top=1 - top / h,
+        hspace=hgap / ax_h,
+        wspace=wgap / ax_w,
+    )
+    fig.suptitle(title, fontsize=10, y=1 - 0.1 / h, va="top")
+    fig.savefig(path, dpi=90, pil_kwargs={"compress_level": 1})
     plt.close(fig)
     return path
 
@@ -108,15 +187,17 @@ def write_views_png(system, res, out_dir: str | Path) -> Path | None:
         for j, name in enumerate(members):
             a = np.asarray(res.signals[name], dtype=float)
             for vi in range(min(a.shape[1], MAX_LINES)):
-                label = name if vi == 0 else None
-                ax.plot(
-                    res.t,
-                    a[:, vi].reshape(len(res.t), -1),
-                    color=f"C{j % 10}",
-                    lw=0.8,
-                    alpha=1.0 if vi == 0 else 0.5,
-                    label=label,
-                )
+                cols = a[:, vi].reshape(len(res.t), -1)
+                for c in range(cols.shape[1]):
+                    plot_line(
+                        ax,
+                        res.t,
+                        cols[:, c],
+                        color=f"C{j % 10}",
+                        lw=0.8,
+                        alpha=1.0 if vi == 0 else 0.5,
+                        label=name if vi == 0 and c == 0 else None,
+                    )
         ax.set_ylabel(title)
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=7)
