@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -10,6 +12,38 @@ from typing import Any
 import numpy as np
 
 from .jsonutil import json_default
+
+HELD = 4
+"""A signal whose value changes (bit for bit) at fewer than one row in ``HELD`` is deflated in
+``results.npz``: a discrete block's held output, a constant, a saturated stretch."""
+
+
+def _held(a: np.ndarray) -> bool:
+    """True when ``a``'s rows change at fewer than one row in :data:`HELD` (compared bit for bit).
+
+    Only decides how a member is stored, never what: an array that cannot be viewed as unsigned
+    integers is compared as values (a NaN then counts as a change: stored plain, the same bytes).
+    """
+    if a.ndim == 0 or len(a) < 2 * HELD:
+        return False
+    b = np.ascontiguousarray(a).reshape(len(a), -1)
+    if b.dtype.kind in "fiub" and b.dtype.itemsize in (1, 2, 4, 8):
+        b = b.view(f"u{b.dtype.itemsize}")
+    changes = np.count_nonzero((b[1:] != b[:-1]).any(axis=1)) if b.shape[1] else 0
+    return changes * HELD < len(a)
+
+
+def _write_npz(path: Path, arrays: dict[str, np.ndarray], deflate: set[str]) -> None:
+    """An ``.npz`` that ``np.load`` reads as any other: one ``KEY.npy`` member per array, those
+    in ``deflate`` compressed (zlib level 1), the others stored as they are (as ``np.savez``)."""
+    stamp = time.localtime(time.time())[:6]
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1, allowZip64=True) as zf:
+        for key, arr in arrays.items():
+            member = f"{key}.npy"
+            if key not in deflate:
+                member = zipfile.ZipInfo(member, date_time=stamp)  # ZIP_STORED
+            with zf.open(member, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(arr), allow_pickle=False)
 
 
 @dataclass
@@ -72,7 +106,15 @@ class Results:
         return {k: v[:, i] for k, v in self.signals.items()}
 
     def save(self, out_dir: str | Path) -> Path:
-        """``<out>/results.npz``: ``t``, ``step`` and one array per signal under its public name."""
+        """``<out>/results.npz``: ``t``, ``step`` and one array per signal under its public name.
+
+        A plain ``.npz`` (``np.load`` reads it; ``__info__`` holds the rest as JSON): every signal
+        at every recorded step, as the run made it (float64: a reader compares bit for bit), once
+        (an alias is a name in ``aliases``, not a second array). Stored as they are, except the
+        members that compress at little cost: the time axis, the step index and every held signal
+        (:func:`_held`) are deflated at zlib level 1; the signals that change at every step
+        hardly compress (by some 5 % at 20 times the CPU of writing them), so they are not.
+        """
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         path = out / "results.npz"
@@ -90,13 +132,10 @@ class Results:
             "aliases": self.aliases,
             "variant_status": self.variant_status,
         }
-        np.savez(
-            path,
-            t=self.t,
-            step=self.steps,
-            **self.signals,
-            __info__=np.array(json.dumps(info, default=json_default)),
-        )
+        arrays = {"t": self.t, "step": self.steps, **self.signals}
+        arrays["__info__"] = np.array(json.dumps(info, default=json_default))
+        deflate = {"t", "step"} | {k for k, v in self.signals.items() if _held(np.asarray(v))}
+        _write_npz(path, arrays, deflate)
         return path
 
     @classmethod
