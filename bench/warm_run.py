@@ -265,7 +265,7 @@ def main() -> int:
     )
     ap.add_argument("--extra", nargs=argparse.REMAINDER, default=[], help="more blockrun arguments")
     args = ap.parse_args()
-    pythons = args.python or [sys.executable]
+    pythons = [os.path.abspath(p) if os.sep in p else p for p in args.python or [sys.executable]]
     roots = {py: _checkout(py) for py in pythons}
     print(
         f"load average {_load()} on {os.cpu_count()} cores; {args.diagram} {' '.join(args.extra)}, "
