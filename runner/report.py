@@ -5,6 +5,12 @@ variant 0) and, for any diagram, a PNG of its ``views:`` (one panel per view; wi
 panel per block). A block library adds its own report with :func:`register_report`; the
 quarter-car measures of the paper are such a report (``blocks/quarter_car_report.py``). When a
 domain report gives a table, the summary shows it instead of the signal table.
+
+Every PNG writer draws a line through :func:`plot_line`, which draws :func:`decimate`'s copy: at
+most a few thousand points per line with every pixel column's extremes kept, so it looks the
+same as the whole line. Agg simplifies a long path itself, so this saves less than one might
+think (fig9's views PNG: 10-20 % of its CPU), but it bounds a figure's cost whatever the length
+of the run; most of the saving is :func:`save_figure`'s fixed margins.
 """
 
 from __future__ import annotations
