@@ -38,7 +38,8 @@ recording end
 save
     ``Results.save``: ``results.npz``
 views PNG
-    ``runner.report.write_views_png``
+    ``runner.report.write_views_png``; its first line imports matplotlib (shown apart as
+    "matplotlib import": from ``matplotlib``'s first line to the end of ``matplotlib.pyplot``)
 metrics
     ``blocks.quarter_car_report.compute_metrics``
 paper PNG
@@ -81,6 +82,13 @@ PHASES = (
     ("paper PNG", "plots_start", "plots_end"),
 )
 """(label, from event, to event); "rest" is what the others leave of the total."""
+
+SUB = (("  matplotlib import", "mpl_start", "mpl_end"),)
+"""Parts of a phase (not counted again in "rest"): importing ``matplotlib`` up to the end of
+``matplotlib.pyplot``, inside the first PNG."""
+
+TIMED = {"matplotlib": ("mpl_start", None), "matplotlib.pyplot": (None, "mpl_end")}
+"""Modules whose own execution is marked: (event before, event after)."""
 
 
 # -- the child: one run, its events on stderr --------------------------------------------------
@@ -141,7 +149,7 @@ class _PatchFinder:
     """Finds nothing itself: lets the other finders find ``PATCHES``' modules, then patches them."""
 
     def find_spec(self, name, path=None, target=None):
-        if name not in PATCHES:
+        if name not in PATCHES and name not in TIMED:
             return None
         for finder in sys.meta_path:
             if finder is self or not hasattr(finder, "find_spec"):
@@ -153,9 +161,14 @@ class _PatchFinder:
             return None
         run = spec.loader.exec_module
 
-        def exec_module(module, _run=run, _patch=PATCHES[name]):
+        def exec_module(module, _run=run, _patch=PATCHES.get(name), _marks=TIMED.get(name, (None, None))):
+            if _marks[0]:
+                _mark(_marks[0])
             _run(module)
-            _patch(module)
+            if _marks[1]:
+                _mark(_marks[1])
+            if _patch:
+                _patch(module)
 
         spec.loader.exec_module = exec_module
         return spec
@@ -224,6 +237,9 @@ def phases(run: dict) -> dict[str, tuple[float, float]]:
         run["total_cpu"] - sum(c for _, c in out.values()),
     )
     out["total"] = (run["wall"], run["total_cpu"])
+    for label, a, b in SUB:
+        if a in ev and b in ev:
+            out[label] = (ev[b] - ev[a], cpu[b] - cpu[a])
     return out
 
 
@@ -235,15 +251,20 @@ def _median(values) -> float:
 def report(label: str, runs: list[dict]) -> None:
     rows = [phases(r) for r in runs]
     print(f"\n{label} (median of {len(runs)})")
-    print(f"  {'phase':16s} {'wall s':>7s} {'CPU s':>7s}  CPU share")
+    print(f"  {'phase':20s} {'wall s':>7s} {'CPU s':>7s}  CPU share")
     total_cpu = _median(r["total"][1] for r in rows)
-    for name in [p[0] for p in PHASES] + ["rest", "total"]:
+    order = []
+    for p in PHASES:
+        order.append(p[0])
+        if p[0] == "views PNG":
+            order += [q[0] for q in SUB]
+    for name in order + ["rest", "total"]:
         vals = [r[name] for r in rows if name in r]
         if not vals:
             continue
         w, c = _median(v[0] for v in vals), _median(v[1] for v in vals)
-        share = f"{100 * c / total_cpu:5.1f} %" if name != "total" else ""
-        print(f"  {name:16s} {w:7.3f} {c:7.3f}  {share}")
+        share = f"{100 * c / total_cpu:5.1f} %" if name != "total" and not name.startswith(" ") else ""
+        print(f"  {name:20s} {w:7.3f} {c:7.3f}  {share}")
     cpus = [r["total"][1] for r in rows]
     print(f"  total CPU min {min(cpus):.3f}, max {max(cpus):.3f} s")
     sizes = runs[-1]["sizes"]
