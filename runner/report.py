@@ -141,9 +141,10 @@ def save_figure(
     import matplotlib.pyplot as plt
 
     w, h = fig.get_size_inches()
-    rows, cols = fig.axes[0].get_subplotspec().get_gridspec().get_geometry() if fig.axes else (1, 1)
-    ax_h = (h - top - bottom - hgap * (rows - 1)) / rows
-    ax_w = (w - left - right - wgap * (cols - 1)) / cols
+    spec = fig.axes[0].get_subplotspec() if fig.axes else None
+    rows, cols = spec.get_gridspec().get_geometry() if spec is not None else (1, 1)
+    ax_h = max(0.1, (h - top - bottom - hgap * (rows - 1)) / rows)
+    ax_w = max(0.1, (w - left - right - wgap * (cols - 1)) / cols)
     fig.subplots_adjust(
         left=left / w,
         right=1 - right / w,
