@@ -135,8 +135,8 @@ def save_figure(
     of some 8 characters and a one-line axis label; ``hgap`` for panels sharing their x axis, whose
     tick labels only the bottom one shows): ``tight_layout`` would measure every text by drawing
     the figure once more before the save draws it, 0.1-0.25 s of CPU per figure of a run here
-    (``bench/warm_run.py``). The PNG is written with zlib level 1 (``compress_level``): a few
-    percent larger, its encoding a fraction of the default level's time.
+    (``bench/warm_run.py``). The PNG is written with zlib level 1 (``compress_level``): some
+    10 % larger, its encoding half the default level's time (fig9's views: 35 against 75 ms).
     """
     import matplotlib.pyplot as plt
 
