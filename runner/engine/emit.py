@@ -5,20 +5,30 @@ directly: no graph, dict or pydantic work per step. Each block call carries a co
 block's path and type, numbered like the order table of ``blockrun graph``. The source is valid
 Python on its own: saved to a file and run, it rebuilds the blocks' functions and parameters with
 blockrun (:func:`runner.engine.standalone.main`) and runs the loop.
+
+No text from a user is ever part of the code: the diagram's name, file and text and the
+overrides are data (``NAME = '...'``, written as Python literals by :func:`_literal`, which takes
+plain data only), and names in comments are written as they are only when they are printable on
+one line (else as their ``repr``). :func:`check_module` parses the finished module and refuses it
+unless its top level is exactly the expected docstring, imports, literal assignments and
+functions, so a name that could end a string or a comment is an error, never code.
 """
 
 from __future__ import annotations
 
+import ast
 import math
 import os
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from ..diagram import System
 from ..graph import Unit
 from ..solvers import Tableau
 from .plan import Plan
 
-__all__ = ["Source", "emit_source", "binding_names"]
+__all__ = ["Source", "emit_source", "binding_names", "check_module", "comment_text"]
 
 IND = " " * 12  # the body of the step loop
 
@@ -85,7 +95,7 @@ class _Writer:
         self.origin[len(self.lines) + 1] = (n, kind, ports)
         self.emit(
             f"{ind}{', '.join(targets)}, = {kind}{i}({tvar}, {self._x(n, stage)}, {self._u(n)}, P{i}{extra})"
-            f"  # {note}{n} ({b.type_name})"
+            f"  # {note}{comment_text(n)} ({comment_text(b.type_name)})"
         )
 
     def unit(self, u: Unit, stage: int, tvar: str, ind: str) -> None:
@@ -245,23 +255,41 @@ class _Writer:
         self.save_state("    ")
 
 
+def comment_text(text: str) -> str:
+    """``text`` for a ``#`` comment of generated code: as it is when it is printable on one line,
+    else its ``repr`` (which escapes every line break, U+2028 included, and every control)."""
+    text = str.__str__(text)
+    return text if text.isprintable() else repr(text)
+
+
 def _literal(v) -> str:
-    """Python source of a value of plain data, non-finite floats included (``float('inf')``)."""
-    if isinstance(v, float) and not math.isfinite(v):
-        return f"float({str(v)!r})"
+    """Python source of a value of plain data, non-finite floats included (``float('inf')``).
+
+    Only ``None``, bools, ints, floats, strings and lists, tuples and dicts of them are written
+    (as ``repr`` of the plain built-in type, never a subclass's or another object's ``repr``);
+    anything else is a TypeError, so no object's own text reaches the generated code.
+    """
+    if v is None or isinstance(v, (bool, np.bool_)):
+        return repr(None if v is None else bool(v))
+    if isinstance(v, (int, np.integer)):
+        return int.__repr__(int(v))
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        return f"float({str(v)!r})" if not math.isfinite(v) else float.__repr__(v)
+    if isinstance(v, str):
+        return str.__repr__(v)
     if isinstance(v, dict):
         return "{" + ", ".join(f"{_literal(k)}: {_literal(x)}" for k, x in v.items()) + "}"
     if isinstance(v, (list, tuple)):
         inner = ", ".join(_literal(x) for x in v)
         return f"[{inner}]" if isinstance(v, list) else f"({inner}{',' if len(v) == 1 else ''})"
-    return repr(v)
+    raise TypeError(f"a {type(v).__name__} cannot be written into the generated loop (plain data only)")
 
 
 def _header(plan: Plan, system: System, group: int) -> list[str]:
-    where = f" ({system.file})" if system.file else ""
     path = os.path.abspath(system.file) if system.file and os.path.isfile(system.file) else ""
     return [
-        f'"""blockrun: the generated step loop of diagram {system.name!r}{where}, structural group {group}.',
+        f'"""blockrun: the generated step loop of the diagram NAME (file FILE), structural group {int(group):d}.',
         "",
         "Each block call is commented with its number in the order table, its path and its type.",
         "Saved to a file and run (python loop.py), it rebuilds the blocks' functions and parameters",
@@ -272,15 +300,82 @@ def _header(plan: Plan, system: System, group: int) -> list[str]:
         "",
         "import numpy as np  # noqa: F401",
         "",
-        f"DIAGRAM = {path!r}",
-        f"SOURCE = {system.source!r}",
+        f"NAME = {_literal(system.name)}",
+        f"FILE = {_literal(system.file or '')}",
+        f"DIAGRAM = {_literal(path)}",
+        f"SOURCE = {_literal(system.source)}",
         f"SETS = {_literal(dict(system.sets))}",
         f"SIM = {_literal(system.sim.model_dump())}",
-        f"GROUP = {group}",
+        f"GROUP = {int(group):d}",
         "_E = ()",
         "",
         "",
     ]
+
+
+_TOP_NAMES = ("NAME", "FILE", "DIAGRAM", "SOURCE", "SETS", "SIM", "GROUP", "_E")
+
+
+def _is_data(node: ast.AST) -> bool:
+    """A literal of plain data (what :func:`_literal` writes), ``float('inf')`` included."""
+    if isinstance(node, ast.Constant):
+        return True
+    if isinstance(node, (ast.List, ast.Tuple)):
+        return all(_is_data(e) for e in node.elts)
+    if isinstance(node, ast.Dict):
+        return all(k is not None and _is_data(k) for k in node.keys) and all(_is_data(x) for x in node.values)
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+        return isinstance(node.operand, ast.Constant)
+    return (
+        isinstance(node, ast.Call)
+        and isinstance(node.func, ast.Name)
+        and node.func.id == "float"
+        and len(node.args) == 1
+        and not node.keywords
+        and isinstance(node.args[0], ast.Constant)
+        and node.args[0].value in ("inf", "-inf", "nan")
+    )
+
+
+def check_module(text: str) -> None:
+    """Refuse (ValueError) a generated module whose top level is not exactly what :func:`emit_source`
+    writes: a docstring, ``import math``, ``import numpy as np``, the data assignments (plain
+    literals), ``_chunk``, ``_final`` and the ``__main__`` guard. Text that escaped a string or
+    a comment would show here as another statement."""
+    body = ast.parse(text).body
+    kinds = []
+    for node in body:
+        if isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) and not kinds:
+            kinds.append("doc")
+        elif isinstance(node, ast.Import) and [(a.name, a.asname) for a in node.names] in (
+            [("math", None)],
+            [("numpy", "np")],
+        ):
+            kinds.append("import")
+        elif (
+            isinstance(node, ast.Assign)
+            and len(node.targets) == 1
+            and isinstance(node.targets[0], ast.Name)
+            and node.targets[0].id in _TOP_NAMES
+            and _is_data(node.value)
+        ):
+            kinds.append(node.targets[0].id)
+        elif (
+            isinstance(node, ast.FunctionDef)
+            and node.name in ("_chunk", "_final")
+            and not node.decorator_list
+            and not any(
+                isinstance(c, ast.Constant) and isinstance(c.value, (str, bytes)) for c in ast.walk(node)
+            )
+        ):
+            kinds.append(node.name)  # the loop: names, numbers and calls, never a string
+        elif isinstance(node, ast.If) and ast.unparse(node.test) == "__name__ == '__main__'":
+            kinds.append("main")
+        else:
+            raise ValueError(f"generated loop: unexpected statement at line {node.lineno}")
+    want = ["doc", "import", "import", *_TOP_NAMES, "_chunk", "_final", "main"]
+    if kinds != want:
+        raise ValueError(f"generated loop: top level {kinds} is not {want}")
 
 
 def _footer() -> list[str]:
@@ -302,4 +397,6 @@ def emit_source(plan: Plan, system: System, tableau: Tableau, group: int = 0) ->
     w.chunk(bindings)
     w.final(bindings)
     w.lines.extend(_footer())
-    return Source("\n".join(w.lines) + "\n", w.origin)
+    text = "\n".join(w.lines) + "\n"
+    check_module(text)
+    return Source(text, w.origin)
