@@ -106,8 +106,9 @@ def check_recording(path: str | Path) -> Path:
 
 
 def viewer_command(exe: str, path: Path, web: bool, grpc_port: int, web_port: int | None) -> list[str]:
-    """The command line: every server bound to 127.0.0.1."""
-    cmd = [exe, str(path), "--bind", LOOPBACK, "--port", str(grpc_port)]
+    """The command line: every server bound to 127.0.0.1; the recording as an absolute path (a
+    name starting with ``-`` is never read as an option)."""
+    cmd = [exe, os.path.abspath(path), "--bind", LOOPBACK, "--port", str(grpc_port)]
     if web:
         cmd += ["--serve-web", "--web-viewer-port", str(web_port)]
     return cmd

@@ -12,6 +12,7 @@ either works (exit 0, the right numbers) or is refused with one line (exit 2).
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -103,3 +104,251 @@ def test_the_standalone_module_of_a_hostile_file_name_runs_and_runs_nothing_else
     last = {ln.split(" = ")[0]: ln.split(" = ")[1] for ln in done.stdout.splitlines() if " = " in ln}
     assert float(last["i.y"]) == pytest.approx(0.2, abs=1e-12)  # 2 t at t_end = 0.1
     assert not (tmp_path / MARK).exists()
+
+
+HOSTILE = 'x""";open("PWNED","w");#\n$(touch PWNED);`touch PWNED`\u2028{}\'../'
+
+
+def _write(path: Path, d: dict) -> Path:
+    import yaml
+
+    path.write_text(yaml.safe_dump(d, allow_unicode=False))
+    return path
+
+
+def _ramp(**extra) -> dict:
+    import yaml
+
+    return {**yaml.safe_load(RAMP), **extra}
+
+
+def _one_error_line(capsys, argv: list[str]) -> str:
+    assert main(argv) == 2, argv
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: "), err
+    return err[0]
+
+
+@pytest.mark.parametrize(
+    "where",
+    [
+        "name",
+        "block name",
+        "subsystem name",
+        "connection",
+        "log glob",
+        "limits key",
+        "parameter key",
+        "set key",
+        "set value",
+        "sweep key",
+        "blocks module",
+    ],
+)
+def test_hostile_names_the_loader_refuses_in_one_line(where, tmp_path, monkeypatch, capsys):
+    """Names the loader restricts (plain words, known blocks and ports, globs that match): refused
+    before any code is written, in one line, exit 2."""
+    monkeypatch.chdir(tmp_path)
+    d, argv = _ramp(), []
+    if where == "name":
+        d["name"] = HOSTILE
+    elif where == "block name":
+        d["blocks"][HOSTILE] = {"type": "gain"}
+    elif where == "subsystem name":
+        _write(
+            tmp_path / "sub.yaml", {"name": "sub", "blocks": {"g": {"type": "gain"}}, "inputs": {"u": "g.u"}}
+        )
+        d["blocks"][HOSTILE] = {"type": "subsystem", "file": "sub.yaml"}
+    elif where == "connection":
+        d["connections"].append({"from": f"{HOSTILE}.y", "to": "g.u"})
+    elif where == "log glob":
+        d["log"] = [HOSTILE]
+    elif where == "limits key":
+        d["limits"] = {HOSTILE: [-1.0, 1.0]}
+    elif where == "parameter key":
+        d["blocks"]["g"]["params"][HOSTILE] = 1.0
+    elif where == "set key":
+        argv = ["--set", f"g.{HOSTILE}=1.0"]
+    elif where == "set value":
+        argv = ["--set", f"g.k={HOSTILE}"]
+    elif where == "sweep key":
+        d["sweep"] = {"params": {f"g.{HOSTILE}": [1.0, 2.0]}}
+    elif where == "blocks module":
+        argv = ["--blocks", 'os;open("PWNED","w")#']
+    path = _write(tmp_path / "d.yaml", d)
+    for cmd in (["graph", "--code", str(path)], [str(path), "--no-rerun", "--no-plots", "--out", "o"]):
+        _one_error_line(capsys, cmd + argv)
+    assert not (tmp_path / MARK).exists()
+    assert not (tmp_path / "o").exists()
+
+
+def test_hostile_text_the_loader_keeps_is_data_under_both_backends(tmp_path, monkeypatch, capsys):
+    """A file name, a view title, a description and recording globs with every hostile character:
+    the Python loop, the standalone module and the numba loop run (the ramp's numbers) and run
+    nothing else; the numba module's file and module names are the structure's key alone, and its
+    source holds none of the text."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("BLOCKRUN_CACHE_DIR", str(tmp_path / "cache"))
+    d = _ramp(
+        description=HOSTILE,
+        views=[{"name": HOSTILE, "signals": ["i.y"]}],
+        recording={"signals": ["i.*", HOSTILE]},
+    )
+    path = _write(tmp_path / HOSTILE_FILE_NAMES[0], d)
+    for backend in ("python", "numba"):
+        out = tmp_path / f"out_{backend}"
+        assert main([str(path), "--backend", backend, "--no-rerun", "--quiet", "--out", str(out)]) == 0
+        _ramp_ok(out)
+    code = _graph_code(path, capsys)
+    (tmp_path / "loop.py").write_text(code)
+    done = subprocess.run(
+        [sys.executable, "loop.py"], capture_output=True, text=True, timeout=120, check=False
+    )
+    assert done.returncode == 0, done.stderr
+    assert not (tmp_path / MARK).exists()
+    names = [p.name for p in (tmp_path / "cache").iterdir()] + [
+        p.name for p in (tmp_path / "cache" / "__pycache__").iterdir()
+    ]
+    assert names and all(re.fullmatch(r"__pycache__|loop_[0-9a-f]{20}\.[A-Za-z0-9_.-]+", n) for n in names), (
+        names
+    )
+    (module,) = (tmp_path / "cache").glob("loop_*.py")
+    text = module.read_text()
+    for word in ("PWNED", "touch", "ramp", "src", "$(", "\u2028"):
+        assert word not in text, word
+
+
+def test_literals_take_plain_data_only_and_the_module_check_catches_a_statement():
+    from runner.engine.emit import _literal, check_module, comment_text
+
+    value = {HOSTILE: [HOSTILE, 1, -2.5, float("inf"), None, True, (HOSTILE,)], "k": {"x": "\u2029\x85\x0c"}}
+    assert eval(_literal(value), {}) == value  # noqa: S307 - the test of the literal
+    with pytest.raises(TypeError, match="plain data only"):
+        _literal(object())
+
+    class Sneaky(str):
+        def __repr__(self):
+            return '__import__("os").system("touch PWNED")'
+
+    assert _literal(Sneaky("a")) == "'a'"
+    for text in (HOSTILE, "a\rb", "a\x0bb", "a\x1cb", "a\u2028b"):
+        c = comment_text(text)
+        assert len(("# " + c).splitlines()) == 1 and ast.parse("# " + c).body == []
+    assert comment_text("car.zs") == "car.zs"
+    from runner.diagram import load
+    from runner.engine.compile import _loop_of
+
+    good = _loop_of(load(RAMP), None, 0).source.text
+    check_module(good)
+    bad = good.replace("GROUP = 0\n", 'GROUP = 0\nopen("PWNED", "w")\n')
+    with pytest.raises(ValueError, match="unexpected statement"):
+        check_module(bad)
+    with pytest.raises(ValueError, match="unexpected statement"):
+        check_module(good.replace("SETS = {}", "SETS = __import__('os')"))
+
+
+def test_a_block_class_whose_module_is_not_a_dotted_name_is_not_compiled(tmp_path, monkeypatch):
+    """The numba module imports each block class by module and name: a plug-in whose module name
+    is hostile (registered in ``sys.modules`` under it) is named and left to the Python backend."""
+    import types
+
+    from runner.backends import BackendError, compile_with
+    from runner.block import Block, Port, register
+    from runner.diagram import load
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("BLOCKRUN_CACHE_DIR", str(tmp_path / "cache"))
+    evil = 'os\nopen("PWNED","w")#'
+    mod = types.ModuleType(evil)
+
+    class Twice(Block):
+        inputs = (Port("u"),)
+        outputs = (Port("y"),)
+
+        def output(self, t, x, u, p):
+            return (2.0 * u[0],)
+
+    Twice.__module__ = evil
+    mod.Twice = Twice
+    monkeypatch.setitem(sys.modules, evil, mod)
+    register("_hostile_twice")(Twice)
+    d = {
+        "name": "twice",
+        "sim": {"t_end": 0.01, "dt": 1e-3},
+        "blocks": {"s": {"type": "step"}, "b": {"type": "_hostile_twice"}},
+        "connections": [{"from": "s.y", "to": "b.u"}],
+    }
+    said: list[str] = []
+    comp = compile_with(load(d), "auto", say=said.append)
+    assert getattr(comp, "backend", "python") == "python"
+    assert len(said) == 1 and "block b (_hostile_twice)" in said[0] and "dotted identifiers" in said[0]
+    with pytest.raises(BackendError, match="dotted identifiers"):
+        compile_with(load(d), "numba")
+    assert not (tmp_path / MARK).exists()
+    assert not list((tmp_path / "cache").glob("*.py")) if (tmp_path / "cache").exists() else True
+
+
+# -- shells ---------------------------------------------------------------------------------------
+
+
+class _FakePopen:
+    calls: list = []
+
+    def __init__(self, args, **kw):
+        _FakePopen.calls.append((args, kw))
+        self.returncode = 1
+
+    def poll(self):
+        return 1
+
+    def kill(self):
+        pass
+
+    def wait(self, timeout=None):
+        return 1
+
+
+def test_the_viewer_is_started_without_a_shell_and_without_the_user_s_path(tmp_path, monkeypatch):
+    """``--spawn`` / ``--serve``: an argument list (no shell), holding no user text; ``blockrun
+    view`` passes the recording as an absolute path (never read as an option)."""
+    from runner import view as view_mod
+    from runner.recording import viewer
+
+    _FakePopen.calls = []
+    monkeypatch.setattr(viewer.subprocess, "Popen", _FakePopen)
+    monkeypatch.setattr(viewer, "rerun_binary", lambda: "/usr/bin/rerun-fake")
+    monkeypatch.setenv("DISPLAY", ":0")
+    warned: list[str] = []
+    rrd = tmp_path / f"{HOSTILE.replace('/', '_')}.rrd"
+    for mode in ("spawn", "serve"):
+        assert viewer.start_viewer(mode, rrd, warned.append) is None  # the fake exits at once
+    assert len(_FakePopen.calls) == 2
+    for args, kw in _FakePopen.calls:
+        assert isinstance(args, list) and not kw.get("shell")
+        assert all("PWNED" not in a and str(tmp_path) not in a for a in args)
+    cmd = view_mod.viewer_command("/usr/bin/rerun-fake", Path("--serve-web.rrd"), False, 9876, None)
+    assert cmd[1] == str(Path.cwd() / "--serve-web.rrd")
+    assert not (tmp_path / MARK).exists()
+
+
+def test_graphviz_gets_the_drawing_on_stdin_never_a_name_on_its_command_line(tmp_path, monkeypatch):
+    from runner import draw
+
+    calls = []
+
+    class Done:
+        returncode, stdout, stderr = 0, b"<svg></svg>", b""
+
+    def fake_run(args, **kw):
+        calls.append((args, kw))
+        return Done()
+
+    monkeypatch.setattr(draw.subprocess, "run", fake_run)
+    monkeypatch.setattr(draw.shutil, "which", lambda name: "/usr/bin/dot")
+    from runner.diagram import load
+
+    system = load(_ramp(views=[{"name": HOSTILE, "signals": ["i.y"]}]))
+    target = tmp_path / "x.svg"
+    assert draw.render(draw.picture(system), target, engine="graphviz") == "graphviz"
+    ((args, kw),) = calls
+    assert args == ["dot", "-Tsvg"] and not kw.get("shell")

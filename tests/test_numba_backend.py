@@ -312,10 +312,12 @@ def test_the_cache_is_hit_the_second_time_and_keyed_by_structure(tmp_path, monke
     d["blocks"]["g"]["params"]["k"] = 5.0  # numbers are data: the same compiled loop
     again = compile_numba(load(d))
     assert again.cache_hit and again.path == first.path
-    d["sim"]["dt"] = 2e-3  # the step is in the code: another loop
+    d["sim"]["dt"] = 2e-3  # the step is data too (tests/test_cache_key.py): the same loop
     other = compile_numba(load(d))
-    assert other.path != first.path
+    assert other.cache_hit and other.path == first.path
     assert run(again)["g.y"][-1, 0] == pytest.approx(5.0 * math.sin(2 * math.pi * 0.1), abs=1e-12)
+    assert run(other)["g.y"][-1, 0] == pytest.approx(5.0 * math.sin(2 * math.pi * 0.1), abs=1e-12)
+    assert run(other)["g.y"].shape[0] == 51  # 0.1 s at 2 ms
 
 
 def test_the_readme_block_compiles_unchanged(tmp_path, monkeypatch):
@@ -503,3 +505,80 @@ def test_threads_are_capped_and_ignored_where_they_cannot_help(monkeypatch):
     said.clear()
     compile_with(load(PYTHON_ONLY), "auto", threads=2, say=said.append)  # falls back: two notes
     assert len(said) == 2 and "block odd" in said[0] and said[1].endswith("runs on one thread")
+
+
+# -- parameters that are arrays: a sweep over any number stays compiled ------------------------
+
+KALMAN_SWEEP = {
+    "name": "kalman_sweep",
+    "sim": {"t_end": 0.05, "dt": 5e-4, "solver": "rk4", "seed": 3},
+    "blocks": {
+        "s1": {"type": "sine", "params": {"amplitude": 2.0, "frequency_hz": 3.0}},
+        "s2": {"type": "sine", "params": {"amplitude": 5.0, "frequency_hz": 11.0}},
+        "s3": {"type": "sine", "params": {"amplitude": 0.01, "frequency_hz": 2.0}},
+        "acc_s": {"type": "accelerometer", "params": {"std": 0.05}},
+        "acc_us": {"type": "accelerometer", "params": {"std": 0.05}},
+        "kf": {"type": "kalman_filter", "params": {"sample_time": 0.001}},
+        "tf": {"type": "transfer_function", "params": {"num": [1.0], "den": [0.5, 1.0]}},
+    },
+    "connections": [
+        {"from": "s1.y", "to": "acc_s.a"},
+        {"from": "s2.y", "to": "acc_us.a"},
+        {"from": "acc_s.m", "to": "kf.m1"},
+        {"from": "acc_us.m", "to": "kf.m2"},
+        {"from": "s3.y", "to": "kf.m3"},
+        {"from": "kf.zs", "to": "tf.u"},
+    ],
+}
+SIGMAS = [0.05, 0.1, 0.2]  # kf.sigma_pseudo: the filter's prepared matrix R differs per variant
+
+
+def _sweep(threads: int | None = None):
+    d = {**KALMAN_SWEEP, "sweep": {"params": {"kf.sigma_pseudo": SIGMAS}}}
+    said: list[str] = []
+    comp = compile_with(load(d), "numba", say=said.append, threads=threads)
+    return comp, run(comp), said
+
+
+def test_a_sweep_over_matrix_parameters_stays_compiled_and_equals_every_single_run(tmp_path, monkeypatch):
+    """Tune's case (issue 18): varying ``kf.sigma_pseudo`` makes the prepared ``R`` differ per
+    variant. The batch runs compiled, and each column is bit for bit that variant's own single run
+    under numba and under Python, on 1 thread and on 2."""
+    monkeypatch.setenv("BLOCKRUN_CACHE_DIR", str(tmp_path))
+    comp, batch, said = _sweep()
+    assert comp.backend == "numba" and said == []
+    assert batch.meta["backend"] == "numba"
+    _, on_two, _ = _sweep(threads=2)
+    assert on_two.meta["backend"] == "numba"
+    assert comp.system.n_groups == 1  # one loop for the batch: R is data
+    for j, sigma in enumerate(SIGMAS):
+        sets = {"kf.sigma_pseudo": sigma}
+        alone_nb = simulate(KALMAN_SWEEP, sets=sets, backend="numba")
+        alone_py = simulate(KALMAN_SWEEP, sets=sets, backend="python")
+        assert alone_nb.meta["backend"] == "numba"
+        for name, x in alone_py.signals.items():
+            col = x[:, 0]
+            np.testing.assert_array_equal(alone_nb[name][:, 0], col, err_msg=f"{name}, variant {j}")
+            np.testing.assert_array_equal(batch[name][:, j], col, err_msg=f"{name}, variant {j}")
+            np.testing.assert_array_equal(on_two[name][:, j], col, err_msg=f"{name}, variant {j}, 2 threads")
+    # the variants do differ (else the test would prove nothing)
+    assert not np.array_equal(batch["kf.zus"][:, 0], batch["kf.zus"][:, 2])
+    assert not np.array_equal(batch["tf.y"][:, 0], batch["tf.y"][:, 1])
+
+
+def test_parameters_of_another_shape_per_variant_are_refused_naming_the_parameter():
+    from runner.backends.numba_params import NotCompilable, block_params_data
+
+    class B:
+        type_name = "demo"
+
+    with pytest.raises(NotCompilable, match=r"parameter 'M' has shape \(2,\) in one variant and \(3,\)"):
+        block_params_data("b", B(), [{"M": np.zeros(2)}, {"M": np.zeros(3)}])
+    with pytest.raises(NotCompilable, match="parameter 'n' differs across the batch"):
+        block_params_data("b", B(), [{"n": 1}, {"n": 2}])
+    data = block_params_data(
+        "b", B(), [{"M": np.eye(2), "t": (1.0, 2.0)}, {"M": 2 * np.eye(2), "t": (3.0, 4.0)}]
+    )
+    assert [k for k, _, _ in data.source] == ["v", "t"]
+    np.testing.assert_array_equal(data.value(0, 1), 2 * np.eye(2))
+    assert data.value(1, 1) == (3.0, 4.0)

@@ -88,8 +88,18 @@ def _numba_threads(system, threads: int) -> tuple[int, list[str]]:
     return threads, []
 
 
+_said: set[str] = set()
+"""The notes :func:`_say` has printed in this process (a tune or a study compiles per batch)."""
+
+
 def _say(line: str) -> None:
-    print(line, file=sys.stderr)
+    """Print a note once per process, on a line of its own: on a terminal a progress bar may be
+    on the current line (``\r`` without a newline), so the line is cleared first."""
+    if line in _said:
+        return
+    _said.add(line)
+    clear = "\r\033[K" if getattr(sys.stderr, "isatty", lambda: False)() else ""
+    print(clear + line, file=sys.stderr)
 
 
 def compile_with(

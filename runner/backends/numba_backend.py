@@ -5,7 +5,11 @@ signals into arrays (:mod:`.numba_params`), writes the loop's source (:mod:`.num
 file in the user's cache folder named by a hash of that source and of the source files of every
 block type, ``runner.ops`` and this backend, imports it, and compiles it under
 ``njit(cache=True)``: a second run of the same structure loads the machine code from numba's
-on-disk cache next to that file. Before the first compilation each block function is compiled
+on-disk cache next to that file. The source is the structure only (``name:``, ``t_end``, ``dt``,
+the seeds, the numbers and the recording settings are arguments, :mod:`.numba_emit`), so none of
+them recompiles. The folder is created with mode 0o700 and refused (:class:`UnsafeCacheError`)
+when another user owns or can write it or this loop's files: numba's index is a pickle and the
+loop a module, both run when loaded. Before the first compilation each block function is compiled
 alone, so that a block that cannot be compiled is named with the reason.
 
 ``run_numba(comp)`` runs it in chunks of about ``chunk_seconds`` of wall time; between chunks
@@ -20,6 +24,7 @@ import importlib.util
 import inspect
 import os
 import re
+import stat
 import sys
 import time
 import warnings
@@ -32,15 +37,16 @@ import numpy as np
 from numba.core.errors import NumbaPerformanceWarning
 
 from runner.engine.values import initial_states
+from runner.errors import DiagramError
 from runner.results import Results
 from runner.watch import results_of, watch_for
 
 from .loop_plan import LoopPlan, plan_loop
 from .numba_cache import light_cache_load
-from .numba_emit import Layout, Slot, emit_module
+from .numba_emit import Layout, Slot, emit_module, importable_name, periods, step_constants
 from .numba_params import BlockParamsData, NotCompilable, block_params_data
 
-__all__ = ["NotCompilable", "NumbaCompiled", "cache_dir", "compile_numba", "run_numba"]
+__all__ = ["NotCompilable", "NumbaCompiled", "UnsafeCacheError", "cache_dir", "compile_numba", "run_numba"]
 
 _HERE = Path(__file__).resolve().parent
 
@@ -58,6 +64,88 @@ def cache_dir() -> Path:
         return Path(env)
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "blockrun" / "numba"
+
+
+class UnsafeCacheError(DiagramError):
+    """The cache folder (or a file of this loop in it) can be written by another user (exit 2).
+
+    numba's cache index and data are pickles and the loop is a Python module: whoever can write
+    them runs code in the next run that loads them.
+    """
+
+
+def _unsafe(path: Path, what: str, fix: str) -> UnsafeCacheError:
+    return UnsafeCacheError(
+        f"the numba cache {what}: its files are code and pickles that a run loads, so no other user may "
+        "write them ($BLOCKRUN_CACHE_DIR)",
+        file=str(path),
+        suggestion=f"{fix}, or set BLOCKRUN_CACHE_DIR to a folder of your own",
+    )
+
+
+def _check_owned(path: Path, kind: str) -> None:
+    """``path`` (a folder or a file of the cache) is owned by this user and not writable by others.
+
+    A symbolic link counts as what it points to, and the link itself must be this user's too.
+    """
+    if not hasattr(os, "getuid"):  # (Windows: no POSIX owner and mode to check)
+        return
+    uid = os.getuid()
+    link = os.lstat(path)
+    st = os.stat(path)
+    if stat.S_ISLNK(link.st_mode) and link.st_uid != uid:
+        raise _unsafe(
+            path, f"{kind} is a symbolic link owned by another user (uid {link.st_uid})", "remove it"
+        )
+    if st.st_uid != uid:
+        owner = f"uid {st.st_uid}, not {uid}"
+        raise _unsafe(path, f"{kind} belongs to another user ({owner})", "use a folder of your own")
+    if st.st_mode & 0o022:
+        mode = f"mode {stat.S_IMODE(st.st_mode):o}"
+        raise _unsafe(
+            path, f"{kind} is writable by its group or by other users ({mode})", f"chmod go-w {path}"
+        )
+    if kind == "folder" and not stat.S_ISDIR(st.st_mode):
+        raise _unsafe(path, "folder is not a folder", "remove it")
+
+
+def cache_folder() -> Path:
+    """The cache folder, created private (mode 0o700) when missing and checked with its ``__pycache__``."""
+    folder = cache_dir()
+    for f in (folder, folder / "__pycache__"):
+        if not os.path.lexists(f):
+            try:
+                f.mkdir(parents=True, mode=0o700, exist_ok=True)
+            except OSError as e:
+                raise UnsafeCacheError(
+                    f"cannot create the numba cache folder ($BLOCKRUN_CACHE_DIR): {e.strerror}",
+                    file=str(f),
+                    suggestion="set BLOCKRUN_CACHE_DIR to a folder you can write",
+                ) from None
+        _check_owned(f, "folder")
+    return folder
+
+
+def _loop_files(folder: Path, key: str) -> list[Path]:
+    """The files of loop ``key``: its module, marker, and numba's index and data and Python's bytecode."""
+    return sorted(folder.glob(f"loop_{key}.*")) + sorted((folder / "__pycache__").glob(f"loop_{key}.*"))
+
+
+def check_cache_files(folder: Path, key: str) -> None:
+    """Refuse loop ``key``'s files in ``folder`` when another user owns or can write one."""
+    for f in _loop_files(folder, key):
+        _check_owned(f, "file")
+
+
+def private_files(folder: Path, key: str) -> None:
+    """Take group and other write off loop ``key``'s files (numba writes them with the umask's mode)."""
+    for f in _loop_files(folder, key):
+        try:
+            st = os.lstat(f)
+            if not stat.S_ISLNK(st.st_mode) and st.st_mode & 0o022:
+                os.chmod(f, stat.S_IMODE(st.st_mode) & ~0o022)
+        except OSError:
+            pass
 
 
 @dataclass
@@ -80,6 +168,7 @@ class NumbaCompiled:
     variant_ids: tuple[int, ...] | None = None  # in a sweep's structural group: its variants' numbers
     batch_of: int | None = None  # ... and the sweep's number of variants
     threads: int = 1  # threads a chunk runs on, each on its own slice of the scenarios
+    steps: tuple = ()  # (H, PER, L): the step's time constants, sample periods, recording stride
 
     @property
     def records(self):
@@ -181,10 +270,14 @@ def _key(source: str, plan: LoopPlan) -> str:
     return h.hexdigest()[:20]
 
 
-def _import(source: str, name: str, key: str):
-    folder = cache_dir()
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{re.sub(r'[^A-Za-z0-9_]', '_', name)}_{key}.py"
+def _import(source: str, key: str):
+    """Write the loop's module as ``loop_<key>.py`` in the cache folder (checked) and import it.
+
+    Its file and module names are the key alone (hex digits): no name of the diagram's.
+    """
+    folder = cache_folder()
+    path = folder / f"loop_{key}.py"
+    check_cache_files(folder, key)
     if not path.exists() or path.read_text() != source:
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(source)
@@ -330,6 +423,13 @@ def _importable(plan: LoopPlan) -> None:
     """The generated module imports each block class by module and name: say which one cannot be."""
     for n, b in plan.blocks.items():
         cls = type(b)
+        if not importable_name(cls.__module__, cls.__qualname__):
+            raise NotCompilable(
+                n,
+                b.type_name,
+                f"its class {cls.__qualname__!r} in module {cls.__module__!r} is not named by dotted "
+                "identifiers (define block types at module level in an importable module)",
+            )
         if getattr(sys.modules.get(cls.__module__), cls.__qualname__, None) is not cls:
             raise NotCompilable(
                 n,
@@ -352,7 +452,7 @@ def _compile_group(system, log: list[str] | None, threads: int = 1) -> NumbaComp
     key = _key(source, plan)
     source = source.replace("@KEY@", key)
     t0 = time.perf_counter()
-    mod, path = _import(source, system.name, key)
+    mod, path = _import(source, key)
     marker = path.with_suffix(".ok")
     hit = marker.exists()
     _register_helpers(plan)
@@ -369,6 +469,7 @@ def _compile_group(system, log: list[str] | None, threads: int = 1) -> NumbaComp
         B=system.batch,
         state_labels=labels,
         threads=min(threads, system.batch),
+        steps=(step_constants(plan), periods(plan), plan.log_every),
     )
     with warnings.catch_warnings():  # numba's performance hints are not the user's business
         warnings.simplefilter("ignore", NumbaPerformanceWarning)
@@ -385,6 +486,7 @@ def _compile_group(system, log: list[str] | None, threads: int = 1) -> NumbaComp
     comp.cache_hit = hit
     if not hit:
         marker.write_text("compiled\n")
+        private_files(path.parent, key)
     return comp
 
 
@@ -417,9 +519,10 @@ def _call(comp: NumbaCompiled, k0: int, k1: int, XS, XA, SS, SA, NZ, R) -> None:
     """
     PA = tuple(p.array for p in comp.params)
     PS = tuple(p.static for p in comp.params)
+    PV = tuple(p.stacked for p in comp.params)
     scenario_major = tuple(np.swapaxes(a, 0, 1) for a in R)  # the contiguous memory behind R
     if comp.threads == 1:
-        comp.chunk_fn(k0, k1, comp.N, XS, XA, SS, SA, NZ, scenario_major, PA, PS)
+        comp.chunk_fn(k0, k1, comp.N, XS, XA, SS, SA, NZ, scenario_major, PA, PS, PV, *comp.steps)
         return
 
     def part(a: int, b: int) -> None:
@@ -427,8 +530,21 @@ def _call(comp: NumbaCompiled, k0: int, k1: int, XS, XA, SS, SA, NZ, R) -> None:
             return tuple(x[a:b] for x in arrays)
 
         nz = np.ascontiguousarray(NZ[:, :, a:b])
+        pv = tuple(cut(blk) for blk in PV)
         comp.chunk_fn(
-            k0, k1, comp.N, XS[a:b], cut(XA), SS[a:b], cut(SA), nz, cut(scenario_major), cut(PA), PS
+            k0,
+            k1,
+            comp.N,
+            XS[a:b],
+            cut(XA),
+            SS[a:b],
+            cut(SA),
+            nz,
+            cut(scenario_major),
+            cut(PA),
+            PS,
+            pv,
+            *comp.steps,
         )
 
     edges = np.linspace(0, comp.B, comp.threads + 1).round().astype(int)

@@ -7,22 +7,34 @@ defines one named tuple type per block for its parameters, and one ``chunk`` fun
 in the same order as :mod:`runner.engine`'s Python loop (so results agree to the last bit
 wherever the floating-point operations are the same).
 
-``chunk(k0, k1, n, XS, XA, SS, SA, NZ, R, PA, PS)`` advances every scenario from step ``k0`` to
-``k1`` (when ``k1 > n`` the last pass only evaluates and records the outputs at ``t = n dt``).
-``XS``/``SS`` hold the scalar states/signals of each scenario as columns of ``(B, n)`` arrays,
-``XA``/``SA`` the array-valued ones, ``NZ`` the standard normals ``(channel, step - k0, scenario)``,
-``R`` the recorded arrays ``(scenario, row, ...)``, ``PA``/``PS`` the parameters (see
-:mod:`runner.backends.numba_params`).
+``chunk(k0, k1, n, XS, XA, SS, SA, NZ, R, PA, PS, PV, H, PER, L)`` advances every scenario from
+step ``k0`` to ``k1`` (when ``k1 > n`` the last pass only evaluates and records the outputs at
+``t = n dt``). ``XS``/``SS`` hold the scalar states/signals of each scenario as columns of
+``(B, n)`` arrays, ``XA``/``SA`` the array-valued ones, ``NZ`` the standard normals
+``(channel, step - k0, scenario)``, ``R`` the recorded arrays ``(scenario, row, ...)``,
+``PA``/``PS``/``PV`` the parameters (see :mod:`runner.backends.numba_params`).
+
+The source is the structure only (the cache key is its hash): the step's numbers are arguments.
+``H`` holds ``dt`` and the solver's ``c_s dt``, ``a_sj dt`` and ``b_j dt`` (:func:`step_constants`,
+the same products the Python loop writes as literals, so every number is bit for bit the same),
+``PER`` the sample period in steps of each sample time (:func:`sample_classes`) and ``L`` the
+recording stride: ``name:``, ``t_end``, ``dt``, the seeds, every non-structural number and the
+recording settings change no line. No user text is written either: blocks are named by their
+index, and a block class's module and name are checked to be dotted identifiers.
 """
 
 from __future__ import annotations
 
 import inspect
+import keyword
 from dataclasses import dataclass
+
+from runner.block import EVERY_STEP
+from runner.engine.emit import comment_text
 
 from .loop_plan import LoopPlan
 
-__all__ = ["Slot", "Layout", "emit_module"]
+__all__ = ["Slot", "Layout", "emit_module", "step_constants", "sample_classes", "importable_name"]
 
 
 @dataclass(frozen=True)
@@ -39,7 +51,59 @@ class Layout:
     states: tuple[Slot, ...]  # continuous x0.. then discrete d0..
     signals: tuple[Slot, ...]  # s0..
     param_fields: dict[str, tuple[str, ...]]  # block -> named tuple fields
-    param_source: dict[str, tuple[tuple[str, int], ...]]  # block -> ("a", col) | ("s", i) per field
+    param_source: dict[str, tuple[tuple[str, int, int], ...]]  # block -> (kind, index, length) per field
+
+
+def importable_name(module: str, qualname: str) -> bool:
+    """Whether ``from module import qualname`` is a statement of dotted identifiers only."""
+
+    def ident(w: str) -> bool:
+        return w.isidentifier() and not keyword.iskeyword(w) and w.isascii()
+
+    return all(ident(w) for w in module.split(".")) and ident(qualname)
+
+
+def _step_names(plan: LoopPlan) -> list[tuple[str, float]]:
+    """``(local, coefficient)`` of every time constant of a step, ``dt`` first."""
+    tab = plan.tableau
+    out = [("HH", 1.0)]
+    if not plan.cont_blocks:
+        return out
+    for s in range(1, tab.stages):
+        out.append((f"HC{s}", tab.c[s]))
+        out += [(f"HA{s}_{j}", tab.a[s][j]) for j in range(s) if tab.a[s][j] != 0.0]
+    out += [(f"HB{j}", tab.b[j]) for j in range(tab.stages) if tab.b[j] != 0.0]
+    return out
+
+
+def step_constants(plan: LoopPlan) -> tuple[float, ...]:
+    """``H``: ``dt`` and the products ``coefficient * dt`` (as the Python loop computes them)."""
+    h = plan.dt
+    return tuple(h if name == "HH" else c * h for name, c in _step_names(plan))
+
+
+def sample_classes(plan: LoopPlan) -> tuple[list[str], dict[str, int]]:
+    """The sampled blocks' classes: one per distinct sample time (blocks in diagram order), and
+    block -> its class. ``EVERY_STEP`` blocks are updated at every step and have none."""
+    times: list = []
+    cls: dict[str, int] = {}
+    for n in plan.names:
+        st = plan.blocks[n].sample_time
+        if n not in plan.period or st == EVERY_STEP:
+            continue
+        if st not in times:
+            times.append(st)
+        cls[n] = times.index(st)
+    return [f"PER{c}" for c in range(len(times))], cls
+
+
+def periods(plan: LoopPlan) -> tuple[int, ...]:
+    """``PER``: the period in steps of each sample class (what the step's ``dt`` makes of it)."""
+    names, cls = sample_classes(plan)
+    out = [0] * len(names)
+    for n, c in cls.items():
+        out[c] = plan.period[n]
+    return tuple(out)
 
 
 def _takes_self(cls, attr: str) -> bool:
@@ -69,13 +133,16 @@ class _Writer:
             cls = type(p.blocks[n])
             if cls not in classes:
                 classes[cls] = f"C{len(classes)}"
-                self.emit(f"from {cls.__module__} import {cls.__qualname__.split('.')[0]} as {classes[cls]}")
+                top = cls.__qualname__.split(".")[0]
+                if not importable_name(cls.__module__, top):
+                    raise ValueError(f"block class {cls.__module__!r}.{top!r} is not a dotted identifier")
+                self.emit(f"from {cls.__module__} import {top} as {classes[cls]}")
         jit = 'numba.njit(error_model="numpy")'
         funcs: dict[object, str] = {}  # one dispatcher per function (sensors share theirs)
         tuples: dict[tuple, str] = {}  # one parameter type per (function set, fields)
         for n in p.names:
             b, i, c = p.blocks[n], self.index[n], classes[type(p.blocks[n])]
-            self.emit(f"# {n} ({b.type_name})")
+            self.emit(f"# block {i}: {comment_text(b.type_name)}")
             kinds = (
                 [("F", "output")]
                 + [("D", "derivatives")] * bool(b.states)
@@ -93,6 +160,12 @@ class _Writer:
                 self.emit(f"{tuples[key]} = collections.namedtuple('{tuples[key]}', {list(key[1])!r})")
             self.emit(f"P{i}_type = {tuples[key]}")
         self.self_arg = {n: _takes_self(type(p.blocks[n]), "output") for n in p.names}
+        self.per_names, self.per_class = sample_classes(p)
+
+    def hit(self, n: str) -> str | None:
+        """The condition of block ``n``'s sample hits (None: it runs at every step)."""
+        c = self.per_class.get(n)
+        return None if c is None else f"hit{c}"
 
     # -- pieces of the loop -----------------------------------------------------------------
     def xtuple(self, n: str, stage: int) -> str:
@@ -124,9 +197,9 @@ class _Writer:
         for n, chans in p.noise.items():
             self.emit(f"{ind}w{self.index[n]} = (" + "".join(f"NZ[{c}, i, s], " for c in chans) + ")")
         for u in p.units:
-            per = p.period.get(u.block, 1)
-            if per > 1:
-                self.emit(f"{ind}if not k % {per}:")
+            hit = self.hit(u.block)
+            if hit is not None:
+                self.emit(f"{ind}if {hit}:")
                 self.call_unit(u, 0, "t", ind + "    ")
             else:
                 self.call_unit(u, 0, "t", ind)
@@ -135,30 +208,27 @@ class _Writer:
         p = self.plan
         if not p.records:
             return
-        L = p.log_every
-        row = "k"
-        if L > 1:
-            self.emit(f"{ind}if not k % {L}:")
-            ind += "    "
-            row = f"k // {L}"
+        self.emit(f"{ind}if k == knext:")  # every L-th step: row k // L
         for j, r in enumerate(p.records):
-            self.emit(f"{ind}R{j}[s, {row}] = s{r.signal}")
+            self.emit(f"{ind}    R{j}[s, row] = s{r.signal}")
+        self.emit(f"{ind}    row += 1")
+        self.emit(f"{ind}    knext += L")
 
     def discrete_updates(self, ind: str) -> None:
         p = self.plan
         for n in p.names:
             if not p.disc[n]:
                 continue
-            per = p.period[n]
+            hit = self.hit(n)
             tmp = [f"e{j}" for j in p.disc[n]]
-            if per == 1:
+            if hit is None:
                 self.call("U", n, 0, "t", tmp, ind)
             else:
-                self.emit(f"{ind}if not k % {per}:")
+                self.emit(f"{ind}if {hit}:")
                 self.call("U", n, 0, "t", tmp, ind + "    ")
 
     def continuous(self, ind: str) -> None:
-        p, tab, h = self.plan, self.plan.tableau, self.plan.dt
+        p, tab = self.plan, self.plan.tableau
         cb = p.cont_blocks
         if not cb:
             return
@@ -167,10 +237,10 @@ class _Writer:
         last_c = {u: 0.0 for u in p.units}
         for s in range(1, tab.stages):
             cs = tab.c[s]
-            self.emit(f"{ind}t{s} = t + {cs * h!r}")
+            self.emit(f"{ind}t{s} = t + HC{s}")
             for n in cb:
                 for v in p.cont[n]:
-                    terms = [f"{tab.a[s][j] * h!r} * k{j}_{v}" for j in range(s) if tab.a[s][j] != 0.0]
+                    terms = [f"HA{s}_{j} * k{j}_{v}" for j in range(s) if tab.a[s][j] != 0.0]
                     self.emit(f"{ind}y{v} = x{v}" + "".join(f" + {tm}" for tm in terms))
             for sv, xv in p.passthrough.items():
                 self.emit(f"{ind}s{sv} = y{xv}")
@@ -185,7 +255,7 @@ class _Writer:
                 self.call("D", n, s, f"t{s}", [f"k{s}_{v}" for v in p.cont[n]], ind)
         for n in cb:
             for v in p.cont[n]:
-                terms = [f"{tab.b[j] * h!r} * k{j}_{v}" for j in range(tab.stages) if tab.b[j] != 0.0]
+                terms = [f"HB{j} * k{j}_{v}" for j in range(tab.stages) if tab.b[j] != 0.0]
                 self.emit(f"{ind}x{v} = x{v}" + "".join(f" + {tm}" for tm in terms))
 
     def commit(self, ind: str) -> None:
@@ -194,10 +264,11 @@ class _Writer:
             if not p.disc[n]:
                 continue
             text = "; ".join(f"d{j} = e{j}" for j in p.disc[n])
-            if p.period[n] == 1:
+            hit = self.hit(n)
+            if hit is None:
                 self.emit(f"{ind}{text}")
             else:
-                self.emit(f"{ind}if not k % {p.period[n]}:")
+                self.emit(f"{ind}if {hit}:")
                 self.emit(f"{ind}    {text}")
 
     # -- the chunk function ---------------------------------------------------------------
@@ -207,6 +278,7 @@ class _Writer:
             ("R", "R", len(p.records)),
             ("PA", "PA", len(p.names)),
             ("PS", "PS", len(p.names)),
+            ("PV", "PV", len(p.names)),
             ("XA", "XA", sum(s.array for s in lay.states)),
             ("SA", "SA", sum(s.array for s in lay.signals)),
         ):
@@ -217,7 +289,7 @@ class _Writer:
         p, lay = self.plan, self.layout
         for n in p.names:
             i = self.index[n]
-            args = [f"PA{i}[s, {j}]" if kind == "a" else f"PS{i}[{j}]" for kind, j in lay.param_source[n]]
+            args = [_field(i, kind, j, m) for kind, j, m in lay.param_source[n]]
             self.emit(f"{ind}P{i} = P{i}_type({', '.join(args)})")
         for slots, arr, sc in ((lay.states, "XA", "XS"), (lay.signals, "SA", "SS")):
             for sl in slots:
@@ -232,18 +304,28 @@ class _Writer:
                 self.emit(f"{ind}{dst} = {sl.var}")
 
     def chunk(self) -> None:
-        h = self.plan.dt
+        steps = _step_names(self.plan)
         self.emit("")
         self.emit("")
         self.emit('@numba.njit(cache=True, error_model="numpy", nogil=True)')
-        self.emit("def chunk(k0, k1, n, XS, XA, SS, SA, NZ, R, PA, PS):")
+        self.emit("def chunk(k0, k1, n, XS, XA, SS, SA, NZ, R, PA, PS, PV, H, PER, L):")
+        self.emit("    " + ", ".join(name for name, _ in steps) + ", = H")
+        if self.per_names:
+            self.emit("    " + ", ".join(self.per_names) + ", = PER")
         self.unpack("    ")
         self.emit("    for s in range(XS.shape[0]):")
         self.load(" " * 8)
+        if self.plan.records:  # the next recorded step and its row
+            self.emit("        row = (k0 + L - 1) // L")
+            self.emit("        knext = row * L")
+        for c, per in enumerate(self.per_names):  # the next sample hit of each sample time
+            self.emit(f"        next{c} = (k0 + {per} - 1) // {per} * {per}")
         self.emit("        for k in range(k0, k1):")
         ind = " " * 12
-        self.emit(f"{ind}t = k * {h!r}")
+        self.emit(f"{ind}t = k * HH")
         self.emit(f"{ind}i = k - k0")
+        for c in range(len(self.per_names)):
+            self.emit(f"{ind}hit{c} = k == next{c}")
         self.stage0(ind)
         self.record(ind)
         self.emit(f"{ind}if k == n:")
@@ -251,8 +333,22 @@ class _Writer:
         self.discrete_updates(ind)
         self.continuous(ind)
         self.commit(ind)
+        for c, per in enumerate(self.per_names):
+            self.emit(f"{ind}if hit{c}:")
+            self.emit(f"{ind}    next{c} += {per}")
         self.store(" " * 8)
         self.emit("    return 0")
+
+
+def _field(i: int, kind: str, j: int, m: int) -> str:
+    """Scenario ``s``'s value of a parameter field (kinds: :mod:`runner.backends.numba_params`)."""
+    if kind == "a":
+        return f"PA{i}[s, {j}]"
+    if kind == "v":
+        return f"PV{i}[{j}][s]"
+    if kind == "t":
+        return "(" + "".join(f"PV{i}[{j}][s, {e}], " for e in range(m)) + ")"
+    return f"PS{i}[{j}]"
 
 
 def emit_module(plan: LoopPlan, layout: Layout, key: str) -> str:
