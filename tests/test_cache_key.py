@@ -168,15 +168,17 @@ def test_a_cache_folder_others_can_write_is_refused(tmp_path, monkeypatch, mode)
 
 def test_a_loop_file_others_can_write_is_refused(tmp_path, monkeypatch):
     monkeypatch.setenv("BLOCKRUN_CACHE_DIR", str(tmp_path))
-    first = compile_numba(load(TINY))
+    d = _set(TINY, "blocks.g2", {"type": "gain"})  # a structure of this test's own (compiled here)
+    d["connections"].append({"from": "g.y", "to": "g2.u"})
+    first = compile_numba(load(d))
     index = next((tmp_path / "__pycache__").glob("*.nbi"))
     os.chmod(index, 0o666)
     with pytest.raises(UnsafeCacheError, match=f"chmod go-w {index}"):
-        compile_numba(load(TINY))
+        compile_numba(load(d))
     os.chmod(index, 0o644)
     os.chmod(first.path, 0o646)
     with pytest.raises(UnsafeCacheError, match="writable by its group or by other users"):
-        compile_numba(load(TINY))
+        compile_numba(load(d))
 
 
 def test_a_cache_folder_of_another_user_is_refused(tmp_path, monkeypatch):

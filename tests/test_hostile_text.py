@@ -137,6 +137,8 @@ def _one_error_line(capsys, argv: list[str]) -> str:
         "subsystem name",
         "connection",
         "log glob",
+        "recording glob",
+        "metric name",
         "limits key",
         "parameter key",
         "set key",
@@ -163,6 +165,10 @@ def test_hostile_names_the_loader_refuses_in_one_line(where, tmp_path, monkeypat
         d["connections"].append({"from": f"{HOSTILE}.y", "to": "g.u"})
     elif where == "log glob":
         d["log"] = [HOSTILE]
+    elif where == "recording glob":
+        d["recording"] = {"signals": ["i.*", HOSTILE]}
+    elif where == "metric name":
+        d["metrics"] = {HOSTILE: {"signal": "i.y"}}
     elif where == "limits key":
         d["limits"] = {HOSTILE: [-1.0, 1.0]}
     elif where == "parameter key":
@@ -183,7 +189,7 @@ def test_hostile_names_the_loader_refuses_in_one_line(where, tmp_path, monkeypat
 
 
 def test_hostile_text_the_loader_keeps_is_data_under_both_backends(tmp_path, monkeypatch, capsys):
-    """A file name, a view title, a description and recording globs with every hostile character:
+    """A file name, a view title and a description with every hostile character:
     the Python loop, the standalone module and the numba loop run (the ramp's numbers) and run
     nothing else; the numba module's file and module names are the structure's key alone, and its
     source holds none of the text."""
@@ -192,7 +198,6 @@ def test_hostile_text_the_loader_keeps_is_data_under_both_backends(tmp_path, mon
     d = _ramp(
         description=HOSTILE,
         views=[{"name": HOSTILE, "signals": ["i.y"]}],
-        recording={"signals": ["i.*", HOSTILE]},
     )
     path = _write(tmp_path / HOSTILE_FILE_NAMES[0], d)
     for backend in ("python", "numba"):
