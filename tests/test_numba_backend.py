@@ -582,3 +582,29 @@ def test_parameters_of_another_shape_per_variant_are_refused_naming_the_paramete
     assert [k for k, _, _ in data.source] == ["v", "t"]
     np.testing.assert_array_equal(data.value(0, 1), 2 * np.eye(2))
     assert data.value(1, 1) == (3.0, 4.0)
+
+
+def test_a_backend_note_prints_once_and_on_a_line_of_its_own(monkeypatch, capsys):
+    """A tune compiles one batch per generation: its notes print once, and on a terminal the
+    progress bar's line (``\\r`` without a newline) is cleared first instead of glued to."""
+    import io
+    import sys
+
+    from runner import backends
+
+    monkeypatch.setattr(backends, "_said", set())
+    backends._say("note: one")
+    backends._say("note: one")
+    backends._say("note: two")
+    assert capsys.readouterr().err == "note: one\nnote: two\n"
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    term = Terminal()
+    term.write("\r  [#####      ] generation 2/9")
+    monkeypatch.setattr(sys, "stderr", term)
+    backends._say("note: three")
+    backends._say("note: three")
+    assert term.getvalue().endswith("generation 2/9\r\033[Knote: three\n")
