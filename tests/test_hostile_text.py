@@ -276,17 +276,31 @@ def test_a_block_class_whose_module_is_not_a_dotted_name_is_not_compiled(tmp_pat
     Twice.__module__ = evil
     mod.Twice = Twice
     monkeypatch.setitem(sys.modules, evil, mod)
-    register("_hostile_twice")(Twice)
+    type_name = '_hostile_twice\nopen("PWNED","w")#\u2028'  # a plug-in's type name is text too
+    register(type_name)(Twice)
     d = {
         "name": "twice",
         "sim": {"t_end": 0.01, "dt": 1e-3},
-        "blocks": {"s": {"type": "step"}, "b": {"type": "_hostile_twice"}},
+        "blocks": {"s": {"type": "step"}, "b": {"type": type_name}},
         "connections": [{"from": "s.y", "to": "b.u"}],
     }
     said: list[str] = []
     comp = compile_with(load(d), "auto", say=said.append)
     assert getattr(comp, "backend", "python") == "python"
-    assert len(said) == 1 and "block b (_hostile_twice)" in said[0] and "dotted identifiers" in said[0]
+    assert len(said) == 1 and "block b (_hostile_twice" in said[0] and "dotted identifiers" in said[0]
+    from runner.engine import run
+
+    res = run(comp)  # the Python loop, its comment naming the type escaped
+    np.testing.assert_array_equal(res["b.y"][:, 0], np.full(11, 2.0))
+    import io
+    import tokenize
+
+    code_names = {
+        t.string
+        for t in tokenize.generate_tokens(io.StringIO(comp.source).readline)
+        if t.type == tokenize.NAME
+    }
+    assert "open" not in code_names and "PWNED" not in code_names  # only in a comment, escaped
     with pytest.raises(BackendError, match="dotted identifiers"):
         compile_with(load(d), "numba")
     assert not (tmp_path / MARK).exists()
