@@ -2,8 +2,8 @@
 
 A diagram with continuous states, two sample times, noise and matrix parameters is compiled once;
 then its ``name:``, ``description:``, ``t_end``, ``dt``, seed, a gain, the Kalman filter's noise
-figures (which change its prepared matrices), ``log_every`` and the ``recording:`` section are
-changed one at a time. Each must load the same module file (the key) and compile nothing new
+figures (which change its prepared matrices), ``log_every``, the ``recording:`` section and the
+``limits:`` are changed one at a time, and it is run as a batch of seeds and of matrices. Each must load the same module file (the key) and compile nothing new
 (the compiled dispatcher keeps its one overload), and give the Python backend's numbers bit for
 bit (the reference).
 
@@ -79,6 +79,9 @@ CHANGES = [
     ("blocks.acc.params.std", 0.5),
     ("sim.log_every", 3),
     ("recording", {"rate_hz": 100, "signals": ["kf.*"]}),
+    ("limits", {"ki.y": [-100.0, 100.0]}),
+    ("sweep", {"params": {"sim.seed": [1, 2, 5]}}),  # a batch of seeds
+    ("sweep", {"params": {"kf.sigma_pseudo": [0.01, 0.1]}}),  # a batch of matrices
 ]
 
 
