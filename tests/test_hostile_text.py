@@ -371,3 +371,56 @@ def test_graphviz_gets_the_drawing_on_stdin_never_a_name_on_its_command_line(tmp
     assert draw.render(draw.picture(system), target, engine="graphviz") == "graphviz"
     ((args, kw),) = calls
     assert args == ["dot", "-Tsvg"] and not kw.get("shell")
+
+
+LABEL_BLOCK = '''
+from runner.block import Block, BlockParams, Port, param, register
+
+
+@register("_hostile_label")
+class Label(Block):
+    """y = the length of a free text parameter (text a user writes, reaching the loop as data)."""
+
+    class Params(BlockParams):
+        label: str = param("x", "-", "any text")
+
+    outputs = (Port("y"),)
+
+    def prepare(self, params, dt):
+        return {"label": params.label, "n": float(len(params.label))}
+
+    def output(self, t, x, u, p):
+        return (p.n + 0.0 * len(p.label),)
+'''
+
+
+def test_a_hostile_string_parameter_is_data_under_both_backends(tmp_path, monkeypatch, capsys):
+    """A string parameter (in the YAML and from ``--set``) reaches the loops as data: the numba
+    loop takes it as a constant argument, the Python loop in its parameters, ``--code`` as a
+    checked literal in ``SETS``; the block sees exactly the text."""
+    import importlib
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("BLOCKRUN_CACHE_DIR", str(tmp_path / "cache"))
+    (tmp_path / "hostile_label_blocks.py").write_text(LABEL_BLOCK)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.import_module("hostile_label_blocks")
+    d = {
+        "name": "label",
+        "sim": {"t_end": 0.01, "dt": 1e-3},
+        "blocks": {"b": {"type": "_hostile_label", "params": {"label": HOSTILE}}},
+    }
+    path = _write(tmp_path / "label.yaml", d)
+    other = 'y"""\';open("PWNED","w")#$(touch PWNED)\\{}'  # one line: --set reads its value as YAML
+    for backend in ("python", "numba"):
+        out = tmp_path / f"out_{backend}"
+        argv = [str(path), "--backend", backend, "--no-rerun", "--no-plots", "--quiet", "--out", str(out)]
+        assert main(argv) == 0
+        assert Results.load(out / "results.npz")["b.y"][-1, 0] == len(HOSTILE)
+        assert main(argv + ["--set", f"b.label={other}"]) == 0
+        assert Results.load(out / "results.npz")["b.y"][-1, 0] == len(other)
+    assert main(["graph", "--code", str(path), "--set", f"b.label={other}"]) == 0
+    code = capsys.readouterr().out
+    sets = next(n for n in ast.parse(code).body if isinstance(n, ast.Assign) and n.targets[0].id == "SETS")
+    assert ast.literal_eval(sets.value) == {"b.label": other}
+    assert not (tmp_path / MARK).exists()
