@@ -34,7 +34,7 @@ from runner.engine.emit import comment_text
 
 from .loop_plan import LoopPlan
 
-__all__ = ["Slot", "Layout", "emit_module", "step_constants", "sample_classes", "importable_name"]
+__all__ = ["Slot", "Layout", "emit_module", "step_constants", "sample_classes", "periods", "importable_name"]
 
 
 @dataclass(frozen=True)
