@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Hashable, Iterable
 
 from .errors import DiagramError
+from .posix import make_private_dirs, private_or_missing
 
 __all__ = [
     "Unit",
@@ -270,10 +271,18 @@ def _valid(system, order: list[Unit]) -> bool:
     return len(seen) == sum(len(b.outputs) for b in system.blocks.values())
 
 
+def _private(folder: Path) -> bool:
+    """The order cache is used only where no other user could have written it or could read it back."""
+    return private_or_missing(folder.parent) and private_or_missing(folder)
+
+
 def _load_order(system) -> list[Unit] | None:
     try:
         structure = _structure(system)
-        path = order_cache_dir() / f"{_key(structure)}.json"
+        folder = order_cache_dir()
+        if not _private(folder):
+            return None
+        path = folder / f"{_key(structure)}.json"
         data = json.loads(path.read_text(encoding="utf-8"))
         if data.get("structure") != json.loads(json.dumps(structure)):
             return None
@@ -290,6 +299,8 @@ def _store_order(system, order: list[Unit]) -> None:
     """Best effort: a cache that cannot be written costs the next start-up 0.1 s, nothing else."""
     structure = _structure(system)
     folder = order_cache_dir()
+    if not _private(folder):
+        return
     path = folder / f"{_key(structure)}.json"
     data = {
         "structure": structure,
@@ -297,7 +308,7 @@ def _store_order(system, order: list[Unit]) -> None:
     }
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+        make_private_dirs(folder)
         tmp.write_text(json.dumps(data, separators=(",", ":")), encoding="utf-8")
         os.replace(tmp, path)
     except OSError:

@@ -10,6 +10,9 @@ never an ImportError at import time: ``import runner.posix`` works everywhere.
 * :func:`die_with_parent`: called in a worker process (a ``ProcessPoolExecutor`` initializer), the
   worker ends when its parent ends, even by SIGKILL: ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` on Linux,
   elsewhere a daemon thread that polls ``os.getppid()`` every 0.5 s.
+* :func:`make_private_dirs`: a folder and each missing parent created with mode 0o700 (``mkdir``'s
+  ``parents=True`` gives the parents the umask's mode, so a cache's root would be readable by all).
+* :func:`private_or_missing`: whether a path is missing or this user's alone to write.
 * :func:`usable_cores`: the cores this process may run on (``os.sched_getaffinity`` where there
   is one, else ``os.cpu_count``).
 """
@@ -28,6 +31,8 @@ __all__ = [
     "UnsupportedSystemError",
     "die_with_parent",
     "lock_exclusive",
+    "make_private_dirs",
+    "private_or_missing",
     "unlock",
     "usable_cores",
 ]
@@ -69,6 +74,35 @@ def unlock(fd: int) -> None:
     """Release the ``flock`` on ``fd`` (closing the file does too)."""
     f = _require_fcntl()
     f.flock(fd, f.LOCK_UN)
+
+
+def make_private_dirs(folder) -> None:
+    """Create ``folder`` and every missing parent with mode 0o700 (existing ones are left alone)."""
+    from pathlib import Path
+
+    missing = []
+    p = Path(folder)
+    while not os.path.lexists(p) and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    for m in reversed(missing):
+        m.mkdir(mode=0o700, exist_ok=True)
+
+
+def private_or_missing(path) -> bool:
+    """Whether ``path`` is missing, or this user's and not writable by its group or others.
+
+    Without POSIX owners (Windows) there is nothing to check: True.
+    """
+    if not hasattr(os, "getuid"):
+        return True
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return True
+    except OSError:
+        return False
+    return st.st_uid == os.getuid() and not st.st_mode & 0o022
 
 
 def usable_cores() -> int:

@@ -35,6 +35,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..posix import make_private_dirs
+
 __all__ = ["ENV", "compiling_since", "enabled", "ensure_compiling", "main", "python_first"]
 
 ENV = "BLOCKRUN_BACKGROUND_COMPILE"
@@ -89,7 +91,7 @@ def _try_lock(path: Path):
     """An open file holding the exclusive lock on ``path``, or None when another process holds it."""
     import fcntl
 
-    path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+    make_private_dirs(path.parent)
     f = open(path, "a+", encoding="utf-8")  # noqa: SIM115 - the lock lives as long as the file
     try:
         fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)

@@ -63,10 +63,10 @@ def tape_mode() -> str:
 
 
 def tape_eligible(plan: LoopPlan, layout: Layout, params) -> bool:
-    """Whether ``plan`` can run on the tape: scalar slots, float or constant parameters, scalar records."""
+    """Whether ``plan`` can run on the tape: scalar slots, float, float-tuple or constant parameters, scalar records."""
     if any(sl.array for sl in layout.states + layout.signals):
         return False
-    if any(kind not in ("a", "s") for n in plan.names for kind, _ in layout.param_source[n]):
+    if any(kind not in ("a", "s", "t") for n in plan.names for kind, _, _ in layout.param_source[n]):
         return False
     if any(r.shape for r in plan.records):
         return False
@@ -150,9 +150,12 @@ def _kernel_code(
         f"T{j} = collections.namedtuple('T{j}', {list(fields)!r})",
     ]
     args = []
-    for kind, idx in source:
+    t_col = _tuple_columns(source)
+    for kind, idx, n in source:
         if kind == "a":
             args.append(f"PA{j}[s, r, {idx}]")
+        elif kind == "t":  # a float tuple: its n columns after the float fields
+            args.append("(" + "".join(f"PA{j}[s, r, {t_col[idx] + e}], " for e in range(n)) + ")")
         else:
             _dtype, width = statics[idx]
             if width == 0:
@@ -216,7 +219,7 @@ def build_tape(plan: LoopPlan, layout: Layout, params) -> Tape:
         chans = list(plan.noise.get(n, ())) if (b.noise and kind != "D") else []
         xs, us = xvars(n, stage), [f"s{v}" for v in plan.inputs_of(n)]
         pdata = params[n]
-        statics = {idx: _static_spec([pdata.static[idx]]) for kind_, idx in pdata.source if kind_ == "s"}
+        statics = {idx: _static_spec([pdata.static[idx]]) for kind_, idx, _ in pdata.source if kind_ == "s"}
         key = (
             cls,
             attr,
@@ -318,11 +321,28 @@ def build_tape(plan: LoopPlan, layout: Layout, params) -> Tape:
     )
 
 
+def _tuple_columns(source) -> dict[int, int]:
+    """Float-tuple field ``idx`` -> its first column in ``PA``: after the float fields, in order."""
+    col = sum(1 for kind, _, _ in source if kind == "a")
+    out = {}
+    for kind, idx, n in source:
+        if kind == "t":
+            out[idx] = col
+            col += n
+    return out
+
+
+def _float_columns(pdata) -> np.ndarray:
+    """``(B, columns)``: the float fields, then each float tuple's floats (:func:`_tuple_columns`)."""
+    tuples = [pdata.stacked[idx] for kind, idx, _ in pdata.source if kind == "t"]
+    return np.concatenate([pdata.array, *tuples], axis=1) if tuples else pdata.array
+
+
 def kernel_params(tape: Tape, params) -> tuple[tuple, tuple]:
-    """Per kernel: the float parameters ``(B, instances, fields)`` and one array per constant field."""
+    """Per kernel: the float parameters ``(B, instances, columns)`` and one array per constant field."""
     PA, PS = [], []
     for key, names in zip(tape.kernels, tape.instances):
-        PA.append(np.ascontiguousarray(np.stack([params[n].array for n in names], axis=1)))
+        PA.append(np.ascontiguousarray(np.stack([_float_columns(params[n]) for n in names], axis=1)))
         statics = dict(key[9])
         fields = []
         for idx in sorted(statics):
@@ -479,6 +499,7 @@ class KernelParams:
 
     array: np.ndarray
     static: tuple
+    stacked: tuple = ()  # the generated loop's per-scenario arrays: none on the tape
 
 
 def record_buffers(B: int, T: int, n_records: int) -> list[np.ndarray]:
@@ -520,6 +541,7 @@ def compile_tape(
         _import,
         _noise_blocks,
         _register_helpers,
+        private_files,
     )
     from .numba_cache import light_cache_load
 
@@ -527,7 +549,7 @@ def compile_tape(
     source = interpreter_source(tape)
     key = _source_hash(source, [k[0] for k in tape.kernels])
     t0 = time.perf_counter()
-    mod, path = _import(source, "tape", key)
+    mod, path = _import(source, key)
     marker = path.with_suffix(".ok")
     hit = marker.exists()
     if only_cached and not hit:
@@ -537,7 +559,7 @@ def compile_tape(
     args = tape_args(tape)
     interp = mod.interp
 
-    def chunk(k0, k1, n, XS, XA, SS, SA, NZ, R, PA, PS):
+    def chunk(k0, k1, n, XS, XA, SS, SA, NZ, R, PA, PS, PV):  # PV and comp.steps: none here
         return interp(k0, k1, n, XS, SS, NZ, _record_block(R, XS.shape[0]), PA, PS, *args)
 
     comp = NumbaCompiled(
@@ -563,4 +585,5 @@ def compile_tape(
         tmp = marker.with_name(f".{marker.name}.{os.getpid()}.tmp")
         tmp.write_text("compiled\n")
         os.replace(tmp, marker)
+        private_files(path.parent, key)
     return comp
