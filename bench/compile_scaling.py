@@ -9,10 +9,14 @@ integrator and a gain: x_i' = x_{i-1} - k_i x_i, RK4), and the shipped diagrams 
 ``--diagrams``. Each case runs in a fresh interpreter with an empty cache folder
 (``$BLOCKRUN_CACHE_DIR``), so every compile is cold. Per case and loop:
 
-``one``       the numba loop as one function (``BLOCKRUN_SEGMENTED=0``, the default below
-              ``runner.backends.numba_segments.SEGMENTED_ABOVE`` units)
-``segments``  the numba loop cut into compiled segments (``BLOCKRUN_SEGMENTED=1``)
-``python``    the Python backend (its "compile" is planning and ``compile()`` of the source)
+``generated``  the numba loop generated for the diagram, one function (``BLOCKRUN_LOOP=generated``;
+               the default up to ``runner.backends.numba_tape.TAPE_ABOVE`` units)
+``tape``       the tape interpreter over per-kernel code (``BLOCKRUN_LOOP=tape``; the default
+               above, for diagrams whose states and parameters it can hold)
+``python``     the Python backend (its "compile" is planning and ``compile()`` of the source)
+
+``--warm`` runs every size of a loop kind in one cache folder, smallest first, so that the
+later sizes show what a structure costs when its block types were compiled by another diagram.
 
 the CPU and wall seconds of load + compile + the first step, then the time per step of a run
 (us per step, and per block per step). The CPU time is the process's (every thread), which the
@@ -44,29 +48,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def chain(n_blocks: int, t_end: float = 1.0, dt: float = 1e-3) -> dict:
-    """A chain of ``n_blocks`` generic blocks (1 step source + rings of sum, integrator, gain)."""
-    rings = max(1, (n_blocks - 1) // 3)
-    blocks: dict = {"src": {"type": "step", "params": {"t0": 0.0, "after": 1.0}}}
-    conns = []
-    prev = "src.y"
-    for i in range(rings):
-        blocks[f"s{i}"] = {"type": "sum", "params": {"signs": "+-"}}
-        blocks[f"x{i}"] = {"type": "integrator"}
-        blocks[f"g{i}"] = {"type": "gain", "params": {"k": 1.0 + 0.01 * i}}
-        conns += [
-            {"from": prev, "to": f"s{i}.u1"},
-            {"from": f"g{i}.y", "to": f"s{i}.u2"},
-            {"from": f"s{i}.y", "to": f"x{i}.u"},
-            {"from": f"x{i}.y", "to": f"g{i}.u"},
-        ]
-        prev = f"x{i}.y"
-    return {
-        "name": f"chain{n_blocks}",
-        "sim": {"t_end": t_end, "dt": dt, "solver": "rk4"},
-        "blocks": blocks,
-        "connections": conns,
-        "log": [prev],
-    }
+    """runner.testing.chain_diagram, recording only the last ring's output."""
+    from runner.testing import chain_diagram
+
+    d = chain_diagram(n_blocks, t_end=t_end, dt=dt)
+    d["log"] = [f"x{max(1, (n_blocks - 1) // 3) - 1}.y"]
+    return d
 
 
 def child(case: str, mode: str, steps: int) -> dict:
@@ -101,11 +88,12 @@ def child(case: str, mode: str, steps: int) -> dict:
     }
 
 
-def run_child(case: str, mode: str, steps: int) -> dict:
-    with tempfile.TemporaryDirectory(prefix="blockrun-cs-") as cache:
-        env = dict(os.environ, BLOCKRUN_CACHE_DIR=cache, PYTHONPATH=str(ROOT))
-        if mode in ("one", "segments"):
-            env["BLOCKRUN_SEGMENTED"] = "1" if mode == "segments" else "0"
+def run_child(case: str, mode: str, steps: int, cache: str | None = None) -> dict:
+    """``child`` in a fresh interpreter, with the cache folder ``cache`` (default: a new empty one)."""
+    with tempfile.TemporaryDirectory(prefix="blockrun-cs-") as fresh:
+        env = dict(os.environ, BLOCKRUN_CACHE_DIR=cache or fresh, PYTHONPATH=str(ROOT))
+        if mode in ("generated", "tape"):
+            env["BLOCKRUN_LOOP"] = mode
         p = subprocess.run(
             [sys.executable, __file__, "--child", case, mode, str(steps)],
             capture_output=True,
@@ -152,9 +140,10 @@ def first_run(diagram: str, backend: str) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="10,31,100", help="chain sizes in blocks (comma-separated)")
-    ap.add_argument("--modes", default="one,segments,python")
+    ap.add_argument("--modes", default="generated,tape,python")
     ap.add_argument("--diagrams", default="diagrams/examples/msd.yaml,diagrams/fig9.yaml")
     ap.add_argument("--steps", type=int, default=2000, help="steps of the timed run")
+    ap.add_argument("--warm", action="store_true", help="one cache folder per loop kind across the sizes")
     ap.add_argument("--first-run", action="store_true", help="also time a first run, auto vs python")
     ap.add_argument(
         "--first-diagrams", default="diagrams/examples/msd.yaml,diagrams/fig9.yaml,diagrams/fig7.yaml"
@@ -170,9 +159,10 @@ def main() -> None:
     print(
         f"{'case':<28} {'blocks':>6} {'loop':<9} {'CPU s':>8} {'wall s':>8} {'us/step':>9} {'ns/block/step':>14}"
     )
+    shared = {m: tempfile.mkdtemp(prefix=f"blockrun-cs-{m}-") for m in modes} if a.warm else {}
     for case in cases:
         for mode in modes:
-            r = run_child(case, mode, a.steps)
+            r = run_child(case, mode, a.steps, shared.get(mode))
             if "error" in r:
                 print(f"{case:<28} {'':>6} {mode:<9} error: {r['error']}")
                 continue

@@ -58,3 +58,32 @@ def upd(b: Block, t, x, u, w=None, dt: float = 1e-3, p=None) -> tuple:
 def as_batch(values, B: int) -> tuple:
     """Repeat float signals into batch arrays of shape (B,) (vectors to (B, N))."""
     return tuple(np.broadcast_to(np.asarray(v, dtype=float), (B,) + np.shape(v)).copy() for v in values)
+
+
+def chain_diagram(n_blocks: int, t_end: float = 1.0, dt: float = 1e-3) -> dict:
+    """A diagram of ``n_blocks`` generic blocks: a step source, then rings of sum, integrator, gain.
+
+    Ring i integrates x_i' = x_{i-1} - k_i x_i (k_i = 1 + 0.01 i), RK4; every signal recorded.
+    The benchmark of compile scaling (bench/compile_scaling.py) and its tests grow it.
+    """
+    rings = max(1, (n_blocks - 1) // 3)
+    blocks: dict[str, Any] = {"src": {"type": "step", "params": {"t0": 0.0, "after": 1.0}}}
+    conns = []
+    prev = "src.y"
+    for i in range(rings):
+        blocks[f"s{i}"] = {"type": "sum", "params": {"signs": "+-"}}
+        blocks[f"x{i}"] = {"type": "integrator"}
+        blocks[f"g{i}"] = {"type": "gain", "params": {"k": 1.0 + 0.01 * i}}
+        conns += [
+            {"from": prev, "to": f"s{i}.u1"},
+            {"from": f"g{i}.y", "to": f"s{i}.u2"},
+            {"from": f"s{i}.y", "to": f"x{i}.u"},
+            {"from": f"x{i}.y", "to": f"g{i}.u"},
+        ]
+        prev = f"x{i}.y"
+    return {
+        "name": f"chain{n_blocks}",
+        "sim": {"t_end": t_end, "dt": dt, "solver": "rk4"},
+        "blocks": blocks,
+        "connections": conns,
+    }
