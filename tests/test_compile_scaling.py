@@ -92,7 +92,8 @@ def test_noise_discrete_blocks_and_a_parameter_the_tape_cannot_hold(cache, monke
         comp, res = _run(path, "numba", monkeypatch, t_end=0.5)
         _, ref = _run(path, "python", monkeypatch, t_end=0.5)
         _same(res, ref)
-        assert comp.loop in ("tape", "generated")
+        # both hold a matrix as nested tuples (a state-space A), which the tape's arrays cannot
+        assert comp.loop == "generated"
     monkeypatch.setenv("BLOCKRUN_LOOP", "tape")
     from runner.backends import BackendError
 
