@@ -30,6 +30,7 @@ from .errors import BlockrunError
 __all__ = [
     "UnsupportedSystemError",
     "die_with_parent",
+    "has_flock",
     "lock_exclusive",
     "make_private_dirs",
     "private_or_missing",
@@ -62,6 +63,11 @@ def _require_fcntl():
             "blockrun runs on Linux and macOS (on Windows use WSL)"
         )
     return _fcntl
+
+
+def has_flock() -> bool:
+    """Whether this system has ``fcntl.flock`` (every POSIX system; not Windows)."""
+    return _fcntl is not None
 
 
 def lock_exclusive(fd: int) -> None:

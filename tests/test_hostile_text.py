@@ -12,6 +12,7 @@ either works (exit 0, the right numbers) or is refused with one line (exit 2).
 from __future__ import annotations
 
 import ast
+import json
 import re
 import subprocess
 import sys
@@ -426,3 +427,47 @@ def test_a_hostile_string_parameter_is_data_under_both_backends(tmp_path, monkey
     sets = next(n for n in ast.parse(code).body if isinstance(n, ast.Assign) and n.targets[0].id == "SETS")
     assert ast.literal_eval(sets.value) == {"b.label": other}
     assert not (tmp_path / MARK).exists()
+
+
+def test_hostile_variant_values_of_a_study_name_no_file_outside_its_folder(tmp_path, monkeypatch, capsys):
+    """A study's variant names come from its listed values and name its chunk and recording files.
+    Before: a string value ``../../x`` made a variant named ``lab_../../x``; the chunk store refused
+    the path with a traceback (exit 1) after the first chunk had run. Now every value is a plain
+    part of a file name (the text kept in the variant's settings), and the study runs."""
+    import importlib
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("BLOCKRUN_CACHE_DIR", str(tmp_path / "cache"))
+    (tmp_path / "hostile_label_blocks.py").write_text(LABEL_BLOCK)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.import_module("hostile_label_blocks")
+    d = {"name": "label", "sim": {"t_end": 0.01, "dt": 1e-3}, "blocks": {"b": {"type": "_hostile_label"}}}
+    _write(tmp_path / "label.yaml", d)
+    values = ["../../x", "/abs/y", "..", HOSTILE, "plain"]
+    study = {
+        "name": "hostile_study",
+        "diagram": "label.yaml",
+        "seeds": {"test": [1, 1]},
+        "variants": {"lab": {"b.label": values}},
+        "reference": "lab_plain",
+        "signals": {"signal": "b.y"},
+        "measures": ["peak"],
+    }
+    s = _write(tmp_path / "s.yaml", study)
+    out = tmp_path / "o"
+    for cmd in (["study", str(s), "--out", str(out), "-q", "--blocks", "hostile_label_blocks"],):
+        assert main(cmd + ["--record"]) == 0, capsys.readouterr().err
+    data = json.loads((out / "study.json").read_text())
+    names = list(data["variants"])
+    assert len(set(names)) == len(values) and "lab_plain" in names
+    assert all(re.fullmatch(r"[A-Za-z0-9_.+\-]+", n) and not n.startswith(".") for n in names), names
+    # each variant ran its own text, kept whole: peak of b.y is the length of its label
+    for value in values:
+        (name,) = [n for n, sets in data["variants"].items() if sets["b.label"] == value]
+        assert data["measures"][name]["all.peak"] == [float(len(value))], (name, data["measures"][name])
+    # every file is inside the output folder, named by plain words
+    for f in out.rglob("*"):
+        assert f.resolve().is_relative_to(out.resolve())
+        assert re.fullmatch(r"[A-Za-z0-9_.+\-]+", f.name), f.name
+    assert sorted(p.name for p in out.glob("record_*.rrd")) == sorted(f"record_{n}.rrd" for n in names)
+    assert not (tmp_path / MARK).exists() and not (tmp_path.parent / "x").exists()

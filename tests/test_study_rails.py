@@ -610,3 +610,29 @@ def test_a_system_without_flock_is_one_line_naming_it(tmp_path, monkeypatch, cap
     assert main(["study", str(_study(tmp_path)), "--out", str(tmp_path / "o"), *FAST]) == 2
     line = _one_line(capsys)
     assert "fcntl.flock" in line and "Linux and macOS" in line
+
+
+def test_posix_only_calls_live_in_runner_posix(monkeypatch):
+    """fcntl and prctl appear in runner/posix.py only; without fcntl the background compile is off
+    (auto then compiles before the run) instead of failing."""
+    import ast
+
+    root = Path(__file__).resolve().parents[1]
+    for f in [*(root / "runner").rglob("*.py"), *(root / "blocks").rglob("*.py")]:
+        if f.name == "posix.py":
+            continue
+        tree = ast.parse(f.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                assert all(a.name != "fcntl" for a in node.names), f
+            if isinstance(node, ast.ImportFrom):
+                assert node.module != "fcntl", f
+            if isinstance(node, ast.Attribute):
+                assert node.attr not in ("flock", "prctl"), (f, node.lineno)
+    from runner import posix
+    from runner.backends import background
+
+    monkeypatch.setenv(background.ENV, "1")
+    assert background.enabled()
+    monkeypatch.setattr(posix, "_fcntl", None)
+    assert not background.enabled()

@@ -186,6 +186,30 @@ def test_tune_with_t_end_scores_only_the_terms_within_the_run(tmp_path, capsys):
     assert json.loads((out / "best.json").read_text())["objective"] == min(seen)
 
 
+def test_tune_refuses_an_objective_no_run_can_give(tmp_path, capsys):
+    """Before: a settling time past the end of every run scored 1000 for every candidate, exit 0,
+    "best objective 1000" and a preset written. Now: exit 1, one line naming why, nothing tuned."""
+    text = BASE.replace(
+        "measures: [rms_error, overshoot]", "measures: [rms_error, overshoot, settling_time]"
+    ).replace("objective: {early.rms_error: 1.0, all.overshoot: 1.0}", "objective: {all.settling_time: 1.0}")
+    text = text.replace("t_end: 1.0", "t_end: 0.3") + "tune: {kp.k: [2.0, 20.0]}\n"
+    text = text.replace("windows: {early: [0.0, 0.5]}\n", "")
+    p = _study(tmp_path, text)
+    out = tmp_path / "t"
+    preset = tmp_path / "p.yaml"
+    argv = ["tune", str(p), "--out", str(out), "--seeds", "1:1", "--maxiter", "3", "--population", "5"]
+    rc = main([*argv, "--no-test", "--preset", str(preset)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 1, err
+    last = err[-1]
+    assert last.startswith("error: ") and "no candidate" in last and "settling_time" in last, err
+    assert "Traceback" not in "\n".join(err)
+    assert not preset.exists() and not (out / "best.json").exists()
+    assert not list(out.glob("*_tuned.yaml"))
+    gens = [json.loads(x) for x in (out / "tune_log.jsonl").read_text().splitlines()[1:]]
+    assert len(gens) == 1  # stopped after the initial population, not after the whole search
+
+
 SHIPPED = ROOT / "diagrams" / "studies" / "tradeoff_fig9_linear.yaml"
 
 

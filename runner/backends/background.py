@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..posix import make_private_dirs
+from ..posix import has_flock, lock_exclusive, make_private_dirs
 
 __all__ = ["ENV", "compiling_since", "enabled", "ensure_compiling", "main", "python_first"]
 
@@ -43,7 +43,9 @@ ENV = "BLOCKRUN_BACKGROUND_COMPILE"
 
 
 def enabled() -> bool:
-    """False when ``$BLOCKRUN_BACKGROUND_COMPILE`` is ``0``/``no``/``off``/``false``."""
+    """False when ``$BLOCKRUN_BACKGROUND_COMPILE`` is ``0``/``no``/``off``/``false``, or without ``flock``."""
+    if not has_flock():  # (no fcntl: the one-compile-per-structure lock cannot be held)
+        return False
     return os.environ.get(ENV, "1").strip().lower() not in ("0", "no", "off", "false")
 
 
@@ -89,12 +91,10 @@ def _lock_path(key: str) -> Path:
 
 def _try_lock(path: Path):
     """An open file holding the exclusive lock on ``path``, or None when another process holds it."""
-    import fcntl
-
     make_private_dirs(path.parent)
     f = open(path, "a+", encoding="utf-8")  # noqa: SIM115 - the lock lives as long as the file
     try:
-        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        lock_exclusive(f.fileno())
     except OSError:
         f.close()
         return None

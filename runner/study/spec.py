@@ -28,6 +28,7 @@ YAML path and what to do (exit code 2).
 from __future__ import annotations
 
 import difflib
+import hashlib
 import itertools
 import math
 import re
@@ -251,9 +252,18 @@ def _from_validation(e: ValidationError, label: str, lines: LineMap) -> DiagramE
 
 
 def _value_name(v: Any) -> str:
-    if isinstance(v, float):
-        return f"{v:g}"
-    return str(v)
+    """A listed value as part of a variant's name, which names its chunk and recording files.
+
+    Numbers and plain words stay as they are (``kp_8``, ``eso.form_linear``); any other text (a
+    string parameter's ``../../x``, a list value) keeps its letters and digits, the rest becomes
+    ``-``, and a short hash of the value is added so that two values never share a name.
+    """
+    text = f"{v:g}" if isinstance(v, float) else str(v)
+    safe = re.sub(r"[^A-Za-z0-9_.+\-]", "-", text)
+    if safe != text or len(safe) > 40 or safe.startswith("."):
+        digest = hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+        safe = f"{safe[:32].strip('.-') or 'v'}-{digest}"
+    return safe
 
 
 def _expand(spec: StudySpec, label: str, lines: LineMap) -> list[Variant]:

@@ -11,7 +11,10 @@ variant (``adaptive``) with ``scipy.optimize.differential_evolution(vectorized=T
 of the objective is one generation, every candidate on every train seed, run as ONE batch (a zip
 sweep over the seed and the searched parameters, through the study's chunk machinery in
 :mod:`.batch`). A candidate that fails on a seed (diverges, an exception, a ``limits:`` bound)
-gets :data:`FAILED_OBJECTIVE`, the worst value there is; the rest of its batch runs on.
+gets :data:`FAILED_OBJECTIVE`, the worst value there is; the rest of its batch runs on. When no
+candidate of the initial population has an objective on every seed (an objective the runs cannot
+give, e.g. a settling time past the end of the run), the search stops with an error (exit 1) and
+writes no preset: a score is never made up.
 
 Outputs, all in the output folder (``--out``, default ``out/<study>_tune``; the run's folder
 machinery, :mod:`runner.outdir`: checked before the search, locked, one commit with
@@ -209,6 +212,7 @@ class _Search:
     total: int  # generations expected (the initial population + maxiter)
     show: bool
     cache: dict[tuple, tuple[float, list]] = field(default_factory=dict)
+    why: dict[str, int] = field(default_factory=dict)  # why a seed had no objective: how often
     generation: int = 0
     best: tuple[float, list[float] | None] = (math.inf, None)
     t0: float = field(default_factory=time.perf_counter)
@@ -225,6 +229,10 @@ class _Search:
             if o < self.best[0]:
                 self.best = (o, list(c))
         self.generation += 1
+        if self.best[0] >= FAILED_OBJECTIVE:  # the whole initial population: no objective anywhere
+            if self.show:
+                sys.stderr.write("\n")  # the error on a line of its own, after the progress bar
+            raise self.no_objective()
         self._progress()
         return np.asarray(objs, float)
 
@@ -232,6 +240,8 @@ class _Search:
         t = time.perf_counter()
         cands = [self.space.values(c) for c in cols]
         obj, per_seed, failed, nbatch = evaluate(self.task, self.weights, cands, self.seeds)
+        for why in failed.values():
+            self.why[why] = self.why.get(why, 0) + 1
         for c, o, ps in zip(cols, obj, per_seed):
             self.cache[c] = (o, ps)
         self.computed += 1
@@ -252,6 +262,21 @@ class _Search:
         with self.log_path.open("a", encoding="utf-8") as f:
             f.write(json.dumps(line) + "\n")
         return obj
+
+    def no_objective(self):
+        """The error of a search in which no candidate had an objective on every seed (exit 1).
+
+        An objective that cannot be computed is never a score: scoring every candidate
+        :data:`FAILED_OBJECTIVE` would "find" an arbitrary one and write it as the preset.
+        """
+        from .execute import StudyRunError
+
+        reasons = sorted(self.why.items(), key=lambda kv: -kv[1])
+        said = "; ".join(f"{why} ({n} runs)" for why, n in reasons[:3]) or "no value"
+        return StudyRunError(
+            f"no candidate of the first {self.generation} generation(s) has an objective on every train "
+            f"seed: {said}; nothing tuned, no preset written (the log is {self.log_path})"
+        )
 
     def _progress(self) -> None:
         if not self.show:
@@ -566,6 +591,8 @@ def _search_into(
     if progress:
         sys.stderr.write("\n")
     best_obj, best_z = search.best
+    if best_obj >= FAILED_OBJECTIVE:
+        raise search.no_objective()
     best = {k: _round(v) for k, v in space.values(best_z).items()}
     summary = {
         "study": study.name,
