@@ -200,3 +200,27 @@ def test_threads_change_no_objective_and_a_bad_count_is_one_line(tmp_path, monke
     assert main(["tune", str(_files(tmp_path)), "--no-test", "-q", "--threads", "x"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--threads x" in err[0]
+
+
+def test_the_shipped_tune_ranges_stay_on_the_compiled_loop(tmp_path, monkeypatch):
+    """Before: a range over ctrl.kf.sigma_pseudo made the filter's prepared matrix R differ across
+    the batch and dropped the whole search to the Python backend. A generation of candidates at
+    both ends of every shipped range is one batch the numba backend takes: planning it (every
+    parameter split into per-scenario arrays and constants) raises no NotCompilable, only that
+    the loop is not cached yet (nothing is compiled here)."""
+    from runner.backends.numba_backend import NotCached, compile_numba
+
+    monkeypatch.setenv("BLOCKRUN_CACHE_DIR", str(tmp_path / "cache"))
+    for name in ("tradeoff_fig9.yaml", "tradeoff_fig9_linear.yaml"):
+        study = load_study(Path(__file__).resolve().parents[1] / "diagrams" / "studies" / name)
+        space = tune_mod.load_space(study)
+        assert "ctrl.kf.sigma_pseudo" in space.names
+        task = tune_mod._reference_task(study, [1, 2], 0.01, None, ())
+        ends = [space.values([b[0] for b in space.bounds()]), space.values([b[1] for b in space.bounds()])]
+        scen = [tune_mod._Scenario(c, s, cand) for c, cand in enumerate(ends) for s in (1, 2)]
+        system = tune_mod._batch_system(task, scen)
+        assert system.batch == 4 and system.n_groups == 1
+        r = [system.block_params["ctrl.kf"][i] for i in range(4)]
+        assert r[0] != r[2]  # the filter's parameters do differ across the batch
+        with pytest.raises(NotCached):
+            compile_numba(system, only_cached=True)

@@ -152,13 +152,20 @@ def _sweep_data(task, scenarios: list[_Scenario]) -> dict[str, Any]:
     return data
 
 
-def _simulate(task, scenarios: list[_Scenario], log="task"):
-    from ..api import load, simulate
+def _batch_system(task, scenarios: list[_Scenario]):
+    """The one batch of ``scenarios`` (a zip sweep over seed and searched parameters) as a System."""
+    from ..api import load
 
     searched = set(scenarios[0].sets)
     sets = {k: v for k, v in task.sets.items() if k not in searched}
     data = _sweep_data(task, scenarios)
-    system = load(data, sets=sets, t_end=task.t_end, dt=task.dt, label=task.label)
+    return load(data, sets=sets, t_end=task.t_end, dt=task.dt, label=task.label)
+
+
+def _simulate(task, scenarios: list[_Scenario], log="task"):
+    from ..api import simulate
+
+    system = _batch_system(task, scenarios)
     return simulate(system, log=task.log if log == "task" else log, threads=task.threads)
 
 
