@@ -568,6 +568,9 @@ def _run_into(args, system, comp, out, staging: Path):
     res.meta["diagram_file"] = args.diagram
     res.meta["overrides"] = dict(system.sets)
     try:
+        disk = getattr(recorder, "disk_error", None)
+        if disk is not None:  # the recording's device filled up: the run's files cannot all be saved
+            raise disk
         res.save(staging)
         from .report import after_run  # the signal table and views PNG, and the registered reports
 

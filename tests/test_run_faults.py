@@ -171,6 +171,21 @@ def _mount_tmpfs(where: Path, size: str) -> bool:
     return p.returncode == 0
 
 
+def _fill(path: Path) -> None:
+    """Fill the device of ``path`` to the last byte (64 KiB blocks, then smaller ones: a file that
+    fits in what 64 KiB blocks leave would otherwise be saved)."""
+    with open(path, "wb", buffering=0) as f:
+        for block in (65536, 4096, 512, 1):
+            try:
+                while True:
+                    f.write(b"\0" * block)
+            except OSError:
+                pass
+    with pytest.raises(OSError):
+        with open(path, "ab", buffering=0) as f:
+            f.write(b"\0")
+
+
 def test_a_full_tmpfs_refuses_the_run_before_it_and_keeps_the_earlier_run(tmp_path):
     """A real full device: a run that fits, then one that cannot fit (exit 2 before simulating),
     then one during which the disk fills up (its save fails: exit 1); run A stays whole."""
@@ -193,11 +208,7 @@ def test_a_full_tmpfs_refuses_the_run_before_it_and_keeps_the_earlier_run(tmp_pa
             env={**os.environ, "BLOCKRUN_GATE": str(gate)},
         )
         _wait_for(p, "midrun")
-        with open(disk / "filler", "wb") as f:
-            with pytest.raises(OSError):
-                while True:
-                    f.write(b"\0" * 65536)
-                    f.flush()
+        _fill(disk / "filler")
         gate.touch()
         _, err = p.communicate(timeout=60)
         assert p.returncode == 1 and "Traceback" not in err, err

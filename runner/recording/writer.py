@@ -9,6 +9,7 @@ long run goes on. Every recorded signal is an entity under its public name (``ct
 from __future__ import annotations
 
 import atexit
+import errno
 import fnmatch
 import importlib.util
 import json
@@ -157,6 +158,7 @@ class RerunRecorder:
         self.path: Path | None = self.out_dir / f"{_safe_name(system.name)}.rrd"
         self.address: str | None = None
         self.error: str | None = None
+        self.disk_error: OSError | None = None  # the file's device is full: the run's save fails
         self.warnings: list[str] = []
         self.print_warnings = print_warnings
         self.series: list[_Series] = []
@@ -302,6 +304,8 @@ class RerunRecorder:
                 f.flush()
                 os.fsync(f.fileno())
         except OSError as e:
+            if e.errno in (errno.ENOSPC, errno.EDQUOT):
+                self.disk_error = OSError(e.errno, os.strerror(e.errno), str(self.path))
             return e.strerror or reason
         return reason
 
