@@ -26,6 +26,17 @@ from runner.results import Results
 
 MARK = "PWNED"
 
+
+@pytest.fixture(autouse=True)
+def _registry_restored():
+    """The block types these tests register (hostile names) do not outlive the test."""
+    from runner import block
+
+    before = dict(block._REGISTRY)
+    yield
+    block._REGISTRY.clear()
+    block._REGISTRY.update(before)
+
 # A ramp: i.y = 2 t exactly under RK4 (a constant rate), so a run's numbers are known.
 RAMP = """\
 name: ramp

@@ -478,7 +478,7 @@ def test_threads_on_a_structural_sweep_and_the_summary_says_so(tmp_path, capsys)
     assert_same_bits(one, simulate(d, backend="numba", threads=2))
     path = tmp_path / "d.yaml"
     d["sim"]["threads"] = 2
-    path.write_text(yaml.safe_dump(d))
+    path.write_text(yaml.safe_dump(d, sort_keys=False))  # the blocks in order: the same loops, cached
     args = [str(path), "--no-rerun", "--no-plots", "--out", str(tmp_path / "out"), "--backend", "numba"]
     assert main(args) == 0
     assert "; 2 threads" in capsys.readouterr().out
