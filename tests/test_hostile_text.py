@@ -32,10 +32,10 @@ def _registry_restored():
     """The block types these tests register (hostile names) do not outlive the test."""
     from runner import block
 
-    before = dict(block._REGISTRY)
     yield
-    block._REGISTRY.clear()
-    block._REGISTRY.update(before)
+    for name in [n for n in block._REGISTRY if n.startswith("_hostile")]:
+        del block._REGISTRY[name]
+
 
 # A ramp: i.y = 2 t exactly under RK4 (a constant rate), so a run's numbers are known.
 RAMP = """\
@@ -418,6 +418,7 @@ def test_a_hostile_string_parameter_is_data_under_both_backends(tmp_path, monkey
     monkeypatch.setenv("BLOCKRUN_CACHE_DIR", str(tmp_path / "cache"))
     (tmp_path / "hostile_label_blocks.py").write_text(LABEL_BLOCK)
     monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "hostile_label_blocks", raising=False)  # registers afresh
     importlib.import_module("hostile_label_blocks")
     d = {
         "name": "label",
@@ -451,6 +452,7 @@ def test_hostile_variant_values_of_a_study_name_no_file_outside_its_folder(tmp_p
     monkeypatch.setenv("BLOCKRUN_CACHE_DIR", str(tmp_path / "cache"))
     (tmp_path / "hostile_label_blocks.py").write_text(LABEL_BLOCK)
     monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "hostile_label_blocks", raising=False)  # registers afresh
     importlib.import_module("hostile_label_blocks")
     d = {"name": "label", "sim": {"t_end": 0.01, "dt": 1e-3}, "blocks": {"b": {"type": "_hostile_label"}}}
     _write(tmp_path / "label.yaml", d)
