@@ -408,10 +408,8 @@ class Label(Block):
 '''
 
 
-def test_a_hostile_string_parameter_is_data_under_both_backends(tmp_path, monkeypatch, capsys):
-    """A string parameter (in the YAML and from ``--set``) reaches the loops as data: the numba
-    loop takes it as a constant argument, the Python loop in its parameters, ``--code`` as a
-    checked literal in ``SETS``; the block sees exactly the text."""
+def _label_plugin(tmp_path: Path, monkeypatch) -> None:
+    """In ``tmp_path``: a private cache, and LABEL_BLOCK as the importable module hostile_label_blocks."""
     import importlib
 
     monkeypatch.chdir(tmp_path)
@@ -420,6 +418,13 @@ def test_a_hostile_string_parameter_is_data_under_both_backends(tmp_path, monkey
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.delitem(sys.modules, "hostile_label_blocks", raising=False)  # registers afresh
     importlib.import_module("hostile_label_blocks")
+
+
+def test_a_hostile_string_parameter_is_data_under_both_backends(tmp_path, monkeypatch, capsys):
+    """A string parameter (in the YAML and from ``--set``) reaches the loops as data: the numba
+    loop takes it as a constant argument, the Python loop in its parameters, ``--code`` as a
+    checked literal in ``SETS``; the block sees exactly the text."""
+    _label_plugin(tmp_path, monkeypatch)
     d = {
         "name": "label",
         "sim": {"t_end": 0.01, "dt": 1e-3},
@@ -446,14 +451,7 @@ def test_hostile_variant_values_of_a_study_name_no_file_outside_its_folder(tmp_p
     Before: a string value ``../../x`` made a variant named ``lab_../../x``; the chunk store refused
     the path with a traceback (exit 1) after the first chunk had run. Now every value is a plain
     part of a file name (the text kept in the variant's settings), and the study runs."""
-    import importlib
-
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv("BLOCKRUN_CACHE_DIR", str(tmp_path / "cache"))
-    (tmp_path / "hostile_label_blocks.py").write_text(LABEL_BLOCK)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.delitem(sys.modules, "hostile_label_blocks", raising=False)  # registers afresh
-    importlib.import_module("hostile_label_blocks")
+    _label_plugin(tmp_path, monkeypatch)
     d = {"name": "label", "sim": {"t_end": 0.01, "dt": 1e-3}, "blocks": {"b": {"type": "_hostile_label"}}}
     _write(tmp_path / "label.yaml", d)
     values = ["../../x", "/abs/y", "..", HOSTILE, "plain"]
