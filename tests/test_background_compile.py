@@ -166,3 +166,23 @@ def test_python_first_decides_by_the_estimated_times(tmp_path):
     data["sim"]["t_end"] = 100.0
     first, py, cc = bg.python_first(load(data))
     assert not first and py > 10 * cc  # 100 variants of 100 000 steps: compile first
+
+
+def test_a_first_run_that_takes_the_python_loop_imports_no_numba(tmp_path):
+    """Finding that a structure is not cached needs its key and the cache folder, not numba (0.3 s
+    to import): the interpreted first run of a small diagram costs what --backend python costs."""
+    cache = tmp_path / "cache"
+    code = (
+        "import sys\nfrom runner import cli\n"
+        f"rc = cli.main([{str(MSD)!r}, '--out', {str(tmp_path / 'a')!r}, '--no-plots', '--no-rerun', "
+        "'--t-end', '2', '-q'])\n"
+        "print(rc, 'numba' in sys.modules)\n"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=_env(cache), cwd=ROOT
+    )
+    assert p.stdout.split() == ["0", "False"], (p.stdout, p.stderr)
+    assert "compiles in the background" in p.stderr
+    _wait_marker(cache)  # the compile apart did import numba, and its loop is the next run's
+    second = _run(tmp_path / "b", _env(cache))
+    assert "(from the cache)" in second.stdout, second.stdout

@@ -139,8 +139,10 @@ def compile_with(
 
     preload()  # numba's BLAS and LAPACK without importing scipy.linalg (see runner.backends.blas)
     try:
-        from .numba_backend import NotCached, NotCompilable, compile_numba
-    except ImportError as e:  # numba missing or broken on this platform
+        from .numba_backend import NotCached, NotCompilable, compile_numba, numba_version
+
+        numba_version()  # the module imports numba only when it compiles or loads: is it there?
+    except ImportError as e:  # numba missing or broken on this platform (PackageNotFoundError too)
         if name == "numba":
             raise BackendError(f"the numba backend is not available: {e}") from None
         return python(f"note: numba is not available ({e}); running the Python backend")

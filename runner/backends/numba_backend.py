@@ -34,7 +34,6 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-from numba.core.errors import NumbaPerformanceWarning
 
 from runner.engine.values import initial_states
 from runner.errors import DiagramError
@@ -263,18 +262,30 @@ def _noise_blocks(system, plan: LoopPlan):
 # -- the module file ----------------------------------------------------------------------------
 
 
+def numba_version() -> str:
+    """The installed numba's version, read from its package metadata: no ``import numba`` (0.3 s)."""
+    from importlib.metadata import version
+
+    return version("numba")
+
+
+def cached(key: str) -> bool:
+    """Whether loop ``key`` is in the (checked) cache folder, marked whole: nothing imported."""
+    folder = cache_folder()
+    check_cache_files(folder, key)
+    return (folder / f"loop_{key}.ok").exists()
+
+
 def _key(source: str, plan: LoopPlan) -> str:
     """Hash of the loop source and of every source file its compiled code depends on.
 
     Files are named by their module (not their path, which differs with ``sys.path``).
     """
-    import numba
-
     files = {type(b).__module__: inspect.getsourcefile(type(b)) for b in plan.blocks.values()}
     files.update({f"runner.backends.{f}": str(_HERE / f"{f}.py") for f in ("numba_ops", "numba_emit")})
     files["runner.ops"] = str(_HERE.parent / "ops.py")
     h = hashlib.sha256(source.encode())
-    h.update(numba.__version__.encode())
+    h.update(numba_version().encode())
     for module, f in sorted(files.items()):
         h.update(module.encode())
         h.update(Path(f).read_bytes())
@@ -421,7 +432,7 @@ def compile_numba(system, *, log: list[str] | None = None, threads: int = 1, onl
     same time (it holds no GIL); a scenario's numbers do not depend on it. ``only_cached``: raise
     :class:`NotCached` instead of compiling a loop that is not in the cache (runner.backends.background).
     """
-    if not 1 <= threads <= thread_limit():
+    if threads < 1 or (threads > 1 and threads > thread_limit()):  # (one thread: no numba import)
         raise ValueError(f"threads must be in [1, {thread_limit()}], not {threads}")
     if system.n_groups == 1:
         return _compile_group(system, log, threads, only_cached)
@@ -489,6 +500,8 @@ def _compile_group(
     source = emit_module(plan, layout, "@KEY@")
     key = _key(source, plan)
     source = source.replace("@KEY@", key)
+    if only_cached and not cached(key):  # before the import: a miss costs no numba (0.3 s)
+        raise NotCached(key)
     t0 = time.perf_counter()
     mod, path = _import(source, key)
     marker = path.with_suffix(".ok")
@@ -511,6 +524,8 @@ def _compile_group(
         threads=min(threads, system.batch),
         steps=(step_constants(plan), periods(plan), plan.log_every),
     )
+    from numba.core.errors import NumbaPerformanceWarning
+
     with warnings.catch_warnings():  # numba's performance hints are not the user's business
         warnings.simplefilter("ignore", NumbaPerformanceWarning)
         if not hit:

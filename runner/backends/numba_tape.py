@@ -176,10 +176,10 @@ def _kernel_code(
 
 
 def _source_hash(text: str, classes) -> str:
-    import numba
+    from .numba_backend import numba_version
 
     h = hashlib.sha256(text.encode())
-    h.update(numba.__version__.encode())
+    h.update(numba_version().encode())
     files = {inspect.getsourcefile(c) for c in classes} | {str(Path(__file__).with_name("numba_ops.py"))}
     for f in sorted(files):
         h.update(Path(f).read_bytes())
@@ -541,6 +541,7 @@ def compile_tape(
         _import,
         _noise_blocks,
         _register_helpers,
+        cached,
         private_files,
     )
     from .numba_cache import light_cache_load
@@ -548,6 +549,8 @@ def compile_tape(
     tape = build_tape(plan, layout, params)
     source = interpreter_source(tape)
     key = _source_hash(source, [k[0] for k in tape.kernels])
+    if only_cached and not cached(key):  # before the import: a miss costs no numba
+        raise NotCached(key)
     t0 = time.perf_counter()
     mod, path = _import(source, key)
     marker = path.with_suffix(".ok")
