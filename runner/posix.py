@@ -12,7 +12,7 @@ never an ImportError at import time: ``import runner.posix`` works everywhere.
   elsewhere a daemon thread that polls ``os.getppid()`` every 0.5 s.
 * :func:`make_private_dirs`: a folder and each missing parent created with mode 0o700 (``mkdir``'s
   ``parents=True`` gives the parents the umask's mode, so a cache's root would be readable by all).
-* :func:`private_or_missing`: whether a path is missing or this user's alone to write.
+* :func:`owner_problem` / :func:`private_or_missing`: whether another user could write a path.
 * :func:`usable_cores`: the cores this process may run on (``os.sched_getaffinity`` where there
   is one, else ``os.cpu_count``).
 """
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import os
 import signal
+import stat
 import sys
 import threading
 import time
@@ -33,6 +34,7 @@ __all__ = [
     "has_flock",
     "lock_exclusive",
     "make_private_dirs",
+    "owner_problem",
     "private_or_missing",
     "unlock",
     "usable_cores",
@@ -95,20 +97,34 @@ def make_private_dirs(folder) -> None:
         m.mkdir(mode=0o700, exist_ok=True)
 
 
-def private_or_missing(path) -> bool:
-    """Whether ``path`` is missing, or this user's and not writable by its group or others.
+def owner_problem(path) -> tuple[str, str] | None:
+    """Why another user could write ``path`` (what, and how to fix it), or None when only this user can.
 
-    Without POSIX owners (Windows) there is nothing to check: True.
+    A symbolic link counts as what it points to, and the link itself must be this user's too.
+    Without POSIX owners (Windows) there is nothing to check: None. ``path`` must exist.
     """
     if not hasattr(os, "getuid"):
-        return True
+        return None
+    uid = os.getuid()
+    link, st = os.lstat(path), os.stat(path)
+    if stat.S_ISLNK(link.st_mode) and link.st_uid != uid:
+        return f"is a symbolic link owned by another user (uid {link.st_uid})", "remove it"
+    if st.st_uid != uid:
+        return f"belongs to another user (uid {st.st_uid}, not {uid})", "use a folder of your own"
+    if st.st_mode & 0o022:
+        mode = f"mode {stat.S_IMODE(st.st_mode):o}"
+        return f"is writable by its group or by other users ({mode})", f"chmod go-w {path}"
+    return None
+
+
+def private_or_missing(path) -> bool:
+    """Whether ``path`` is missing, or only this user can write it (:func:`owner_problem`)."""
     try:
-        st = os.stat(path)
+        return owner_problem(path) is None
     except FileNotFoundError:
         return True
     except OSError:
         return False
-    return st.st_uid == os.getuid() and not st.st_mode & 0o022
 
 
 def usable_cores() -> int:

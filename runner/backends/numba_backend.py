@@ -37,7 +37,7 @@ import numpy as np
 
 from runner.engine.values import initial_states
 from runner.errors import DiagramError
-from runner.posix import make_private_dirs
+from runner.posix import make_private_dirs, owner_problem
 from runner.results import Results
 from runner.watch import results_of, watch_for
 
@@ -93,28 +93,11 @@ def _unsafe(path: Path, what: str, fix: str) -> UnsafeCacheError:
 
 
 def _check_owned(path: Path, kind: str) -> None:
-    """``path`` (a folder or a file of the cache) is owned by this user and not writable by others.
-
-    A symbolic link counts as what it points to, and the link itself must be this user's too.
-    """
-    if not hasattr(os, "getuid"):  # (Windows: no POSIX owner and mode to check)
-        return
-    uid = os.getuid()
-    link = os.lstat(path)
-    st = os.stat(path)
-    if stat.S_ISLNK(link.st_mode) and link.st_uid != uid:
-        raise _unsafe(
-            path, f"{kind} is a symbolic link owned by another user (uid {link.st_uid})", "remove it"
-        )
-    if st.st_uid != uid:
-        owner = f"uid {st.st_uid}, not {uid}"
-        raise _unsafe(path, f"{kind} belongs to another user ({owner})", "use a folder of your own")
-    if st.st_mode & 0o022:
-        mode = f"mode {stat.S_IMODE(st.st_mode):o}"
-        raise _unsafe(
-            path, f"{kind} is writable by its group or by other users ({mode})", f"chmod go-w {path}"
-        )
-    if kind == "folder" and not stat.S_ISDIR(st.st_mode):
+    """``path`` (a folder or a file of the cache) can be written by this user only (:func:`owner_problem`)."""
+    problem = owner_problem(path)
+    if problem is not None:
+        raise _unsafe(path, f"{kind} {problem[0]}", problem[1])
+    if kind == "folder" and not os.path.isdir(path):
         raise _unsafe(path, "folder is not a folder", "remove it")
 
 

@@ -597,9 +597,7 @@ def _search_into(
     )  # fmt: skip
     if progress:
         sys.stderr.write("\n")
-    best_obj, best_z = search.best
-    if best_obj >= FAILED_OBJECTIVE:
-        raise search.no_objective()
+    best_obj, best_z = search.best  # a value: a search without one stopped after its first generation
     best = {k: _round(v) for k, v in space.values(best_z).items()}
     summary = {
         "study": study.name,
