@@ -197,7 +197,58 @@ def reference_markdown() -> str:
         " ".join(f"[`{n}`](#{n})" for n in types),
         "",
     ]
-    return "\n".join(head + [block_section(n, c) for n, c in types.items()]).rstrip("\n") + "\n"
+    body = [block_section(n, c) for n, c in types.items()] + subsystems_markdown()
+    return "\n".join(head + body).rstrip("\n") + "\n"
+
+
+SUBSYSTEMS = Path("diagrams") / "subsystems"
+"""The shipped subsystem files, relative to the repository root."""
+
+
+def subsystems_markdown(root: Path | None = None) -> list[str]:
+    """The section on the shipped subsystems: each one's ports and own parameters."""
+    from .diagram.declared import bounds_text
+    from .diagram.interface import interface
+
+    root = root or Path(__file__).resolve().parents[1]
+    files = sorted((root / SUBSYSTEMS).glob("*.yaml"))
+    if not files:
+        return []
+    out = [
+        "## Subsystems",
+        "",
+        "Subsystem files shipped in `diagrams/subsystems/`, used as `ctrl: {type: subsystem, file: ..., "
+        "params: {...}}`. Their own parameters are set as `params: {name: value}` there, or "
+        "`--set ctrl.name=value`, in sweeps, studies and tune ranges (`blockrun blocks FILE` prints "
+        "this for any subsystem file).",
+        "",
+    ]
+    for f in files:
+        itf = interface(f, label=str(f.relative_to(root)))
+        out += [f"### {itf['file']}", "", itf["description"], ""]
+        out += ["| port | direction | unit | width | reaches |", "|---|---|---|---|---|"]
+        for kind in ("inputs", "outputs"):
+            for q in itf[kind]:
+                out.append(
+                    f"| `{q['name']}` | {kind[:-1]} | {q['unit'] or 'any'} | {q['width']} | "
+                    + ", ".join(f"`{r}`" for r in q["reaches"])
+                    + " |"
+                )
+        out.append("")
+        if itf["params"]:
+            out += [
+                "| parameter | unit | bounds | default | sets | description |",
+                "|---|---|---|---|---|---|",
+            ]
+            for d in itf["params"]:
+                bounds = bounds_text(d["bounds"]) if d["bounds"] is not None else "-"
+                sets = ", ".join(f"`{t}`" for t in d["drives"])
+                out.append(
+                    f"| `{d['name']}` | {d['unit']} | {bounds} | `{_default_text(d['default'])}` | {sets} | "
+                    f"{_cell(d['description'])} |"
+                )
+            out.append("")
+    return out
 
 
 def run_subcommand(args) -> int:

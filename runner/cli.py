@@ -61,7 +61,7 @@ def _diagram_args(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="BLOCK.PARAM=VALUE",
-        help="override a parameter (dotted into subsystems: ctrl.eso.b0=0.028)",
+        help="override a parameter (dotted into subsystems: ctrl.eso.w=2.5, or a subsystem's own: ctrl.b0=0.028)",
     )
     p.add_argument("--t-end", type=float, help="end time [s]")
     p.add_argument("--dt", type=float, help="step [s]")
@@ -132,6 +132,11 @@ def _add_blocks(ap, sub) -> None:
         help="list every block type with ports, units and parameters (defaults are the block's own; "
         "where the tuned preset diagrams/subsystems/adaptive_adrc.yaml differs, e.g. ESO w and the "
         "envelope threshold, its value is shown as 'tuned preset: X')",
+    )
+    b.add_argument(
+        "file",
+        nargs="?",
+        help="a subsystem file: print its inputs and outputs (units, widths) and its own parameters",
     )
     b.add_argument("--json", action="store_true", help="machine-readable output")
     b.add_argument("--markdown", action="store_true", help="the block reference (docs/blocks.md)")
@@ -333,11 +338,42 @@ def _tuned_preset() -> dict[str, dict[str, Any]]:
         data = parse(path.read_text(encoding="utf-8"), str(path)).data
     except (OSError, DiagramError):
         return {}
+    from .diagram.declared import reference_name
+
+    own = {k: v.get("default") for k, v in ((data or {}).get("params") or {}).items() if isinstance(v, dict)}
     out: dict[str, dict[str, Any]] = {}
     for b in (data or {}).get("blocks", {}).values():
         if isinstance(b, dict) and isinstance(b.get("params"), dict):
-            out.setdefault(b.get("type"), {}).update(b["params"])
+            resolved = {
+                k: own.get(reference_name(v), v) if reference_name(v) else v for k, v in b["params"].items()
+            }
+            out.setdefault(b.get("type"), {}).update(resolved)
     return out
+
+
+def _print_interface(args) -> int:
+    """``blockrun blocks FILE``: a subsystem's ports and parameters (exit 2 if it does not load)."""
+    from .diagram.declared import bounds_text
+    from .diagram.interface import interface
+
+    itf = interface(args.file)
+    if args.json:
+        print(json.dumps(itf, indent=2, default=str))
+        return 0
+    print(f"{itf['name']} ({itf['file']}): {itf['description']}")
+    for kind in ("inputs", "outputs"):
+        print(f"  {kind}:")
+        for q in itf[kind] or []:
+            unit = f" [{q['unit']}]" if q["unit"] else ""
+            width = f" x{q['width']}" if q["width"] > 1 else ""
+            print(f"    {q['name']}{unit}{width}  -> {', '.join(q['reaches'])}")
+    print("  params:" if itf["params"] else "  params: (none)")
+    for d in itf["params"]:
+        unit = f" [{d['unit']}]" if d["unit"] and d["unit"] != "-" else ""
+        bounds = f" in {bounds_text(d['bounds'])}" if d["bounds"] is not None else ""
+        print(f"    {d['name']}{unit} = {d['default']!r}{bounds}  {d['description']}")
+        print(f"        sets {', '.join(d['drives'])}")
+    return 0
 
 
 def cmd_blocks(args) -> int:
@@ -347,6 +383,8 @@ def cmd_blocks(args) -> int:
         from .blockdoc import run_subcommand
 
         return run_subcommand(args)
+    if args.file:
+        return _print_interface(args)
 
     desc = [cls.describe() for cls in registry().values()]
     if args.json:

@@ -52,6 +52,7 @@ NAME_PATTERN = r"^[A-Za-z0-9_]+$"
 ENDPOINT_PATTERN = r"^[A-Za-z0-9_]+(\.[A-Za-z0-9_]+)+$"
 DOTTED_PATTERN = r"^[A-Za-z0-9_]+(\.[A-Za-z0-9_]+)+$"
 SETTING_PATTERN = r"^[A-Za-z0-9_]+(\.[A-Za-z0-9_]+)*$"  # block.param, or a study switch name
+REFERENCE_PATTERN = r"^\$[A-Za-z_][A-Za-z0-9_]*$"  # "$b0": the value of a parameter the file declares
 FLOAT_MAX = sys.float_info.max  # a finite bound: rejects .inf where the loader does
 
 
@@ -136,7 +137,7 @@ def _block_types(
     names, rules = [], []
     for type_name, cls in sorted(types.items()):
         key = f"params.{type_name}"
-        params = _describe_params(_model_schema(cls.Params, f"{key}.", definitions))
+        params = _referable(_describe_params(_model_schema(cls.Params, f"{key}.", definitions)))
         doc = (cls.__doc__ or "").strip().splitlines()
         params["description"] = f"parameters of {type_name}" + (f": {doc[0]}" if doc else "")
         definitions[key] = params
@@ -160,14 +161,40 @@ def _block_types(
                 "properties": {
                     "params": {
                         "type": "object",
-                        "description": "overrides of the subsystem's parameters: block.param: value",
-                        "propertyNames": {"type": "string", "pattern": DOTTED_PATTERN},
+                        "description": "the subsystem's own parameters (name: value) and overrides "
+                        "of its blocks' parameters (block.param: value)",
+                        "propertyNames": {"type": "string", "pattern": SETTING_PATTERN},
                     }
                 },
             },
         }
     )
     return names, rules
+
+
+def _referable(schema: dict[str, Any]) -> dict[str, Any]:
+    """Every parameter may also be ``$name``: the value of a parameter the file declares.
+
+    A number, list or flag keeps its own keywords (they do not apply to strings) and also takes a
+    string of the reference's pattern; a string, an enum or an optional value gets the reference
+    as one more alternative.
+    """
+    ref = {"$ref": "#/definitions/reference"}
+    for name, prop in list(schema.get("properties", {}).items()):
+        kind = prop.get("type")
+        if "anyOf" in prop:
+            prop["anyOf"].append(ref)
+        elif kind in ("number", "integer", "array", "boolean", "object") and not {
+            "enum",
+            "const",
+            "pattern",
+        } & set(prop):
+            prop["type"] = [kind, "string"]
+            prop["pattern"] = REFERENCE_PATTERN
+        else:
+            keep = {k: prop.pop(k) for k in ("description", "default", "x-unit") if k in prop}
+            schema["properties"][name] = {**keep, "anyOf": [prop, ref]}
+    return schema
 
 
 def _block_schema(definitions: dict[str, Any], types: dict[str, type]) -> dict[str, Any]:
@@ -213,7 +240,7 @@ def _sweep_schema(definitions: dict[str, Any]) -> dict[str, Any]:
     schema["properties"]["params"].update(
         {
             "minProperties": 1,
-            "propertyNames": {"type": "string", "pattern": DOTTED_PATTERN},
+            "propertyNames": {"type": "string", "pattern": SETTING_PATTERN},
             "patternProperties": {
                 r"^sim\.seed$": {
                     "type": "array",
@@ -225,7 +252,8 @@ def _sweep_schema(definitions: dict[str, Any]) -> dict[str, Any]:
         }
     )
     schema["properties"]["params"]["description"] = (
-        "block.param (dotted into subsystems) or sim.seed: a list of values or {start, stop, num}"
+        "block.param (dotted into subsystems), a declared parameter (ctrl.b0) or sim.seed: "
+        "a list of values or {start, stop, num}"
     )
     return schema
 
@@ -284,6 +312,11 @@ def diagram_schema(types: dict[str, type] | None = None) -> dict[str, Any]:
     definitions: dict[str, Any] = {}
     base = _model_schema(DiagramSpec, "diagram.", definitions)
     props = base["properties"]
+    definitions["reference"] = {
+        "type": "string",
+        "pattern": REFERENCE_PATTERN,
+        "description": "$name: the value of the parameter name declared under params: in this file",
+    }
     definitions["block"] = _block_schema(definitions, registry() if types is None else types)
     definitions["connection"] = _connection_schema()
     props["sim"] = _sim_schema(definitions)
@@ -313,6 +346,11 @@ def diagram_schema(types: dict[str, type] | None = None) -> dict[str, Any]:
         "description": "subsystem files: exposed output: block.port",
         "additionalProperties": {"type": "string", "pattern": ENDPOINT_PATTERN},
     }
+    props["params"]["description"] = (
+        "the file's own parameters (name: {default, unit, bounds, description}); its blocks use one "
+        "as $name, and the diagram that includes the file sets it as sub.name"
+    )
+    props["params"]["propertyNames"] = {"type": "string", "pattern": r"^[A-Za-z_][A-Za-z0-9_]*$"}
     props["sweep"] = _nullable(_sweep_schema(definitions))
     props["views"] = _nullable({"type": "array", "items": _model_schema(ViewSpec, "view.", definitions)})
     props["metrics"] = _nullable(_section("metrics", definitions))

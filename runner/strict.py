@@ -308,7 +308,7 @@ def parse_set(item: str) -> tuple[str, Any]:
     Raises
     ------
     DiagramError
-        Without ``=``, without a dot (``g=1``: which parameter of g?), with an empty block or
+        Without ``=``, with an empty block or
         parameter name (``.k=1``, ``g.=1``, ``a..b=1``) or with a value YAML cannot read as one
         plain value. ``sim.dt=...`` is a valid key (the run's settings).
     """
@@ -321,21 +321,20 @@ def parse_set(item: str) -> tuple[str, Any]:
     if not eq or not key:
         raise DiagramError(
             f"--set {shown!r} is not of the form block.param=value",
-            suggestion="e.g. --set eso.b0=0.03",
+            suggestion="e.g. --set ctrl.b0=0.028",
             **where,
         )
-    parts = key.split(".")
-    if len(parts) < 2:
-        raise DiagramError(
-            f"--set {shown!r} names no parameter: {printable(key)!r} has no dot",
-            suggestion=f"name the block and its parameter, e.g. --set {printable(key)}.k=1 "
-            "(`blockrun blocks` lists the parameters)",
-            **where,
-        )
+    parts = key.split(".")  # no dot: a parameter the diagram declares (the loader checks it)
     if any(not p.strip() for p in parts):
         raise DiagramError(
             f"--set {shown!r}: {printable(key)!r} has an empty name between its dots",
-            suggestion="write block.param or sub.block.param, e.g. --set ctrl.eso.b0=0.03",
+            suggestion="write block.param, sub.block.param or sub.param, e.g. --set ctrl.b0=0.028",
+            **where,
+        )
+    if not all(q.strip().replace("_", "a").isalnum() for q in parts):
+        raise DiagramError(
+            f"--set {shown!r}: {printable(key)!r} is no dotted name of letters, digits and _",
+            suggestion="write block.param, sub.block.param or sub.param, e.g. --set ctrl.b0=0.028",
             **where,
         )
     if not text.strip():

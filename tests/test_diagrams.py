@@ -19,8 +19,7 @@ SUBSYSTEM = DIAGRAMS / "subsystems" / "adaptive_adrc.yaml"
 RUNNABLE = sorted(p for p in DIAGRAMS.rglob("*.yaml") if not {"subsystems", "studies"} & set(p.parts))
 FIGURES = ("fig7", "fig8", "fig9", "fig9_linear")
 PAPER_CTRL = {
-    "eso.b0": 0.15,
-    "drs.b0": 0.15,
+    "b0": 0.15,  # the subsystem's own parameter: the ESO's and the DRS's b0
     "eso.w": 0.5,
     "nlsef.w": 0.5,
     "mit.rho": 200.0,

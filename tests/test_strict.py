@@ -180,6 +180,7 @@ def test_seed_type_in_a_model():
         ("f.xs=[1, 2]", "f.xs", [1, 2]),
         ("d.u_max=null", "d.u_max", None),
         (" g.k = 2 ", "g.k", 2),
+        ("k=3", "k", 3),  # a parameter the top-level diagram declares; the loader checks it
     ],
 )
 def test_parse_set(item, key, value):
@@ -189,7 +190,6 @@ def test_parse_set(item, key, value):
 @pytest.mark.parametrize(
     "item, words",
     [
-        ("g=1", "names no parameter: 'g' has no dot"),
         ("g.k", "is not of the form block.param=value"),
         ("=1", "is not of the form block.param=value"),
         (".k=1", "empty name"),

@@ -14,7 +14,7 @@ blocks:
   road: {type: bump_road, params: {bumps: [1.0], h: 0.1, length: 5.0, v: 15.0}}
   car:  {type: quarter_car}
   ctrl: {type: subsystem, file: ../subsystems/adaptive_adrc.yaml,
-         params: {eso.b0: 0.15, drs.b0: 0.15, eso.w: 0.5, nlsef.w: 0.5,    # printed ADRC numbers
+         params: {b0: 0.15, eso.w: 0.5, nlsef.w: 0.5,    # printed ADRC numbers
                   mit.rho: 200.0, env.threshold: 0.0,
                   alpha_sw.fixed: 0.0}}                 # alpha = 0
 

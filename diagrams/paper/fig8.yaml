@@ -16,7 +16,7 @@ blocks:
   passive: {type: quarter_car}
   u0:      {type: constant, params: {value: 0.0}}
   ctrl:    {type: subsystem, file: ../subsystems/adaptive_adrc.yaml,
-            params: {eso.b0: 0.15, drs.b0: 0.15, eso.w: 0.5, nlsef.w: 0.5,   # printed ADRC numbers
+            params: {b0: 0.15, eso.w: 0.5, nlsef.w: 0.5,   # printed ADRC numbers
                      mit.rho: 200.0, env.threshold: 0.0}}                   # rho = 200, no threshold
 
 connections:

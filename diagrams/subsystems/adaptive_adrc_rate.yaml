@@ -24,6 +24,12 @@ outputs:
   zs_dot_hat: kf.zs_dot
   zus_dot_hat: kf.zus_dot
 
+# The paper's b0 is one number used twice (the ESO's model y'' = b0 u + f and the DRS's
+# u = (u0 - z3) / b0): one parameter here, so `--set ctrl.b0=...` moves both.
+params:
+  b0: {default: 0.0279, unit: 1/kg, bounds: [0.0, null],
+       description: "input gain b0 of the ESO and the DRS (paper: 0.15; tuned 1/ms + 1/mus)"}
+
 blocks:
   acc_s:  {type: accelerometer, params: {std: 0.05}}       # no seed: the noise stream derives
   acc_us: {type: accelerometer, params: {std: 0.05}}       # from the run seed and the block path
@@ -33,9 +39,9 @@ blocks:
   y:      {type: tradeoff_output}
   ref:    {type: constant, params: {value: 0.0}}     # v0 = 0: the TD only keeps the ADRC form
   td:     {type: tracking_differentiator, params: {r: 100.0}}
-  eso:    {type: extended_state_observer, params: {w: 3.0, b0: 0.0279, delta: 0.01}}
+  eso:    {type: extended_state_observer, params: {w: 3.0, b0: $b0, delta: 0.01}}
   nlsef:  {type: nlsef, params: {w: 2.0, gamma1: 0.75, gamma2: 1.5, eta: 0.01}}
-  drs:    {type: disturbance_rejection, params: {b0: 0.0279}}
+  drs:    {type: disturbance_rejection, params: {b0: $b0}}
   lpf:    {type: low_pass, params: {K: 0.1, tau: 0.1}}   # T_{K,w}; y_dot = T(f)' = T(f')
   mit:    {type: mit_rule, params: {rho: 2.0}}
   env:    {type: envelope, params: {wc: 4.0, order: 2, threshold: 2.3}}

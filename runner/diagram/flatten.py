@@ -14,10 +14,11 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import DiagramError
+from .declared import Declared, check_bounds, driven_error, reference_name, unknown_reference
 from .models import BlockSpec, DiagramSpec
 from .source import YamlLines, parse, read_text
 
-__all__ = ["FlatBlock", "Flat", "flatten"]
+__all__ = ["FlatBlock", "Flat", "flatten", "driven_by"]
 
 Override = tuple[Any, dict]  # (value, where the parent set it: {file, path, line})
 
@@ -47,6 +48,17 @@ class Flat:
     exposed_out: dict[str, dict[str, str]] = field(default_factory=dict)  # sub -> port -> output
     sources: dict[str, str] = field(default_factory=dict)
     lines: dict[str, YamlLines] = field(default_factory=dict)  # per file, from the parse that read it
+    # the files' own parameters (`params:`) at their flat paths, and every flat "block.param" (or
+    # nested subsystem parameter) that one of them sets through a `$name` reference -> its path
+    declared: dict[str, Declared] = field(default_factory=dict)
+    driven: dict[str, str] = field(default_factory=dict)
+
+    def expand(self, key: str) -> list[str]:
+        """The flat ``block.param`` keys that setting ``key`` sets: itself, or what a declared parameter drives."""
+        d = self.declared.get(key)
+        if d is None:
+            return [key]
+        return [k for t in d.targets for k in self.expand(t)]
 
     def line_in(self, fb: FlatBlock, loc) -> int | None:
         """The line of ``loc`` in the file that declares ``fb``."""
@@ -59,7 +71,59 @@ class Flat:
         return lines.line(loc)
 
 
-def _split_overrides(spec: DiagramSpec, label: str, overrides: dict[str, Override]):
+def _declare(
+    spec: DiagramSpec, label: str, lines: YamlLines, prefix: str, flat: Flat, overrides: dict[str, Override]
+) -> tuple[dict[str, Declared], dict[str, Override]]:
+    """This file's own parameters (their values from the parent's overrides, else the defaults),
+    and the overrides left for its blocks."""
+    own: dict[str, Declared] = {}
+    for name, ps in spec.params.items():
+        if name in overrides:
+            value, where = overrides[name]
+        else:
+            where = {"file": label, "path": f"params.{name}", "line": lines.line(("params", name))}
+            if "default" not in ps.model_fields_set:
+                raise DiagramError(
+                    f"parameter {prefix}{name} has no default and no value",
+                    suggestion=f"give it where the file is used: params: {{{name}: ...}}, or a default",
+                    **where,
+                )
+            value = ps.default
+            where = {
+                **where,
+                "path": f"params.{name}.default",
+                "line": lines.line(("params", name, "default")),
+            }
+        if reference_name(value) is not None:
+            raise DiagramError(
+                f"the default of parameter {prefix}{name} is a reference ({value})",
+                suggestion="a default is a value: a number, a list, a string",
+                **where,
+            )
+        d = own[name] = flat.declared[f"{prefix}{name}"] = Declared(
+            f"{prefix}{name}", ps, value, where, label
+        )
+        check_bounds(d, value, where)
+    return own, {k: v for k, v in overrides.items() if k not in spec.params}
+
+
+def _resolve(
+    own: dict[str, Declared], v: Any, key: str, flat: Flat, spec: DiagramSpec, label: str, where: dict
+) -> tuple[Any, dict | None]:
+    """(the value, where it was set) of the parameter value ``v`` at flat ``key``: a ``$name``
+    reference is replaced by the value of ``name`` (and ``key`` noted as driven by it)."""
+    ref = reference_name(v)
+    if ref is None:
+        return v, None
+    d = own.get(ref)
+    if d is None:
+        raise unknown_reference(ref, spec.params, label, where)
+    d.targets.append(key)
+    flat.driven[key] = d.path
+    return d.value, d.where
+
+
+def _split_overrides(spec: DiagramSpec, label: str, overrides: dict[str, Override], prefix: str, flat: Flat):
     """(own parameters per block, their origins, overrides passed on into each subsystem)."""
     local: dict[str, dict[str, Any]] = {n: dict(b.params) for n, b in spec.blocks.items()}
     origins: dict[str, dict[str, dict]] = {n: {} for n in spec.blocks}
@@ -67,21 +131,24 @@ def _split_overrides(spec: DiagramSpec, label: str, overrides: dict[str, Overrid
     for key, (value, where) in overrides.items():
         head, _, rest = key.partition(".")
         if head not in spec.blocks or not rest:
-            close = difflib.get_close_matches(head, list(spec.blocks), n=1)
+            close = difflib.get_close_matches(head, list(spec.blocks) + list(spec.params), n=1)
             raise DiagramError(
-                f"parameter override {key!r} names no block {head!r} in {label}",
+                f"parameter override {key!r} names no block {head!r}"
+                + (" and no parameter" if not rest else "")
+                + f" in {label}",
                 suggestion=f"did you mean '{close[0]}'?"
                 if close
-                else f"use block.param with a block of {label}",
+                else f"use block.param with a block of {label}"
+                + (f", or one of its parameters ({', '.join(spec.params)})" if spec.params else ""),
                 **where,
             )
+        ref = reference_name(spec.blocks[head].params.get(rest))
+        if ref is not None and ref in spec.params:  # the file sets it through one of its parameters
+            d = Declared(f"{prefix}{ref}", spec.params[ref], None, where, label)
+            raise driven_error(
+                f"{prefix}{key}", d, [f"{prefix}{t}" for t, _ in _references(spec, ref)], where, "override"
+            )
         if spec.blocks[head].type == "subsystem":
-            if "." not in rest:
-                raise DiagramError(
-                    f"override {key!r} must name a block inside subsystem {head!r}",
-                    suggestion="use sub.block.param",
-                    **where,
-                )
             nested.setdefault(head, {})[rest] = (value, where)
         else:
             if "." in rest:
@@ -105,6 +172,8 @@ def _include(
     flat: Flat,
     nested: dict[str, Override],
     stack: tuple[str, ...],
+    own: dict[str, Declared],
+    spec: DiagramSpec,
 ) -> None:
     """Flatten the subsystem ``name`` (declared by ``b`` in ``label``) under ``fpath.``."""
     ypath = f"blocks.{name}"
@@ -126,13 +195,19 @@ def _include(
     sub_spec, text, sub_lines = parse(read_text(sub_file, sub_label, at=at_file), sub_label)
     flat.sources[sub_label] = text
     flat.lines[sub_label] = sub_lines
-    sub_over = {
-        k: (
-            v,
-            {"file": label, "path": f"{ypath}.params.{k}", "line": lines.line(("blocks", name, "params", k))},
-        )
-        for k, v in b.params.items()
-    }
+    sub_over = {}
+    for k, v in b.params.items():
+        at = {"file": label, "path": f"{ypath}.params.{k}", "line": lines.line(("blocks", name, "params", k))}
+        ref = reference_name(v)
+        if ref is not None and k in nested:  # a grandparent sets what this file's parameter drives
+            d = own.get(ref)
+            if d is not None:
+                uses = [f"{fpath}.{t}" for t, _ in _references(spec, ref)]
+                raise driven_error(
+                    f"{fpath}.{k}", flat.declared.get(_root(flat, d.path), d), uses, nested[k][1], "override"
+                )
+        value, set_at = _resolve(own, v, f"{fpath}.{k}", flat, spec, label, at)
+        sub_over[k] = (value, set_at or at)
     sub_over.update(nested)
     flatten(sub_spec, sub_file, sub_label, sub_lines, f"{fpath}.", flat, sub_over, stack + (str(sub_file),))
     flat.exposed_in[fpath] = {
@@ -140,6 +215,29 @@ def _include(
         for p, ts in sub_spec.inputs.items()
     }
     flat.exposed_out[fpath] = {p: f"{fpath}.{s}" for p, s in sub_spec.outputs.items()}
+
+
+def _root(flat: Flat, key: str) -> str:
+    """The outermost declared parameter that sets ``key`` (``key`` itself when none does)."""
+    while key in flat.driven:
+        key = flat.driven[key]
+    return key
+
+
+def driven_by(flat: Flat, key: str, where: dict, how: str) -> DiagramError:
+    """The error of setting ``key``, which a declared parameter sets: it names the outermost one."""
+    root = _root(flat, key)
+    return driven_error(key, flat.declared[root], flat.expand(root), where, how)
+
+
+def _references(spec: DiagramSpec, ref: str) -> list[tuple[str, Any]]:
+    """(``block.param``, value) of every use of ``$ref`` in ``spec``'s blocks."""
+    return [
+        (f"{n}.{k}", v)
+        for n, b in spec.blocks.items()
+        for k, v in b.params.items()
+        if reference_name(v) == ref
+    ]
 
 
 def flatten(
@@ -157,12 +255,24 @@ def flatten(
     ``overrides`` maps ``"block.param"`` or ``"sub.block.param"`` (relative to this file) to
     ``(value, location)``, the location being where the parent set it, for messages.
     """
-    local, origins, nested = _split_overrides(spec, label, overrides)
+    own, overrides = _declare(spec, label, lines, prefix, flat, overrides)
+    local, origins, nested = _split_overrides(spec, label, overrides, prefix, flat)
     for name, b in spec.blocks.items():
         fpath = f"{prefix}{name}"
         if b.type == "subsystem":
-            _include(b, name, fpath, file, label, lines, flat, nested.get(name, {}), stack)
+            _include(b, name, fpath, file, label, lines, flat, nested.get(name, {}), stack, own, spec)
             continue
+        for pname, v in list(local[name].items()):
+            if pname in origins[name]:
+                continue  # the parent set it (never a driven one: _split_overrides refused that)
+            at = {
+                "file": label,
+                "path": f"blocks.{name}.params.{pname}",
+                "line": lines.line(("blocks", name, "params", pname)),
+            }
+            local[name][pname], set_at = _resolve(own, v, f"{fpath}.{pname}", flat, spec, label, at)
+            if set_at is not None:
+                origins[name][pname] = set_at
         if b.file is not None:
             raise DiagramError(
                 "`file:` is only for subsystems",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -49,6 +50,34 @@ class BlockSpec(_Model):
     type: str
     params: dict[str, Any] = Field(default_factory=dict)
     file: str | None = None  # subsystems only
+
+
+class ParamSpec(StrictParams, _Model):
+    """One entry of ``params:``: a parameter of the diagram (or subsystem) itself.
+
+    Its blocks use it by name: a parameter value ``$b0`` is the value of ``b0``. The whole value
+    is the reference: there are no expressions.
+    """
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    default: Any = Field(None, description="the value where the diagram that uses this file gives none")
+    unit: str = Field("-", description="SI unit of the value ('-': dimensionless)")
+    bounds: tuple[float | None, float | None] | None = Field(
+        None, description="[low, high], inclusive; null for no bound on that side"
+    )
+    description: str = ""
+
+    @field_validator("bounds")
+    @classmethod
+    def _ordered(cls, v):
+        if v is not None and v[0] is not None and v[1] is not None and v[0] > v[1]:
+            raise ValueError(f"bounds [{v[0]}, {v[1]}]: low exceeds high")
+        return v
+
+
+PARAM_NAME = r"^[A-Za-z_][A-Za-z0-9_]*$"
+"""What a parameter of ``params:`` may be called (and what follows ``$`` in a reference)."""
 
 
 class ConnectionSpec(_Model):
@@ -105,6 +134,8 @@ class DiagramSpec(_Model):
     # subsystem files: the ports they expose
     inputs: dict[str, str | list[str]] = Field(default_factory=dict)
     outputs: dict[str, str] = Field(default_factory=dict)
+    # the file's own parameters, used by its blocks as `$name`
+    params: dict[str, ParamSpec] = Field(default_factory=dict)
     sweep: SweepSpec | None = None
     log: list[str] | None = None
     views: list[ViewSpec] | None = None
@@ -116,6 +147,14 @@ class DiagramSpec(_Model):
     @classmethod
     def _plain_name(cls, v):
         return check_name(v)
+
+    @field_validator("params")
+    @classmethod
+    def _param_names(cls, v):
+        for name in v:
+            if not re.match(PARAM_NAME, name):
+                raise ValueError(f"parameter name {name!r} must be letters, digits and underscores")
+        return v
 
     @field_validator("blocks")
     @classmethod

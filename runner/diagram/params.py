@@ -14,7 +14,8 @@ from pydantic import ValidationError
 from ..block import EVERY_STEP, Block, BlockParams, UnknownBlockType, get_block_class
 from ..errors import DiagramError
 from ..strict import check_seed
-from .flatten import Flat, FlatBlock
+from .declared import check_bounds
+from .flatten import Flat, FlatBlock, driven_by
 from .models import MAX_VARIANTS, DiagramSpec, RangeSpec, SimConfig
 from .source import Wording, YamlLines, parse_path, translate
 
@@ -30,23 +31,60 @@ __all__ = [
 ]
 
 
-def apply_sets(flat: Flat, sets: dict[str, Any], lbl: str) -> set[tuple[str, str]]:
-    """Write ``--set block.param=value`` into the flat blocks; the (block, param) pairs set."""
-    from_cli: set[tuple[str, str]] = set()
+def _set_declared(flat: Flat, key: str, value: Any, where: dict) -> None:
+    """The declared parameter ``key`` and everything it drives take ``value``."""
+    d = flat.declared[key]
+    d.value, d.where = value, where
+    for t in d.targets:
+        if t in flat.declared:
+            _set_declared(flat, t, value, where)
+        else:
+            blk, _, pname = t.rpartition(".")
+            flat.blocks[blk].params[pname] = value
+            flat.blocks[blk].origins[pname] = where
+
+
+def apply_sets(flat: Flat, sets: dict[str, Any], lbl: str) -> dict[tuple[str, str], str]:
+    """Write ``--set block.param=value`` (or a declared ``sub.param``) into the flat blocks;
+    each (block, param) set -> the ``--set`` key that set it."""
+    from_cli: dict[tuple[str, str], str] = {}
     for key, value in sets.items():
         blk, _, pname = key.rpartition(".")
-        if blk not in flat.blocks:
-            close = difflib.get_close_matches(blk, list(flat.blocks), n=1)
+        at = {"file": lbl, "path": "blocks"}
+        if key in flat.driven:
+            raise driven_by(flat, key, at, "--set")
+        if key in flat.declared:
+            check_bounds(flat.declared[key], value, at, f" (from --set {key})")
+            _set_declared(flat, key, value, at)
+            for t in flat.expand(key):
+                b, _, p = t.rpartition(".")
+                from_cli[(b, p)] = key
+            continue
+        if not blk:
             raise DiagramError(
-                f"--set {key}: no block {blk!r}",
+                f"--set {key}: names no parameter: {key!r} has no dot"
+                + (" and the diagram declares no parameter of that name" if flat.declared else ""),
                 file=lbl,
                 path="blocks",
-                suggestion=f"did you mean '{close[0]}.{pname}'?"
+                suggestion=f"name the block and its parameter, e.g. --set {key}.k=1 "
+                "(`blockrun blocks` lists the parameters)",
+            )
+        if blk not in flat.blocks:
+            named = difflib.get_close_matches(key, list(flat.declared), n=1)
+            close = difflib.get_close_matches(blk, list(flat.blocks), n=1)
+            raise DiagramError(
+                f"--set {key}: no block {blk!r}"
+                + (" and no parameter of that name" if flat.declared else ""),
+                file=lbl,
+                path="blocks",
+                suggestion=f"did you mean '{named[0]}'?"
+                if named
+                else f"did you mean '{close[0]}.{pname}'?"
                 if close
                 else "use --set block.param=value (`blockrun graph` lists the blocks)",
             )
         flat.blocks[blk].params[pname] = value
-        from_cli.add((blk, pname))
+        from_cli[(blk, pname)] = key
     return from_cli
 
 
@@ -54,7 +92,10 @@ def _swept_values(spec: DiagramSpec, lbl: str, lines: YamlLines, flat: Flat) -> 
     names, values = [], []
     for k, v in spec.sweep.params.items():
         blk, _, pn = k.rpartition(".")
-        if k != "sim.seed" and blk not in flat.blocks:
+        at = {"file": lbl, "path": f"sweep.params.{k}", "line": lines.line(("sweep", "params", k))}
+        if k in flat.driven:
+            raise driven_by(flat, k, at, "sweep over")
+        if k != "sim.seed" and blk not in flat.blocks and k not in flat.declared:
             close = difflib.get_close_matches(blk, list(flat.blocks), n=1)
             raise DiagramError(
                 f"sweep parameter {k!r} names no block {blk!r}",
@@ -145,8 +186,8 @@ def _param_error(
     cls: type[Block],
     vi: int,
     n_variants: int,
-    swept: set[str],
-    from_cli: set[tuple[str, str]],
+    swept: dict[str, str],
+    from_cli: dict[tuple[str, str], str],
     flat: Flat,
     lbl: str,
     lines: YamlLines,
@@ -163,15 +204,14 @@ def _param_error(
     msg, sugg, loc = translate(e, pdata, wording)
     key = str(loc[0]) if loc else None
     if key is not None and f"{fb.path}.{key}" in swept:  # the bad value came from the sweep
-        where = {
-            "file": lbl,
-            "path": f"sweep.params.{fb.path}.{key}",
-            "line": lines.line(("sweep", "params", f"{fb.path}.{key}")),
-        }
+        sk = swept[f"{fb.path}.{key}"]
+        where = {"file": lbl, "path": f"sweep.params.{sk}", "line": lines.line(("sweep", "params", sk))}
+        if sk != f"{fb.path}.{key}":
+            msg += f" (set by {sk})"
         if n_variants > 1:
             msg += f" in sweep variant {vi}"
     elif (fb.path, key) in from_cli:
-        msg += f" (from --set {fb.path}.{key})"
+        msg += f" (from --set {from_cli[(fb.path, key)]})"
         where = {"file": fb.file, "path": f"{fb.yaml_path}.params.{key}", "line": fb.line}
     elif key in fb.origins:  # from a parent's override
         where = fb.origins[key]
@@ -185,16 +225,35 @@ def _param_error(
     return DiagramError(msg, suggestion=sugg, **where)
 
 
+def _expanded(flat: Flat, variants: list[dict[str, Any]], lbl: str, lines: YamlLines) -> list[dict[str, Any]]:
+    """Each variant as flat ``block.param`` values: a declared parameter's value at every key it drives."""
+    out = []
+    for vi, var in enumerate(variants):
+        e = {}
+        for k, v in var.items():
+            if k in flat.declared:
+                at = {"file": lbl, "path": f"sweep.params.{k}", "line": lines.line(("sweep", "params", k))}
+                check_bounds(flat.declared[k], v, at, f" in sweep variant {vi}" if len(variants) > 1 else "")
+            e.update(dict.fromkeys(flat.expand(k), v))
+        out.append(e)
+    return out
+
+
 def validate_params(
-    flat: Flat, variants: list[dict[str, Any]], from_cli: set[tuple[str, str]], lbl: str, lines: YamlLines
+    flat: Flat,
+    variants: list[dict[str, Any]],
+    from_cli: dict[tuple[str, str], str],
+    lbl: str,
+    lines: YamlLines,
 ) -> Validated:
     """Every block's parameters validated for every variant; a bad value is located where it was set."""
-    swept = set(variants[0]) if variants else set()
+    swept = {t: k for k in (variants[0] if variants else {}) for t in flat.expand(k)}
+    flat_variants = _expanded(flat, variants, lbl, lines)
     out = Validated({}, {})
     for fpath, fb in flat.blocks.items():
         cls = _block_class(fb)
         per_variant = []
-        for vi, var in enumerate(variants):
+        for vi, var in enumerate(flat_variants):
             pdata = dict(fb.params)
             pdata.update({k.rpartition(".")[2]: v for k, v in var.items() if k.rpartition(".")[0] == fpath})
             try:
