@@ -386,3 +386,32 @@ def test_the_schema_takes_declarations_and_references_and_refuses_what_is_neithe
     ):
         with pytest.raises(jsonschema.ValidationError):
             jsonschema.validate(yaml.safe_load(bad), schema)
+
+
+def test_a_ctrl_b0_sweep_and_study_on_the_shipped_linear_figure_equal_single_runs(tmp_path):
+    from runner.study.cli import run_study
+
+    fig = DIAGRAMS / "fig9_linear.yaml"
+    t_end = 300 * load(fig).sim.dt
+    values = [0.0279, 0.035]
+    d = yaml.safe_load(fig.read_text())
+    d["sweep"] = {"params": {"ctrl.b0": values}}
+    d["blocks"]["ctrl"]["file"] = str((fig.parent / d["blocks"]["ctrl"]["file"]).resolve())
+    swept = simulate(d, t_end=t_end)
+    old = _literal_copy(tmp_path, fig)
+    for i, v in enumerate(values):
+        single = simulate(fig, t_end=t_end, sets={"ctrl.b0": v})
+        twice = simulate(old, t_end=t_end, sets={"ctrl.eso.b0": v, "ctrl.drs.b0": v})
+        for k in single.signals:
+            np.testing.assert_array_equal(swept[k][:, i], single[k][:, 0], err_msg=k)
+            np.testing.assert_array_equal(single[k], twice[k], err_msg=k)
+    study = tmp_path / "b0_study.yaml"
+    study.write_text(
+        f"name: b0_study\ndiagram: {fig}\nseeds: {{test: [2, 2]}}\nt_end: {t_end!r}\n"
+        "variants:\n  b0: {ctrl.b0: [0.0279, 0.035]}\nreference: b0_0.0279\n"
+        "measures: [rms_acc]\nobjective: {all.rms_acc: 1.0}\n"
+    )
+    data = run_study(study, tmp_path / "o", plots=False)["data"]
+    for v in values:
+        acc = simulate(fig, t_end=t_end, seed=2, sets={"ctrl.b0": v})["car.zs_ddot"][:, 0]
+        assert data["measures"][f"b0_{v}"]["all.rms_acc"] == [math.sqrt(float(np.mean(acc * acc)))]
