@@ -280,12 +280,33 @@ class Block:
         return f"<{type(self).__name__} {self.name!r}>"
 
     @classmethod
-    def describe(cls) -> dict[str, Any]:
-        """Ports, states and parameter schema of the type (default parameters), for the CLI."""
+    def example(cls) -> "Block | None":
+        """An instance from the default parameters, else from the docstring's YAML example (the
+        ports of a type such as ``state_space`` follow from parameters that have no default)."""
         try:
-            inst = cls("_", cls.Params())
-        except Exception:  # a type whose defaults do not construct: describe the class only
-            inst = None
+            return cls("_", cls.Params())
+        except Exception:  # noqa: BLE001 - a type whose defaults do not construct
+            pass
+        import textwrap
+
+        import yaml
+
+        doc = inspect.getdoc(cls) or ""
+        if ".. code-block:: yaml" not in doc:
+            return None
+        body = doc.split(".. code-block:: yaml", 1)[1].split("\n\n", 2)
+        try:
+            entries = yaml.safe_load(textwrap.dedent(body[1] if len(body) > 1 else ""))
+            spec = next(e for e in entries.values() if isinstance(e, dict) and e.get("type") == cls.type_name)
+            return cls("_", cls.Params(**spec.get("params", {})))
+        except Exception:  # noqa: BLE001 - an example that does not build: describe the class
+            return None
+
+    @classmethod
+    def describe(cls) -> dict[str, Any]:
+        """Ports, states and parameter schema of the type (default parameters, else the
+        docstring example's), for the CLI."""
+        inst = cls.example()
         src = inst if inst is not None else cls
         params = []
         structural = cls.structural_params()

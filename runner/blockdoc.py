@@ -130,10 +130,7 @@ def _cell(v: Any) -> str:
 
 
 def _ports(cls) -> list[tuple[str, Any]]:
-    try:
-        inst = cls("_", cls.Params())
-    except Exception:  # noqa: BLE001 - a type whose defaults do not construct
-        inst = cls
+    inst = cls.example() or cls  # the docstring example's ports where the defaults build none
     return [("in", q) for q in inst.inputs] + [("out", q) for q in inst.outputs]
 
 
@@ -155,6 +152,11 @@ def block_section(name: str, cls) -> str:
     states = [f"`{s}`" for s in desc["states"]] + [f"`{s}` (discrete)" for s in desc["discrete_states"]]
     if states:
         out += [f"States: {', '.join(states)}.", ""]
+    if (ports or states) and any(f.is_required() for f in cls.Params.model_fields.values()):
+        out += [
+            "(Ports and states of the example below: their widths and number follow from the parameters.)",
+            "",
+        ]
     if desc["noise"]:
         out += [
             f"Noise: {', '.join(desc['noise'])} (one standard normal per step, from the block's own stream).",

@@ -592,7 +592,7 @@ def _run_into(args, system, comp, out, staging: Path):
             from .recording import make_recorder
 
             mode = "spawn" if args.spawn else ("serve" if args.serve else "file")
-            recorder = make_recorder(system, staging, mode=mode, background=True)
+            recorder = make_recorder(system, staging, mode=mode, background=True, shown_dir=out.path)
         except Exception as e:  # a recording that cannot be set up costs nothing else
             rec_error = f"{type(e).__name__}: {e}"
             recorder = None
@@ -678,7 +678,16 @@ def summary(system, comp, res, npz, extras, table: str) -> str:
             "(a sweep over parameters that set the structure or the code path)"
         )
     lines.extend(_batch_path_lines(res))
-    lines.append(f"  wall {res.wall_time:.3f} s ({us:.2f} us/step), {len(res.signals)} signals recorded")
+    if res.status == "ok":
+        lines.append(f"  wall {res.wall_time:.3f} s ({us:.2f} us/step), {len(res.signals)} signals recorded")
+    else:  # the loop checks by chunks, past the stop: wall / steps would be no time per step
+        stop = res.stop_time
+        at = (
+            f"step {round(stop / system.sim.dt)} of {comp.N}"
+            if stop is not None
+            else f"{comp.N} steps planned"
+        )
+        lines.append(f"  wall {res.wall_time:.3f} s, stopped at {at}, {len(res.signals)} signals recorded")
     from .backends import backend_note
 
     note = backend_note(comp)

@@ -120,10 +120,16 @@ def check_loops(system) -> None:
         return
     cycle = nx.find_cycle(g)
     ports = sorted({f"{n[0]}.{n[1]}" for e in cycle for n in e[:2]})
+    # located at the first connection on the cycle (file and line of its entry)
+    wires = {(c.src_block, c.src_port, c.dst_block, c.dst_port): c for c in system.connections}
+    on_cycle = [wires.get((a[0], a[1], b[0], b[1])) for a, b, *_ in cycle if a[2] == "out"]
+    at = next((c.at for c in on_cycle if c is not None and c.at), None) or {
+        "file": system.file,
+        "path": "connections",
+    }
     raise DiagramError(
         f"algebraic loop: {describe_cycle(cycle)} (ports on the cycle: {', '.join(ports)})",
-        file=system.file,
-        path="connections",
+        **at,
         suggestion="break it with a block that has state (an integrator, a low_pass, a delay) "
         "or a discrete block",
     )

@@ -363,6 +363,15 @@ def parse(text: str, label: str, *, max_nodes: int = MAX_NODES, use_libyaml: boo
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+        lines = text.splitlines()
+        bad = lines[mark.line] if mark is not None and mark.line < len(lines) else ""
+        if "\t" in bad[: mark.column + 1] if mark is not None else False:
+            raise DiagramError(
+                f"invalid YAML: a tab character (column {bad.index(chr(9)) + 1}); YAML indents with spaces only",
+                file=label,
+                line=mark.line + 1,
+                suggestion="replace the tab with spaces (set your editor to insert spaces)",
+            ) from None
         raise DiagramError(
             f"invalid YAML: {printable(problem)}",
             file=label,

@@ -154,9 +154,8 @@ def test_blocks_json_matches_every_declaration(capsys):
         d = desc[name]
         for key in ("summary", "inputs", "outputs", "states", "discrete_states", "params"):
             assert key in d, (name, key)
-        try:
-            inst = cls("_", cls.Params())
-        except Exception:  # required parameters (state_space, transfer_function): class-level ports
+        inst = cls.example()  # required parameters (state_space ...): the docstring example's ports
+        if inst is None:
             inst = cls
         assert [(p["name"], p["unit"], p["width"]) for p in d["inputs"]] == [
             (q.name, q.unit, q.width) for q in inst.inputs

@@ -153,7 +153,7 @@ def connect(flat: Flat, blocks: dict[str, Block], aliases: dict[str, str]) -> li
                 )
             _check_pair(blocks, sb, sp, db, dp, {**at, "path": ypath})
             driven[(db, dp)] = f"{sb}.{sp}"
-            conns.append(Connection(sb, sp, db, dp, f"{file}: {ypath}"))
+            conns.append(Connection(sb, sp, db, dp, f"{file}: {ypath}", {**at, "path": ypath}))
     for fpath, b in blocks.items():
         for q in b.inputs:
             if (fpath, q.name) not in driven:

@@ -74,13 +74,24 @@ def _sim_config(
 ) -> SimConfig:
     """``sim:`` with ``--set sim.x=`` (taken out of ``sets``) and the t_end/dt/seed overrides."""
     data = spec.sim.model_dump()
+    given: dict[str, str] = {}  # field -> the option that set it, for messages
     for k in [k for k in sets if k.startswith("sim.")]:
         data[k[4:]] = sets.pop(k)
-    data.update({k: v for k, v in overrides.items() if v is not None})
+        given[k[4:]] = f"--set {k}"
+    for k, v in overrides.items():
+        if v is not None:
+            data[k] = v
+            given[k] = "--" + k.replace("_", "-")
     try:
         sim = SimConfig.model_validate(data)
     except ValidationError as e:
-        raise from_validation(e, data, file=lbl, lines=lines, prefix=("sim",)) from None
+        err = from_validation(e, data, file=lbl, lines=lines, prefix=("sim",))
+        field = str(e.errors()[0]["loc"][0]) if e.errors() and e.errors()[0]["loc"] else None
+        if field in given:  # the value came from the command line, not from the file
+            raise DiagramError(
+                f"{given[field]}: {err.message}", file="<command line>", suggestion=err.suggestion
+            ) from None
+        raise err from None
     if sim.t_end < sim.dt:
         raise DiagramError(
             f"t_end = {sim.t_end} s is shorter than one step dt = {sim.dt} s",

@@ -64,8 +64,7 @@ def apply_sets(flat: Flat, sets: dict[str, Any], lbl: str) -> dict[tuple[str, st
             raise DiagramError(
                 f"--set {key}: names no parameter: {key!r} has no dot"
                 + (" and the diagram declares no parameter of that name" if flat.declared else ""),
-                file=lbl,
-                path="blocks",
+                file="<command line>",
                 suggestion=f"name the block and its parameter, e.g. --set {key}.k=1 "
                 "(`blockrun blocks` lists the parameters)",
             )
@@ -175,7 +174,13 @@ def _block_class(fb: FlatBlock) -> type[Block]:
             file=fb.file,
             path=f"{fb.yaml_path}.type",
             line=fb.line,
-            suggestion="`blockrun blocks` lists the types",
+            suggestion="`blockrun blocks` lists the types"
+            + (
+                ""
+                if e.suggestion
+                else "; a type from your own module needs --blocks mypkg.myblocks, and the module "
+                "importable (PYTHONPATH=. when mypkg lies in the current folder)"
+            ),
         ) from None
 
 

@@ -19,6 +19,7 @@ class Connection:
     dst_block: str
     dst_port: str
     where: str  # YAML path, for messages
+    at: dict = field(default_factory=dict)  # {file, path, line} of the connection, for messages
 
     @property
     def src(self) -> str:

@@ -269,7 +269,12 @@ class RerunRecorder:
                 p.popen.wait(timeout=5)
 
     # -- internals ----------------------------------------------------------------------------
+    # where the user finds the file after the run (the CLI writes into a staging folder first)
+    shown_dir: Path | None = None
+
     def _warn(self, msg: str) -> None:
+        if self.shown_dir is not None:
+            msg = msg.replace(str(self.out_dir), str(self.shown_dir))
         self.warnings.append(msg)
         if self.print_warnings:
             print(f"warning: {msg}", file=sys.stderr, flush=True)
@@ -583,18 +588,27 @@ def _rerun_version() -> str:
         return "?"
 
 
-def make_recorder(system: System, out_dir: str | Path, mode: str = "file", background: bool = False):
+def make_recorder(
+    system: System,
+    out_dir: str | Path,
+    mode: str = "file",
+    background: bool = False,
+    shown_dir: Path | None = None,
+):
     """The recorder the CLI hands to the engine: ``mode`` is ``file``, ``spawn``, ``serve`` or
     ``off`` (a :class:`NullRecorder`, as is ``recording: {enabled: false}``).
 
     ``background`` (the CLI's choice, ``file`` mode only): rerun is imported and the recording
     set up beside the first chunks of a compiled loop instead of before them (see
-    :meth:`RerunRecorder.begin`); the recording is the same.
+    :meth:`RerunRecorder.begin`); the recording is the same. ``shown_dir``: the folder that
+    ``out_dir``'s files end up in, which warnings name instead of ``out_dir``.
     """
     cfg = recording_config(system)
     if mode == "off" or not cfg.enabled:
         return NullRecorder()
-    return RerunRecorder(system, out_dir, mode=mode, config=cfg, background=background)
+    rec = RerunRecorder(system, out_dir, mode=mode, config=cfg, background=background)
+    rec.shown_dir = shown_dir
+    return rec
 
 
 # ---------------------------------------------------------------------------------------------

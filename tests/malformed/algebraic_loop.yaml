@@ -1,5 +1,5 @@
 # problem: g1 -> g2 -> s -> g1 with no state in between: an algebraic loop; every port on it is named
-# path: connections
+# path: connections[1]
 # expect: algebraic loop
 # expect: g1.u
 # expect: g1.y

@@ -1,6 +1,8 @@
 # problem: --t-end is negative (the file itself is valid)
 # args: --t-end -1
-# path: sim.t_end
+# path: -
+# file: <command line>
+# expect: --t-end
 # expect: greater than 0
 name: set_negative_t_end
 sim: {t_end: 0.1, dt: 0.01}
