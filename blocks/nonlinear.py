@@ -10,6 +10,7 @@ NaN or an infinity, never an exception) and numpy for an array.
 from __future__ import annotations
 
 import math
+import typing
 from types import SimpleNamespace
 from typing import Any, Literal
 
@@ -337,13 +338,16 @@ class Max(_Extremum):
         return (y,)
 
 
-MATH_FUNCTIONS = ("exp", "log", "log10", "sqrt", "square", "reciprocal", "sin", "cos", "tan", "tanh")
-"""The functions of the ``math`` block, by name (the index is the code the compiled loop tests)."""
+MathFunction = Literal["exp", "square", "sin", "cos", "tanh", "tan", "sqrt", "log", "log10", "reciprocal"]
+MATH_FUNCTIONS = typing.get_args(MathFunction)
+"""The functions of the ``math`` block by name (defined everywhere first); the index is the code
+the loop tests, so the order is fixed here once."""
+_EXP, _SQUARE, _SIN, _COS, _TANH, _TAN, _SQRT, _LOG, _LOG10, _RECIPROCAL = range(len(MATH_FUNCTIONS))
 
 
 @register("math")
 class Math(Block):
-    """y = f(u), f one of exp, log, log10, sqrt, square (u^2), reciprocal (1/u), sin, cos, tan, tanh.
+    """y = f(u), f one of exp, square (u^2), sin, cos, tanh, tan, sqrt, log, log10, reciprocal (1/u).
 
     The function is chosen by name from a fixed list (no expression is ever evaluated). Outside
     a function's domain the result is numpy's, on floats as on arrays: log and log10 of a
@@ -358,9 +362,7 @@ class Math(Block):
     """
 
     class Params(BlockParams):
-        function: Literal[
-            "exp", "log", "log10", "sqrt", "square", "reciprocal", "sin", "cos", "tan", "tanh"
-        ] = param("exp", "-", "the function applied to u")
+        function: MathFunction = param("exp", "-", "the function applied to u")
 
     inputs = _U
     outputs = _Y
@@ -371,25 +373,25 @@ class Math(Block):
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         v = u[0]
         c = p.code
-        if c == 0:
+        if c == _EXP:
             return (ops.exp(v),)
-        if c == 1:
-            return (_log(v),)
-        if c == 2:
-            return (_log10(v),)
-        if c == 3:
-            return (ops.sqrt(v),)
-        if c == 4:
+        if c == _SQUARE:
             return (v * v,)
-        if c == 5:
-            return (_reciprocal(v),)
-        if c == 6:
+        if c == _SIN:
             return (_sin(v),)
-        if c == 7:
+        if c == _COS:
             return (_cos(v),)
-        if c == 8:
+        if c == _TANH:
+            return (ops.tanh(v),)
+        if c == _TAN:
             return (_tan(v),)
-        return (ops.tanh(v),)
+        if c == _SQRT:
+            return (ops.sqrt(v),)
+        if c == _LOG:
+            return (_log(v),)
+        if c == _LOG10:
+            return (_log10(v),)
+        return (_reciprocal(v),)
 
 
 SWITCH_CRITERIA = (">=", ">", "!=0")
