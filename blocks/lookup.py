@@ -3,7 +3,9 @@
 The breakpoints and table values are numbers a sweep may vary, per variant; the number of
 breakpoints is structure (variants with tables of different sizes run as separate groups).
 A single scenario (and compiled code) interpolates with a binary search on floats; a batch of
-arrays takes a vectorised path with the same formulas.
+arrays (or a table that differs per variant) takes a vectorised path with the same formulas.
+The choice is a test on the types (``isinstance(u, float)`` and the arrays' ``ndim``), which
+numba resolves while compiling, so the compiled loop holds the float path only.
 """
 
 from __future__ import annotations

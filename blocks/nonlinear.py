@@ -4,7 +4,8 @@ a unary math function chosen by name, and Simulink's three-input switch.
 Every block runs on Python floats (one scenario), on batch arrays and compiled by numba through
 the same functions. Where ``runner.ops`` has no function (log, tan, rounding), a helper here
 takes the float branch for a float (plain ``math``, with numpy's answers at the domain edges:
-NaN or an infinity, never an exception) and numpy for an array.
+NaN or an infinity, never an exception) and numpy for an array; compiled code, where every
+signal is a float, keeps only the float branch (numba prunes an ``isinstance`` test on types).
 """
 
 from __future__ import annotations
@@ -353,8 +354,8 @@ class Math(Block):
     a function's domain the result is numpy's, on floats as on arrays: log and log10 of a
     negative number and sqrt of a negative number are NaN, log(0) = -inf, 1/0 = inf (with the
     sign of the zero), exp overflows to inf, sin/cos/tan of an infinity are NaN. A NaN or an
-    infinity in a recorded signal is then reported by the runner's non-finite check, which ends
-    the run. Stateless; y reads u directly.
+    infinity in a recorded signal is then reported by the runner's non-finite check, which stops
+    that scenario (status ``diverged``, naming the block). Stateless; y reads u directly.
 
     .. code-block:: yaml
 
