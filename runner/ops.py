@@ -72,14 +72,16 @@ def clip(x, lo, hi):
 
 
 def minimum(a, b):
+    """The smaller of ``a`` and ``b``; NaN when either is NaN (as ``np.minimum``)."""
     if type(a) is float and type(b) is float:
-        return a if a < b else b
+        return a if a < b else (b if b <= a else _nan)
     return np.minimum(a, b)
 
 
 def maximum(a, b):
+    """The larger of ``a`` and ``b``; NaN when either is NaN (as ``np.maximum``)."""
     if type(a) is float and type(b) is float:
-        return a if a > b else b
+        return a if a > b else (b if b >= a else _nan)
     return np.maximum(a, b)
 
 
@@ -90,11 +92,15 @@ def where(cond, a, b):
 
 
 def sin(x):
-    return math.sin(x) if type(x) is float else np.sin(x)
+    if type(x) is float:
+        return math.sin(x) if x - x == 0.0 else _nan  # NaN for +-inf, as numpy (math raises)
+    return np.sin(x)
 
 
 def cos(x):
-    return math.cos(x) if type(x) is float else np.cos(x)
+    if type(x) is float:
+        return math.cos(x) if x - x == 0.0 else _nan
+    return np.cos(x)
 
 
 def exp(x):

@@ -57,14 +57,14 @@ def _clip(x, lo, hi):
 @overload(ops.minimum)
 def _minimum(a, b):
     if _scalar(a, b):
-        return lambda a, b: a if a < b else b
+        return lambda a, b: a if a < b else (b if b <= a else math.nan)
     return lambda a, b: np.minimum(a, b)
 
 
 @overload(ops.maximum)
 def _maximum(a, b):
     if _scalar(a, b):
-        return lambda a, b: a if a > b else b
+        return lambda a, b: a if a > b else (b if b >= a else math.nan)
     return lambda a, b: np.maximum(a, b)
 
 
