@@ -47,6 +47,7 @@ class Flat:
     exposed_out: dict[str, dict[str, str]] = field(default_factory=dict)  # sub -> port -> output
     sources: dict[str, str] = field(default_factory=dict)
     lines: dict[str, YamlLines] = field(default_factory=dict)  # per file, from the parse that read it
+    files: dict[str, Path] = field(default_factory=dict)  # subsystem label -> its resolved path
 
     def line_in(self, fb: FlatBlock, loc) -> int | None:
         """The line of ``loc`` in the file that declares ``fb``."""
@@ -125,6 +126,7 @@ def _include(
     sub_label = str(Path(label).parent / b.file) if label else b.file
     sub_spec, text, sub_lines = parse(read_text(sub_file, sub_label, at=at_file), sub_label)
     flat.sources[sub_label] = text
+    flat.files[sub_label] = sub_file
     flat.lines[sub_label] = sub_lines
     sub_over = {
         k: (

@@ -16,6 +16,7 @@ from ..solvers import get_solver
 from ..strict import refuse_subsystem
 from . import params as prm
 from .connect import connect, public_names, resolve_aliases
+from .datafile import resolve_data_files
 from .flatten import Flat, flatten
 from .models import DiagramSpec, SimConfig
 from .sections import check_sections
@@ -194,6 +195,7 @@ def _load(source, sets, t_end, dt, seed, label) -> System:
     variants = prm.sweep_variants(spec, lbl, lines, flat)
     seeds = prm.variant_seeds(variants, sim, lbl, lines)
     validated = prm.validate_params(flat, variants, from_cli, lbl, lines)
+    resolve_data_files(flat, validated, variants, from_cli, file, lbl, lines, sim)
     aliases = resolve_aliases(flat)
     groups = _groups(flat, validated, len(variants), sim, aliases, lbl)
     system = System(
