@@ -287,26 +287,30 @@ def read_table(path: str | Path, label: str | None = None, max_bytes: int | None
     label = path if label is None else label
     what = f"data file {printable(label)!r}"
     limit = _limits().max_bytes if max_bytes is None else int(max_bytes)
-    suffix = Path(path).suffix.lower()
+    # the format is the one the name as written says (a symlink's target may have another name)
+    suffix = Path(label).suffix.lower()
     if suffix not in (".csv", ".npz"):
-        raise DataFileError(
-            f"{what} is neither .csv nor .npz", suggestion="give a CSV file with a header row, or a .npz"
-        )
+        suffix = Path(path).suffix.lower()
     try:
         st = os.stat(path)
-        ident = (path, st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, limit)
+        ident = (path, suffix, st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, limit)
     except (OSError, ValueError):
         ident = None
     with _lock:
         hit = _cache.get(ident) if ident is not None else None
         if hit is not None:
             _cache.move_to_end(ident)
-            return hit
-    raw, real = _read_bytes(path, what, limit)
+    if hit is not None:  # the same arrays, named as this caller wrote the path
+        return hit if hit.label == label else Table(hit.path, label, hit.columns, hit._derived)
+    raw, real = _read_bytes(path, what, limit)  # not a regular file, too large: refused here
+    if suffix not in (".csv", ".npz"):
+        raise DataFileError(
+            f"{what} is neither .csv nor .npz", suggestion="give a CSV file with a header row, or a .npz"
+        )
     cols = _parse_csv(raw, what) if suffix == ".csv" else _parse_npz(raw, what, limit)
     table = Table(path, label, cols)
     with _lock:
-        _cache[(path, *real, limit)] = table
+        _cache[(path, suffix, *real, limit)] = table
         while len(_cache) > _CACHE_SIZE:
             _cache.popitem(last=False)
     return table
