@@ -3,6 +3,8 @@ parameters are validated. Runs over the whole registry, so a new block is checke
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -14,6 +16,10 @@ from runner.testing import namespace
 EXAMPLES = {
     "state_space": {"A": [[0, 1], [-2, -3]], "B": [[0], [1]], "C": [[1, 0]], "D": [[0.5]]},
     "transfer_function": {"num": [1.0, 2.0], "den": [1.0, 3.0, 2.0]},
+    "from_file": {
+        "file": str(Path(__file__).resolve().parents[1] / "diagrams/examples/data/step_profile.csv"),
+        "columns": ["u"],
+    },
 }
 PUBLIC = sorted(k for k in registry() if not k.startswith("_"))
 

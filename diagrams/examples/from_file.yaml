@@ -5,6 +5,7 @@
 # tau = 0.2 s: after each switch x approaches the new u as exp(-t / tau).
 #
 #   blockrun diagrams/examples/from_file.yaml
+#   blockrun draw diagrams/examples/from_file.yaml -o diagrams/examples/from_file.svg
 name: from_file
 description: first-order lag driven by a step profile read from a CSV file
 sim: {t_end: 4.0, dt: 0.001, solver: rk4, seed: 1}

@@ -359,7 +359,14 @@ def resolve_data_files(flat, validated, variants, from_cli, top_file: Path, lbl:
         for vi, params in enumerate(per):
             written = getattr(params, key)
             base, where, note = _where(flat, fb, key, vi, variants, from_cli, files, lbl, lines)
-            resolved = (base / written).resolve()
+            try:
+                resolved = (base / written).resolve()
+            except (OSError, RuntimeError, ValueError) as e:  # a NUL byte, a symlink loop
+                raise DiagramError(
+                    f"{fpath}: cannot resolve data file {printable(written)!r} ({e})",
+                    suggestion="give a plain path",
+                    **where,
+                ) from None
             once = (str(resolved), cls.structure_key(params))
             if once in checked:  # the variants of a sweep share one read and one check
                 per[vi] = params.model_copy(update={key: checked[once]})

@@ -328,6 +328,16 @@ def test_a_fifo_is_refused_without_reading(tmp_path):
         load(_write_yaml(tmp_path / "d.yaml", diagram({"src": source(Path("pipe.csv"))})))
 
 
+def test_a_symlink_loop_and_a_nul_byte_are_errors_naming_the_path(tmp_path):
+    (tmp_path / "loop.csv").symlink_to("loop.csv")
+    for written, says in (("loop.csv", "Symlink loop"), ("a\x00b.csv", "null byte")):
+        d = diagram({"src": {"type": "from_file", "params": {"file": written, "columns": ["a"]}}})
+        with pytest.raises(DiagramError) as e:
+            load(_write_yaml(tmp_path / "d.yaml", d))
+        msg = str(e.value)
+        assert "cannot resolve data file" in msg and says in msg and "blocks.src.params.file" in msg, msg
+
+
 @pytest.mark.parametrize(
     ("name", "make", "says"),
     [
