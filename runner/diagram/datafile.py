@@ -27,6 +27,7 @@ file's identity (device, inode, size, modification time), so a sweep, a study ch
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import os
 import stat
@@ -41,13 +42,21 @@ import numpy as np
 
 from ..errors import DiagramError
 from ..yamlio import printable
-from .source import _limits, parse_path  # the limits of the load in progress (--max-input)
+from .source import _LIMITS, InputLimits, parse_path
 
-__all__ = ["DataFileError", "Table", "read_table", "resolve_data_files", "absolute_data_paths"]
+__all__ = [
+    "DataFileError",
+    "Table",
+    "read_table",
+    "resolve_data_files",
+    "absolute_data_paths",
+    "data_digests",
+]
 
 _CACHE_SIZE = 4
 _cache: OrderedDict[tuple, "Table"] = OrderedDict()
 _lock = threading.Lock()
+_accepted: dict[str, int] = {}  # path -> the largest input limit a load read it under
 
 
 class DataFileError(ValueError):
@@ -66,6 +75,7 @@ class Table:
     path: str
     label: str  # how messages name the file (the path as written)
     columns: dict[str, np.ndarray]
+    digest: str = ""  # sha256 of the file's bytes
     _derived: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -280,20 +290,24 @@ def _parse_npz(raw: bytes, what: str, max_bytes: int) -> dict[str, np.ndarray]:
 def read_table(path: str | Path, label: str | None = None, max_bytes: int | None = None) -> Table:
     """The :class:`Table` of a ``.csv`` or ``.npz`` file, checked and cached by file identity.
 
-    ``max_bytes`` defaults to the input limit of the load in progress (``--max-input``), else
-    16 MiB. Raises :class:`DataFileError` (a ``ValueError``) naming the file as ``label``.
+    ``max_bytes`` defaults to the input limit of the load in progress (``--max-input``); outside
+    a load (a block's ``prepare`` after it), to the largest limit a load accepted this file under
+    (so a file read under ``--max-input 100`` is not refused when it is read again), else 16 MiB.
+    Raises :class:`DataFileError` (a ``ValueError``) naming the file as ``label``.
     """
     path = str(path)
     label = path if label is None else label
     what = f"data file {printable(label)!r}"
-    limit = _limits().max_bytes if max_bytes is None else int(max_bytes)
+    active = _LIMITS.get(None)  # the limits of the load in progress, if any
+    given = int(max_bytes) if max_bytes is not None else (active.max_bytes if active is not None else None)
+    limit = given if given is not None else max(InputLimits().max_bytes, _accepted.get(path, 0))
     # the format is the one the name as written says (a symlink's target may have another name)
     suffix = Path(label).suffix.lower()
     if suffix not in (".csv", ".npz"):
         suffix = Path(path).suffix.lower()
     try:
         st = os.stat(path)
-        ident = (path, suffix, st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, limit)
+        ident = (path, suffix, st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
     except (OSError, ValueError):
         ident = None
     with _lock:
@@ -301,16 +315,20 @@ def read_table(path: str | Path, label: str | None = None, max_bytes: int | None
         if hit is not None:
             _cache.move_to_end(ident)
     if hit is not None:  # the same arrays, named as this caller wrote the path
-        return hit if hit.label == label else Table(hit.path, label, hit.columns, hit._derived)
+        if given is not None and st.st_size > given:
+            _too_big(what, st.st_size, given)
+        return hit if hit.label == label else Table(hit.path, label, hit.columns, hit.digest, hit._derived)
     raw, real = _read_bytes(path, what, limit)  # not a regular file, too large: refused here
     if suffix not in (".csv", ".npz"):
         raise DataFileError(
             f"{what} is neither .csv nor .npz", suggestion="give a CSV file with a header row, or a .npz"
         )
     cols = _parse_csv(raw, what) if suffix == ".csv" else _parse_npz(raw, what, limit)
-    table = Table(path, label, cols)
+    table = Table(path, label, cols, hashlib.sha256(raw).hexdigest())
     with _lock:
-        _cache[(path, suffix, *real, limit)] = table
+        if active is not None or max_bytes is not None:
+            _accepted[path] = max(_accepted.get(path, 0), limit)
+        _cache[(path, suffix, *real)] = table
         while len(_cache) > _CACHE_SIZE:
             _cache.popitem(last=False)
     return table
@@ -387,11 +405,14 @@ def resolve_data_files(flat, validated, variants, from_cli, top_file: Path, lbl:
             per[vi] = params.model_copy(update={key: str(resolved)})
 
 
-def absolute_data_paths(data: dict, base: Path) -> None:
-    """In a diagram held as data, every data-file parameter made absolute against ``base``.
+def absolute_data_paths(data: dict, base: Path, relative_to: Path | None = None) -> None:
+    """In a diagram held as data, every data-file parameter of its own blocks made absolute.
 
     For callers that load a file's content as a dict (a study's chunks), which would otherwise
-    resolve relative paths against the current folder.
+    resolve relative paths against the current folder: ``base`` is the folder of the file the
+    data came from. With ``relative_to``, the paths are written relative to that folder instead
+    (a preset written elsewhere). Overrides of a subsystem's blocks (``params: {src.file: ...}``)
+    are not rewritten: give those as absolute paths in such diagrams.
     """
     from ..block import get_block_class
 
@@ -404,4 +425,15 @@ def absolute_data_paths(data: dict, base: Path) -> None:
             continue
         params = b.get("params")
         if key and isinstance(params, dict) and isinstance(params.get(key), str):
-            params[key] = str((Path(base) / params[key]).resolve())
+            full = (Path(base) / params[key]).resolve()
+            params[key] = str(full) if relative_to is None else os.path.relpath(full, relative_to)
+
+
+def data_digests(system) -> list[str]:
+    """The sha256 of every data file a loaded system reads, sorted (fingerprints of saved results)."""
+    out = set()
+    for name, per in system.block_params.items():
+        key = getattr(type(system.blocks.get(name)), "data_file_param", None)
+        for params in per if key else ():
+            out.add(read_table(getattr(params, key)).digest)
+    return sorted(out)

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from ..diagram.datafile import absolute_data_paths
 from .measures import measure_values
 from .plan import ChunkTask
 
@@ -49,6 +50,7 @@ def _diagram_data(task: ChunkTask, seeds: list[int]) -> dict[str, Any]:
     for b in (data.get("blocks") or {}).values():
         if isinstance(b, dict) and isinstance(b.get("file"), str):
             b["file"] = str((path.parent / b["file"]).resolve())
+    absolute_data_paths(data, path.parent)  # from_file paths, relative to the diagram
     data["sweep"] = {"mode": "zip", "params": {"sim.seed": [int(s) for s in seeds]}}
     return data
 

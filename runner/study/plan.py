@@ -189,6 +189,8 @@ def _bounds(study: Study, n_seeds: int, size: int, steps: int, n_log: int) -> No
 
 
 def _fingerprint(study: Study, system, v: Variant, seeds, t_end, dt, windows, plugins, signals) -> str:
+    from ..diagram.datafile import data_digests
+
     data = {
         "version": __version__,
         "signals": signals,
@@ -201,6 +203,7 @@ def _fingerprint(study: Study, system, v: Variant, seeds, t_end, dt, windows, pl
         "windows": windows,
         "limits": study.spec.limits,
         "plugins": list(plugins),
+        **({"data": digests} if (digests := data_digests(system)) else {}),  # from_file contents
     }
     blob = json.dumps(data, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:20]

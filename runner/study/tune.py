@@ -418,6 +418,9 @@ def preset_text(study, values: dict[str, float], path: Path, header: list[str]) 
     for b in blocks.values():
         if isinstance(b, dict) and isinstance(b.get("file"), str):
             b["file"] = os.path.relpath((src.parent / b["file"]).resolve(), path.parent.resolve())
+    from ..diagram.datafile import absolute_data_paths
+
+    absolute_data_paths(data, src.parent, relative_to=path.parent.resolve())  # from_file paths too
     for name, v in values.items():
         head, _, rest = name.partition(".")
         b = blocks.get(head)

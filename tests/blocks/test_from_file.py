@@ -428,3 +428,102 @@ def test_the_example_lag_follows_the_step_profile_in_closed_form():
             x0 = us[k] + (x0 - us[k]) * math.exp(-(t_hi - ts[k]) / tau)
     np.testing.assert_allclose(res["x.y"][:, 0], want, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(res["setpoint.u"][:, 0], hand_zoh(ts, us, t))
+
+
+# -- a study: chunks load the diagram as data; its data path and content count ------------------
+
+STUDY_DIAGRAM = """\
+name: datacar
+sim: {t_end: 0.3, dt: 0.001, solver: rk4, seed: 1, backend: python}
+blocks:
+  road: {type: from_file, params: {file: roads/road.csv, columns: [zr], units: {zr: m}}}
+  car: {type: quarter_car}
+  passive: {type: quarter_car}
+  u0: {type: constant}
+  k: {type: gain, params: {k: -2000.0}}
+connections:
+  - {from: road.zr, to: car.zr}
+  - {from: road.zr, to: passive.zr}
+  - {from: u0.y, to: passive.u}
+  - {from: car.deflection, to: k.u}
+  - {from: k.y, to: car.u}
+metrics: {baseline: passive, cars: [car]}
+"""
+
+STUDY = """\
+name: s
+diagram: ../model/d.yaml
+seeds: {test: [3, 4]}
+variants:
+  adaptive: {k.k: -2000.0}
+  uncontrolled: {k.k: 0.0}
+measures: [rms_acc, rms_defl]
+chunk: 2
+"""
+
+
+def _road(path: Path, h: float) -> None:
+    t = np.linspace(0.0, 0.3, 61)
+    write_csv(path, {"t": t, "zr": h * np.sin(2 * np.pi * 3.0 * t) ** 2})
+
+
+def test_a_study_reads_the_path_relative_to_the_diagram_and_keys_on_the_data(tmp_path, monkeypatch):
+    from runner.study.cli import run_study
+    from runner.study.measures import measure_values
+
+    monkeypatch.chdir(tmp_path)  # neither the study's nor the diagram's folder
+    (tmp_path / "model" / "roads").mkdir(parents=True)
+    (tmp_path / "model" / "d.yaml").write_text(STUDY_DIAGRAM, encoding="utf-8")
+    (tmp_path / "study").mkdir()
+    study = tmp_path / "study" / "s.yaml"
+    study.write_text(STUDY, encoding="utf-8")
+    _road(tmp_path / "model" / "roads" / "road.csv", 0.02)
+    first = run_study(study, tmp_path / "o", plots=False)["data"]
+    assert not first.get("failed"), first
+    alone = simulate(tmp_path / "model" / "d.yaml", sets={"k.k": -2000.0})
+    mine = measure_values(
+        alone.t, {"acc": alone["car.zs_ddot"][:, 0], "defl": alone["car.deflection"][:, 0]}, ["rms_acc"], {}
+    )
+    assert first["measures"]["adaptive"]["all.rms_acc"][0] == mine["all.rms_acc"] > 0.0
+    assert first["measures"]["uncontrolled"]["all.rms_acc"] == first["passive"]["all.rms_acc"]
+    # new data, same diagram text: resume must not reuse the saved chunks
+    _road(tmp_path / "model" / "roads" / "road.csv", 0.04)
+    second = run_study(study, tmp_path / "o", resume=True, plots=False)["data"]
+    for a, b in zip(
+        first["measures"]["adaptive"]["all.rms_acc"], second["measures"]["adaptive"]["all.rms_acc"]
+    ):
+        assert b == pytest.approx(2.0 * a, rel=1e-9)  # a linear car: twice the road, twice the response
+
+
+def test_max_input_lets_a_larger_file_through_the_load_and_the_run(tmp_path):
+    """An .npz of 17.6 MB: refused within the default 16 MiB, read under --max-input 20, and its
+    block's prepare (after the load, outside its limits) is not refused either."""
+    from runner.diagram.source import InputLimits
+
+    n = 1_100_000
+    np.savez(tmp_path / "big.npz", t=np.linspace(0.0, 1.0, n), a=np.linspace(0.0, 2.0, n))
+    d = _write_yaml(
+        tmp_path / "d.yaml",
+        diagram({"src": {"type": "from_file", "params": {"file": "big.npz", "columns": ["a"]}}}),
+    )
+    with pytest.raises(DiagramError, match="data file 'big.npz' is 16.8 MiB, more than the limit of 16 MiB"):
+        load(d)
+    system = load(d, limits=InputLimits.from_mib(20))
+    datafile._cache.clear()  # prepare reads it again
+    res = simulate(system, backend="python")
+    np.testing.assert_allclose(res["src.a"][:, 0], 2.0 * res.t, rtol=1e-12)
+
+
+def test_a_compressed_npz_is_bounded_by_its_uncompressed_size(tmp_path):
+    np.savez_compressed(tmp_path / "z.npz", t=np.arange(200_000.0), a=np.zeros(200_000))  # 3.2 MB inflated
+    assert (tmp_path / "z.npz").stat().st_size < 1 << 20
+    d = _write_yaml(
+        tmp_path / "d.yaml",
+        diagram({"src": {"type": "from_file", "params": {"file": "z.npz", "columns": ["a"]}}}),
+    )
+    from runner.diagram.source import InputLimits
+
+    with pytest.raises(
+        DiagramError, match="data file 'z.npz' holds 3.05 MiB uncompressed, more than the limit of 1 MiB"
+    ):
+        load(d, limits=InputLimits.from_mib(1))
