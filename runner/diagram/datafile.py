@@ -1,9 +1,10 @@
 """Data files named by blocks (``from_file``): resolved, checked and read once per load.
 
 A block type opts in by naming the parameter that holds a path (``data_file_param = "file"``) and
-by a classmethod ``check_data(params, table, t_stop)`` that raises ``ValueError`` (its message,
-and which parameter it blames in ``e.args[1]`` when given) if the table does not serve the block.
-After the parameters are validated, :func:`resolve_data_files` does, per block and variant:
+by a classmethod ``check_data(params, table, t_stop)`` that raises :class:`DataFileError` (its
+``key``: the parameter to blame) if the table does not serve the block. After the parameters are
+validated, :func:`resolve_data_files` (called by :func:`runner.diagram.load`) does, per block and
+variant (once per distinct file and structure):
 
 * resolve the path relative to the file that set it: the diagram or subsystem file that names
   it, the parent file for a subsystem override (``params: {src.file: ...}``), the top diagram

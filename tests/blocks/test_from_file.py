@@ -252,6 +252,28 @@ def test_the_path_is_relative_to_the_file_that_names_it(tmp_path, monkeypatch):
     assert system.block_params["own.src"][0].file == str((tmp_path / "top" / "subs" / "own.csv").resolve())
 
 
+def test_a_swept_path_is_relative_to_the_diagram_and_a_set_one_to_the_current_folder(tmp_path, monkeypatch):
+    (tmp_path / "d").mkdir()
+    write_csv(tmp_path / "d" / "one.csv", {"t": TS, "a": A, "b": B})
+    write_csv(tmp_path / "d" / "two.csv", {"t": TS, "a": 2 * A, "b": B})
+    (tmp_path / "cwd").mkdir()
+    write_csv(tmp_path / "cwd" / "three.csv", {"t": TS, "a": 3 * A, "b": B})
+    monkeypatch.chdir(tmp_path / "cwd")
+    d = diagram(
+        {"src": {"type": "from_file", "params": {"file": "one.csv", "columns": ["a"]}}},
+        sweep={"mode": "grid", "params": {"src.file": ["one.csv", "two.csv"]}},
+    )
+    res = simulate(_write_yaml(tmp_path / "d" / "d.yaml", d), backend="python")
+    want = np.interp(res.t, TS, A)
+    np.testing.assert_allclose(res["src.a"], np.column_stack([want, 2 * want]), atol=1e-12 * 6.6)
+    d.pop("sweep")
+    path = _write_yaml(tmp_path / "d" / "e.yaml", d)
+    res = simulate(load(path, sets={"src.file": "three.csv"}), backend="python")
+    np.testing.assert_allclose(res["src.a"][:, 0], 3 * want, atol=1e-12 * 9.9)
+    with pytest.raises(DiagramError, match=r"cannot read data file 'one.csv'.*\(from --set src.file\)"):
+        load(path, sets={"src.file": "one.csv"})  # not in the current folder
+
+
 def test_a_symlink_is_followed_and_the_target_checked(tmp_path):
     f = data_files(tmp_path / "real")["csv"]
     (tmp_path / "link.csv").symlink_to(f)
