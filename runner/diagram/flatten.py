@@ -48,6 +48,7 @@ class Flat:
     exposed_out: dict[str, dict[str, str]] = field(default_factory=dict)  # sub -> port -> output
     sources: dict[str, str] = field(default_factory=dict)
     lines: dict[str, YamlLines] = field(default_factory=dict)  # per file, from the parse that read it
+    files: dict[str, Path] = field(default_factory=dict)  # subsystem label -> its resolved path
     # the files' own parameters (`params:`) at their flat paths, and every flat "block.param" (or
     # nested subsystem parameter) that one of them sets through a `$name` reference -> its path
     declared: dict[str, Declared] = field(default_factory=dict)
@@ -194,6 +195,7 @@ def _include(
     sub_label = str(Path(label).parent / b.file) if label else b.file
     sub_spec, text, sub_lines = parse(read_text(sub_file, sub_label, at=at_file), sub_label)
     flat.sources[sub_label] = text
+    flat.files[sub_label] = sub_file
     flat.lines[sub_label] = sub_lines
     sub_over = {}
     for k, v in b.params.items():
