@@ -149,8 +149,7 @@ class TransportDelay(Block):
         s = _steps(params.tau, dt)
         if s < 1.0:
             raise DiagramError(
-                f"transport_delay {self.name}: tau = {params.tau:g} s is shorter than one step "
-                f"dt = {dt:g} s",
+                f"transport_delay {self.name}: tau = {params.tau:g} s is shorter than one step dt = {dt:g} s",
                 suggestion="the shortest delay is one step: raise tau or lower sim.dt",
             )
         d = math.floor(s)

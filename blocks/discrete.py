@@ -10,7 +10,9 @@ whole number of runner steps (checked when the run is built).
 from __future__ import annotations
 
 from types import SimpleNamespace
+
 import numpy as np
+
 from runner import ops
 from runner.block import BlockParams, Signals, param, register
 
