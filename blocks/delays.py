@@ -9,12 +9,18 @@ Buffer. The samples live in one float array of ``n = floor(max_delay / dt) + 3``
 variant (shape ``(n,)``, ``(B, n)`` in a batch: the same in every variant, since ``max_delay`` is
 structural and ``dt`` is the run's), sample u_j in slot ``j mod n``. The step index comes from
 the time (``k = round(t / dt)``), so no counter is stored. ``update`` writes sample k into its
-slot in place and returns the same array: each step costs the same whatever the delay (no copy
-of the buffer; measured in the report of the branch that added these blocks). This is safe
-because the slot written at step k, ``k mod n``, holds sample k - n, which no output at step k
-or later reads (they read at most ``floor(max_delay / dt) + 1 < n`` samples back), and writing
-the same sample twice writes the same value: an update seen by the caller is the pure function
+slot in place and returns the same array, so a step costs the same whatever the delay: under
+numba 0.08-0.10 us per step for n = 103 to 100 003, where returning a copy of the buffer (the
+pure alternative) cost 0.17 us at n = 103 and 25 us at n = 100 003 (sine into one delay, 1 ms
+step, best of 2; Python backend: 2-5 us flat against 3-50 us). This is safe because the slot
+written at step k, ``k mod n``, holds sample k - n, which no output at step k or later reads
+(they read at most ``floor(max_delay / dt) + 1 < n`` samples back), and writing the same
+sample twice writes the same value: an update seen by the caller is the pure function
 ``x[k+1] = x[k]`` with slot ``k mod n`` set to u_k.
+
+Not for ``blockrun linearize``: its model repeats the map of one period as time-invariant, but
+the slot a step writes and reads moves with t, so the linear model it builds of a diagram with
+these delays is wrong (a Pade approximation as a ``transfer_function`` is the linear stand-in).
 """
 
 from __future__ import annotations
@@ -111,7 +117,8 @@ class TransportDelay(Block):
     loop through the delay integrates the delayed signal as piecewise constant: first order in
     dt whatever the solver.
 
-    - tau a whole number d of steps: y_k = u_{k-d} exactly (the sample, bit for bit).
+    - tau a whole number d of steps (tau / dt within 1e-9 of one): y_k = u_{k-d} exactly, bit
+      for bit.
     - otherwise (tau = (d + f) dt, 0 < f < 1): linear interpolation between the two neighbouring
       samples, y_k = (1 - f) u_{k-d} + f u_{k-d-1}.
     - t < tau: y = initial_output (the input before t = 0 is not extrapolated).
@@ -120,6 +127,7 @@ class TransportDelay(Block):
     - ``max_delay`` bounds tau and sizes the buffer, ``floor(max_delay / dt) + 3`` samples per
       variant (1 s at dt = 1 ms: 1003 floats). It is structural, so a sweep over tau up to
       ``max_delay`` runs as one batch; the cost per step does not grow with it.
+    - ``blockrun linearize`` gives no valid model through it (module docstring).
 
     .. code-block:: yaml
 
@@ -192,6 +200,7 @@ class VariableDelay(Block):
     - t - tau(t) < 0: y = initial_output.
     - ``max_delay`` sizes the buffer, ``floor(max_delay / dt) + 3`` samples per variant, and is
       structural; the cost per step does not depend on it.
+    - ``blockrun linearize`` gives no valid model through it (module docstring).
 
     .. code-block:: yaml
 

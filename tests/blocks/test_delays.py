@@ -190,8 +190,9 @@ def test_a_sweep_over_tau_runs_as_one_batch_and_each_variant_is_its_single_run()
 
 
 def _all_blocks(t_end: float = 0.5) -> dict:
-    """transport_delay, variable_delay, discrete_transfer_function and discrete_state_space."""
-    blocks, conns = _sources(t_end)
+    """transport_delay, variable_delay, discrete_transfer_function and discrete_state_space,
+    driven by sines only (few blocks: a short compilation)."""
+    blocks, conns = {"src": _sources(t_end)[0]["src"]}, []
     blocks.update(
         {
             "lag": {"type": "sine", "params": {"amplitude": 0.02, "frequency_hz": 1.0, "offset": 0.05}},
@@ -219,7 +220,7 @@ def _all_blocks(t_end: float = 0.5) -> dict:
     )
     conns += [
         {"from": "src.y", "to": "td.u"},
-        {"from": "noise.y", "to": "vd.u"},
+        {"from": "src.y", "to": "vd.u"},
         {"from": "lag.y", "to": "vd.tau"},
         {"from": "td.y", "to": "tf.u"},
         {"from": "vd.y", "to": "ss.u"},
@@ -243,7 +244,7 @@ def test_every_block_of_this_module_gives_the_same_numbers_under_numba():
     for i, v in enumerate(py.variants):
         u = py["src.y"][:, i]
         np.testing.assert_allclose(nb["td.y"][:, i], _delayed(u, t, v["td.tau"], 0.3), rtol=0, atol=1e-12)
-        want = _delayed(py["noise.y"][:, i], t, py["lag.y"][:, i], v["vd.initial_output"])
+        want = _delayed(u, t, py["lag.y"][:, i], v["vd.initial_output"])
         np.testing.assert_allclose(nb["vd.y"][:, i], want, rtol=0, atol=1e-12)
         _, y_tf = signal.dlsim(([0.5, 0.1, 0.0], [1.0, -0.6, 0.08], 0.01), nb["td.y"][::10, i])
         np.testing.assert_allclose(nb["tf.y"][:, i], np.repeat(y_tf[:, 0], 10)[: len(t)], rtol=0, atol=1e-12)
