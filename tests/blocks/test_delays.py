@@ -173,20 +173,28 @@ def test_variable_delay_clamps_tau_to_one_step_and_max_delay():
 
 # -- batches and backends ----------------------------------------------------------------------------
 def test_a_sweep_over_tau_runs_as_one_batch_and_each_variant_is_its_single_run():
+    """12 variants as arrays: tau, initial_output and the offset of variable_delay's tau(t) swept."""
     blocks, conns = _sources()
     blocks["d"] = {"type": "transport_delay", "params": {"tau": 0.01, "max_delay": 0.05}}
-    conns.append({"from": "noise.y", "to": "d.u"})
-    taus = [0.01, 0.0173, 0.05]
-    sweep = {"mode": "grid", "params": {"d.tau": taus, "d.initial_output": [0.0, 0.5]}}
-    batch = simulate(_diagram(blocks, conns, sweep=sweep), scalar=False)  # arrays of shape (6,)
-    assert batch.status == "ok" and batch.meta["batch_path"] == "vector"
+    blocks["lag"] = {"type": "sine", "params": {"amplitude": 0.015, "frequency_hz": 2.1, "offset": 0.02}}
+    blocks["vd"] = {"type": "variable_delay", "params": {"max_delay": 0.08, "initial_output": 0.1}}
+    conns += [
+        {"from": "noise.y", "to": "d.u"},
+        {"from": "noise.y", "to": "vd.u"},
+        {"from": "lag.y", "to": "vd.tau"},
+    ]
+    grid = {"d.tau": [0.01, 0.0173, 0.05], "d.initial_output": [0.0, 0.5], "lag.offset": [0.02, 0.045]}
+    batch = simulate(_diagram(blocks, conns, sweep={"mode": "grid", "params": grid}), scalar=False)
+    assert batch.status == "ok" and batch.meta["batch_path"] == "vector" and len(batch.variants) == 12
     u = batch["noise.y"][:, 0]
     for i, v in enumerate(batch.variants):
-        single = simulate(_diagram(blocks, conns), sets={k: v[k] for k in ("d.tau", "d.initial_output")})
-        np.testing.assert_array_equal(batch["d.y"][:, i], single["d.y"][:, 0])
-        np.testing.assert_allclose(
-            batch["d.y"][:, i], _delayed(u, batch.t, v["d.tau"], v["d.initial_output"]), rtol=0, atol=1e-12
-        )
+        single = simulate(_diagram(blocks, conns), sets=dict(v))
+        for sig in ("d.y", "vd.y"):
+            np.testing.assert_array_equal(batch[sig][:, i], single[sig][:, 0], err_msg=sig)
+        want = _delayed(u, batch.t, v["d.tau"], v["d.initial_output"])
+        np.testing.assert_allclose(batch["d.y"][:, i], want, rtol=0, atol=1e-12)
+        want = _delayed(u, batch.t, batch["lag.y"][:, i], 0.1)
+        np.testing.assert_allclose(batch["vd.y"][:, i], want, rtol=0, atol=1e-12)
 
 
 def _all_blocks(t_end: float = 0.5) -> dict:
