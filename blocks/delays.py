@@ -9,14 +9,15 @@ Buffer. The samples live in one float array of ``n = floor(max_delay / dt) + 3``
 variant (shape ``(n,)``, ``(B, n)`` in a batch: the same in every variant, since ``max_delay`` is
 structural and ``dt`` is the run's), sample u_j in slot ``j mod n``. The step index comes from
 the time (``k = round(t / dt)``), so no counter is stored. ``update`` writes sample k into its
-slot in place and returns the same array, so a step costs the same whatever the delay: under
-numba 0.08-0.10 us per step for n = 103 to 100 003, where returning a copy of the buffer (the
-pure alternative) cost 0.17 us at n = 103 and 25 us at n = 100 003 (sine into one delay, 1 ms
-step, best of 2; Python backend: 2-5 us flat against 3-50 us). This is safe because the slot
-written at step k, ``k mod n``, holds sample k - n, which no output at step k or later reads
-(they read at most ``floor(max_delay / dt) + 1 < n`` samples back), and writing the same
-sample twice writes the same value: an update seen by the caller is the pure function
-``x[k+1] = x[k]`` with slot ``k mod n`` set to u_k.
+slot in place and returns the same array, so a step costs the same whatever the delay. Measured
+on a sine into one delay (1 ms step, best of 2, load average 2.3 on 2 cores): under numba
+0.075-0.086 us per step for n = 103 to 100 003, where returning a copy of the buffer (the pure
+alternative) cost 0.17 us at n = 103 and 25 us at n = 100 003; under the Python backend
+1.9-3.6 us against 3.0-32 us. This is safe because the slot written at step k, ``k mod n``,
+holds sample k - n, which no output at step k or later reads (they read at most
+``floor(max_delay / dt) + 1 < n`` samples back), and writing the same sample twice writes the
+same value: an update seen by the caller is the pure function ``x[k+1] = x[k]`` with slot
+``k mod n`` set to u_k.
 
 Not for ``blockrun linearize``: its model repeats the map of one period as time-invariant, but
 the slot a step writes and reads moves with t, so the linear model it builds of a diagram with
@@ -112,10 +113,11 @@ _MAX_DELAY_DOC = "longest delay (s); sizes the buffer: floor(max_delay / dt) + 3
 class TransportDelay(Block):
     """y(t) = u(t - tau) for t >= tau, initial_output before; tau >= dt, at most max_delay.
 
-    The input is sampled at every runner step into a ring buffer (module docstring) and the
-    output is updated once per step and held over it (the solver's stages see it constant), so a
-    loop through the delay integrates the delayed signal as piecewise constant: first order in
-    dt whatever the solver.
+    The input is sampled at every runner step into a ring buffer of past samples (one slot
+    written in place per step, so the cost per step does not depend on the delay) and the output
+    is updated once per step and held over it (the solver's stages see it constant): a loop
+    through the delay integrates the delayed signal as piecewise constant, first order in dt
+    whatever the solver.
 
     - tau a whole number d of steps (tau / dt within 1e-9 of one): y_k = u_{k-d} exactly, bit
       for bit.
@@ -127,7 +129,8 @@ class TransportDelay(Block):
     - ``max_delay`` bounds tau and sizes the buffer, ``floor(max_delay / dt) + 3`` samples per
       variant (1 s at dt = 1 ms: 1003 floats). It is structural, so a sweep over tau up to
       ``max_delay`` runs as one batch; the cost per step does not grow with it.
-    - ``blockrun linearize`` gives no valid model through it (module docstring).
+    - ``blockrun linearize`` gives no valid model through it (the buffer's slots move with t);
+      a Pade approximation as a ``transfer_function`` is the linear stand-in.
 
     .. code-block:: yaml
 
@@ -200,7 +203,7 @@ class VariableDelay(Block):
     - t - tau(t) < 0: y = initial_output.
     - ``max_delay`` sizes the buffer, ``floor(max_delay / dt) + 3`` samples per variant, and is
       structural; the cost per step does not depend on it.
-    - ``blockrun linearize`` gives no valid model through it (module docstring).
+    - ``blockrun linearize`` gives no valid model through it (the buffer's slots move with t).
 
     .. code-block:: yaml
 
