@@ -137,6 +137,8 @@ class TransportDelay(Block):
         dead_time: {type: transport_delay, params: {tau: 0.3, max_delay: 1.0, initial_output: 0.0}}
     """
 
+    time_invariant_state = False  # the buffer slot moves with the step: no linearisation
+
     class Params(BlockParams):
         tau: float = param(0.01, "s", "the delay (at least one runner step dt, at most max_delay)", gt=0)
         max_delay: float = param(1.0, "s", _MAX_DELAY_DOC, gt=0)
@@ -210,6 +212,8 @@ class VariableDelay(Block):
         echo: {type: variable_delay, params: {max_delay: 0.5, initial_output: 0.0}}
         # connections: {from: src.y, to: echo.u}, {from: lag.y, to: echo.tau}
     """
+
+    time_invariant_state = False  # the buffer slot moves with the step: no linearisation
 
     class Params(BlockParams):
         max_delay: float = param(1.0, "s", _MAX_DELAY_DOC, gt=0)

@@ -152,6 +152,9 @@ class Block:
     # runner reads them from the stage state instead of calling ``output`` (a declaration that
     # tests/test_block_contract.py checks for every block).
     state_outputs: dict[str, str] = {}
+    # False for a block whose state map depends on the time index (a ring buffer written in place
+    # at slot k mod n): `blockrun linearize` refuses it, naming the block, rather than give a wrong model.
+    time_invariant_state: ClassVar[bool] = True
 
     def __init__(self, name: str, params: BlockParams | None = None):
         self.name = name

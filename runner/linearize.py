@@ -310,6 +310,14 @@ def linearize(
             file=system.file or "<diagram>",
             suggestion="remove sweep: (use --set for one variant)",
         )
+    moving = [n for n, b in system.blocks.items() if not type(b).time_invariant_state]
+    if moving:
+        raise DiagramError(
+            f"linearize cannot linearise {', '.join(moving)} ({system.blocks[moving[0]].type_name}): "
+            "its state is a ring buffer indexed by the step, so no time-invariant map describes it",
+            file=system.file or "<diagram>",
+            suggestion="replace the delay by a Pade approximation (a transfer_function) to linearise",
+        )
     ev = _Evaluator(system, inputs, outputs)
     u0 = ev.initial_inputs()
     z0, k0 = _settle(ev, u0, at) if at > 0 else (ev.z_init.copy(), 0)

@@ -14,6 +14,7 @@ import yaml
 
 from runner.api import load, simulate
 from runner.cli import main
+from runner.errors import DiagramError
 from runner.linearize import linearize
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -181,3 +182,10 @@ def test_cli_prints_the_model_and_bad_names_are_one_line_exit_2(tmp_path, capsys
     assert main(["linearize", str(f), "--inputs", "car.nope", "--outputs", "car.deflection"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "car.nope" in err[0]
+
+
+def test_a_ring_buffer_delay_is_refused_by_name_not_linearised_wrong():
+    ex = Path(__file__).resolve().parents[1] / "diagrams" / "examples" / "delay_loop.yaml"
+    with pytest.raises(DiagramError) as e:
+        linearize(load(ex), ["ref.y"], ["plant.y"])
+    assert "dead_time" in str(e.value) and "transport_delay" in str(e.value) and "Pade" in e.value.suggestion
