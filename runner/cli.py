@@ -605,6 +605,7 @@ def _run_into(args, system, comp, out, staging: Path):
     prog.done()
     res.meta["diagram_file"] = args.diagram
     res.meta["overrides"] = dict(system.sets)
+    res.meta["sim"] = system.sim.model_dump(mode="json")  # dt, t_end, solver, seed: for blockrun compare
     try:
         disk = getattr(recorder, "disk_error", None)
         if disk is not None:  # the recording's device filled up: the run's files cannot all be saved
@@ -720,6 +721,18 @@ def _run_linearize(args) -> int:
     return run_subcommand(args)
 
 
+def _add_compare(ap, sub) -> None:
+    from .compare import add_subcommand as add_compare
+
+    add_compare(sub)
+
+
+def _run_compare(args) -> int:
+    from .compare import run_subcommand
+
+    return run_subcommand(args)
+
+
 COMMANDS: dict[str, tuple[Callable, Callable[[Any], int]]] = {
     # name: (add its parser to the subparsers, run it); the one table of subcommands, in the
     # order of the help. A command's module is imported by these functions only when it is used.
@@ -734,6 +747,7 @@ COMMANDS: dict[str, tuple[Callable, Callable[[Any], int]]] = {
     "view": (_add_view, _run_view),
     "tune": (_add_tune, _run_tune),
     "linearize": (_add_linearize, _run_linearize),
+    "compare": (_add_compare, _run_compare),
 }
 SUBCOMMANDS = tuple(COMMANDS)
 
