@@ -187,6 +187,7 @@ def _load_folder(path: Path, variant: int) -> Run:
     if res.t.ndim != 1 or any(np.asarray(a).shape[:1] != res.t.shape for a in res.signals.values()):
         raise _bad(npz, "holds arrays that do not match its time axis", "run the diagram again")
     batched = True
+    variant = variant if res.batch > 1 else 0  # --variant picks within a batch; one scenario is itself
     _check_variant(npz, variant, res.batch)
     meta = res.meta or {}
     man = _read_manifest(path / "manifest.json")
@@ -258,14 +259,13 @@ def _load_rrd(path: Path, variant: int) -> Run:
         rec = read_recording(path)
     except Exception as e:  # noqa: BLE001 - unreadable, truncated, not blockrun's
         msg = str(e).splitlines()[0] if str(e).strip() else type(e).__name__
-        if str(path) in msg:
-            msg = msg.replace(str(path), "").strip()
         raise _bad(
             path, f"cannot be read as a blockrun recording ({msg})", "give a .rrd that blockrun wrote"
         ) from None
     meta = rec.meta
     recorded = [int(v) for v in meta.get("recorded_variants", [0])]
     batch = int(meta.get("batch", 1))
+    variant = variant if batch > 1 else 0
     _check_variant(path, variant, batch, recorded)
     sim = meta.get("sim") or {}
     dt = float(sim.get("dt", 0.0))
@@ -294,7 +294,7 @@ def _load_rrd(path: Path, variant: int) -> Run:
     seeds = meta.get("variant_seeds") or [meta.get("seed")]
     return Run(
         path=path,
-        name=path.stem,
+        name=f"{path.parent.name}/{path.stem}" if path.parent.name else path.stem,
         source=path,
         t=t,
         signals=signals,
@@ -404,17 +404,25 @@ def label_runs(runs: list[Run]) -> list[tuple[str, list[Any]]]:
     """Give every run its label (what differs, else its folder name) and key; the differing rows."""
     rows = setting_rows(runs)
     diff = [(k, shown, vals) for k, shown, vals in rows if _differs(vals)]
-    # a --set that only repeats a resolved parameter that differs labels nothing new
-    params_diff = {k.split(" ", 1)[1] for k, _s, _v in diff if k.startswith("param ")}
+    # a --set or a sweep's value of a parameter the runs' resolved parameters hold (whether they
+    # differ or not) labels nothing new: the parameter row says it
+    resolved = {
+        k.split(" ", 1)[1] for k, _s, v in rows if k.startswith("param ") and all(x is not None for x in v)
+    }
     labelled = [
         (k, s, v)
         for k, s, v in diff
-        if not (k.startswith("--set ") and k.split(" ", 1)[1] in params_diff) and k not in ("file", "status")
+        if not (k.startswith(("--set ", "variant ")) and k.split(" ", 1)[1] in resolved)
+        and k not in ("file", "status")
     ]
     labelled.sort(key=lambda row: next((i for i, p in enumerate(LABEL_ORDER) if row[0].startswith(p)), 99))
     labels = []
     for i, _r in enumerate(runs):
-        parts = [s.format(_fmt(v[i])) for _k, s, v in labelled[:LABEL_KEYS] if v[i] is not None]
+        parts = [
+            (s.replace("={}", " default") if v[i] == "(none)" else s.format(_fmt(v[i])))
+            for _k, s, v in labelled[:LABEL_KEYS]
+            if v[i] is not None
+        ]
         labels.append(", ".join(parts))
     if len(set(labels)) < len(labels) or not all(labels):
         labels = [r.name for r in runs]
@@ -694,7 +702,10 @@ def add_subcommand(sub) -> None:
     p.add_argument("--rtol", type=float, default=RTOL, help=f"relative tolerance (default {RTOL:g})")
     p.add_argument("--atol", type=float, default=ATOL, help=f"absolute tolerance (default {ATOL:g})")
     p.add_argument(
-        "--variant", type=int, default=0, help="the variant of a batch (sweep) run to compare (default 0)"
+        "--variant",
+        type=int,
+        default=0,
+        help="the variant of each batch (sweep) run to compare (default 0); a run of one scenario is compared as it is",
     )
     p.add_argument("--out", help="output folder (default out/compare_<A>_<B>)")
     p.add_argument("--json", action="store_true", help="print the report as JSON instead of the table")
