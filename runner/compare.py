@@ -39,7 +39,7 @@ RTOL = 1e-5
 ATOL = 1e-8
 """Default tolerances: numpy.isclose's."""
 
-LABEL_KEYS = 3
+LABEL_KEYS = 4
 """A run's label names at most this many of the settings that differ."""
 
 
@@ -61,6 +61,7 @@ class Run:
     settings: dict[str, Any]  # see _settings; None: not stored
     views: list[tuple[str, list[str]]] | None  # the diagram's views: (name, patterns)
     batch: int = 1
+    steps: np.ndarray | None = None  # the runner step of each row
     label: str = ""  # set by compare_runs: what differs
     key: str = ""  # the label as an entity path part (/runs/<key>/...)
     notes: list[str] = field(default_factory=list)
@@ -232,6 +233,7 @@ def _load_folder(path: Path, variant: int) -> Run:
         ),
         views=_views_of(diagram_text, str(dfile or path)),
         batch=res.batch,
+        steps=np.asarray(res.steps, dtype=np.int64).reshape(-1),
     )
     return run
 
@@ -270,7 +272,7 @@ def _load_rrd(path: Path, variant: int) -> Run:
     sim = meta.get("sim") or {}
     dt = float(sim.get("dt", 0.0))
     internal_aliases = meta.get("aliases") or {}
-    t = None
+    t, t_steps = None, None
     signals, names = {}, {}
     for pub, d in (meta.get("signals") or {}).items():
         ent = (d.get("entities") or {}).get(str(variant))
@@ -279,7 +281,7 @@ def _load_rrd(path: Path, variant: int) -> Run:
         steps, _ns, vals = rec.series[ent]
         ts = steps.astype(float) * dt  # the engine's formula for Results.t
         if t is None:
-            t = ts
+            t, t_steps = ts, steps
         elif len(ts) != len(t) or not np.array_equal(ts, t):
             raise _bad(path, f"holds signal {pub} on another time axis than the others", "record it again")
         signals[pub] = np.asarray(vals, dtype=float)
@@ -311,6 +313,7 @@ def _load_rrd(path: Path, variant: int) -> Run:
         ),
         views=_views_of(rec.diagram, str(path)),
         batch=batch,
+        steps=np.asarray(t_steps, dtype=np.int64),
         notes=[f"{path.name}: the recording's rows (rate {meta.get('rate_hz', '?'):g} Hz)"]
         if isinstance(meta.get("rate_hz"), (int, float))
         else [],
@@ -404,18 +407,40 @@ def label_runs(runs: list[Run]) -> list[tuple[str, list[Any]]]:
     """Give every run its label (what differs, else its folder name) and key; the differing rows."""
     rows = setting_rows(runs)
     diff = [(k, shown, vals) for k, shown, vals in rows if _differs(vals)]
-    # a --set or a sweep's value of a parameter the runs' resolved parameters hold (whether they
-    # differ or not) labels nothing new: the parameter row says it
-    resolved = {
-        k.split(" ", 1)[1] for k, _s, v in rows if k.startswith("param ") and all(x is not None for x in v)
+    # a --set or a sweep's value of a parameter every run's resolved parameters hold, and hold
+    # equal, labels nothing (the runs ran with the same value, given one way or another)
+    same_param = {
+        k.split(" ", 1)[1]
+        for k, _s, v in rows
+        if k.startswith("param ") and all(x is not None for x in v) and not _differs(v)
     }
-    labelled = [
-        (k, s, v)
-        for k, s, v in diff
-        if not (k.startswith(("--set ", "variant ")) and k.split(" ", 1)[1] in resolved)
-        and k not in ("file", "status")
+    diff_l = [
+        row
+        for row in diff
+        if not (row[0].startswith(("--set ", "variant ")) and row[0].split(" ", 1)[1] in same_param)
     ]
-    labelled.sort(key=lambda row: next((i for i, p in enumerate(LABEL_ORDER) if row[0].startswith(p)), 99))
+
+    def group(prefix: str) -> list:
+        return [row for row in diff_l if row[0].startswith(prefix)]
+
+    def known(kind: str) -> bool:
+        return all(isinstance(r.settings.get(kind), dict) for r in runs)
+
+    # the parameters as the user gave them (--set, then a sweep's), when every run stores them;
+    # else the resolved ones
+    if group("--set ") and known("overrides"):
+        labelled = group("--set ")
+    elif group("variant ") and known("variant"):
+        labelled = group("variant ")
+    else:
+        labelled = group("param ")
+    others = [
+        row
+        for row in diff_l
+        if not row[0].startswith(("param ", "--set ", "variant ")) and row[0] not in ("file", "status")
+    ]
+    others.sort(key=lambda row: next((i for i, p in enumerate(LABEL_ORDER) if row[0].startswith(p)), 99))
+    labelled = labelled + others
     labels = []
     for i, _r in enumerate(runs):
         parts = [

@@ -98,7 +98,8 @@ def write_overlay_rrd(runs, rep, path: str | Path) -> Path:
         rec.log("blockrun/compare", rr.TextDocument(text, media_type=rr.MediaType.TEXT), static=True)
         for i, r in enumerate(runs):
             color = PALETTE[i % len(PALETTE)]
-            steps = np.arange(len(r.t), dtype=np.int64)
+            steps = r.steps if r.steps is not None and len(r.steps) == len(r.t) else np.arange(len(r.t))
+            steps = np.asarray(steps, dtype=np.int64)
             ns = np.rint(r.t * 1e9).astype("timedelta64[ns]")
             idx = [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=ns)]
             for name, a in r.signals.items():

@@ -229,7 +229,7 @@ def test_signals_only_in_one_run_are_listed(runs, capsys, tmp_path):
 
 
 def read_rrd(path: Path):
-    """{entity: values by sim_time order} and {entity: static columns}, with rerun's reader."""
+    """{entity: (sim_time ns, step, values) in time order} and {entity: static columns}, with rerun's reader."""
     series: dict[str, list] = {}
     static: dict[str, dict] = {}
     for ch in RrdReader(str(path)).stream():
@@ -241,13 +241,14 @@ def read_rrd(path: Path):
             )
             continue
         ns = rb.column("sim_time").cast("int64").to_numpy(zero_copy_only=False)
+        steps = rb.column("step").to_numpy(zero_copy_only=False)
         vals = pc.list_flatten(rb.column("Scalars:scalars")).to_numpy(zero_copy_only=False)
-        series.setdefault(ent, []).append((ns, vals))
+        series.setdefault(ent, []).append((ns, steps, vals))
     out = {}
     for ent, parts in series.items():
         ns = np.concatenate([p[0] for p in parts])
         o = np.argsort(ns, kind="stable")
-        out[ent] = (ns[o], np.concatenate([p[1] for p in parts])[o])
+        out[ent] = tuple(np.concatenate([p[i] for p in parts])[o] for i in range(3))
     return out, static
 
 
@@ -278,8 +279,9 @@ def test_recording_holds_both_runs_and_overlays_them(runs, capsys, tmp_path):
         key = label.replace(".", "_").replace("=", "_")
         for name in SIGNALS:
             ent = f"/runs/{key}/" + name.replace(".", "/")
-            ns, vals = series[ent]
+            ns, steps, vals = series[ent]
             assert np.array_equal(ns, np.rint(z["t"] * 1e9).astype(np.int64))
+            assert np.array_equal(steps, z["step"])
             assert np.array_equal(vals, z[name][:, 0])  # every row, bit for bit
             assert static[ent]["SeriesLines:names"][-1] == [f"{name} {label}"]
     views = blueprint_views(rrd)
