@@ -39,20 +39,10 @@ def strict_rerun():
 def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("runs")
     out = {}
-    for name, k in (("a", 10), ("a2", 10), ("b", 30)):
+    for name, k, seed in (("a", 10, 1), ("a2", 10, 1), ("b", 30, 1), ("s3", 10, 3)):
         folder = base / name
-        argv = [
-            str(MSD),
-            "--out",
-            str(folder),
-            "--t-end",
-            "0.5",
-            "--set",
-            f"k.k={k}",
-            "--backend",
-            "python",
-            "-q",
-        ]
+        argv = [str(MSD), "--out", str(folder), "--t-end", "0.5", "--set", f"k.k={k}", "--seed", str(seed)]
+        argv += ["--backend", "python", "-q"]
         assert main(argv) == 0
         out[name] = folder
     return out
@@ -151,6 +141,14 @@ def test_identical_runs_exit_0(runs, capsys):
     assert [r["label"] for r in rep["runs"]] == ["a", "a2"]
 
 
+def test_a_seed_that_differs_labels_the_runs(runs, capsys):
+    a, s3 = npz(runs["a"]), npz(runs["s3"])
+    assert all(np.array_equal(a[k], s3[k]) for k in a)  # msd.yaml has no random block
+    code, rep = compare_json(capsys, runs["a"], runs["s3"], "--no-files")
+    assert code == 0 and rep["differs"] == {"seed": [1, 3]}
+    assert [r["label"] for r in rep["runs"]] == ["seed 1", "seed 3"]
+
+
 def test_tolerance_decides_the_exit_code(runs, capsys):
     a, b = npz(runs["a"]), npz(runs["b"])
     worst = max(np.max(np.abs(b[k] - a[k])) for k in SIGNALS)
@@ -162,6 +160,21 @@ def test_tolerance_decides_the_exit_code(runs, capsys):
     for r in rep["signals"]:
         over = np.flatnonzero(np.abs(b[r["signal"]][:, 0] - a[r["signal"]][:, 0]) > atol)
         assert r["first_beyond"] == (a["t"][over[0]] if len(over) else None)
+
+
+def test_relative_tolerance_is_of_the_reference(runs, capsys):
+    """|a - b| <= rtol |b| with b the first run: numpy.isclose(a, b), which is not isclose(b, a)."""
+    a, b = npz(runs["a"]), npz(runs["b"])
+    rtol = 0.1
+    _, rep = compare_json(capsys, runs["a"], runs["b"], "--no-files", "--rtol", rtol, "--atol", 0)
+    got = {r["signal"]: r["first_beyond"] for r in rep["signals"]}
+    swapped = 0
+    for name in SIGNALS:
+        ref, run = a[name][:, 0], b[name][:, 0]
+        ok = np.isclose(run, ref, rtol=rtol, atol=0)
+        assert got[name] == (None if ok.all() else a["t"][np.argmin(ok)])
+        swapped += not np.array_equal(ok, np.isclose(ref, run, rtol=rtol, atol=0))
+    assert swapped  # premise: the order matters on these runs
 
 
 def test_three_runs_against_the_first(runs, capsys):
