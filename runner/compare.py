@@ -228,7 +228,7 @@ def _load_folder(path: Path, variant: int) -> Run:
             sim=sim,
             dt=res.dt,
             t_end=float(t[-1]) if len(t) and res.status == "ok" else None,
-            backend=meta.get("backend"),
+            backend=meta.get("backend", "python"),  # the Python engine's results name none
             status=res.status,
         ),
         views=_views_of(diagram_text, str(dfile or path)),
@@ -481,12 +481,22 @@ def _grid_problem(t: np.ndarray) -> str | None:
 
 @dataclass
 class Grid:
-    """How run ``a`` meets the reference's grid: rows of the reference compared, and how."""
+    """How run ``a`` meets the reference's grid: the rows of each compared, and how.
+
+    ``same``: the same grid; ``subset``: the same times over the common range (``rows`` of the
+    reference against ``run_rows`` of the run, no interpolation); otherwise the run is
+    interpolated linearly onto the reference's ``rows``.
+    """
 
     same: bool
     rows: np.ndarray  # indices into the reference grid
     lo: float
     hi: float
+    run_rows: np.ndarray | None = None  # indices into the run's grid (same times), or None
+
+    @property
+    def interpolated(self) -> bool:
+        return self.run_rows is None
 
 
 def match_grid(ref: Run, run: Run) -> Grid:
@@ -496,7 +506,8 @@ def match_grid(ref: Run, run: Run) -> Grid:
         if why:
             raise _bad(r.source, why, "run it again")
     if len(ref.t) == len(run.t) and np.array_equal(ref.t, run.t):
-        return Grid(True, np.arange(len(ref.t)), float(ref.t[0]), float(ref.t[-1]))
+        rows = np.arange(len(ref.t))
+        return Grid(True, rows, float(ref.t[0]), float(ref.t[-1]), rows)
     lo, hi = max(ref.t[0], run.t[0]), min(ref.t[-1], run.t[-1])
     rows = np.flatnonzero((ref.t >= lo) & (ref.t <= hi))
     if len(rows) < 2 or len(run.t) < 2:
@@ -506,7 +517,9 @@ def match_grid(ref: Run, run: Run) -> Grid:
             file=str(run.path),
             suggestion="compare runs that cover a common time range",
         )
-    return Grid(False, rows, float(lo), float(hi))
+    run_rows = np.flatnonzero((run.t >= lo) & (run.t <= hi))
+    exact = len(run_rows) == len(rows) and np.array_equal(run.t[run_rows], ref.t[rows])
+    return Grid(False, rows, float(lo), float(hi), run_rows if exact else None)
 
 
 def _as_columns(a: np.ndarray) -> np.ndarray:
@@ -580,7 +593,7 @@ def compare_runs(runs: list[Run], rtol: float = RTOL, atol: float = ATOL) -> dic
                 row.update({"beyond": True, "shape": f"width {a_raw.shape[1]} against {b_all.shape[1]}"})
                 rows.append(row)
                 continue
-            a = a_raw if g.same else _interp(r, a_raw, t)
+            a = a_raw[g.run_rows] if g.run_rows is not None else _interp(r, a_raw, t)
             row.update(diff_signal(b_all[g.rows], a, t, rtol, atol))
             rows.append(row)
     settings = {}
@@ -594,14 +607,18 @@ def compare_runs(runs: list[Run], rtol: float = RTOL, atol: float = ATOL) -> dic
         and not k.startswith(("param ", "--set ", "variant "))
     }
     grid_text = []
-    for r, g in zip(runs[1:], grids):
+    for i, (r, g) in enumerate(zip(runs[1:], grids), start=1):
         if g.same:
-            grid_text.append(f"{r.label}: the same time grid as {ref.label} ({len(ref.t)} rows)")
+            grid_text.append(f"[{i}] has the same time grid as [0] ({len(ref.t)} rows)")
+        elif not g.interpolated:
+            grid_text.append(
+                f"[{i}] ({len(r.t)} rows) has the times of [0] ({len(ref.t)} rows) over the common range "
+                f"[{g.lo:g}, {g.hi:g}] s: compared on those {len(g.rows)} rows"
+            )
         else:
             grid_text.append(
-                f"{r.label}: another time grid ({len(r.t)} rows) than {ref.label} ({len(ref.t)}): "
-                f"interpolated linearly onto {ref.label}'s grid, {len(g.rows)} rows in the common "
-                f"range [{g.lo:g}, {g.hi:g}] s"
+                f"[{i}] ({len(r.t)} rows) is on another time grid than [0] ({len(ref.t)} rows): interpolated "
+                f"linearly onto [0]'s grid, {len(g.rows)} rows in the common range [{g.lo:g}, {g.hi:g}] s"
             )
     beyond = sum(1 for row in rows if row.get("beyond"))
     return {
@@ -621,7 +638,16 @@ def compare_runs(runs: list[Run], rtol: float = RTOL, atol: float = ATOL) -> dic
         "differs": settings,
         "same": same,
         "grids": grid_text,
-        "interpolated": any(not g.same for g in grids),
+        "interpolated": any(g.interpolated for g in grids),
+        "grid_match": [
+            {
+                "run": r.label,
+                "how": "same grid" if g.same else ("same times" if not g.interpolated else "interpolated"),
+                "range": [g.lo, g.hi],
+                "rows": int(len(g.rows)),
+            }
+            for r, g in zip(runs[1:], grids)
+        ],
         "rtol": rtol,
         "atol": atol,
         "signals": rows,

@@ -39,9 +39,25 @@ def strict_rerun():
 def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("runs")
     out = {}
-    for name, k, seed in (("a", 10, 1), ("a2", 10, 1), ("b", 30, 1), ("s3", 10, 3)):
+    for name, k, seed, t_end in (
+        ("a", 10, 1, 0.5),
+        ("a2", 10, 1, 0.5),
+        ("b", 30, 1, 0.5),
+        ("s3", 10, 3, 0.5),
+        ("short", 10, 1, 0.3),
+    ):
         folder = base / name
-        argv = [str(MSD), "--out", str(folder), "--t-end", "0.5", "--set", f"k.k={k}", "--seed", str(seed)]
+        argv = [
+            str(MSD),
+            "--out",
+            str(folder),
+            "--t-end",
+            str(t_end),
+            "--set",
+            f"k.k={k}",
+            "--seed",
+            str(seed),
+        ]
         argv += ["--backend", "python", "-q"]
         assert main(argv) == 0
         out[name] = folder
@@ -199,7 +215,10 @@ def test_other_grid_interpolated_onto_the_reference(runs, capsys):
     tb = steps * 1e-3
     assert len(tb) < len(a["t"])  # the recording is thinner than results.npz
     code, text, _ = compare(capsys, runs["a"], runs["b"] / "msd.rrd", "--no-files")
-    assert "interpolated linearly onto k.k=10's grid" in text
+    assert (
+        "[1] (251 rows) is on another time grid than [0] (501 rows): interpolated linearly onto [0]'s grid"
+        in text
+    )
     _, rep = compare_json(capsys, runs["a"], runs["b"] / "msd.rrd", "--no-files")
     assert rep["interpolated"] is True
     got = {r["signal"]: r for r in rep["signals"]}
@@ -217,6 +236,26 @@ def test_other_grid_interpolated_onto_the_reference(runs, capsys):
     assert got["x.y"]["max_abs"] == pytest.approx(mid.max(), rel=1e-9)
     assert got["x.y"]["max_abs_time"] == pytest.approx(bb["t"][1 + 2 * np.argmax(mid)], abs=1e-12)
     assert got["force.y"]["max_abs"] == 0.0
+
+
+def test_a_shorter_run_is_compared_on_the_common_range(runs, capsys):
+    """A 0.3 s run against a 0.5 s one, both at dt 1 ms: the same times up to 0.3 s, no interpolation."""
+    a, short = npz(runs["a"]), npz(runs["short"])
+    n = len(short["t"])
+    assert np.array_equal(a["t"][:n], short["t"]) and n < len(a["t"])
+    code, text, _ = compare(capsys, runs["a"], runs["short"], "--no-files")
+    assert (
+        f"[1] ({n} rows) has the times of [0] ({len(a['t'])} rows) over the common range [0, 0.3] s" in text
+    )
+    code, rep = compare_json(capsys, runs["a"], runs["short"], "--no-files", "--rtol", 0, "--atol", 0)
+    assert rep["grid_match"] == [
+        {"run": rep["runs"][1]["label"], "how": "same times", "range": [0.0, 0.3], "rows": n}
+    ]
+    assert all(np.array_equal(a[s][:n], short[s]) for s in SIGNALS)  # the same steps up to 0.3 s
+    assert code == 0
+    for r in rep["signals"]:
+        assert r["max_abs"] == np.max(np.abs(short[r["signal"]] - a[r["signal"]][:n])) and r["rows"] == n
+    assert rep["differs"] == {"t_end": [0.5, 0.3]}
 
 
 def test_signals_only_in_one_run_are_listed(runs, capsys, tmp_path):
