@@ -275,6 +275,41 @@ def test_signals_only_in_one_run_are_listed(runs, capsys, tmp_path):
     assert code == 0  # what both hold is the same run
 
 
+def test_nan_inf_and_width_by_hand():
+    """The rules for NaN, inf, zero references and widths, on numbers worked out by hand."""
+    from runner.compare import Run, compare_runs, diff_signal
+
+    t = np.array([0.0, 0.1, 0.2, 0.3, 0.4])
+    b = np.array([0.0, 1.0, np.nan, np.inf, 2.0])[:, None]
+    a = np.array([0.0, 1.5, np.nan, np.inf, np.nan])[:, None]
+    got = diff_signal(b, a, t, rtol=0.1, atol=0.1)
+    # |a-b| = 0, 0.5, 0 (NaN = NaN), 0 (inf = inf), inf (NaN against 2); 0.5 > 0.1 + 0.1 * 1
+    assert got["max_abs"] == np.inf and got["max_rel"] == np.inf and got["rms"] == np.inf
+    assert got["first_beyond"] == 0.1 and got["beyond_rows"] == 2
+    got = diff_signal(b[:2], np.array([[0.0], [1.15]]), t[:2], rtol=0.1, atol=0.1)
+    assert (
+        got["first_beyond"] is None
+        and got["max_abs"] == pytest.approx(0.15)
+        and got["max_rel"] == pytest.approx(0.15)
+    )
+    zero_ref = diff_signal(np.zeros((2, 1)), np.array([[0.0], [1e-9]]), t[:2], rtol=0.0, atol=1e-8)
+    assert zero_ref["max_rel"] == np.inf and not zero_ref["beyond"]  # x over 0 is inf; within atol
+
+    def run(name, sig):
+        settings = {"diagram": "d", "seed": 1, "dt": 0.1}
+        return Run(Path(name), name, Path(name), t, sig, {k: [k] for k in sig}, settings, None)
+
+    rep = compare_runs(
+        [
+            run("p", {"s.y": np.zeros(5), "w.y": np.zeros((5, 2))}),
+            run("q", {"s.y": np.zeros(5), "w.y": np.zeros((5, 3))}),
+        ]
+    )
+    by = {r["signal"]: r for r in rep["signals"]}
+    assert not by["s.y"]["beyond"] and by["w.y"]["beyond"] and by["w.y"]["shape"] == "width 3 against 2"
+    assert rep["exit"] == 1 and [r["label"] for r in rep["runs"]] == ["p", "q"]
+
+
 # ---------------------------------------------------------------------------------------------
 # The files: recording, blueprint, PNG, manifest
 # ---------------------------------------------------------------------------------------------
