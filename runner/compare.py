@@ -453,6 +453,9 @@ def label_runs(runs: list[Run]) -> list[tuple[str, list[Any]]]:
         labels = [r.name for r in runs]
     if len(set(labels)) < len(labels):
         labels = [f"{lab} #{i}" for i, lab in enumerate(labels)]
+    from .yamlio import printable  # noqa: PLC0415
+
+    labels = [printable(lab) for lab in labels]
     keys: list[str] = []
     for lab in labels:
         key = _safe_key(lab)
@@ -670,7 +673,7 @@ def _num(v: Any, spec: str = ".4g") -> str:
 
 def format_report(rep: dict[str, Any], variant: int = 0) -> str:
     """The text the command prints: what differs, the grids, the table per signal, the verdict."""
-    lines = [f"compare: {len(rep['runs'])} runs, reference {rep['reference']!r}"]
+    lines = [f"compare: {len(rep['runs'])} runs, reference '{rep['reference']}'"]
     for i, r in enumerate(rep["runs"]):
         batch = f" (variant {variant} of a batch of {r['batch']})" if r["batch"] > 1 else ""
         lines.append(f"  [{i}] {r['label']}: {r['source']}{batch}")
@@ -687,7 +690,7 @@ def format_report(rep: dict[str, Any], variant: int = 0) -> str:
     lines.extend(f"time grid: {g}" for g in rep["grids"])
     lines.append(
         f"tolerance: |a - b| <= atol + rtol |b| (numpy.isclose), rtol {rep['rtol']:g}, atol {rep['atol']:g}, "
-        f"b = {rep['reference']!r}"
+        f"b = '{rep['reference']}'"
     )
     sw = max([6] + [len(r["signal"]) for r in rep["signals"]])
     rw = max([3] + [len(r["run"]) for r in rep["signals"]])
@@ -714,7 +717,9 @@ def format_report(rep: dict[str, Any], variant: int = 0) -> str:
     for k, v in (rep.get("files") or {}).items():
         lines.append(f"  {k}: {v}")
     lines.extend(f"  {w}" for w in rep.get("warnings", []))
-    return "\n".join(lines)
+    from .yamlio import printable  # noqa: PLC0415 - paths, labels and --set text reach a terminal
+
+    return "\n".join(printable(ln) for ln in lines)
 
 
 def _jsonable(o: Any) -> Any:

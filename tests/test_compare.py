@@ -275,6 +275,15 @@ def test_signals_only_in_one_run_are_listed(runs, capsys, tmp_path):
     assert code == 0  # what both hold is the same run
 
 
+def test_control_characters_of_a_folder_name_are_escaped(runs, capsys, tmp_path):
+    evil = tmp_path / "run\x1b[31m\u202e"
+    shutil.copytree(runs["a"], evil)
+    code, out, err = compare(capsys, evil, runs["a2"], "--no-files")
+    assert code == 0 and err == ""
+    assert "\x1b" not in out and "\u202e" not in out
+    assert "run\\x1b[31m\\u202e" in out  # named, escaped (runner.yamlio.printable)
+
+
 def test_nan_inf_and_width_by_hand():
     """The rules for NaN, inf, zero references and widths, on numbers worked out by hand."""
     from runner.compare import Run, compare_runs, diff_signal
