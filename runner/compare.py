@@ -148,9 +148,9 @@ def _settings(
     }
 
 
-def _pick(arr: np.ndarray, variant: int, batched: bool) -> np.ndarray:
-    a = np.asarray(arr, dtype=float)
-    return a[:, variant] if batched else a
+def _pick(arr: np.ndarray, variant: int) -> np.ndarray:
+    """Variant ``variant`` of a results.npz array (its batch axis is always there)."""
+    return np.asarray(arr, dtype=float)[:, variant]
 
 
 def _check_variant(path, variant: int, batch: int, recorded: list[int] | None = None) -> None:
@@ -187,7 +187,6 @@ def _load_folder(path: Path, variant: int) -> Run:
         raise _bad(npz, f"cannot be read ({type(e).__name__}: {e})", "run the diagram again") from None
     if res.t.ndim != 1 or any(np.asarray(a).shape[:1] != res.t.shape for a in res.signals.values()):
         raise _bad(npz, "holds arrays that do not match its time axis", "run the diagram again")
-    batched = True
     variant = variant if res.batch > 1 else 0  # --variant picks within a batch; one scenario is itself
     _check_variant(npz, variant, res.batch)
     meta = res.meta or {}
@@ -208,7 +207,7 @@ def _load_folder(path: Path, variant: int) -> Run:
     if diagram_text is None and dfile:
         diagram_text = _read_text(Path(dfile))
     t = np.asarray(res.t, dtype=float)
-    signals = {k: _pick(v, variant, batched) for k, v in res.signals.items()}
+    signals = {k: _pick(v, variant) for k, v in res.signals.items()}
     names = {k: [k] + [a for a, s in res.aliases.items() if s == k and a != k] for k in signals}
     vparams = res.variants[variant] if res.batch > 1 else None
     run = Run(

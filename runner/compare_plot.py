@@ -66,8 +66,6 @@ def _series_names(run, name: str, width: int) -> list[str]:
 
 
 def _blueprint(runs, rrb):
-    from .compare import Run  # noqa: F401, PLC0415
-
     views = []
     for title, members in panels(runs):
         contents = [entity_of(r, n) for n in members for r in runs if n in r.signals]

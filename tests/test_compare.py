@@ -165,6 +165,27 @@ def test_a_seed_that_differs_labels_the_runs(runs, capsys):
     assert [r["label"] for r in rep["runs"]] == ["seed 1", "seed 3"]
 
 
+def test_a_variant_of_a_sweep_against_single_runs(runs, capsys, tmp_path):
+    """msd.yaml swept over k.k = 10, 30: --variant picks the scenario; single runs are themselves."""
+    text = MSD.read_text()
+    assert "\nviews:" in text
+    sweep = tmp_path / "msd_sweep.yaml"
+    sweep.write_text(text.replace("\nviews:", "\nsweep: {params: {k.k: [10.0, 30.0]}}\nviews:", 1))
+    folder = tmp_path / "sweep"
+    argv = [str(sweep), "--out", str(folder), "--t-end", "0.5", "--backend", "python", "-q"]
+    assert main(argv) == 0
+    z = npz(folder)
+    for variant, single in ((0, "a"), (1, "b")):
+        one = npz(runs[single])
+        code, rep = compare_json(capsys, folder, runs[single], "--variant", variant, "--no-files")
+        want = {s: np.max(np.abs(one[s][:, 0] - z[s][:, variant])) for s in SIGNALS}
+        assert {r["signal"]: r["max_abs"] for r in rep["signals"]} == want
+        assert code == (1 if any(want.values()) else 0)
+        assert rep["runs"][0]["batch"] == 2
+    code, out, err = compare(capsys, folder, runs["a"], "--variant", 2, "--no-files")
+    assert code == 2 and "has no variant 2 (batch of 2)" in err and len(err.splitlines()) == 1
+
+
 def test_tolerance_decides_the_exit_code(runs, capsys):
     a, b = npz(runs["a"]), npz(runs["b"])
     worst = max(np.max(np.abs(b[k] - a[k])) for k in SIGNALS)
