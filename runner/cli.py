@@ -605,6 +605,7 @@ def _run_into(args, system, comp, out, staging: Path):
     prog.done()
     res.meta["diagram_file"] = args.diagram
     res.meta["overrides"] = dict(system.sets)
+    res.meta["units"] = _units(system, comp)
     try:
         disk = getattr(recorder, "disk_error", None)
         if disk is not None:  # the recording's device filled up: the run's files cannot all be saved
@@ -720,6 +721,24 @@ def _run_linearize(args) -> int:
     return run_subcommand(args)
 
 
+def _units(system, comp) -> dict:
+    from .export import signal_units
+
+    return signal_units(system, comp.records)
+
+
+def _add_export(ap, sub) -> None:
+    from .export import add_subcommand as add_export
+
+    add_export(sub)
+
+
+def _run_export(args) -> int:
+    from .export import run_subcommand
+
+    return run_subcommand(args)
+
+
 COMMANDS: dict[str, tuple[Callable, Callable[[Any], int]]] = {
     # name: (add its parser to the subparsers, run it); the one table of subcommands, in the
     # order of the help. A command's module is imported by these functions only when it is used.
@@ -734,6 +753,7 @@ COMMANDS: dict[str, tuple[Callable, Callable[[Any], int]]] = {
     "view": (_add_view, _run_view),
     "tune": (_add_tune, _run_tune),
     "linearize": (_add_linearize, _run_linearize),
+    "export": (_add_export, _run_export),
 }
 SUBCOMMANDS = tuple(COMMANDS)
 

@@ -105,6 +105,32 @@ class Results:
         """Signals of variant ``i`` (batch axis removed)."""
         return {k: v[:, i] for k, v in self.signals.items()}
 
+    def to_pandas(self, signals: list[str] | None = None):
+        """A wide ``pandas.DataFrame``: the table ``blockrun export`` writes, one row per recorded row.
+
+        Columns: ``variant`` (only in a batch: the variant's index, its rows variant-major),
+        ``step`` (the runner step), ``t`` [s], then one float64 column per signal under its
+        public name (a width-N signal as ``name[0]`` ... ``name[N-1]``), the stored values
+        unchanged. ``signals``: globs (public names or aliases) selecting the signals; default all.
+
+        ``df.attrs``: ``units`` (column -> unit, None where unknown; a command-line run stores
+        them, :func:`runner.api.simulate` does not), ``variants`` (the swept values of each
+        variant), ``name``, ``dt``, ``status``. Needs pandas (``pip install 'blockrun[pandas]'``).
+        """
+        try:
+            import pandas as pd  # noqa: PLC0415
+        except ImportError:
+            raise ImportError(
+                "Results.to_pandas() needs pandas, which is not installed: pip install 'blockrun[pandas]' "
+                "(or pandas); `blockrun export` writes CSV and parquet without it"
+            ) from None
+        from .export import select_signals, table_columns  # noqa: PLC0415
+
+        cols, units = table_columns(self, select_signals(self, signals, file=self.name))
+        df = pd.DataFrame(cols, copy=False)
+        df.attrs.update(units=units, variants=self.variants, name=self.name, dt=self.dt, status=self.status)
+        return df
+
     def save(self, out_dir: str | Path) -> Path:
         """``<out>/results.npz``: ``t``, ``step`` and one array per signal under its public name.
 
