@@ -10,6 +10,7 @@ from the file alone must run to the same numbers.
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -78,3 +79,12 @@ def test_the_stored_blueprint_reads_back():
     from rerun.chunk import RrdReader
 
     assert len(RrdReader(str(RRD)).blueprints()) == 1
+
+
+def test_the_installed_rerun_cli_verifies_the_old_file():
+    from runner.recording import rerun_binary
+
+    p = subprocess.run(
+        [rerun_binary(), "rrd", "verify", str(RRD)], capture_output=True, text=True, timeout=60
+    )
+    assert p.returncode == 0, p.stderr
