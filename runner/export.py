@@ -28,7 +28,8 @@ for bit; NaN and infinities are written ``nan``, ``inf``, ``-inf``.
 The output folder (default ``RUN/export-csv`` or ``RUN/export-parquet``) is written through
 :mod:`runner.outdir` (preflight, lock, temporaries, one commit with manifest.json): it holds the
 last export into it (an earlier export's table is removed, as a run's stale files are). The run
-folder itself is refused as ``--out`` (that commit would clear the run's files).
+folder itself, or any folder holding a results.npz, is refused as ``--out`` (that commit would
+clear the run's files).
 """
 
 from __future__ import annotations
@@ -224,9 +225,9 @@ def export_run(
     res = _load_results(npz)
     names = select_signals(res, signals, file=str(npz))
     out_dir = Path(out) if out is not None else folder / f"{DEFAULT_SUBDIR}-{fmt}"
-    if out_dir.exists() and os.path.realpath(out_dir) == os.path.realpath(folder):
+    if (out_dir / "results.npz").exists() or os.path.realpath(out_dir) == os.path.realpath(folder):
         raise _bad(
-            "is the run folder itself: its commit would remove the run's files",
+            "is a run's folder (it holds results.npz): the export's commit would remove the run's files",
             str(out_dir),
             f"give another --out (the default is RUN/{DEFAULT_SUBDIR}-FORMAT)",
         )

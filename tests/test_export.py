@@ -208,7 +208,7 @@ def test_the_export_writes_only_its_own_folder(msd_run, capsys):
             "--format: unknown format 'xlsx'; give one of csv, parquet",
         ),
         (["export", "{run}", "--signals", "car.*"], "{run}/results.npz: --signals 'car.*' matches none"),
-        (["export", "{run}", "--out", "{run}"], "{run}: is the run folder itself"),
+        (["export", "{run}", "--out", "{run}"], "{run}: is a run's folder (it holds results.npz)"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(msd_run, tmp_path, capsys, args, says):
@@ -218,6 +218,14 @@ def test_bad_input_is_one_line_and_exit_2(msd_run, tmp_path, capsys, args, says)
     assert rc == 2 and out == ""
     assert err.count("\n") == 1 and err.startswith(f"error: {fill(says)}"), err
     assert sorted(p.name for p in msd_run.iterdir()) == before  # nothing written
+
+
+def test_another_runs_folder_is_refused_as_out(msd_run, sweep_run, capsys):
+    before = {p.name: p.read_bytes() for p in sweep_run.iterdir() if p.is_file()}
+    rc, out, err = run(["export", str(msd_run), "--out", str(sweep_run)], capsys)
+    assert rc == 2 and err.count("\n") == 1
+    assert err.startswith(f"error: {sweep_run}: is a run's folder (it holds results.npz)")
+    assert {p.name: p.read_bytes() for p in sweep_run.iterdir() if p.is_file()} == before
 
 
 def test_to_pandas_equals_the_arrays(sweep_run):
