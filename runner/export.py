@@ -236,7 +236,10 @@ def export_run(
         stem = res.name
     except ValueError:
         stem = "results"
-    cols, units = table_columns(res, names)
+    try:
+        cols, units = table_columns(res, names)
+    except ValueError as e:  # arrays that do not fit the time axis: a damaged file
+        raise _bad(f"is not a consistent results.npz ({e})", str(npz), "run the diagram again") from None
     meta = {
         "name": res.name,
         "dt": res.dt,
