@@ -606,6 +606,7 @@ def _run_into(args, system, comp, out, staging: Path):
     res.meta["diagram_file"] = args.diagram
     res.meta["overrides"] = dict(system.sets)
     res.meta["sim"] = system.sim.model_dump(mode="json")  # dt, t_end, solver, seed: for blockrun compare
+    res.meta["units"] = _units(system, comp)
     try:
         disk = getattr(recorder, "disk_error", None)
         if disk is not None:  # the recording's device filled up: the run's files cannot all be saved
@@ -742,6 +743,24 @@ def _run_compare(args) -> int:
     return run_subcommand(args)
 
 
+def _units(system, comp) -> dict:
+    from .export import signal_units
+
+    return signal_units(system, comp.records)
+
+
+def _add_export(ap, sub) -> None:
+    from .export import add_subcommand as add_export
+
+    add_export(sub)
+
+
+def _run_export(args) -> int:
+    from .export import run_subcommand
+
+    return run_subcommand(args)
+
+
 COMMANDS: dict[str, tuple[Callable, Callable[[Any], int]]] = {
     # name: (add its parser to the subparsers, run it); the one table of subcommands, in the
     # order of the help. A command's module is imported by these functions only when it is used.
@@ -757,6 +776,7 @@ COMMANDS: dict[str, tuple[Callable, Callable[[Any], int]]] = {
     "tune": (_add_tune, _run_tune),
     "linearize": (_add_linearize, _run_linearize),
     "compare": (_add_compare, _run_compare),
+    "export": (_add_export, _run_export),
 }
 SUBCOMMANDS = tuple(COMMANDS)
 
