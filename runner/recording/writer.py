@@ -4,6 +4,15 @@ The engine hands the recorder the preallocated result arrays and tells it which 
 the recorder sends those rows with ``send_columns`` (never one call per sample), in chunks while a
 long run goes on. Every recorded signal is an entity under its public name (``ctrl.alpha`` is
 ``/ctrl/alpha``), its legend that name; the diagram, its parameters and sources travel along.
+
+A run's identity is in the recording itself: its name says the diagram and what differs from it
+(``fig9 ctrl.b0=0.028``, ``fig9 seed 3``, plain ``fig9``: :func:`recording_name`), its
+application id is the diagram's (``blockrun-fig9``: :func:`application_id`; the viewer keeps one
+blueprint per application id), and the ``--set`` overrides, the parameters of every recorded
+variant, the seeds and the run's status are recording properties (``/__properties/...``), which
+rerun's catalog can query (``blockrun view --catalog DIR``). In a sweep each variant's series is
+named by its parameters (``x.y k.k=10``) and coloured from viridis, as in the views PNG
+(:func:`runner.report.variant_labels`, :func:`runner.report.variant_colors`).
 """
 
 from __future__ import annotations
@@ -32,7 +41,16 @@ from ..jsonutil import json_default
 from .config import RecordingConfig, pick_variants, recording_config, row_stride
 from .viewer import _Proc, start_viewer
 
-__all__ = ["NullRecorder", "RerunRecorder", "make_recorder", "entity_path", "PALETTE", "META_ROOT"]
+__all__ = [
+    "NullRecorder",
+    "RerunRecorder",
+    "make_recorder",
+    "entity_path",
+    "recording_name",
+    "application_id",
+    "PALETTE",
+    "META_ROOT",
+]
 
 META_ROOT = "blockrun"
 PALETTE = (  # matplotlib's tab10, in its order: the same colours as blockrun's PNG plots
@@ -72,6 +90,44 @@ def _escape(part: str) -> str:
 def _safe_name(name: str) -> str:
     out = "".join(c if (c.isalnum() or c in "-_.") else "_" for c in name).strip(".")
     return out or "recording"
+
+
+def _value_text(v: Any) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
+
+
+def recording_name(system: System) -> str:
+    """The diagram's name and what this run changes in it: every ``--set`` (``ctrl.b0=0.028``),
+    then a seed, end time or step given otherwise (``seed 3``, ``t_end 2``, ``dt 0.0005``)."""
+    parts = [system.name]
+    parts += [f"{k}={_value_text(v)}" for k, v in system.sets.items()]
+    spec_sim = getattr(system.spec, "sim", None)
+    if spec_sim is not None:
+        for key, word in (("seed", "seed"), ("t_end", "t_end"), ("dt", "dt")):
+            value = getattr(system.sim, key)
+            if f"sim.{key}" not in system.sets and value != getattr(spec_sim, key):
+                parts.append(f"{word} {_value_text(value)}")
+    return " ".join(parts)
+
+
+def application_id(system: System) -> str:
+    """``blockrun-<diagram name>``: one per diagram, so the viewer keeps a blueprint per diagram.
+
+    rerun 0.41 takes letters, digits, ``-`` and ``_`` (an id with any other character, such as
+    ``blockrun/fig9``, is replaced by a hashed one and warned about), so others become ``_``."""
+    return "blockrun-" + "".join(
+        c if (c.isascii() and c.isalnum()) or c in "-_" else "_" for c in system.name
+    )
+
+
+def _prop(v: Any) -> Any:
+    """A property value the catalog can compare across runs: a number as a float (so that
+    ``k.k=20`` and ``k.k=20.0`` meet in one column), a bool or string as it is, else its text."""
+    if isinstance(v, bool) or isinstance(v, str):
+        return v
+    if isinstance(v, (int, float, np.integer, np.floating)):
+        return float(v)
+    return str(v)
 
 
 def _reason(e: BaseException) -> str:
@@ -354,7 +410,7 @@ class RerunRecorder:
         if self.path.is_dir():
             raise IsADirectoryError(21, "Is a directory (a folder is where the file should go)")
         blueprint = self._blueprint(rr)
-        rec = rr.RecordingStream("blockrun", recording_id=str(uuid.uuid4()))
+        rec = rr.RecordingStream(application_id(system), recording_id=str(uuid.uuid4()))
         grpc = None
         if self.mode in ("spawn", "serve"):
             grpc = self._start_viewer()
@@ -364,7 +420,7 @@ class RerunRecorder:
         else:
             rec.save(str(self.path), default_blueprint=blueprint)
         self._rec = rec
-        rec.send_recording_name(system.name)
+        rec.send_recording_name(recording_name(system))
         self._log_static(rr)
         self._last_send = time.perf_counter()
 
@@ -445,8 +501,11 @@ class RerunRecorder:
         )
 
     def _colors(self, panels) -> None:
+        from ..report import variant_colors  # noqa: PLC0415 - the views PNG's colours
+
         self._color: dict[str, list[tuple[int, int, int]]] = {}
         batch = self.system.batch > 1
+        by_variant = dict(zip(self.variants, variant_colors(self.system.variants, self.variants)))
         shown = {s.entity for _name, members in panels for s in members}
         rest = [s for s in self.series if s.entity not in shown]  # in no view: still styled
         for _name, members in panels + [("", rest)]:
@@ -455,8 +514,7 @@ class RerunRecorder:
                 if s.entity in self._color:
                     continue
                 if batch:
-                    c = PALETTE[self.variants.index(s.variant) % len(PALETTE)]
-                    self._color[s.entity] = [c] * s.width
+                    self._color[s.entity] = [by_variant[s.variant]] * s.width
                 else:
                     self._color[s.entity] = [PALETTE[(k + j) % len(PALETTE)] for j in range(s.width)]
                     k += s.width
@@ -523,20 +581,55 @@ class RerunRecorder:
                 rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN),
                 static=True,
             )
+        from ..report import variant_labels  # noqa: PLC0415 - the views PNG's legend
+
+        labels = variant_labels(self.system.variants, self.system.variant_seeds)
         for s in self.series:
-            label = s.name + (f" v{s.variant}" if s.variant is not None else "")
+            label = s.name + (f" {labels[s.variant]}" if s.variant is not None else "")
             unit = f" [{s.unit}]" if s.unit else ""
             names = [f"{label}{unit}"] if s.width == 1 else [f"{label}[{j}]{unit}" for j in range(s.width)]
             rec.log(s.entity, rr.SeriesLines(names=names, colors=self._color[s.entity]), static=True)
+        self._send_identity(rr)
+
+    def _send_identity(self, rr) -> None:
+        """The recording properties: who made it (``blockrun``), the ``--set`` values
+        (``overrides``), every parameter this run sets, per recorded variant (``params``: a list
+        over ``variants.index``), and a batch's variants (index, seed, label)."""
+        from ..report import variant_labels  # noqa: PLC0415
+
+        system, rec = self.system, self._rec
         rec.send_property(
             "blockrun",
             rr.AnyValues(
                 version=__version__,
-                diagram=self.system.name,
-                seed=int(self.system.sim.seed),
-                batch=int(self.system.batch),
+                diagram=system.name,
+                file=str(system.file),
+                name=recording_name(system),
+                seed=int(system.sim.seed),
+                batch=int(system.batch),
             ),
         )
+        if system.sets:
+            rec.send_property("overrides", rr.AnyValues(**{k: _prop(v) for k, v in system.sets.items()}))
+        params: dict[str, list[Any]] = {}
+        for v in self.variants:
+            here = {k: x for k, x in system.sets.items() if not k.startswith("sim.")}
+            here.update(system.variants[v] if v < len(system.variants) else {})
+            for k, x in here.items():
+                params.setdefault(k, []).append(_prop(x))
+        params = {k: xs for k, xs in params.items() if len(xs) == len(self.variants)}
+        if params:
+            rec.send_property("params", rr.AnyValues(**params))
+        if system.batch > 1:
+            labels = variant_labels(system.variants, system.variant_seeds)
+            rec.send_property(
+                "variants",
+                rr.AnyValues(
+                    index=[int(v) for v in self.variants],
+                    seed=[int(system.variant_seeds[v]) for v in self.variants],
+                    label=[labels[v] for v in self.variants],
+                ),
+            )
 
     def _log_run(self, res) -> None:
         import rerun as rr  # noqa: PLC0415
@@ -558,6 +651,13 @@ class RerunRecorder:
             rr.TextDocument(json.dumps(info, default=json_default), media_type="application/json"),
             static=True,
         )
+        run = {"status": res.status, "message": res.message, "rows": int(len(res.t))}
+        if self.system.batch > 1:
+            per = res.variant_status or []
+            run["variant_status"] = [
+                str(per[v].get("status", "ok")) if v < len(per) else res.status for v in self.variants
+            ]
+        self._rec.send_property("run", rr.AnyValues(**run))
 
     # -- viewers ------------------------------------------------------------------------------
     def _start_viewer(self) -> str | None:
