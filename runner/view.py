@@ -10,7 +10,8 @@ its own:
   address ``http://127.0.0.1:P/?url=rerun+http://127.0.0.1:Q/proxy`` is printed.
 
 ``blockrun view`` then waits for the viewer (Ctrl-C stops it) and exits 0; a file that is not
-there or not a regular file is one line and exit code 2.
+there or not a regular file is one line and exit code 2. ``blockrun view --catalog DIR`` serves a
+folder of runs through rerun's catalog server instead (``runner/catalog.py``).
 """
 
 from __future__ import annotations
@@ -154,14 +155,38 @@ def start_viewer(path: str | Path, web: bool = False, *, timeout: float = START_
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The arguments of ``blockrun view`` (for the CLI's subparser)."""
-    p.add_argument("recording", help="the .rrd file (e.g. out/fig9/fig9.rrd)")
+    p.add_argument("recording", nargs="?", help="the .rrd file (e.g. out/fig9/fig9.rrd)")
     p.add_argument(
         "--web", action="store_true", help="serve the web viewer on 127.0.0.1 and print its address"
+    )
+    p.add_argument(
+        "--catalog",
+        metavar="DIR",
+        help="serve every .rrd below DIR (runs, a recorded study) through rerun's catalog server on "
+        "127.0.0.1 and print its address; the runs' parameters are queryable properties",
     )
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    """Start the viewer, print where it is, wait for it; Ctrl-C (or SIGTERM) stops it. Exit 0."""
+    """Start the viewer, print where it is, wait for it; Ctrl-C (or SIGTERM) stops it. Exit 0.
+
+    ``--catalog DIR``: :func:`runner.catalog.cmd_catalog` instead."""
+    if getattr(args, "catalog", None) is not None:
+        if args.recording is not None or args.web:
+            raise DiagramError(
+                "--catalog serves a folder: give no recording and no --web with it",
+                file="<command line>",
+                suggestion="blockrun view --catalog DIR, or blockrun view FILE.rrd [--web]",
+            )
+        from .catalog import cmd_catalog  # noqa: PLC0415
+
+        return cmd_catalog(args)
+    if args.recording is None:
+        raise DiagramError(
+            "give a recording (.rrd) or --catalog DIR",
+            file="<command line>",
+            suggestion="e.g. blockrun view out/fig9/fig9.rrd",
+        )
     try:
         proc = start_viewer(args.recording, web=args.web)
     except RuntimeError as e:
