@@ -133,6 +133,9 @@ def test_a_diverged_run_says_so(tmp_path, capfd):
     app, name, props = identity(out / "blow_up.rrd")
     assert npz_status(out) == "diverged"
     assert props["run"]["status"] == ["diverged"]
+    with np.load(out / "results.npz") as z:
+        assert props["run"]["message"] == [json.loads(str(z["__info__"]))["message"]]
+    assert "became non-finite" in props["run"]["message"][0]
     assert app == "blockrun-blow_up" and name == "blow_up"
     assert "Application ID requires migration" not in capfd.readouterr().err
 
