@@ -13,7 +13,10 @@ columns, so a catalog client finds, say, the runs with ``k.k = 20``::
     client = CatalogClient("rerun+http://127.0.0.1:PORT")
     runs_with(client, "k.k", 20)          # the .rrd files whose params hold k.k = 20
 
-The client needs rerun-sdk's ``[catalog]`` extra (datafusion, pandas).
+The client needs rerun-sdk's ``[catalog]`` extra (datafusion, pandas). The server reads the
+files when it starts; a file it cannot read, or whose property columns have another type than
+the others' (an integer where the rest hold floats: the recorder stores every number as a float
+for this reason), is left out with a warning of rerun's, and the printed count says so.
 """
 
 from __future__ import annotations
@@ -105,7 +108,8 @@ def runs_with(client, key: str, value: Any, prop: str = "params", dataset: str =
     from datafusion import col, lit  # noqa: PLC0415
     from datafusion import functions as F  # noqa: PLC0415
 
-    df = client.get_dataset(dataset).segment_table()
+    ds = client.get_dataset(dataset)  # held while the frame is read (it is a view through it)
+    df = ds.segment_table()
     name = property_column(df.schema(), prop, key)
     if name is None:
         return []
