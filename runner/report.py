@@ -351,8 +351,8 @@ def views_figure(system, res):
 
     One run: each panel's signals in tab10, named in its legend. A batch: the variants of
     :func:`drawn_variants` in their :func:`variant_colors`, a panel's signals told apart by
-    their line style; a batch of up to :data:`LEGEND_MAX` variants is named in each panel's
-    legend by :func:`variant_labels`, a larger one gets a colour bar on the right: of the swept
+    their line style (named in the panel's legend); a batch of up to :data:`LEGEND_MAX` variants
+    is named in the top panel's legend by :func:`variant_labels`, a larger one gets a colour bar on the right: of the swept
     value when the variants differ in one numeric parameter, else of the variant index.
     """
     panels = [(t, m) for t, m in _panels(system, res) if m]
@@ -370,7 +370,7 @@ def views_figure(system, res):
     colors = [tuple(c / 255 for c in rgb) for rgb in variant_colors(res.variants, drawn)] if batch else []
     legend_variants = batch and res.batch <= LEGEND_MAX
     fig, axes = plt.subplots(len(panels), 1, figsize=(9, 1.9 * len(panels) + 0.8), sharex=True, squeeze=False)
-    for ax, (title, members) in zip(axes[:, 0], panels):
+    for row, (ax, (title, members)) in enumerate(zip(axes[:, 0], panels)):
         handles = []
         for j, name in enumerate(members):
             a = np.asarray(res.signals[name], dtype=float)
@@ -384,14 +384,14 @@ def views_figure(system, res):
                     plot_line(ax, res.t, cols[:, c], **kw)
             if batch and len(members) > 1:
                 handles.append(Line2D([], [], color="0.2", ls=STYLES[j % len(STYLES)], lw=0.9, label=name))
-        if legend_variants:
+        if legend_variants and row == 0:  # the variants once, in the top panel
             handles += [
                 Line2D([], [], color=colors[k], lw=1.5, label=labels[vi]) for k, vi in enumerate(drawn)
             ]
         ax.set_ylabel(title)
         ax.grid(alpha=0.3)
         if handles:
-            ax.legend(handles=handles, loc="upper right", fontsize=7)
+            ax.legend(handles=handles, loc="upper right", fontsize=7, ncol=1 if len(handles) <= 5 else 2)
         elif not batch:
             ax.legend(loc="upper right", fontsize=7)
     axes[-1, 0].set_xlabel("t [s]")

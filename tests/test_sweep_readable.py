@@ -151,14 +151,15 @@ def test_png_has_a_legend_of_the_k_values_and_viridis_colours(swept):
     try:
         axes = [ax for ax in fig.axes if ax.get_label() != "colour bar"]
         assert [ax.get_ylabel() for ax in axes] == ["position (m)", "velocity (m/s)"]
+        leg = axes[0].get_legend()  # the variants are named once, in the top panel
+        assert [t.get_text() for t in leg.get_texts()] == [f"k.k={v['k.k']}" for v in variants]
+        assert axes[1].get_legend() is None  # one signal there: nothing else to name
+        legend_rgb = [np.asarray(mc.to_rgb(h.get_color())) * 255 for h in leg.legend_handles]
+        assert len({tuple(np.round(c)) for c in legend_rgb}) == len(KS)  # distinct
+        # the ranks 0, 1, 2 of k on viridis 0 .. 0.9 (its pale top left out), as matplotlib has it
+        for c, x in zip(legend_rgb, [0.0, 0.45, 0.9]):
+            assert np.abs(c - viridis_mpl(x)).max() <= 2.0
         for ax, signal in zip(axes, ["x.y", "v.y"]):
-            leg = ax.get_legend()
-            assert [t.get_text() for t in leg.get_texts()] == [f"k.k={v['k.k']}" for v in variants]
-            legend_rgb = [np.asarray(mc.to_rgb(h.get_color())) * 255 for h in leg.legend_handles]
-            assert len({tuple(np.round(c)) for c in legend_rgb}) == len(KS)  # distinct
-            # the ranks 0, 1, 2 of k on viridis 0 .. 0.9 (its pale top left out), as matplotlib has it
-            for c, x in zip(legend_rgb, [0.0, 0.45, 0.9]):
-                assert np.abs(c - viridis_mpl(x)).max() <= 2.0
             # each drawn line: the variant of its legend colour (its peak is that variant's)
             for line in ax.get_lines():
                 rgb = np.asarray(mc.to_rgb(line.get_color())) * 255
