@@ -30,9 +30,10 @@ class Pid(Block):
     - ``none``: xi' = Ki e (the integral keeps winding up while u is limited).
     - ``back_calculation``: xi' = Ki e + Kb (u - v) (zero correction while u = v).
     - ``clamping``: xi' = 0 while the output is limited and the integral would drive v further
-      past the limit (v > u_max and Ki e > 0, or v < u_min and Ki e < 0), else Ki e. The switch
-      is evaluated at every solver stage (a discontinuous right-hand side: a fixed-step solver
-      meets it within its step).
+      past the limit (v > u_max and Ki e > 0, or v < u_min and Ki e < 0), else Ki e. The test
+      runs at every solver stage: a step in which the mode switches mixes stages of both modes,
+      so the switch costs an error of up to Ki |e| dt in xi (first order in dt, as any
+      fixed-step solver without zero-crossing location), the other steps keep RK4's order.
 
     Parameters
     ----------

@@ -156,7 +156,7 @@ class Square(_Train):
     """y = offset + amplitude while (t - delay) mod period < period / 2, offset - amplitude otherwise.
 
     A 50 % square wave of values offset +- amplitude, periodic for all t (t < delay included: the
-    delay is a phase shift; y(0) = offset - amplitude when 0 < delay <= period / 2). Like
+    delay is a phase shift; y(0) = offset - amplitude when dt / 2 < delay < (period + dt) / 2). Like
     ``pulse`` it switches only at step boundaries: during [t_k, t_k + dt) it is the ideal wave at
     the midpoint t_k + dt / 2, so each switching instant moves to the nearest boundary t = n dt.
 
