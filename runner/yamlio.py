@@ -125,12 +125,80 @@ def _mib(n: int) -> str:
     return f"{n / 2**20:.3g} MiB"
 
 
-def read_bytes(path: str | Path, label: str, *, at: dict | None = None, max_bytes: int = MAX_BYTES) -> bytes:
-    """The bytes of a regular file of at most ``max_bytes``; anything else is a DiagramError.
+class UnreadableFile(Exception):
+    """What :func:`read_bounded` refuses: ``reason`` is ``"path"`` (missing, unreadable),
+    ``"kind"`` (a folder, FIFO, device ...) or ``"size"`` (above the limit)."""
+
+    def __init__(self, message: str, reason: str):
+        super().__init__(message)
+        self.message, self.reason = message, reason
+
+
+def read_bounded(path: str | Path, what: str, max_bytes: int) -> tuple[bytes, tuple]:
+    """(the bytes, the file's identity ``(dev, ino, size, mtime_ns)``) of a regular file of at most
+    ``max_bytes``; anything else raises :class:`UnreadableFile`, its message naming ``what``.
 
     The file is stat'ed before it is opened (a FIFO or device is refused without reading), opened
     with ``O_NONBLOCK`` (a FIFO swapped in between does not hang the open) and checked again with
-    ``fstat`` on the open descriptor; at most ``max_bytes + 1`` bytes are ever read.
+    ``fstat`` on the open descriptor; at most ``max_bytes + 1`` bytes are ever read. Diagram files
+    and data files (``from_file``) are read through it.
+    """
+
+    def check(st: os.stat_result) -> None:
+        kind = _kind(st.st_mode)
+        if kind is not None:
+            raise UnreadableFile(f"{what} is {kind}, not a regular file", "kind")
+        if st.st_size > max_bytes:
+            raise UnreadableFile(
+                f"{what} is {_mib(st.st_size)}, more than the limit of {_mib(max_bytes)}", "size"
+            )
+
+    def cannot(e: BaseException) -> UnreadableFile:
+        return UnreadableFile(f"cannot read {what} ({getattr(e, 'strerror', None) or e})", "path")
+
+    try:
+        check(os.stat(path))
+    except (OSError, ValueError) as e:  # ValueError: a NUL byte in the path
+        raise cannot(e) from None
+    flags = (
+        os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_CLOEXEC", 0)
+    )
+    try:
+        fd = os.open(path, flags)
+    except OSError as e:
+        raise cannot(e) from None
+    try:
+        st = os.fstat(fd)
+        check(st)  # the file opened is the file checked
+        chunks, total = [], 0
+        while total <= max_bytes:
+            try:
+                b = os.read(fd, min(1 << 20, max_bytes + 1 - total))
+            except BlockingIOError:  # pragma: no cover - a regular file never blocks
+                break
+            except OSError as e:
+                raise cannot(e) from None
+            if not b:
+                break
+            chunks.append(b)
+            total += len(b)
+    finally:
+        os.close(fd)
+    if total > max_bytes:  # it grew while we read
+        raise UnreadableFile(f"{what} is {_mib(total)}, more than the limit of {_mib(max_bytes)}", "size")
+    return b"".join(chunks), (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+_YAML_HINTS = {
+    "path": "check the path",
+    "kind": "give the path of a YAML file",
+    "size": "a diagram is a few kB; raise the input limit if this one really is that large",
+}
+
+
+def read_bytes(path: str | Path, label: str, *, at: dict | None = None, max_bytes: int = MAX_BYTES) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes`` (:func:`read_bounded`); anything else
+    is a DiagramError.
 
     Parameters
     ----------
@@ -143,60 +211,9 @@ def read_bytes(path: str | Path, label: str, *, at: dict | None = None, max_byte
     where = at or {"file": label}
     what = f"subsystem file {printable(label)}" if at else "the file"
     try:
-        st = os.stat(path)
-    except OSError as e:
-        raise DiagramError(
-            f"cannot read {what} ({e.strerror})", suggestion="check the path", **where
-        ) from None
-    _check_kind_and_size(st, what, max_bytes, where)
-    flags = (
-        os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_CLOEXEC", 0)
-    )
-    try:
-        fd = os.open(path, flags)
-    except OSError as e:
-        raise DiagramError(
-            f"cannot read {what} ({e.strerror})", suggestion="check the path", **where
-        ) from None
-    try:
-        _check_kind_and_size(os.fstat(fd), what, max_bytes, where)  # the file opened is the file checked
-        chunks, total = [], 0
-        while total <= max_bytes:
-            try:
-                b = os.read(fd, min(1 << 20, max_bytes + 1 - total))
-            except BlockingIOError:  # pragma: no cover - a regular file never blocks
-                break
-            except OSError as e:
-                raise DiagramError(
-                    f"cannot read {what} ({e.strerror})", suggestion="check the path", **where
-                ) from None
-            if not b:
-                break
-            chunks.append(b)
-            total += len(b)
-    finally:
-        os.close(fd)
-    if total > max_bytes:  # it grew while we read
-        _too_big(what, total, max_bytes, where)
-    return b"".join(chunks)
-
-
-def _check_kind_and_size(st: os.stat_result, what: str, max_bytes: int, where: dict) -> None:
-    kind = _kind(st.st_mode)
-    if kind is not None:
-        raise DiagramError(
-            f"{what} is {kind}, not a regular file", suggestion="give the path of a YAML file", **where
-        )
-    if st.st_size > max_bytes:
-        _too_big(what, st.st_size, max_bytes, where)
-
-
-def _too_big(what: str, size: int, max_bytes: int, where: dict) -> None:
-    raise DiagramError(
-        f"{what} is {_mib(size)}, more than the limit of {_mib(max_bytes)}",
-        suggestion="a diagram is a few kB; raise the input limit if this one really is that large",
-        **where,
-    )
+        return read_bounded(path, what, max_bytes)[0]
+    except UnreadableFile as e:
+        raise DiagramError(e.message, suggestion=_YAML_HINTS[e.reason], **where) from None
 
 
 def read_text(path: str | Path, label: str, *, at: dict | None = None, max_bytes: int = MAX_BYTES) -> str:

@@ -31,7 +31,6 @@ import csv
 import hashlib
 import io
 import os
-import stat
 import threading
 import zipfile
 from collections import OrderedDict
@@ -42,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DiagramError
-from ..yamlio import printable
+from ..yamlio import UnreadableFile, printable, read_bounded
 from .source import _LIMITS, InputLimits, parse_path
 
 __all__ = [
@@ -99,82 +98,31 @@ class Table:
 # Reading: regular, bounded, never blocking (as runner.yamlio reads diagram files)
 # ---------------------------------------------------------------------------------------------
 
-_KINDS = (
-    (stat.S_ISDIR, "a folder"),
-    (stat.S_ISFIFO, "a FIFO (named pipe)"),
-    (stat.S_ISCHR, "a character device"),
-    (stat.S_ISBLK, "a block device"),
-    (stat.S_ISSOCK, "a socket"),
-)
-
 
 def _mib(n: int) -> str:
     return f"{n / 2**20:.3g} MiB"
 
 
-def _check_stat(st: os.stat_result, what: str, max_bytes: int) -> None:
-    for test, kind in _KINDS:
-        if test(st.st_mode):
-            raise DataFileError(
-                f"{what} is {kind}, not a regular file",
-                suggestion="give the path of a CSV or .npz file",
-                path=True,
-            )
-    if not stat.S_ISREG(st.st_mode):
-        raise DataFileError(
-            f"{what} is not a regular file", suggestion="give the path of a CSV or .npz file", path=True
-        )
-    if st.st_size > max_bytes:
-        _too_big(what, st.st_size, max_bytes)
+_HINTS = {
+    "path": "check the path and its permissions",
+    "kind": "give the path of a CSV or .npz file",
+    "size": "raise the input limit (--max-input MB) if the data really are that large",
+}
 
 
 def _too_big(what: str, size: int, max_bytes: int) -> None:
     raise DataFileError(
-        f"{what} is {_mib(size)}, more than the limit of {_mib(max_bytes)}",
-        suggestion="raise the input limit (--max-input MB) if the data really are that large",
+        f"{what} is {_mib(size)}, more than the limit of {_mib(max_bytes)}", suggestion=_HINTS["size"]
     )
 
 
 def _read_bytes(path: str, what: str, max_bytes: int) -> tuple[bytes, tuple]:
-    """(the bytes, the file's identity) of a regular file of at most ``max_bytes``."""
+    """(the bytes, the file's identity) of a regular file of at most ``max_bytes``: read as a
+    diagram file is (:func:`runner.yamlio.read_bounded`)."""
     try:
-        st = os.stat(path)
-    except (OSError, ValueError) as e:
-        raise DataFileError(
-            f"cannot read {what} ({getattr(e, 'strerror', None) or e})",
-            suggestion="check the path",
-            path=True,
-        ) from None
-    _check_stat(st, what, max_bytes)
-    flags = (
-        os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_CLOEXEC", 0)
-    )
-    try:
-        fd = os.open(path, flags)
-    except OSError as e:
-        raise DataFileError(
-            f"cannot read {what} ({e.strerror})", suggestion="check the path and its permissions", path=True
-        ) from None
-    try:
-        st = os.fstat(fd)
-        _check_stat(st, what, max_bytes)  # the file opened is the file checked
-        chunks, total = [], 0
-        while total <= max_bytes:
-            try:
-                b = os.read(fd, min(1 << 20, max_bytes + 1 - total))
-            except OSError as e:
-                raise DataFileError(
-                    f"cannot read {what} ({e.strerror})", suggestion="check the path"
-                ) from None
-            if not b:
-                break
-            chunks.append(b)
-            total += len(b)
-    finally:
-        os.close(fd)
-    if total > max_bytes:  # it grew while we read
-        _too_big(what, total, max_bytes)
-    return b"".join(chunks), (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+        return read_bounded(path, what, max_bytes)
+    except UnreadableFile as e:
+        raise DataFileError(e.message, suggestion=_HINTS[e.reason], path=e.reason != "size") from None
 
 
 # ---------------------------------------------------------------------------------------------
