@@ -35,7 +35,6 @@ clear the run's files).
 from __future__ import annotations
 
 import fnmatch
-import hashlib
 import json
 import os
 import sys
@@ -45,6 +44,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .errors import DiagramError
+from .outdir import sha256_of
 from .yamlio import printable
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -195,14 +195,6 @@ def _load_results(npz: Path) -> "Results":
         ) from None
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def export_run(
     run: str | Path,
     fmt: str,
@@ -263,7 +255,7 @@ def export_run(
         of.commit(
             status="ok",
             format=fmt,
-            source={"path": str(npz), "sha256": _sha256(npz)},
+            source={"path": str(npz), "sha256": sha256_of(npz)},
             run_status=res.status,
             rows=len(cols["t"]),
             columns=list(cols),

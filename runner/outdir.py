@@ -380,7 +380,8 @@ def atomic_path(final: str | Path) -> Iterator[Path]:
         raise
 
 
-def _sha256(path: Path) -> str:
+def sha256_of(path: Path) -> str:
+    """The hex sha256 of a file's bytes, read in 1 MiB blocks."""
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
@@ -597,7 +598,7 @@ class OutputFolder:
         for name in [n for n, s in self._staged.items() if not s.done]:
             self.discard(name)
         files = {
-            n: {"bytes": s.tmp.stat().st_size, "sha256": _sha256(s.tmp)} for n, s in self._staged.items()
+            n: {"bytes": s.tmp.stat().st_size, "sha256": sha256_of(s.tmp)} for n, s in self._staged.items()
         }
         old = _read_json(self.path / MANIFEST)
         remove, move = self._stale(old, set(files))
@@ -689,7 +690,7 @@ def _journal_ok(folder: Path, journal: Any) -> bool:
         if (folder / tmp).is_file():
             continue
         info = files.get(name, {})
-        if not (folder / name).is_file() or _sha256(folder / name) != info.get("sha256"):
+        if not (folder / name).is_file() or sha256_of(folder / name) != info.get("sha256"):
             return False
     lists = [journal.get("remove", []), journal.get("move", [])]
     return all(isinstance(x, list) and all(_plain_file_name(n) for n in x) for x in lists)
@@ -744,6 +745,6 @@ def verify(folder: str | Path) -> list[str]:
             problems.append(f"{name!r}: not a plain file name")
         elif not p.is_file():
             problems.append(f"{name}: missing")
-        elif _sha256(p) != info.get("sha256"):
+        elif sha256_of(p) != info.get("sha256"):
             problems.append(f"{name}: differs from the manifest")
     return problems
