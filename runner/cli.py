@@ -388,7 +388,9 @@ def cmd_blocks(args) -> int:
 
     desc = [cls.describe() for cls in registry().values()]
     if args.json:
-        print(json.dumps(desc, indent=2, default=str))
+        from .jsonutil import strict_dumps
+
+        print(strict_dumps(desc, indent=2))  # a default of -inf (a limit) is the string "-inf"
         return 0
     tuned = _tuned_preset()
     if tuned:

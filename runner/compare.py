@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from .errors import DiagramError
+from .jsonutil import strict_dumps
 
 __all__ = ["Run", "load_run", "compare_runs", "format_report", "add_subcommand", "run_subcommand"]
 
@@ -721,21 +722,8 @@ def format_report(rep: dict[str, Any], variant: int = 0) -> str:
     return "\n".join(printable(ln) for ln in lines)
 
 
-def _jsonable(o: Any) -> Any:
-    """Non-finite floats as strings ("inf", "nan"): the report is strict JSON."""
-    if isinstance(o, float) and not math.isfinite(o):
-        return str(o)
-    if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return _jsonable(o.item())
-    return o
-
-
 def report_json(rep: dict[str, Any]) -> str:
-    return json.dumps(_jsonable(rep), indent=1, allow_nan=False, default=str)
+    return strict_dumps(rep, indent=1)
 
 
 # ---------------------------------------------------------------------------------------------
