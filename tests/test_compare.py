@@ -492,3 +492,39 @@ def test_bad_input_is_one_line_exit_2(runs, capsys, tmp_path):
         assert len(err.strip().splitlines()) == 1 and err.startswith("error: "), err
         assert named in err and "Traceback" not in err
     assert {p: p.stat().st_mtime_ns for p in runs["b"].iterdir()} == before  # --out b refused: b untouched
+
+
+def test_two_real_fig9_runs_that_differ_in_b0(tmp_path, capsys):
+    """The issue's case: fig9 against fig9 with --set ctrl.b0=0.03 (0.1 s, Python backend)."""
+    fig9 = ROOT / "diagrams" / "fig9.yaml"
+    folders = {}
+    for name, sets in (("fig9", []), ("fig9_b0", ["--set", "ctrl.b0=0.03"])):
+        folders[name] = tmp_path / name
+        argv = [
+            str(fig9),
+            "--out",
+            str(folders[name]),
+            "--t-end",
+            "0.1",
+            "--backend",
+            "python",
+            "-q",
+            "--no-plots",
+        ]
+        assert main(argv + sets) == 0
+    out = tmp_path / "cmp"
+    code, text, err = compare(capsys, folders["fig9"], folders["fig9_b0"], "--out", out)
+    assert code == 1 and err == ""  # the force differs: beyond the default tolerance
+    assert "ctrl.b0" in text and "0.03" in text
+    za, zb = npz(folders["fig9"]), npz(folders["fig9_b0"])
+    _, rep = compare_json(capsys, folders["fig9"], folders["fig9_b0"], "--no-files")
+    rows = {r["signal"]: r for r in rep["signals"]}
+    u = rows["ctrl.u"]
+    assert u["max_abs"] == float(np.max(np.abs(za["ctrl.u"][:, 0] - zb["ctrl.u"][:, 0]))) > 0
+    assert rows["iso.zr"]["max_abs"] == 0.0  # the road does not depend on b0
+    series, _ = read_rrd(out / "compare.rrd")
+    runs_in = {e.split("/")[2] for e in series if e.startswith("/runs/")}
+    assert len(runs_in) == 2  # both runs' entities
+    views = blueprint_views(out / "compare.rrd")
+    assert any(len({e.split("/")[2] for e in ents}) == 2 for ents in views.values())  # overlaid
+    assert (out / "compare.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
