@@ -430,9 +430,10 @@ def get_block_class(name: str) -> type[Block]:
     try:
         return _REGISTRY[name]
     except KeyError:
-        close = difflib.get_close_matches(name, list(_REGISTRY), n=1, cutoff=0.5)
+        public = [k for k in _REGISTRY if not k.startswith("_")]  # a private type is never suggested
+        close = difflib.get_close_matches(name, public, n=1, cutoff=0.5)
         if not close:  # abbreviations: 'eso' -> 'extended_state_observer'
-            initials = {"".join(w[0] for w in k.split("_") if w): k for k in _REGISTRY}
+            initials = {"".join(w[0] for w in k.split("_") if w): k for k in public}
             close = [initials[name]] if name in initials else []
         raise UnknownBlockType(name, close[0] if close else None) from None
 

@@ -71,7 +71,7 @@ def test_a_tab_in_yaml_is_called_a_tab(tmp_path):
 
 def test_an_unknown_type_without_a_close_name_hints_at_plugins(tmp_path):
     p = tmp_path / "pl.yaml"
-    p.write_text("name: x\nblocks:\n  g: {type: my_spring_damper}\n")
+    p.write_text("name: x\nblocks:\n  g: {type: qqzx_vortex}\n")  # like no type, public or not
     with pytest.raises(DiagramError) as e:
         load(p)
     assert "--blocks" in e.value.suggestion and "PYTHONPATH" in e.value.suggestion
