@@ -415,3 +415,30 @@ def test_a_ctrl_b0_sweep_and_study_on_the_shipped_linear_figure_equal_single_run
     for v in values:
         acc = simulate(fig, t_end=t_end, seed=2, sets={"ctrl.b0": v})["car.zs_ddot"][:, 0]
         assert data["measures"][f"b0_{v}"]["all.rms_acc"] == [math.sqrt(float(np.mean(acc * acc)))]
+
+
+def test_a_top_level_parameter_is_a_tune_key_and_the_preset_sets_its_default(tmp_path):
+    from runner.study import tune as tune_mod
+    from runner.study.spec import load_study
+
+    p = tmp_path / "top.yaml"
+    p.write_text(
+        "name: top\nsim: {t_end: 0.05, dt: 0.001}\nparams: {k: {default: 2.0}}\n"
+        "blocks:\n  one: {type: constant, params: {value: 1.5}}\n  a: {type: gain, params: {k: $k}}\n"
+        "connections: [{from: one.y, to: a.u}]\n"
+    )
+    study = tmp_path / "s.yaml"
+    study.write_text(
+        "name: s\ndiagram: top.yaml\nseeds: {test: [1, 1]}\nvariants: {base: {}}\nreference: base\n"
+        "signals: {signal: a.y}\nmeasures: [peak]\nobjective: {all.peak: 1.0}\ntune: {k: [1.0, 3.0]}\n"
+    )
+    st = load_study(study)
+    assert tune_mod.load_space(st).names == ["k"]
+    preset = tmp_path / "tuned" / "top_tuned.yaml"
+    preset.parent.mkdir()
+    tune_mod.write_preset(st, {"k": 2.5}, preset, ["test"])
+    assert yaml.safe_load(preset.read_text())["params"]["k"]["default"] == 2.5
+    assert simulate(preset)["a.y"][-1, 0] == 1.5 * 2.5
+    study.write_text(study.read_text().replace("tune: {k:", "tune: {kk:"))
+    with pytest.raises(DiagramError, match="nor a parameter the diagram declares"):
+        tune_mod.load_space(load_study(study))

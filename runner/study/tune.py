@@ -116,6 +116,16 @@ def _bounds_of(study, key: str, rng) -> tuple[float, float, bool]:
     return lo, hi, is_log
 
 
+def _own_params(study) -> set[str]:
+    """The names the diagram's own ``params:`` declares (a tune key without a dot may be one)."""
+    try:
+        data = yaml.safe_load(study.diagram_path.read_text(encoding="utf-8")) or {}
+    except (OSError, yaml.YAMLError):
+        return set()
+    own = data.get("params") if isinstance(data, dict) else None
+    return set(own) if isinstance(own, dict) else set()
+
+
 def load_space(study) -> TuneSpace:
     """The ``tune:`` section of a loaded study, checked (DiagramError, exit 2, on a mistake)."""
     raw = getattr(study.spec, "tune", None) or {}
@@ -124,9 +134,15 @@ def load_space(study) -> TuneSpace:
             study, None, "the study has no tune: section", "add tune: {block.param: [low, high], ...}"
         )
     space = TuneSpace([], [], [], [])
+    own = _own_params(study)
     for key, rng in raw.items():
-        if "." not in str(key):
-            raise _space_error(study, key, f"tune key {key!r} is no block.param", "e.g. ctrl.mit.rho")
+        if "." not in str(key) and str(key) not in own:
+            raise _space_error(
+                study,
+                key,
+                f"tune key {key!r} is no block.param (nor a parameter the diagram declares)",
+                "e.g. ctrl.mit.rho, or ctrl.b0 (a subsystem's parameter)",
+            )
         lo, hi, lg = _bounds_of(study, key, rng)
         space.names.append(str(key))
         space.low.append(lo)
@@ -423,6 +439,9 @@ def preset_text(study, values: dict[str, float], path: Path, header: list[str]) 
     absolute_data_paths(data, src.parent, relative_to=path.parent.resolve())  # from_file paths too
     for name, v in values.items():
         head, _, rest = name.partition(".")
+        if not rest and isinstance(data.get("params"), dict) and isinstance(data["params"].get(name), dict):
+            data["params"][name]["default"] = v  # the diagram's own parameter
+            continue
         b = blocks.get(head)
         if not isinstance(b, dict) or (b.get("type") != "subsystem" and "." in rest):
             raise DiagramError(
