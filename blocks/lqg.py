@@ -92,6 +92,23 @@ def van_loan_cost(A, B, Q, R, N, T):
     return Phi[:n, :n], Phi[:n, n:], Md[:n, :n], Md[n:, n:], Md[:n, n:]
 
 
+def _refine_dare(A, B, Q, R, N, P, steps: int = 3):
+    """Newton (Hewer) steps on A'PA - P - (A'PB + N)(R + B'PB)^-1(B'PA + N') + Q = 0 from ``P``.
+
+    Each step solves the Lyapunov equation of the loop closed by the current gain. With Ts = 1 ms
+    the loop has eigenvalues within 1e-3 of 1 and scipy's ``solve_discrete_are`` leaves a
+    relative residual of ~1e-5 (the road gain off by ~1e-6); two steps bring it to rounding.
+    """
+    from scipy.linalg import solve_discrete_lyapunov
+
+    for _ in range(steps):
+        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + N.T)
+        Ak = A - B @ K
+        P = solve_discrete_lyapunov(Ak.T, Q - N @ K - K.T @ N.T + K.T @ R @ K)
+        P = 0.5 * (P + P.T)
+    return P
+
+
 def lqg_design(
     w_defl: float = 1.0,
     w_tyre: float = 1.0,
@@ -120,9 +137,10 @@ def lqg_design(
     Cm = np.vstack([A[1], A[3], Cz[1]])
     Dm = np.array([[Bu[1, 0]], [Bu[3, 0]], [0.0]])
     Rv = np.diag(np.asarray(sigma, dtype=float) ** 2)
-    P = solve_discrete_are(Ad, Bd, Qd, Rd, s=Nd)
+    P = _refine_dare(Ad, Bd, Qd, Rd, Nd, solve_discrete_are(Ad, Bd, Qd, Rd, s=Nd))
     K = np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T)
-    S = solve_discrete_are(Ad.T, Cm.T, Qw, Rv)  # prior covariance of the predictor
+    zero = np.zeros((N_STATE, N_MEAS))
+    S = _refine_dare(Ad.T, Cm.T, Qw, Rv, zero, solve_discrete_are(Ad.T, Cm.T, Qw, Rv))  # prior covariance
     Lc = S @ Cm.T @ np.linalg.inv(Cm @ S @ Cm.T + Rv)
     L = Ad @ Lc
     E = np.hstack([Ad - Bd @ K - L @ (Cm - Dm @ K), L])
@@ -163,7 +181,8 @@ class Lqg(Block):
     - LQR: the cost of :func:`blocks.suspension_lqr.lqr_problem`, J = E[zs''^2] / acc_p^2 +
       w_defl E[defl^2] / defl_p^2 + w_tyre E[F_t^2] / tyre_p^2 + r_force E[u^2] / tyre_p^2,
       sampled exactly over the hold (its integral over one period: Qd, Rd and the cross term Nd,
-      Van Loan), K = (Rd + Bd' P Bd)^-1 (Bd' P Ad + Nd') with P from the discrete Riccati equation;
+      Van Loan), K = (Rd + Bd' P Bd)^-1 (Bd' P Ad + Nd') with P from the discrete Riccati equation
+      (scipy, refined by Newton steps to rounding);
     - Kalman predictor: S from the discrete Riccati equation of (Ad', Cm', Qw, Rv),
       L = Ad S Cm' (Cm S Cm' + Rv)^-1.
 
