@@ -277,6 +277,95 @@ def test_closed_loop_rms_on_long_random_roads_matches_the_discrete_lyapunov_pred
     assert np.all(np.abs(err - bias) <= 4.0 * sd_rel), (sim, rms_lyap, err, sd_rel)
 
 
+def lifted_rms(K, E, h, Ts):
+    """Stationary RMS (zs'', deflection, tyre force) over every runner step when the runner steps
+    at h and the block samples every Ts = m h: the loop is periodic, so it is lifted over one
+    period. State z = (car 4, q, xhat 5, u held). At a hit the output u = -K xhat is taken,
+    the measurements (reading that u) update xhat and the car steps with u; at the other m - 1
+    steps only the car (RK4, zr and u held) and the road (OU) step. Noise: the road's w at every
+    step, the sensors' at the hits (what the block reads). The covariance at the hits solves a
+    discrete Lyapunov equation of the period map; the m phases are averaged."""
+    from blocks.suspension_lqr import quarter_car_ss
+
+    m = round(Ts / h)
+    Ac, Bc, Cc, Dc = quarter_car_ss()
+    M = h * Ac
+    P = [np.linalg.matrix_power(M, i) for i in range(5)]
+    R = sum(P[i] / math.factorial(i) for i in range(5))
+    S = h * sum(P[i] / math.factorial(i + 1) for i in range(4)) @ Bc
+    rp = Iso8608Road.Params()
+    a = 2 * math.pi * rp.n00 * rp.v
+    b = 2 * math.pi * rp.n0 * math.sqrt(rp.gq * rp.v * rp.intensity)
+    phi, sd = math.exp(-a * h), b * math.sqrt(-math.expm1(-2 * a * h) / (2 * a))
+    Cm, Dm = measurement_rows({"ms": 285.0, "mus": 41.0, "Ks": 17765.0, "Cs": 535.0, "Kus": 190125.0})
+    Eh, Ey = E[:, :5], E[:, 5:]
+    n = 11
+    U = np.zeros(n)
+    U[5:10] = -np.ravel(K)  # u at a hit, as a row on z
+    Y = np.hstack([Cm, np.zeros((3, 6))]) + Dm @ U[None, :]
+    Ahit = np.zeros((n, n))
+    Ahit[:4, :4], Ahit[:4, 4] = R, S[:, 0]
+    Ahit[:4, :] += S[:, 1:2] @ U[None, :]
+    Ahit[4, 4] = phi
+    Ahit[5:10, :] = Ey @ Y
+    Ahit[5:10, 5:10] += Eh
+    Ahit[10, :] = U
+    Ghit = np.zeros((n, 4))
+    Ghit[4, 0], Ghit[5:10, 1:] = sd, Ey * SIGMA
+    Ahold = np.zeros((n, n))
+    Ahold[:4, :4], Ahold[:4, 4], Ahold[:4, 10] = R, S[:, 0], S[:, 1]
+    Ahold[4, 4], Ahold[5:, 5:] = phi, np.eye(6)
+    Ghold = np.zeros((n, 4))
+    Ghold[4, 0] = sd
+
+    def rows(u_row):
+        C = np.zeros((3, n))
+        C[0, :4], C[1, :4], C[2, :4], C[2, 4] = Cc[0], Cc[1], Cc[2], Dc[2, 0]
+        C[0] += Dc[0, 1] * u_row
+        return C
+
+    held = np.zeros(n)
+    held[10] = 1.0
+    maps = [(Ahit, Ghit, rows(U))] + [(Ahold, Ghold, rows(held))] * (m - 1)
+    F, Wp = np.eye(n), np.zeros((n, n))
+    for A_, G_, _ in maps:
+        F, Wp = A_ @ F, A_ @ Wp @ A_.T + G_ @ G_.T
+    X = solve_discrete_lyapunov(F, Wp)
+    acc = np.zeros(3)
+    for A_, G_, C in maps:
+        acc += np.einsum("ij,jk,ik->i", C, X, C)
+        X = A_ @ X @ A_.T + G_ @ G_.T
+    return np.sqrt(acc / m)
+
+
+def test_the_lifted_model_at_dt_equal_ts_is_the_sampled_loop():
+    """The periodic model with m = 1 equals the single-rate model of the previous test."""
+    p = namespace(make("lqg"), dt=DT)
+    Acl, W, Cz = sampled_loop(-p.k, p.E, DT)
+    X = solve_discrete_lyapunov(Acl, W)
+    np.testing.assert_allclose(lifted_rms(-p.k, p.E, DT, DT), np.sqrt(np.diag(Cz @ X @ Cz.T)), rtol=1e-9)
+
+
+@pytest.mark.slow
+def test_at_the_diagrams_step_the_rms_matches_the_lifted_prediction():
+    """dt = 0.2 ms (the diagrams' step), Ts = 1 ms: 32 roads x 30 s after 5 s, numba (~10 s),
+    against :func:`lifted_rms`. The bound here comes from the run itself: the 32 roads are
+    independent, so the mean of their RMS values has the standard error s / sqrt(32) (s their
+    sample spread; 32 values estimate s to about +-13 %); the test asserts the mean within
+    4 standard errors plus the relative bias of a mean of RMS values against the RMS of the
+    mean square (at most s^2 / (2 mean^2), below 1e-3 here)."""
+    p = namespace(make("lqg"), dt=2e-4)
+    want = lifted_rms(-p.k, p.E, 2e-4, 1e-3)
+    res = simulate(_loop(35.0, 2e-4, seeds=tuple(range(101, 133))), backend="numba")
+    assert res.ok, res.message
+    k0 = round(5.0 / 2e-4)
+    for i, sig in enumerate(("car.zs_ddot", "car.deflection", "car.tire_force")):
+        per_road = np.sqrt(np.mean(res[sig][k0:] ** 2, axis=0))
+        mean, se = per_road.mean(), per_road.std(ddof=1) / math.sqrt(per_road.size)
+        bias = (per_road.std(ddof=1) / mean) ** 2 / 2
+        assert abs(mean / want[i] - 1.0) <= 4.0 * se / mean + bias, (sig, mean, want[i], se)
+
+
 def continuous_lqg(w_defl, w_tyre=1.0, T=1e-3):
     """RMS (zs'', deflection, tyre force) of the continuous LQG: control.lqr + control.lqe, the
     sensors' noise as white noise of intensity sigma^2 T (the same information per unit time as
