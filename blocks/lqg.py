@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from runner.block import Block, BlockParams, Port, Signals, param, register
+from runner.errors import DiagramError
 
 __all__ = ["Lqg", "LqgDesign", "lqg_design", "van_loan_cost", "van_loan_noise"]
 
@@ -150,6 +151,10 @@ def lqg_design(
     )  # fmt: skip
 
 
+def _radius(M) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
 def _scalar(v):
     return float(v) if np.asarray(v).ndim == 0 else v  # a plain float on the scalar path
 
@@ -278,7 +283,28 @@ class Lqg(Block):
         )
 
     def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
-        d = self.design(params)
+        import warnings
+
+        from scipy.linalg import LinAlgWarning
+
+        why = ""
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", LinAlgWarning)  # the result is judged below
+                warnings.simplefilter("ignore", RuntimeWarning)
+                d = self.design(params)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
+            why = str(e) or type(e).__name__
+        else:
+            if not (np.all(np.isfinite(d.K)) and np.all(np.isfinite(d.E))):
+                why = "the gains are not finite"
+            elif max(_radius(d.Ad - d.Bd @ d.K), _radius(d.Ad - d.L @ d.Cm)) >= 1.0:
+                why = "the regulator or the predictor is not stable"
+        if why:
+            raise DiagramError(
+                f"lqg {self.name}: no LQG design for these parameters ({why})",
+                suggestion="check the car (ms, mus, Ks, Cs, Kus), road and noise numbers and the weights",
+            )
         return {"k": np.ascontiguousarray(-d.K[0]), "E": np.ascontiguousarray(d.E)}
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:

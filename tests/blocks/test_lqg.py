@@ -482,6 +482,30 @@ def test_bad_parameters_are_refused():
         make("lqg", sigma_defl=0.0)
 
 
+def test_a_design_that_fails_is_one_line_and_exit_2(capsys, tmp_path):
+    """A car the design cannot handle (a sprung mass of 1e-9 kg: the passive RMS used to scale
+    the weights is 0) stops the run before it starts, with one error line."""
+    from runner.cli import main
+    from runner.errors import DiagramError
+
+    with pytest.raises(DiagramError, match="no LQG design"):
+        namespace(make("lqg", ms=1e-9))
+    path = DIAGRAMS / "lqg_fig9_linear.yaml"
+    args = [
+        "--set",
+        "ctrl.ms=1e-9",
+        "--t-end",
+        "0.01",
+        "--out",
+        str(tmp_path / "o"),
+        "--no-rerun",
+        "--no-plots",
+    ]
+    assert main([str(path), *args, "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no LQG design" in err[0] and "Traceback" not in err[0]
+
+
 def test_the_design_function_agrees_with_the_road_filter_of_suspension_lqr():
     """The design's continuous plant is suspension_lqr's (the road as its shaping filter)."""
     d = lqg_design(1.0, 1.0)
