@@ -16,7 +16,7 @@ import numpy as np
 
 from ..block import Block
 from ..diagram import System
-from ..errors import SimulationError
+from ..errors import DiagramError, SimulationError
 from .plan import Plan
 
 __all__ = ["Values", "bind_values", "initial_states", "noise_seeds", "same_value", "stream_seed"]
@@ -122,12 +122,24 @@ def _noise_streams(system: System) -> list[tuple[str, int, list[tuple[np.random.
     ]
 
 
+def _prepared(system: System, n: str, b, h: float) -> list[dict]:
+    """Every variant's ``prepare`` of block ``n``; a DiagramError a block raises there (a design
+    that fails for its numbers) is located at the diagram and the block when it names no file."""
+    try:
+        return [b.prepare(pv, h) for pv in system.block_params[n]]
+    except DiagramError as e:
+        if not e.file:
+            e.file, e.path = system.file, e.path or f"blocks {n}"
+            e.args = (str(e),)
+        raise
+
+
 def bind_values(system: System, plan: Plan, scalar: bool) -> Values:
     """The numbers of every variant of ``system`` laid out as ``plan`` says."""
     h = system.sim.dt
     namespaces, initial = {}, {}
     for n, b in system.blocks.items():
-        per_variant = [b.prepare(pv, h) for pv in system.block_params[n]]
+        per_variant = _prepared(system, n, b, h)
         namespaces[n] = _merge_params(b, per_variant, scalar)
         initial[n] = initial_states(b, [SimpleNamespace(**p) for p in per_variant])
     state_init = []

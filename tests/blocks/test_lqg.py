@@ -504,6 +504,7 @@ def test_a_design_that_fails_is_one_line_and_exit_2(capsys, tmp_path):
     assert main([str(path), *args, "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no LQG design" in err[0] and "Traceback" not in err[0]
+    assert str(path) in err[0] and "ctrl" in err[0]  # the file and the block, not "<diagram>"
 
 
 def test_the_design_function_agrees_with_the_road_filter_of_suspension_lqr():
