@@ -138,9 +138,36 @@ def _unstack(v, index):
     return lambda v, index: to_fixed_tuple(np.ascontiguousarray(v), n)
 
 
+UNROLL_UP_TO = 1024
+"""``dot`` and ``linear_map`` of at most this many coefficients are written out term by term (see
+:func:`_unrolled`); larger ones loop over an array, as before (a bounded compile)."""
+
+
+def _unrolled(name: str, lines: list[str]):
+    """A function compiled from ``lines``, the body of ``def impl(...)``, unrolled by the caller.
+
+    The terms are written out with constant indices into the constant tuples: no switch per
+    index (a runtime index into a tuple is one branch per element), and no array allocated per
+    call (``linear_map`` of a 2-state block was a heap allocation at every RK stage). The
+    operations and their order are the float branch's of :mod:`runner.ops`, term by term.
+    """
+    ns: dict = {}
+    exec("\n".join(lines), ns)  # noqa: S102 - source made here from integers only
+    return ns[name]
+
+
 @overload(ops.dot)
 def _dot(c, x):
     n = len(c)
+    if n <= UNROLL_UP_TO:
+        body = ["def impl(c, x):", "    acc0 = 0.0"]
+        for i in range(n):  # acc_{i+1} = acc_i + c_i x_i, or acc_i where c_i is zero
+            body += [
+                f"    acc{i + 1} = acc{i}",
+                f"    if c[{i}] != 0.0:",
+                f"        acc{i + 1} = acc{i} + c[{i}] * x[{i}]",
+            ]
+        return _unrolled("impl", body + [f"    return acc{n}"])
 
     def impl(c, x):
         acc = 0.0
@@ -159,6 +186,19 @@ def _linear_map(A, x, b, u, k):
     if n == 0:
         return lambda A, x, b, u, k: ()
     m = len(A[0]) if isinstance(A[0], types.BaseTuple) else 0
+    if n * max(m, 1) <= UNROLL_UP_TO:
+        body = ["def impl(A, x, b, u, k):"]
+        for i in range(n):  # row i: a_i_{j+1} = a_i_j + A_ij x_j, or a_i_j where A_ij is zero
+            body += [f"    r{i} = A[{i}]", f"    a{i}_0 = b[{i}] * u"]
+            for j in range(m):
+                body += [
+                    f"    a{i}_{j + 1} = a{i}_{j}",
+                    f"    if r{i}[{j}] != 0.0:",
+                    f"        a{i}_{j + 1} = a{i}_{j} + r{i}[{j}] * x[{j}]",
+                ]
+            body.append(f"    o{i} = k * a{i}_{m}")
+        body.append(f"    return ({''.join(f'o{i}, ' for i in range(n))})")
+        return _unrolled("impl", body)
 
     def impl(A, x, b, u, k):
         out = np.empty(n)
