@@ -2,13 +2,14 @@
 
     python bench/state_space.py                    # n = 3, 6, 12 states, 200 000 steps each
     python bench/state_space.py --sizes 2,4 --steps 50000 --repeat 5
+    python bench/state_space.py --one-output      # C = the last state only (one output y)
 
 The model is the chain of ``runner.testing.chain_diagram``: a unit step, then n rings
 x_i' = x_{i-1} - k_i x_i (k_i = 1 + 0.01 i), RK4, dt = 1 ms. Written once as separate blocks
 (per ring a sum, an integrator and a gain: 3 n + 1 blocks) and once as one ``state_space`` block
 with the bidiagonal A, B = e_1 and C = the identity (n outputs ``y1..yn``, so the block's width-n
-output ``y`` and its rows are all computed, as a user's multi-output block is) after the same
-step. Both run in this process under the numba backend's generated loop
+output ``y`` and its rows are all computed, as a user's multi-output block is; with
+``--one-output`` C is the last row of the identity, one scalar output) after the same step. Both run in this process under the numba backend's generated loop
 (``BLOCKRUN_LOOP=generated``: the tape takes neither, a matrix parameter has no tape row), each
 recording only the last state; the figure is the best of ``--repeat`` runs' wall time per step
 (compiles are not counted: a warm-up run of each comes first). The two give the same model, so
@@ -40,14 +41,14 @@ def separate(n: int, t_end: float) -> dict:
     return d
 
 
-def as_state_space(n: int, t_end: float) -> dict:
+def as_state_space(n: int, t_end: float, one_output: bool = False) -> dict:
     A = [[0.0] * n for _ in range(n)]
     for i in range(n):
         A[i][i] = -(1.0 + 0.01 * i)
         if i:
             A[i][i - 1] = 1.0
     B = [[1.0]] + [[0.0]] * (n - 1)
-    C = [[1.0 if j == i else 0.0 for j in range(n)] for i in range(n)]
+    C = [[1.0 if j == i else 0.0 for j in range(n)] for i in (range(n - 1, n) if one_output else range(n))]
     return {
         "name": f"ss{n}",
         "sim": {"t_end": t_end, "dt": 1e-3, "solver": "rk4"},
@@ -56,7 +57,7 @@ def as_state_space(n: int, t_end: float) -> dict:
             "ss": {"type": "state_space", "params": {"A": A, "B": B, "C": C}},
         },
         "connections": [{"from": "src.y", "to": "ss.u"}],
-        "log": [f"ss.y{n}"],
+        "log": ["ss.y" if one_output else f"ss.y{n}"],
     }
 
 
@@ -83,6 +84,7 @@ def main() -> int:
     ap.add_argument("--sizes", default="3,6,12", help="numbers of states (comma-separated)")
     ap.add_argument("--steps", type=int, default=200_000)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--one-output", action="store_true", help="C = e_n': one scalar output")
     args = ap.parse_args()
     from runner.block import load_plugins
 
@@ -92,7 +94,7 @@ def main() -> int:
     t_end = args.steps * 1e-3
     for n in (int(s) for s in args.sizes.split(",")):
         t_sep, y_sep = per_step(separate(n, t_end), args.repeat)
-        t_ss, y_ss = per_step(as_state_space(n, t_end), args.repeat)
+        t_ss, y_ss = per_step(as_state_space(n, t_end, args.one_output), args.repeat)
         diff = float(np.max(np.abs(y_sep - y_ss)))
         print(f"{n:3d} {1e6 * t_sep:15.3f} {1e6 * t_ss:20.3f} {t_ss / t_sep:6.2f}  {diff:.3g}")
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} at the end")
