@@ -15,6 +15,11 @@ import numpy as np
 from runner.block import Block, BlockParams, Port, Signals, param, register
 from runner.errors import DiagramError
 
+from .quarter_car import QuarterCarParams
+
+# the design model's car defaults: the linear quarter car's own, one copy of each number
+_CAR = {k: f.default for k, f in QuarterCarParams.model_fields.items()}
+
 __all__ = ["Lqg", "LqgDesign", "lqg_design", "van_loan_cost", "van_loan_noise"]
 
 N_STATE = 5  # (zs, zs', zus, zus', zr)
@@ -232,11 +237,11 @@ class Lqg(Block):
         w_defl: float = param(1.0, "-", "LQR weight on the deflection (relative to passive)", ge=0)
         w_tyre: float = param(1.0, "-", "LQR weight on the tyre force (relative to passive)", ge=0)
         r_force: float = param(0.0, "-", "LQR weight on the force (relative to passive tyre force)", ge=0)
-        ms: float = param(285.0, "kg", "sprung mass of the design model", gt=0)
-        mus: float = param(41.0, "kg", "unsprung mass of the design model", gt=0)
-        Ks: float = param(17765.0, "N/m", "suspension spring of the design model", gt=0)
-        Cs: float = param(535.0, "N s/m", "suspension damping of the design model", ge=0)
-        Kus: float = param(190125.0, "N/m", "tyre stiffness of the design model", gt=0)
+        ms: float = param(_CAR["ms"], "kg", "sprung mass of the design model", gt=0)
+        mus: float = param(_CAR["mus"], "kg", "unsprung mass of the design model", gt=0)
+        Ks: float = param(_CAR["Ks"], "N/m", "suspension spring of the design model", gt=0)
+        Cs: float = param(_CAR["Cs"], "N s/m", "suspension damping of the design model", ge=0)
+        Kus: float = param(_CAR["Kus"], "N/m", "tyre stiffness of the design model", gt=0)
         sigma_acc_s: float = param(0.05, "m/s^2", "body accelerometer noise std per sample", gt=0)
         sigma_acc_us: float = param(0.05, "m/s^2", "wheel accelerometer noise std per sample", gt=0)
         sigma_defl: float = param(5e-4, "m", "deflection sensor noise std per sample", gt=0)
