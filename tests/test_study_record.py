@@ -110,3 +110,26 @@ def test_record_a_seed_the_study_does_not_run_is_one_line_exit_2(study, tmp_path
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "--record '99' is no seed of this study" in err and "5..7" in err
     assert not (tmp_path / "o" / "study.json").exists()
+
+
+def test_a_whole_number_parameter_is_recorded_as_a_float_as_a_runs_recording_has_it(tmp_path):
+    """The catalog serves study and run recordings in one table: a field typed int in one and float in
+    the other is dropped, so every number is a float in both."""
+    (tmp_path / "noisy.yaml").write_text(NOISY)
+    p = tmp_path / "study.yaml"
+    p.write_text(
+        STUDY.replace(
+            "  std: {acc.std: [0.1, 0.4]}\nreference: std_0.1", "  whole: {acc.std: 1}\nreference: whole"
+        )
+    )
+    out = tmp_path / "o"
+    assert main(["study", str(p), "--out", str(out), "--no-plots", "-q", "--record", "--seeds", "5:5"]) == 0
+    _, props = _read(out / "record_whole.rrd")
+    got = props["params"]["acc.std"]
+    assert got == [1.0] and type(got[0]) is float
+    run = tmp_path / "r"
+    assert (
+        main([str(tmp_path / "noisy.yaml"), "--set", "acc.std=1", "--out", str(run), "--no-plots", "-q"]) == 0
+    )
+    _, run_props = _read(run / "noisy.rrd")
+    assert run_props["params"]["acc.std"] == got and type(run_props["params"]["acc.std"][0]) is float

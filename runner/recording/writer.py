@@ -120,7 +120,7 @@ def application_id(system: System) -> str:
     )
 
 
-def _prop(v: Any) -> Any:
+def property_value(v: Any) -> Any:
     """A property value the catalog can compare across runs: a number as a float (so that
     ``k.k=20`` and ``k.k=20.0`` meet in one column), a bool or string as it is, else its text."""
     if isinstance(v, bool) or isinstance(v, str):
@@ -615,13 +615,15 @@ class RerunRecorder:
             ),
         )
         if system.sets:
-            rec.send_property("overrides", rr.AnyValues(**{k: _prop(v) for k, v in system.sets.items()}))
+            rec.send_property(
+                "overrides", rr.AnyValues(**{k: property_value(v) for k, v in system.sets.items()})
+            )
         params: dict[str, list[Any]] = {}
         for v in self.variants:
             here = {k: x for k, x in system.sets.items() if not k.startswith("sim.")}
             here.update(system.variants[v] if v < len(system.variants) else {})
             for k, x in here.items():
-                params.setdefault(k, []).append(_prop(x))
+                params.setdefault(k, []).append(property_value(x))
         params = {k: xs for k, xs in params.items() if len(xs) == len(self.variants)}
         if params:
             rec.send_property("params", rr.AnyValues(**params))

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DiagramError
+from ..recording.writer import property_value
 from .plan import ChunkTask, Plan
 
 __all__ = ["BAND_Z", "parse_record", "record_study"]
@@ -54,12 +55,6 @@ def _entity(root: str, signal: str) -> str:
     return "/" + "/".join(rr.escape_entity_path_part(p) for p in parts)
 
 
-def _plain(v: Any) -> Any:
-    if isinstance(v, (bool, int, float, str)):
-        return v
-    return str(v)
-
-
 class _VariantRecording:
     """One variant's .rrd: per-seed series as chunks arrive, then the mean and band."""
 
@@ -77,7 +72,10 @@ class _VariantRecording:
             rr.AnyValues(study=plan.study.name, variant=variant, seeds=[int(s) for s in seeds]),
         )
         if v.sets:
-            self.rec.send_property("params", rr.AnyValues(**{k: _plain(x) for k, x in v.sets.items()}))
+            # numbers as floats, as a run's recording stores them: the catalog serves both in one table
+            self.rec.send_property(
+                "params", rr.AnyValues(**{k: property_value(x) for k, x in v.sets.items()})
+            )
         self.sum: dict[str, np.ndarray] = {}
         self.sq: dict[str, np.ndarray] = {}
         self.n = 0
