@@ -442,3 +442,30 @@ def test_a_top_level_parameter_is_a_tune_key_and_the_preset_sets_its_default(tmp
     study.write_text(study.read_text().replace("tune: {k:", "tune: {kk:"))
     with pytest.raises(DiagramError, match="nor a parameter the diagram declares"):
         tune_mod.load_space(load_study(study))
+
+
+def test_a_grandparent_override_of_what_a_nested_parameter_drives_names_the_outermost(tmp_path):
+    (tmp_path / "damper.yaml").write_text(DAMPER)
+    (tmp_path / "outer.yaml").write_text(
+        "name: outer\nparams: {gain: {default: -100.0}}\ninputs: {v: inner.v}\noutputs: {f: inner.f}\n"
+        "blocks:\n  inner: {type: subsystem, file: damper.yaml, params: {c: $gain}}\n"
+    )
+    p = tmp_path / "nested.yaml"
+    for over in ("{inner.c: 1.0}", "{inner.half1.k: 1.0}"):
+        p.write_text(
+            CAR.format(
+                ctrl=f"ctrl: {{type: subsystem, file: outer.yaml, params: {over}}}",
+                ctrl_in="ctrl.v",
+                ctrl_out="ctrl.f",
+            )
+        )
+        e = _error(load, p)
+        # both are set by outer's gain (half1.k through inner's c): the error names the outermost
+        assert "the parameter ctrl.gain sets it" in str(e), (over, str(e))
+        assert e.file == str(p) and e.path == f"blocks.ctrl.params.{over[1:].split(':')[0]}", over
+
+
+def test_an_override_of_a_parameter_that_refers_to_no_declaration_is_refused(tmp_path):
+    bad = DAMPER.replace("half2: {type: gain, params: {k: $c}}", "half2: {type: gain, params: {k: $cc}}")
+    e = _error(load, _files(tmp_path, "{half2.k: 1.0}", damper=bad))
+    assert "$cc names no parameter" in str(e)

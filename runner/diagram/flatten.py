@@ -124,7 +124,14 @@ def _resolve(
     return d.value, d.where
 
 
-def _split_overrides(spec: DiagramSpec, label: str, overrides: dict[str, Override], prefix: str, flat: Flat):
+def _split_overrides(
+    spec: DiagramSpec,
+    label: str,
+    overrides: dict[str, Override],
+    prefix: str,
+    flat: Flat,
+    own: dict[str, Declared],
+):
     """(own parameters per block, their origins, overrides passed on into each subsystem)."""
     local: dict[str, dict[str, Any]] = {n: dict(b.params) for n, b in spec.blocks.items()}
     origins: dict[str, dict[str, dict]] = {n: {} for n in spec.blocks}
@@ -144,11 +151,12 @@ def _split_overrides(spec: DiagramSpec, label: str, overrides: dict[str, Overrid
                 **where,
             )
         ref = reference_name(spec.blocks[head].params.get(rest))
-        if ref is not None and ref in spec.params:  # the file sets it through one of its parameters
-            d = Declared(f"{prefix}{ref}", spec.params[ref], None, where, label)
-            raise driven_error(
-                f"{prefix}{key}", d, [f"{prefix}{t}" for t, _ in _references(spec, ref)], where, "override"
-            )
+        if ref is not None:  # the file sets it through one of its parameters: the parent may not
+            if ref not in own:
+                raise unknown_reference(ref, spec.params, label, where)
+            root = flat.declared[_root(flat, own[ref].path)]
+            uses = [f"{prefix}{t}" for t, _ in _references(spec, ref)]
+            raise driven_error(f"{prefix}{key}", root, uses, where, "override")
         if spec.blocks[head].type == "subsystem":
             nested.setdefault(head, {})[rest] = (value, where)
         else:
@@ -200,14 +208,6 @@ def _include(
     sub_over = {}
     for k, v in b.params.items():
         at = {"file": label, "path": f"{ypath}.params.{k}", "line": lines.line(("blocks", name, "params", k))}
-        ref = reference_name(v)
-        if ref is not None and k in nested:  # a grandparent sets what this file's parameter drives
-            d = own.get(ref)
-            if d is not None:
-                uses = [f"{fpath}.{t}" for t, _ in _references(spec, ref)]
-                raise driven_error(
-                    f"{fpath}.{k}", flat.declared.get(_root(flat, d.path), d), uses, nested[k][1], "override"
-                )
         value, set_at = _resolve(own, v, f"{fpath}.{k}", flat, spec, label, at)
         sub_over[k] = (value, set_at or at)
     sub_over.update(nested)
@@ -258,7 +258,7 @@ def flatten(
     ``(value, location)``, the location being where the parent set it, for messages.
     """
     own, overrides = _declare(spec, label, lines, prefix, flat, overrides)
-    local, origins, nested = _split_overrides(spec, label, overrides, prefix, flat)
+    local, origins, nested = _split_overrides(spec, label, overrides, prefix, flat, own)
     for name, b in spec.blocks.items():
         fpath = f"{prefix}{name}"
         if b.type == "subsystem":
