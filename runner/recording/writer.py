@@ -113,7 +113,7 @@ def recording_name(system: System) -> str:
 def application_id(system: System) -> str:
     """``blockrun-<diagram name>``: one per diagram, so the viewer keeps a blueprint per diagram.
 
-    rerun 0.41 takes letters, digits, ``-`` and ``_`` (an id with any other character, such as
+    rerun (0.41 to 0.47) takes letters, digits, ``-`` and ``_`` (an id with any other character, such as
     ``blockrun/fig9``, is replaced by a hashed one and warned about), so others become ``_``."""
     return "blockrun-" + "".join(
         c if (c.isascii() and c.isalnum()) or c in "-_" else "_" for c in system.name
