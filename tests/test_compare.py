@@ -526,5 +526,8 @@ def test_two_real_fig9_runs_that_differ_in_b0(tmp_path, capsys):
     runs_in = {e.split("/")[2] for e in series if e.startswith("/runs/")}
     assert len(runs_in) == 2  # both runs' entities
     views = blueprint_views(out / "compare.rrd")
-    assert any(len({e.split("/")[2] for e in ents}) == 2 for ents in views.values())  # overlaid
+    # the text view ('comparison', query $origin/**) holds no run; every plot view overlays both runs
+    plots = {name: ents for name, ents in views.items() if all(e.startswith("/runs/") for e in ents)}
+    assert set(views) - set(plots) == {"comparison"}
+    assert plots and all(len({e.split("/")[2] for e in ents}) == 2 for ents in plots.values())
     assert (out / "compare.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
