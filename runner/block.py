@@ -49,6 +49,17 @@ Random blocks
 A block that declares ``noise = ("w",)`` receives, as a last argument ``w`` of ``output`` and
 ``update``, one standard-normal draw per name per step, drawn by the runner from the block's own
 seeded stream (never once per solver stage).
+
+Events
+------
+A block with ``events = (Event("touchdown", direction=-1), ...)`` returns from ``event(t, x, u,
+p)`` one value per event; the event happens where that value crosses zero in the declared
+direction (-1 falling, +1 rising, 0 either). The runner locates the crossing inside the step and
+calls ``reset(t, x, u, p, i)`` for event number ``i``: it returns the block's new state (all of
+``x``: continuous states, then discrete ones). A ``terminal`` event stops the run instead. Such a
+block may declare ``discrete_states`` without a ``sample_time``: they are its *modes* (contact or
+flight, a stop engaged), never updated by ``update``, changed only by ``reset`` (see
+:mod:`runner.events`).
 """
 
 from __future__ import annotations
@@ -75,6 +86,7 @@ EVERY_STEP = 0.0
 
 __all__ = [
     "EVERY_STEP",
+    "Event",
     "Signals",
     "Block",
     "BlockParams",
@@ -99,6 +111,21 @@ class Port:
     @property
     def shape(self) -> tuple[int, ...]:
         return () if self.width == 1 else (self.width,)
+
+
+@dataclass(frozen=True)
+class Event:
+    """A zero crossing of one of a block's ``event`` values: ``direction`` -1 falling (from > 0 to
+    <= 0), +1 rising (from < 0 to >= 0), 0 either; ``terminal`` stops the run at it."""
+
+    name: str
+    direction: Literal[-1, 0, 1] = 0
+    terminal: bool = False
+    description: str = ""
+
+    def __post_init__(self):
+        if self.direction not in (-1, 0, 1):
+            raise ValueError(f"event {self.name!r}: direction must be -1, 0 or +1, not {self.direction!r}")
 
 
 class BlockParams(StrictParams):
@@ -155,6 +182,8 @@ class Block:
     # False for a block whose state map depends on the time index (a ring buffer written in place
     # at slot k mod n): `blockrun linearize` refuses it, naming the block, rather than give a wrong model.
     time_invariant_state: ClassVar[bool] = True
+    # Zero crossings of ``event``'s values (see "Events" above); empty: the block has none.
+    events: tuple[Event, ...] = ()
 
     def __init__(self, name: str, params: BlockParams | None = None):
         self.name = name
@@ -191,6 +220,19 @@ class Block:
 
     def update(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         raise NotImplementedError(f"{type(self).__name__} declares discrete states but no update")
+
+    def event(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
+        """One value per declared event; the event is where it crosses zero."""
+        raise NotImplementedError(f"{type(self).__name__} declares events but no event function")
+
+    def reset(self, t: float, x: Signals, u: Signals, p: SimpleNamespace, i: int) -> Signals:
+        """The block's state (continuous, then discrete) just after event number ``i``."""
+        raise NotImplementedError(f"{type(self).__name__} declares events but no reset")
+
+    @property
+    def modes(self) -> bool:
+        """Whether the discrete states are modes (changed by events only, no sample time)."""
+        return bool(self.discrete_states) and self.sample_time is None
 
     # -- helpers used by the runner -------------------------------------------------------
     def input_names(self) -> tuple[str, ...]:
@@ -246,6 +288,7 @@ class Block:
             self.sample_time,
             ft,
             tuple(sorted(self.state_outputs.items())),
+            self.events,
         )
 
     @property
@@ -271,8 +314,14 @@ class Block:
                 )
             if self.feedthrough_of(o):
                 raise TypeError(f"{type(self).__name__}: state output {o!r} cannot read an input")
-        if self.discrete_states and self.sample_time is None:
-            raise TypeError(f"{type(self).__name__}: discrete states need a sample_time")
+        if self.discrete_states and self.sample_time is None and not self.events:
+            raise TypeError(
+                f"{type(self).__name__}: discrete states need a sample_time (or events: then they are modes)"
+            )
+        if self.events and self.sample_time is not None:
+            raise TypeError(f"{type(self).__name__}: a discrete block (sample_time set) cannot declare events")
+        if len({e.name for e in self.events}) != len(self.events):
+            raise TypeError(f"{type(self).__name__}: two events share a name")
         if self.states and self.sample_time is not None:
             raise TypeError(
                 f"{type(self).__name__}: a discrete block (sample_time set) cannot have "
@@ -343,6 +392,9 @@ class Block:
             "states": list(src.states),
             "discrete_states": list(src.discrete_states),
             "noise": list(src.noise),
+            "events": [
+                {"name": e.name, "direction": e.direction, "terminal": e.terminal} for e in src.events
+            ],
             "feedthrough": (
                 None if src.feedthrough is None else {k: list(v) for k, v in src.feedthrough.items()}
             ),

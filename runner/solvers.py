@@ -1,9 +1,13 @@
-"""Fixed-step integrators, registered by name as explicit Runge-Kutta Butcher tableaux.
+"""Integrators, registered by name as explicit Runge-Kutta Butcher tableaux.
 
 The runner generates the stage code from the tableau (zero coefficients skipped), so adding a
 method is adding a tableau::
 
     register_solver(Tableau("heun", a=[[], [1.0]], b=[0.5, 0.5], c=[0.0, 1.0], order=2))
+
+A tableau with an embedded error estimate ``e`` (the weights ``b - b_hat`` of the lower-order
+solution) is *adaptive*: the runner takes as many error-controlled steps inside each ``sim.dt``
+as ``sim.rtol``/``sim.atol`` need (:mod:`runner.engine.substeps`).
 """
 
 from __future__ import annotations
@@ -22,6 +26,9 @@ class Tableau:
     c: list[float]
     order: int
     description: str = ""
+    e: list[float] | None = None  # b - b_hat: the embedded error estimate (None: fixed step)
+    fsal: bool = False  # the last stage is the slope at the new state (first same as last)
+    error_order: int = 0  # order of the lower-order solution (the step-size control's exponent)
 
     def __post_init__(self):
         s = len(self.b)
@@ -33,6 +40,10 @@ class Tableau:
     @property
     def stages(self) -> int:
         return len(self.b)
+
+    @property
+    def adaptive(self) -> bool:
+        return self.e is not None
 
 
 _SOLVERS: dict[str, Tableau] = {}
@@ -77,5 +88,34 @@ register_solver(
         c=[0.0, 0.5, 0.5, 1.0],
         order=4,
         description="classical Runge-Kutta, fourth order",
+    )
+)
+register_solver(
+    Tableau(
+        "dopri5",
+        a=[
+            [],
+            [1 / 5],
+            [3 / 40, 9 / 40],
+            [44 / 45, -56 / 15, 32 / 9],
+            [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
+            [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
+            [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
+        ],
+        b=[35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0],
+        c=[0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0],
+        order=5,
+        description="Dormand-Prince 5(4), error-controlled (sim.rtol, sim.atol, sim.max_step)",
+        e=[
+            71 / 57600,
+            0.0,
+            -71 / 16695,
+            71 / 1920,
+            -17253 / 339200,
+            22 / 525,
+            -1 / 40,
+        ],
+        fsal=True,
+        error_order=4,
     )
 )

@@ -25,7 +25,8 @@ from ..errors import SimulationError
 from ..graph import Unit
 from ..solvers import get_solver
 from .emit import Source, binding_names, emit_source
-from .plan import Plan, Record, plan_system
+from .plan import Plan, Record, plan_system, variable_step
+from .substeps import initial_solver_values, stop_of
 from .values import Values, bind_values
 
 __all__ = ["Compiled", "GroupedCompiled", "compile_system", "SCALAR_LOOPS_UP_TO"]
@@ -165,6 +166,10 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
     group) as one float loop per scenario and a larger one on arrays; ``True`` runs every
     scenario on floats, ``False`` every batch on arrays (a single scenario on arrays of shape (1,)).
     """
+    if variable_step(system) and system.batch > 1:  # each scenario its own step sizes and events
+        if scalar is False:
+            raise ValueError("an adaptive solver or events run each scenario as its own float loop")
+        scalar = True
     if system.n_groups == 1 and not _as_scalar_loops(system.batch, scalar):
         return _compile_group(system, scalar=scalar, log=log)
     parts: list[tuple[tuple[int, ...], Compiled]] = []
@@ -256,9 +261,21 @@ def _bindings(plan: Plan, system: System, values: Values) -> dict[str, Any]:
         out[f"F{i}"], out[f"P{i}"] = b.output, values.namespaces[n]
         if b.states:
             out[f"D{i}"] = b.derivatives
-        if b.discrete_states:
+        if b.discrete_states and not b.modes:
             out[f"U{i}"] = b.update
-    assert sorted(out) == binding_names(plan, system)
+        if b.events:
+            out[f"G{i}"], out[f"Z{i}"] = b.event, b.reset
+    variable = variable_step(system)
+    if variable:
+        out["SV"] = initial_solver_values(len(plan.events))
+        blocks = [(n, system.blocks[n]) for n in plan.blocks]
+        dt = system.sim.dt
+
+        def stop(code, block_index, event_index, time):
+            raise stop_of(code, block_index, event_index, time, blocks, dt)
+
+        out["SF"] = stop
+    assert sorted(out) == binding_names(plan, system, variable)
     return out
 
 

@@ -27,6 +27,7 @@ from ..diagram import System
 from ..graph import Unit
 from ..solvers import Tableau
 from .plan import Plan
+from .substeps import EventSlot, solver_vars, write_substeps
 
 __all__ = ["Source", "emit_source", "binding_names", "check_module", "comment_text"]
 
@@ -41,12 +42,16 @@ class Source:
     origin: dict[int, tuple[str, str, tuple[str, ...]]] = field(default_factory=dict)
 
 
-def binding_names(plan: Plan, system: System) -> list[str]:
-    """The globals the loop reads: ``F<i>`` output, ``D<i>`` derivatives, ``U<i>`` update, ``P<i>`` parameters."""
-    out = []
+def binding_names(plan: Plan, system: System, variable: bool = False) -> list[str]:
+    """The globals the loop reads: ``F<i>`` output, ``D<i>`` derivatives, ``U<i>`` update, ``P<i>``
+    parameters, ``G<i>``/``Z<i>`` event values and reset; with substeps (``variable``) ``SV``, the
+    solver's persistent values, and ``SF``, which raises the stop the solver asks for."""
+    out = ["SV", "SF"] if variable else []
     for i, n in enumerate(plan.blocks):
         b = system.blocks[n]
-        out += [f"F{i}", f"P{i}"] + ([f"D{i}"] if b.states else []) + ([f"U{i}"] if b.discrete_states else [])
+        out += [f"F{i}", f"P{i}"] + ([f"D{i}"] if b.states else [])
+        out += [f"U{i}"] if (b.discrete_states and not b.modes) else []
+        out += [f"G{i}", f"Z{i}"] if b.events else []
     return sorted(out)
 
 
@@ -59,6 +64,7 @@ class _Writer:
         self.lines: list[str] = []
         self.origin: dict[int, tuple[str, str, tuple[str, ...]]] = {}
         self.unit_number = {u: k for k, u in enumerate(plan.units)}
+        self.variable = tableau.adaptive or bool(plan.events)
         locals_ = [s.local for s in plan.continuous + plan.discrete] + list(plan.signals.values())
         self.unpack = ", ".join(locals_)
 
@@ -91,7 +97,7 @@ class _Writer:
     ) -> None:
         """``targets = <block n's output|derivatives|update>(...)  # number path (type)``."""
         b, i = self.system.blocks[n], self.plan.index(n)
-        extra = f", w{i}" if (b.noise and kind != "D") else ""
+        extra = f", w{i}" if (b.noise and kind in ("F", "U")) else ""
         self.origin[len(self.lines) + 1] = (n, kind, ports)
         self.emit(
             f"{ind}{', '.join(targets)}, = {kind}{i}({tvar}, {self._x(n, stage)}, {self._u(n)}, P{i}{extra})"
@@ -136,7 +142,7 @@ class _Writer:
         """Discrete updates from the stage-0 inputs, into temporaries committed after the step."""
         for n in self.plan.blocks:
             d = self.plan.state_locals(n, "discrete")
-            if not d:
+            if not d or n not in self.plan.periods:  # modes change at events only
                 continue
             tmp = ["e" + v[1:] for v in d]
             if self.plan.periods[n] == 1:
@@ -148,7 +154,7 @@ class _Writer:
     def commits(self) -> None:
         for n in self.plan.blocks:
             d = self.plan.state_locals(n, "discrete")
-            if not d:
+            if not d or n not in self.plan.periods:
                 continue
             commit = "; ".join(f"{v} = e{v[1:]}" for v in d)
             if self.plan.periods[n] == 1:
@@ -164,6 +170,9 @@ class _Writer:
         ``x = x + h sum_j b_j k_j``. ``k<s>_<i>`` holds the slope of state ``x<i>`` at stage ``s``.
         """
         with_states = [n for n in self.plan.blocks if self.system.blocks[n].states]
+        if self.variable:
+            self.substeps(with_states)
+            return
         if not with_states:
             return
         tableau, h = self.tableau, self.h
@@ -204,9 +213,69 @@ class _Writer:
                 ]
                 self.emit(f"{IND}{v} = {v}" + "".join(f" + {term}" for term in terms))
 
+    # -- substeps: adaptive solvers and events (runner.engine.substeps) ------------------------
+    def substeps(self, with_states: list[str]) -> None:
+        sim = self.system.sim
+        numbers = {
+            "DT": self.h,
+            "RTOL": sim.rtol,
+            "ATOL": sim.atol,
+            "HMAX": min(sim.max_step or self.h, self.h),
+            "EVTOL": sim.event_tol,
+            "MAXEV": sim.max_events_per_step,
+        }
+        states = [int(s.local[1:]) for s in self.plan.continuous]
+        owner = [self.plan.index(s.block) for s in self.plan.continuous]
+        write_substeps(
+            self,
+            IND,
+            tableau=self.tableau,
+            states=states,
+            state_block=owner,
+            events=list(self.plan.events),
+            num=lambda name: repr(float(numbers[name])) if name != "MAXEV" else str(int(numbers[name])),
+        )
+        self.emit(f"{IND}if stop != 0.0:")
+        self.emit(f"{IND}    SF(stop, sblock, sevent, stime)")
+
+    def eval_point(self, ind: str, tvar: str, derivs: str | None, events: bool) -> None:
+        """The substeps' evaluation at (tvar, y-locals); see :class:`runner.engine.substeps.SubstepHooks`."""
+        plan, blocks = self.plan, self.system.blocks
+        copies = dict(plan.passthrough)
+        if events:
+            copies.update(plan.event_passthrough or {})
+        for signal_local, state_local in sorted(copies.items()):
+            self.emit(f"{ind}{signal_local} = y{state_local[1:]}")
+        want = plan.stage_units | (plan.event_units if events else frozenset())
+        for u in plan.units:
+            if u in want and u.block not in plan.periods:
+                self.unit(u, 1, tvar, ind)
+        if derivs is not None:
+            for n in plan.blocks:
+                if blocks[n].states:
+                    slopes = [f"{derivs}{v[1:]}" for v in plan.state_locals(n)]
+                    self.call("D", n, 1, tvar, slopes, ind, note="derivatives of ")
+        if events:
+            for n in plan.blocks:
+                evs = [f"g{e}" for e, ev in enumerate(plan.events) if ev.block == n]
+                if evs:
+                    self.call("G", n, 1, tvar, evs, ind, note="events of ")
+
+    def reset(self, ind: str, tvar: str, ev: EventSlot) -> None:
+        n = ev.block
+        b, i = self.system.blocks[n], self.plan.index(n)
+        targets = ["y" + v[1:] for v in self.plan.state_locals(n)] + self.plan.state_locals(n, "discrete")
+        self.origin[len(self.lines) + 1] = (n, "Z", ())
+        self.emit(
+            f"{ind}{', '.join(targets)}, = Z{i}({tvar}, {self._x(n, 1)}, {self._u(n)}, P{i}, {ev.index:d})"
+            f"  # reset of {comment_text(n)} ({comment_text(b.type_name)})"
+        )
+
     # -- the two functions -------------------------------------------------------------------------
     def save_state(self, ind: str) -> None:
         self.emit(f"{ind}S[:] = ({self.unpack},)" if self.unpack else f"{ind}pass")
+        if self.variable:
+            self.emit(f"{ind}SV[:] = [{', '.join(solver_vars(len(self.plan.events)))}]")
 
     def preamble(self, signature: str, bindings: list[str]) -> None:
         """Unpack states, signals, noise and record buffers into locals; bind the functions."""
@@ -219,6 +288,8 @@ class _Writer:
             self.emit("    " + ", ".join(f"R{j}" for j in range(len(self.plan.records))) + ", = R")
         for key in bindings:
             self.emit(f"    {key} = _G_{key}")
+        if self.variable:
+            self.emit(f"    {', '.join(solver_vars(len(self.plan.events)))}, = SV")
 
     def chunk(self, bindings: list[str]) -> None:
         """``_chunk(k0, k1, S, NZ, R)``: steps k0..k1-1; returns (step reached, exception or None)."""
@@ -393,7 +464,7 @@ def emit_source(plan: Plan, system: System, tableau: Tableau, group: int = 0) ->
     """The module text of ``plan``'s loop: ``_chunk`` and ``_final``, a header and a ``__main__``."""
     w = _Writer(plan, system, tableau)
     w.lines.extend(_header(plan, system, group))
-    bindings = binding_names(plan, system)
+    bindings = binding_names(plan, system, w.variable)
     w.chunk(bindings)
     w.final(bindings)
     w.lines.extend(_footer())

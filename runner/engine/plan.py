@@ -13,8 +13,9 @@ from dataclasses import dataclass
 from ..block import EVERY_STEP
 from ..diagram import System
 from ..graph import Unit, schedule
+from .substeps import EventSlot
 
-__all__ = ["StateSlot", "Record", "NoiseChannel", "Plan", "plan_system"]
+__all__ = ["StateSlot", "Record", "NoiseChannel", "Plan", "plan_system", "variable_step"]
 
 Port = tuple[str, str]  # (block path, port name)
 
@@ -64,6 +65,9 @@ class Plan:
     periods : discrete block -> its sample period in steps
     records : the recorded signals
     noise : the noise channels, block by block
+    events : every event of every block, numbered (:class:`runner.engine.substeps.EventSlot`)
+    event_units : units an event function reads (recomputed at each evaluation point)
+    event_passthrough : as ``passthrough``, for the event functions' inputs
     """
 
     blocks: tuple[str, ...]
@@ -77,6 +81,9 @@ class Plan:
     periods: dict[str, int]
     records: tuple[Record, ...]
     noise: tuple[NoiseChannel, ...]
+    events: tuple[EventSlot, ...] = ()
+    event_units: frozenset[Unit] = frozenset()
+    event_passthrough: dict[str, str] | None = None
 
     def state_locals(self, block: str, kind: str = "continuous") -> list[str]:
         """The locals of ``block``'s continuous (or discrete) states, in declaration order."""
@@ -99,18 +106,24 @@ def _state_slots(system: System) -> tuple[tuple[StateSlot, ...], tuple[StateSlot
     )
 
 
-def _stage_needs(system: System, units: list[Unit], signals: dict[Port, str], continuous) -> tuple[set, dict]:
-    """What the later solver stages recompute: the units whose outputs reach a derivative directly.
+def _stage_needs(
+    system: System, units: list[Unit], signals: dict[Port, str], continuous, of_events: bool = False
+) -> tuple[set, dict]:
+    """What the later solver stages recompute: the units whose outputs reach a derivative directly
+    (with ``of_events``: an event function).
 
-    Starts from the inputs of the blocks with continuous states and follows feedthrough back; an
-    output declared equal to a state (``state_outputs``) is copied from the stage state instead.
+    Starts from the inputs of the blocks with continuous states (or with events) and follows
+    feedthrough back; an output declared equal to a state (``state_outputs``) is copied from the
+    stage state instead.
     """
     blocks, drivers = system.blocks, system.driver_of()
     producer = {(u.block, o): u for u in units for o in u.outputs}
     state_local = {(s.block, s.state): s.local for s in continuous}
     needed: set[Unit] = set()
     passthrough: dict[str, str] = {}
-    todo = [drivers[(n, q.name)] for n, b in blocks.items() if b.states for q in b.inputs]
+    todo = [
+        drivers[(n, q.name)] for n, b in blocks.items() if (b.events if of_events else b.states) for q in b.inputs
+    ]
     seen: set[Port] = set()
     while todo:
         port = todo.pop()
@@ -148,6 +161,13 @@ def _periods(system: System) -> dict[str, int]:
     }
 
 
+def variable_step(system: System) -> bool:
+    """Whether the continuous part of a step is taken in substeps (an adaptive solver, or events)."""
+    from ..solvers import get_solver
+
+    return get_solver(system.sim.solver).adaptive or any(b.events for b in system.blocks.values())
+
+
 def plan_system(system: System, *, log: list[str] | None = None) -> Plan:
     """The :class:`Plan` of a system of one structural group (``log`` overrides ``system.log``)."""
     continuous, discrete = _state_slots(system)
@@ -155,6 +175,13 @@ def plan_system(system: System, *, log: list[str] | None = None) -> Plan:
     signals = {port: f"s{i}" for i, port in enumerate(names)}
     units = schedule(system)
     needed, passthrough = _stage_needs(system, units, signals, continuous)
+    ev_needed, ev_pass = _stage_needs(system, units, signals, continuous, of_events=True)
+    order = list(system.blocks)
+    events = tuple(
+        EventSlot(n, order.index(n), j, ev.direction, ev.terminal)
+        for n, b in system.blocks.items()
+        for j, ev in enumerate(b.events)
+    )
     noise, k = [], 0
     for n, b in system.blocks.items():
         for j in range(len(b.noise)):
@@ -172,4 +199,7 @@ def plan_system(system: System, *, log: list[str] | None = None) -> Plan:
         periods=_periods(system),
         records=_records(system, signals, log),
         noise=tuple(noise),
+        events=events,
+        event_units=frozenset(ev_needed),
+        event_passthrough=dict(sorted(ev_pass.items())),
     )

@@ -13,6 +13,7 @@ from ..results import Results
 from ..watch import ScenarioWatch, record_aliases, results_of, summarize, watch_for
 from .compile import Compiled, GroupedCompiled
 from .parts import part_progress
+from .substeps import SolverStop, initial_solver_values, solver_stats
 
 __all__ = ["run", "install_sigint"]
 
@@ -49,7 +50,8 @@ def _where_raised(comp: Compiled, exc: BaseException) -> tuple[str | None, str |
     block, kind, ports = comp.line_origin[line]
     if kind == "F":
         return block, ports[0] if ports else None, f"its output ({', '.join(ports)})"
-    return block, None, "its derivatives" if kind == "D" else "its discrete update"
+    what = {"D": "its derivatives", "G": "its event function", "Z": "its reset"}.get(kind, "its discrete update")
+    return block, None, what
 
 
 def _bad_states(comp: Compiled, S) -> list[tuple[str, np.ndarray]]:
@@ -68,6 +70,8 @@ def _stop_by_exception(comp: Compiled, exc: BaseException, k_stop: int) -> tuple
     """``ScenarioWatch.stop_all`` arguments for an exception raised in the loop at step ``k_stop``."""
     t_stop = k_stop * comp.system.sim.dt
     rows = (k_stop - 1) // comp.L + 1 if k_stop > 0 else 0
+    if isinstance(exc, SolverStop):  # the substeps' own stop: it says where
+        return exc.status, exc.message + "; results kept up to the previous step", rows, exc.time, exc.block, None
     if isinstance(exc, KeyboardInterrupt):
         return "interrupted", f"interrupted at t = {t_stop:.6g} s (step {k_stop})", rows, t_stop
     diverged = isinstance(exc, ArithmeticError | ValueError)
@@ -136,6 +140,8 @@ def run(
     T = comp.N // comp.L + 1
     R = [np.full((T,) + (() if comp.scalar else (B,)) + r.shape, np.nan) for r in comp.records]
     S = [v.copy() if isinstance(v, np.ndarray) else v for v in comp.state_init]
+    if "SV" in comp.bindings:  # the substeps start afresh (no step size, no previous event values)
+        comp.bindings["SV"][:] = initial_solver_values(len(comp.plan.events))
     n_noise = sum(nch for _, nch, _ in comp.noise_blocks)
     if chunk is None:
         chunk = 4096 if not n_noise else int(max(64, min(4096, 4e6 // max(1, n_noise * B))))
@@ -149,7 +155,10 @@ def run(
     finally:
         np.seterr(**old)
     wall = time.perf_counter() - t_wall
-    res = results_of(comp, watch, R, wall=wall, n_steps=k, scalar=comp.scalar, meta=comp.meta)
+    meta = dict(comp.meta)
+    if "SV" in comp.bindings:
+        meta["solver_stats"] = solver_stats(comp.bindings["SV"])
+    res = results_of(comp, watch, R, wall=wall, n_steps=k, scalar=comp.scalar, meta=meta)
     if recorder is not None:
         recorder.end(res, rows_sent)
     return res
@@ -216,6 +225,9 @@ def _run_groups(comp: GroupedCompiled, *, recorder=None, progress=None, chunk=No
         variant_status=per,
     )
     res.meta.update(comp.meta)
+    stats = [r.meta["solver_stats"] for _, r in parts if "solver_stats" in r.meta]
+    if stats:
+        res.meta["solver_stats"] = {k: sum(s[k] for s in stats) for k in stats[0]}
     if recorder is not None:  # the groups ran apart: the recording gets the merged rows at the end
         recorder.begin(comp, [signals[r.name] for r in comp.records])
         recorder.write(0, T)

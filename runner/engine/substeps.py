@@ -1,0 +1,326 @@
+"""The continuous part of a step taken in substeps: error control, event location, resets.
+
+One copy of this logic serves every backend: :func:`write_substeps` writes it as Python source
+lines that both the Python loop (:mod:`runner.engine.emit`) and the numba loop
+(:mod:`runner.backends.numba_emit`) place where a fixed step writes its Runge-Kutta stages. A
+backend only says how to write a block call (its ``hooks``). Diagrams without events on a
+fixed-step solver never come here: their loop is the plain fixed step, bit for bit as before.
+
+What a step from ``t`` to ``t + dt`` does here:
+
+* **Substeps.** The explicit Runge-Kutta tableau is applied from ``(tau, x)`` with step ``hh``.
+  A fixed-step solver takes one substep to the end of the step (or, after an event, to the end of
+  what remains). An adaptive one (a tableau with an embedded estimate ``e``, e.g. ``dopri5``)
+  estimates the error ``err = rms_i(hh sum_s e_s k_s,i / (atol + rtol max(|x_i|, |x_new,i|)))``,
+  rejects the substep when ``err > 1`` and chooses the next one with Hairer's PI controller
+  (``fac = err^(0.2 - 0.75 beta) / err_old^beta``, beta = 0.04, safety 0.9, factors clamped to
+  [0.2, 10]); substeps never cross ``t + dt``, the record and sample grid, so discrete blocks'
+  sample hits are substep boundaries and every record is a computed point (no interpolation).
+  The step size carries over from step to step, per scenario.
+* **Events.** After each substep the blocks' event functions are evaluated at the new point
+  (with the derivatives there). A value that crossed zero in its declared direction since the
+  previous point brackets an event; the earliest crossing of any event is found by bisection on
+  the substep's cubic Hermite interpolant (the states and slopes at both ends: exact for a
+  quadratic, fourth-order otherwise), to ``event_tol`` in time. Bisection rather than a secant
+  method because it needs nothing of the event function but its sign, finds the earliest of
+  several crossings in one pass and takes the same number of evaluations in every backend. The
+  state at the right end of the bracket (just past the crossing) is taken, every event crossed
+  there is reset (in block order, so simultaneous events all happen), and the substep goes on
+  from the event time. A crossing from the end of the previous step to the start of this one (an
+  input that jumped at a sample hit) happens at the start of the step. More than
+  ``max_events_per_step`` events in one step stop the run (chattering), naming the block.
+
+The numbers the generated code reads are named, never written as user text: ``DT`` (the step),
+``RTOL``, ``ATOL``, ``HMAX``, ``EVTOL``, ``MAXEV``; the tableau's coefficients are literals (the
+solver is structure). Persistent solver values live in locals that the backend loads and
+stores with the states: :data:`SOLVER_VARS` then one ``go<e>`` per event.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+from ..solvers import Tableau
+
+__all__ = ["EventSlot", "SOLVER_VARS", "STOP_CODES", "solver_vars", "write_substeps", "SubstepHooks"]
+
+SOLVER_VARS = ("hcur", "errold", "nstep", "nrej", "nfev", "nev", "stop", "sblock", "sevent", "stime")
+"""The persistent locals of the substep loop, in the order a backend stores them."""
+
+STOP_CODES = {1: "chattering", 2: "step size underflow", 3: "terminal event"}
+
+BETA = 0.04  # Hairer's PI controller (dopri5): beta, and the exponent 0.2 - 0.75 beta
+EXPO = 0.2 - 0.75 * BETA
+
+
+@dataclass(frozen=True)
+class EventSlot:
+    """Event ``index`` of block ``block`` (number ``bindex`` in the loop), global number ``e``."""
+
+    block: str
+    bindex: int
+    index: int
+    direction: int
+    terminal: bool
+
+
+def solver_vars(n_events: int) -> list[str]:
+    return list(SOLVER_VARS) + [f"go{e}" for e in range(n_events)]
+
+
+class SubstepHooks(Protocol):
+    """What a backend's writer supplies: how to write a block call at an evaluation point."""
+
+    def emit(self, line: str) -> None: ...
+
+    def eval_point(self, ind: str, tvar: str, derivs: str | None, events: bool) -> None:
+        """At (tvar, y-locals): the units the derivatives (and, with ``events``, the event
+        functions) need, then the derivatives into ``<derivs><i>`` (None: none), then the event
+        values into ``g<e>``."""
+
+    def reset(self, ind: str, tvar: str, ev: EventSlot) -> None:
+        """Block ``ev.block``'s reset for its event ``ev.index``: into its y-locals and d-locals."""
+
+
+def _crossing(ev: EventSlot, old: str, new: str) -> str:
+    if ev.direction < 0:
+        return f"({old} > 0.0 and {new} <= 0.0)"
+    if ev.direction > 0:
+        return f"({old} < 0.0 and {new} >= 0.0)"
+    return f"(({old} > 0.0 and {new} <= 0.0) or ({old} < 0.0 and {new} >= 0.0))"
+
+
+def _sum(terms: list[str]) -> str:
+    return " + ".join(terms) if terms else "0.0"
+
+
+def write_substeps(
+    w: SubstepHooks,
+    ind: str,
+    *,
+    tableau: Tableau,
+    states: list[int],
+    state_block: list[int],
+    events: list[EventSlot],
+    num: Callable[[str], str],
+) -> None:
+    """Write the continuous part of one step (see the module docstring) at indentation ``ind``.
+
+    ``states`` are the continuous state numbers (locals ``x<i>``), ``state_block`` the number of
+    the block that owns each, ``num(name)`` how the backend writes the run's numbers (``DT``,
+    ``RTOL``, ...). After it the locals ``x<i>`` and the modes hold the state at ``t + dt``;
+    ``stop`` is nonzero when the run must stop (``sblock``, ``sevent``, ``stime`` say where).
+    """
+    e = w.emit
+    tab, S = tableau, tableau.stages
+    adaptive = tab.adaptive
+    E = len(events)
+    n = len(states)
+    I1, I2, I3, I4 = (ind + "    " * k for k in (1, 2, 3, 4))
+
+    def hermite(i_: str, th: str) -> None:
+        e(f"{i_}h00 = (1.0 + 2.0 * {th}) * (1.0 - {th}) * (1.0 - {th})")
+        e(f"{i_}h10 = {th} * (1.0 - {th}) * (1.0 - {th}) * hlast")
+        e(f"{i_}h01 = {th} * {th} * (3.0 - 2.0 * {th})")
+        e(f"{i_}h11 = {th} * {th} * ({th} - 1.0) * hlast")
+        for i in states:
+            e(f"{i_}y{i} = h00 * xo{i} + h10 * fo{i} + h01 * x{i} + h11 * f{i}")
+
+    def any_crossed(new_prefix: str) -> str:
+        return " or ".join(_crossing(ev, f"go{ev_i}", f"{new_prefix}{ev_i}") for ev_i, ev in enumerate(events))
+
+    e(f"{ind}tau = t")
+    e(f"{ind}tend = t + {num('DT')}")
+    e(f"{ind}tprev = t")
+    e(f"{ind}hlast = 0.0")
+    e(f"{ind}nev_k = 0")
+    e(f"{ind}fresh = True")
+    e(f"{ind}after = False")
+    e(f"{ind}while True:")
+    # -- the slope (and event values) at the current point ----------------------------------
+    e(f"{I1}if fresh:")
+    for i in states:
+        e(f"{I2}y{i} = x{i}")
+    w.eval_point(I2, "tau", "f", bool(E))
+    e(f"{I2}nfev += 1")
+    e(f"{I2}fresh = False")
+    if E:
+        e(f"{I2}if not after and ({any_crossed('g')}):")
+        e(f"{I3}if hlast > 0.0:")  # locate the earliest crossing in (tprev, tau]
+        e(f"{I4}th_a = 0.0")
+        e(f"{I4}th_b = 1.0")
+        e(f"{I4}while (th_b - th_a) * hlast > {num('EVTOL')}:")
+        I5 = I4 + "    "
+        e(f"{I5}th_m = 0.5 * (th_a + th_b)")
+        hermite(I5, "th_m")
+        e(f"{I5}tm = tprev + th_m * hlast")
+        w.eval_point(I5, "tm", None, True)
+        e(f"{I5}nfev += 1")
+        e(f"{I5}if {any_crossed('g')}:")
+        e(f"{I5}    th_b = th_m")
+        e(f"{I5}else:")
+        e(f"{I5}    th_a = th_m")
+        # the state just past the crossing (th_b = 1: the substep's end, exactly), and what it gives
+        hermite(I4, "th_b")
+        e(f"{I4}if th_b < 1.0:")
+        e(f"{I4}    tau = tprev + th_b * hlast")
+        w.eval_point(I4, "tau", None, True)
+        e(f"{I4}nfev += 1")
+        e(f"{I3}else:")
+        for i in states:
+            e(f"{I4}y{i} = x{i}")
+        # every event crossed at this point happens, in block order
+        for ev_i, ev in enumerate(events):
+            e(f"{I3}if {_crossing(ev, f'go{ev_i}', f'g{ev_i}')}:")
+            e(f"{I4}nev += 1")
+            e(f"{I4}nev_k += 1")
+            if ev.terminal:
+                e(f"{I4}stop = 3.0")
+                e(f"{I4}sblock = {float(ev.bindex)!r}")
+                e(f"{I4}sevent = {float(ev.index)!r}")
+                e(f"{I4}stime = tau")
+            else:
+                w.reset(I4, "tau", ev)
+                e(f"{I4}if nev_k > {num('MAXEV')}:")
+                e(f"{I4}    stop = 1.0")
+                e(f"{I4}    sblock = {float(ev.bindex)!r}")
+                e(f"{I4}    sevent = {float(ev.index)!r}")
+                e(f"{I4}    stime = tau")
+        for i in states:
+            e(f"{I3}x{i} = y{i}")
+        e(f"{I3}if stop != 0.0:")
+        e(f"{I3}    break")
+        e(f"{I3}fresh = True")
+        e(f"{I3}after = True")
+        e(f"{I3}hlast = 0.0")
+        e(f"{I3}continue")
+        for ev_i in range(E):
+            e(f"{I2}go{ev_i} = g{ev_i}")
+        e(f"{I2}after = False")
+    e(f"{I1}if tau >= tend:")
+    e(f"{I1}    break")
+    # -- one substep from (tau, x), slope f ---------------------------------------------------
+    if adaptive:
+        e(f"{I1}if hcur <= 0.0:")
+        e(f"{I1}    hcur = {num('HMAX')}")
+        e(f"{I1}hh = hcur")
+        e(f"{I1}trunc = False")
+        e(f"{I1}if tau + 1.0001 * hh >= tend:")  # land on the grid, with no sliver of a step left
+        e(f"{I1}    hh = tend - tau")
+        e(f"{I1}    trunc = True")
+    else:
+        e(f"{I1}hh = tend - tau")
+    for s in range(1, S):
+        e(f"{I1}ts = tau + {tab.c[s]!r} * hh")
+        for i in states:
+            terms = [
+                f"{tab.a[s][j]!r} * {'f' if j == 0 else f'k{j}_'}{i}" for j in range(s) if tab.a[s][j] != 0.0
+            ]
+            e(f"{I1}y{i} = x{i} + hh * ({_sum(terms)})")
+        w.eval_point(I1, "ts", f"k{s}_", False)
+    e(f"{I1}nfev += {S - 1:d}")
+    if tab.fsal:
+        for i in states:
+            e(f"{I1}q{i} = y{i}")
+    else:
+        for i in states:
+            terms = [f"{tab.b[j]!r} * {'f' if j == 0 else f'k{j}_'}{i}" for j in range(S) if tab.b[j] != 0.0]
+            e(f"{I1}q{i} = x{i} + hh * ({_sum(terms)})")
+    if adaptive:
+        e(f"{I1}err = 0.0")
+        e(f"{I1}worst = 0.0")
+        e(f"{I1}wblock = {float(state_block[0]) if state_block else 0.0!r}")
+        for i, blk in zip(states, state_block):
+            terms = [f"{tab.e[j]!r} * {'f' if j == 0 else f'k{j}_'}{i}" for j in range(S) if tab.e[j] != 0.0]
+            e(f"{I1}ee = hh * ({_sum(terms)}) / ({num('ATOL')} + {num('RTOL')} * max(abs(x{i}), abs(q{i})))")
+            e(f"{I1}ee = ee * ee")
+            e(f"{I1}err += ee")
+            e(f"{I1}if not (ee <= worst):")
+            e(f"{I1}    worst = ee")
+            e(f"{I1}    wblock = {float(blk)!r}")
+        e(f"{I1}err = math.sqrt(err / {float(n)!r})")
+        e(f"{I1}if not (err <= 1.0):")  # rejected (NaN too): a smaller step from the same point
+        e(f"{I1}    nrej += 1")
+        e(f"{I1}    fac = err ** {EXPO!r} / 0.9")
+        e(f"{I1}    if not (fac < 5.0):")
+        e(f"{I1}        fac = 5.0")
+        e(f"{I1}    hcur = hh / fac")
+        e(f"{I1}    if hcur < 1e-14 * max(abs(tau), {num('DT')}):")
+        e(f"{I1}        stop = 2.0")
+        e(f"{I1}        sblock = wblock")
+        e(f"{I1}        sevent = -1.0")
+        e(f"{I1}        stime = tau")
+        e(f"{I1}        break")
+        e(f"{I1}    continue")
+        e(f"{I1}fac = err ** {EXPO!r} / errold ** {BETA!r} / 0.9")
+        e(f"{I1}if fac < 0.1:")
+        e(f"{I1}    fac = 0.1")
+        e(f"{I1}if fac > 5.0:")
+        e(f"{I1}    fac = 5.0")
+        e(f"{I1}hnew = hh / fac")
+        e(f"{I1}if hnew > {num('HMAX')}:")
+        e(f"{I1}    hnew = {num('HMAX')}")
+        e(f"{I1}errold = err if err > 1e-4 else 1e-4")
+        e(f"{I1}if not trunc or hnew < hcur:")  # a step cut short by the grid keeps its size
+        e(f"{I1}    hcur = hnew")
+    for i in states:
+        e(f"{I1}xo{i} = x{i}")
+        e(f"{I1}fo{i} = f{i}")
+        e(f"{I1}x{i} = q{i}")
+    e(f"{I1}hlast = hh")
+    e(f"{I1}tprev = tau")
+    if adaptive:
+        e(f"{I1}tau = tend if trunc else tau + hh")
+    else:
+        e(f"{I1}tau = tend")
+    e(f"{I1}nstep += 1")
+    if tab.fsal and not E:
+        for i in states:
+            e(f"{I1}f{i} = k{S - 1}_{i}")
+    else:
+        e(f"{I1}fresh = True")
+
+
+class SolverStop(Exception):
+    """Raised by the loop when the substeps ask to stop (:data:`STOP_CODES`); says where and why."""
+
+    def __init__(self, status: str, message: str, block: str | None, time: float):
+        super().__init__(message)
+        self.status, self.message, self.block, self.time = status, message, block, time
+
+
+def initial_solver_values(n_events: int) -> list[float]:
+    """The persistent solver values at t = 0 (no step size yet, no previous event values)."""
+    return [0.0, 1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0] + [float("nan")] * n_events
+
+
+def stop_of(code: float, block_index: float, event_index: float, time: float, blocks, dt: float) -> SolverStop:
+    """The :class:`SolverStop` for the values the loop left in ``stop``, ``sblock``, ``sevent``, ``stime``."""
+    name = blocks[int(block_index)][0] if blocks else "?"
+    b = blocks[int(block_index)][1] if blocks else None
+    ev = b.events[int(event_index)].name if b is not None and 0 <= int(event_index) < len(b.events) else None
+    code = int(code)
+    if code == 1:
+        return SolverStop(
+            "failed",
+            f"chattering at t = {time:.9g} s in block {name}: more than the allowed events in one step "
+            f"(event {ev}); raise sim.max_events_per_step, or give the block a hysteresis or a rest state",
+            name,
+            time,
+        )
+    if code == 2:
+        return SolverStop(
+            "failed",
+            f"step size underflow at t = {time:.9g} s: the error estimate of block {name}'s states cannot "
+            "be met with a step above 1e-14 t; the model is stiff or singular here (loosen sim.rtol/atol)",
+            name,
+            time,
+        )
+    return SolverStop("event", f"stopped at t = {time:.9g} s by the terminal event {ev} of block {name}", name, time)
+
+
+def solver_stats(values) -> dict[str, int]:
+    """Steps taken, rejected steps, function evaluations and events, from the persistent values."""
+    v = list(values)
+    return {"steps": int(v[2]), "rejected": int(v[3]), "evaluations": int(v[4]), "events": int(v[5])}
