@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 from runner.block import Block
 from runner.engine import plan_system
+from runner.engine.substeps import EventSlot
 from runner.graph import Unit
 from runner.solvers import Tableau, get_solver
 
@@ -53,6 +54,17 @@ class LoopPlan:
     dt: float
     n_steps: int
     log_every: int
+    events: tuple[EventSlot, ...] = ()
+    event_units: frozenset[Unit] = frozenset()
+    event_passthrough: dict[int, int] | None = None
+    # the substeps' numbers (arguments of the compiled loop, never in its source): rtol, atol,
+    # largest step, event tolerance, events allowed per step
+    solver_numbers: tuple[float, ...] = ()
+
+    @property
+    def variable(self) -> bool:
+        """The continuous part is taken in substeps (:mod:`runner.engine.substeps`)."""
+        return self.tableau.adaptive or bool(self.events)
 
     @property
     def cont_blocks(self) -> tuple[str, ...]:
@@ -99,6 +111,7 @@ def plan_loop(system, log: list[str] | None = None) -> LoopPlan:
         noise.setdefault(c.block, []).append(_index(c.local))
     records = tuple(Record(r.name, signal[(r.block, r.port)], r.shape, r.block, r.port) for r in plan.records)
     h = system.sim.dt
+    sim = system.sim
     return LoopPlan(
         names=tuple(blocks),
         blocks=blocks,
@@ -118,4 +131,14 @@ def plan_loop(system, log: list[str] | None = None) -> LoopPlan:
         dt=h,
         n_steps=int(round(system.sim.t_end / h)),
         log_every=system.sim.log_every,
+        events=plan.events,
+        event_units=plan.event_units,
+        event_passthrough=dict(sorted((_index(s), _index(x)) for s, x in (plan.event_passthrough or {}).items())),
+        solver_numbers=(
+            sim.rtol,
+            sim.atol,
+            min(sim.max_step or h, h),
+            sim.event_tol,
+            float(sim.max_events_per_step),
+        ),
     )

@@ -35,11 +35,12 @@ from typing import Any, Callable
 
 import numpy as np
 
+from runner.engine.substeps import initial_solver_values, solver_stats, stop_of
 from runner.engine.values import initial_states
 from runner.errors import DiagramError
 from runner.posix import make_private_dirs, owner_problem
 from runner.results import Results
-from runner.watch import results_of, watch_for
+from runner.watch import ScenarioStop, results_of, watch_for
 
 from .loop_plan import LoopPlan, plan_loop
 from .numba_cache import light_cache_load
@@ -515,7 +516,8 @@ def _compile_group(
             _check_blocks(mod, plan, params, init, layout)
         try:  # a run of zero steps: compiles the loop, or loads it from numba's cache
             with light_cache_load(mod.chunk, hit):
-                _call(comp, 0, 0, *_fresh(comp), np.zeros((plan.n_noise, 1, comp.B)), _buffers(comp))
+                XS, XA, SS, SA, SV = _fresh(comp)
+                _call(comp, 0, 0, XS, XA, SS, SA, np.zeros((plan.n_noise, 1, comp.B)), _buffers(comp), SV)
         except Exception as e:  # numba's typing and lowering errors of the loop as a whole
             raise NotCompilable(
                 "(the loop)", system.name, f"the loop cannot be compiled: {_reason(e)}"
@@ -534,8 +536,12 @@ def _compile_group(
 
 
 def _fresh(comp: NumbaCompiled):
+    """Copies of the initial states and signals; with substeps, the solver's values per scenario."""
     XS, XA, SS, SA = comp.init
-    return XS.copy(), tuple(a.copy() for a in XA), SS.copy(), tuple(a.copy() for a in SA)
+    SV = None
+    if comp.plan.variable:
+        SV = np.tile(np.array(initial_solver_values(len(comp.plan.events))), (comp.B, 1))
+    return XS.copy(), tuple(a.copy() for a in XA), SS.copy(), tuple(a.copy() for a in SA), SV
 
 
 def _buffers(comp: NumbaCompiled) -> list[np.ndarray]:
@@ -549,7 +555,7 @@ def _buffers(comp: NumbaCompiled) -> list[np.ndarray]:
     return [np.swapaxes(np.full((comp.B, T) + r.shape, np.nan), 0, 1) for r in comp.records]
 
 
-def _call(comp: NumbaCompiled, k0: int, k1: int, XS, XA, SS, SA, NZ, R) -> None:
+def _call(comp: NumbaCompiled, k0: int, k1: int, XS, XA, SS, SA, NZ, R, SV=None) -> None:
     """Run steps ``k0`` to ``k1`` of every scenario; with ``comp.threads`` > 1 in slices at once.
 
     Each thread calls the same compiled loop (no GIL held) on a contiguous slice of the
@@ -563,8 +569,9 @@ def _call(comp: NumbaCompiled, k0: int, k1: int, XS, XA, SS, SA, NZ, R) -> None:
     PS = tuple(p.static for p in comp.params)
     PV = tuple(p.stacked for p in comp.params)
     scenario_major = tuple(np.swapaxes(a, 0, 1) for a in R)  # the contiguous memory behind R
+    sv = () if SV is None else (SV,)
     if comp.threads == 1:
-        comp.chunk_fn(k0, k1, comp.N, XS, XA, SS, SA, NZ, scenario_major, PA, PS, PV, *comp.steps)
+        comp.chunk_fn(k0, k1, comp.N, XS, XA, SS, SA, NZ, scenario_major, PA, PS, PV, *comp.steps, *sv)
         return
 
     def part(a: int, b: int) -> None:
@@ -587,6 +594,7 @@ def _call(comp: NumbaCompiled, k0: int, k1: int, XS, XA, SS, SA, NZ, R) -> None:
             PS,
             pv,
             *comp.steps,
+            *(() if SV is None else (SV[a:b],)),
         )
 
     edges = np.linspace(0, comp.B, comp.threads + 1).round().astype(int)
@@ -618,6 +626,18 @@ def _bad_states(comp: NumbaCompiled, XS, XA) -> list[tuple[str, np.ndarray]]:
         if not np.all(np.isfinite(v)):
             out.append((label, ~np.isfinite(v.reshape(comp.B, -1)).all(axis=1)))
     return out
+
+
+def _solver_stops(comp: NumbaCompiled, SV: np.ndarray, watch) -> None:
+    """Scenarios the substeps stopped (chattering, step size underflow, a terminal event): stopped
+    in the watch with the message the Python loop gives, at the same row."""
+    blocks = [(n, comp.plan.blocks[n]) for n in comp.plan.names]
+    for b in np.flatnonzero((SV[:, 6] != 0.0) & watch.live):
+        stop = stop_of(SV[b, 6], SV[b, 7], SV[b, 8], SV[b, 9], blocks, comp.plan.dt)
+        k_stop = int(SV[b, 10])
+        rows = (k_stop - 1) // comp.L + 1 if k_stop > 0 else 0
+        msg = stop.message + watch._var()(b) + "; results kept up to the previous step"
+        watch.stops[b] = ScenarioStop(stop.status, msg, rows, stop.time, stop.block, None)
 
 
 @dataclass
@@ -656,6 +676,8 @@ def run_numba(
         watch.interrupt(min(at.k, N), min(T, (at.k - 1) // L + 1) if at.k else 0)
         watch.mask(R, 0, T)
     meta = {"backend": "numba", "compile_time": comp.compile_time, "cache_hit": comp.cache_hit}
+    if state[4] is not None:
+        meta["solver_stats"] = {k: int(sum(solver_stats(row)[k] for row in state[4])) for k in solver_stats(state[4][0])}
     res = results_of(
         comp, watch, R, wall=time.perf_counter() - t_wall, n_steps=min(at.k, N), scalar=False, meta=meta
     )
@@ -674,7 +696,7 @@ def _chunks(
     """
     N, L = comp.N, comp.L
     T = N // L + 1
-    XS, XA, SS, SA = state
+    XS, XA, SS, SA, SV = state
     gens = [
         [(np.random.Generator(np.random.PCG64(ss)), cols) for ss, cols in groups]
         for _n, _c, groups in comp.noise_blocks
@@ -691,9 +713,9 @@ def _chunks(
             t0 = time.perf_counter()
             NZ = _draw(comp, gens, k1 - k)
             if pool is None:
-                _call(comp, k, k1, XS, XA, SS, SA, NZ, R)
+                _call(comp, k, k1, XS, XA, SS, SA, NZ, R, SV)
             else:
-                future = pool.submit(_call, comp, k, k1, XS, XA, SS, SA, NZ, R)
+                future = pool.submit(_call, comp, k, k1, XS, XA, SS, SA, NZ, R, SV)
                 if pending is not None:  # rows of the previous chunk, while this one runs
                     recorder.write(*pending)
                     at.rows_sent, pending = pending[1], None
@@ -710,6 +732,8 @@ def _chunks(
             )
             hi = min(T, (min(k1, N) - 1) // L + 1) if k1 <= N else T
             lo = k // L if k else 0
+            if SV is not None:
+                _solver_stops(comp, SV, watch)
             watch.check(R, lo, hi, k1, lambda: _bad_states(comp, XS, XA))
             watch.mask(R, lo, hi)
             if watch.all_stopped:

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 from runner.block import EVERY_STEP
 from runner.engine.emit import comment_text
+from runner.engine.substeps import EventSlot, solver_vars, write_substeps
 
 from .loop_plan import LoopPlan
 
@@ -76,10 +77,21 @@ def _step_names(plan: LoopPlan) -> list[tuple[str, float]]:
     return out
 
 
+SOLVER_NUMBERS = ("RTOL", "ATOL", "HMAX", "EVTOL", "MAXEV")
+"""The substeps' numbers after the time constants in ``H`` (:attr:`LoopPlan.solver_numbers`)."""
+
+
+def _h_names(plan: LoopPlan) -> list[str]:
+    return [name for name, _ in _step_names(plan)] + (list(SOLVER_NUMBERS) if plan.variable else [])
+
+
 def step_constants(plan: LoopPlan) -> tuple[float, ...]:
-    """``H``: ``dt`` and the products ``coefficient * dt`` (as the Python loop computes them)."""
+    """``H``: ``dt`` and the products ``coefficient * dt`` (as the Python loop computes them);
+    with substeps, then the solver's numbers (rtol, atol, largest step, event tolerance, events
+    per step)."""
     h = plan.dt
-    return tuple(h if name == "HH" else c * h for name, c in _step_names(plan))
+    out = tuple(h if name == "HH" else c * h for name, c in _step_names(plan))
+    return out + (tuple(plan.solver_numbers) if plan.variable else ())
 
 
 def sample_classes(plan: LoopPlan) -> tuple[list[str], dict[str, int]]:
@@ -126,6 +138,7 @@ class _Writer:
             f'"""blockrun: the compiled loop of one diagram structure (key {key}); generated, do not edit."""'
         )
         self.emit("import collections")
+        self.emit("import math  # noqa: F401  (the substeps' error norm)")
         self.emit("import numba")
         self.emit("import runner.backends.numba_ops  # noqa: F401  (ops under numba)")
         classes: dict[type, str] = {}
@@ -146,7 +159,8 @@ class _Writer:
             kinds = (
                 [("F", "output")]
                 + [("D", "derivatives")] * bool(b.states)
-                + [("U", "update")] * bool(b.discrete_states)
+                + [("U", "update")] * bool(b.discrete_states and not b.modes)
+                + [("G", "event"), ("Z", "reset")] * bool(b.events)
             )
             for kind, attr in kinds:
                 fn = getattr(type(b), attr)
@@ -177,13 +191,15 @@ class _Writer:
     def utuple(self, n: str) -> str:
         return "(" + "".join(f"s{v}, " for v in self.plan.inputs_of(n)) + ")"
 
-    def call(self, kind: str, n: str, stage: int, tvar: str, targets: list[str], ind: str) -> None:
+    def call(
+        self, kind: str, n: str, stage: int, tvar: str, targets: list[str], ind: str, extra: str = ""
+    ) -> None:
         b, i = self.plan.blocks[n], self.index[n]
         me = "None, " if self.self_arg[n] else ""
-        noise = f", w{i}" if (b.noise and kind != "D") else ""
+        noise = f", w{i}" if (b.noise and kind in ("F", "U")) else ""
         self.emit(
             f"{ind}{', '.join(targets)}, = {kind}{i}({me}{tvar}, {self.xtuple(n, stage)}, "
-            f"{self.utuple(n)}, P{i}{noise})"
+            f"{self.utuple(n)}, P{i}{noise}{extra})"
         )
 
     def call_unit(self, u, stage: int, tvar: str, ind: str) -> None:
@@ -217,7 +233,7 @@ class _Writer:
     def discrete_updates(self, ind: str) -> None:
         p = self.plan
         for n in p.names:
-            if not p.disc[n]:
+            if not p.disc[n] or n not in p.period:  # modes change at events only
                 continue
             hit = self.hit(n)
             tmp = [f"e{j}" for j in p.disc[n]]
@@ -230,6 +246,9 @@ class _Writer:
     def continuous(self, ind: str) -> None:
         p, tab = self.plan, self.plan.tableau
         cb = p.cont_blocks
+        if p.variable:
+            self.substeps(ind)
+            return
         if not cb:
             return
         for n in cb:
@@ -258,10 +277,53 @@ class _Writer:
                 terms = [f"HB{j} * k{j}_{v}" for j in range(tab.stages) if tab.b[j] != 0.0]
                 self.emit(f"{ind}x{v} = x{v}" + "".join(f" + {tm}" for tm in terms))
 
+    # -- substeps: adaptive solvers and events (runner.engine.substeps) -----------------------
+    def substeps(self, ind: str) -> None:
+        p = self.plan
+        states = [i for n in p.names for i in p.cont[n]]
+        owner = [self.index[n] for n in p.names for _ in p.cont[n]]
+        write_substeps(
+            self,
+            ind,
+            tableau=p.tableau,
+            states=states,
+            state_block=owner,
+            events=list(p.events),
+            num=lambda name: "HH" if name == "DT" else name,
+        )
+        self.emit(f"{ind}if stop != 0.0:")
+        self.emit(f"{ind}    sstep = k * 1.0")
+        self.emit(f"{ind}    break")
+
+    def eval_point(self, ind: str, tvar: str, derivs: str | None, events: bool) -> None:
+        p = self.plan
+        copies = dict(p.passthrough)
+        if events:
+            copies.update(p.event_passthrough or {})
+        for sv, xv in sorted(copies.items()):
+            self.emit(f"{ind}s{sv} = y{xv}")
+        want = p.later_stage_units | (p.event_units if events else frozenset())
+        for u in p.units:
+            if u in want and u.block not in p.period:
+                self.call_unit(u, 1, tvar, ind)
+        if derivs is not None:
+            for n in p.cont_blocks:
+                self.call("D", n, 1, tvar, [f"{derivs}{v}" for v in p.cont[n]], ind)
+        if events:
+            for n in p.names:
+                evs = [f"g{e}" for e, ev in enumerate(p.events) if ev.block == n]
+                if evs:
+                    self.call("G", n, 1, tvar, evs, ind)
+
+    def reset(self, ind: str, tvar: str, ev: EventSlot) -> None:
+        n = ev.block
+        targets = [f"y{v}" for v in self.plan.cont[n]] + [f"d{j}" for j in self.plan.disc[n]]
+        self.call("Z", n, 1, tvar, targets, ind, extra=f", {ev.index:d}")
+
     def commit(self, ind: str) -> None:
         p = self.plan
         for n in p.names:
-            if not p.disc[n]:
+            if not p.disc[n] or n not in p.period:
                 continue
             text = "; ".join(f"d{j} = e{j}" for j in p.disc[n])
             hit = self.hit(n)
@@ -304,16 +366,22 @@ class _Writer:
                 self.emit(f"{ind}{dst} = {sl.var}")
 
     def chunk(self) -> None:
-        steps = _step_names(self.plan)
+        variable = self.plan.variable
         self.emit("")
         self.emit("")
         self.emit('@numba.njit(cache=True, error_model="numpy", nogil=True)')
-        self.emit("def chunk(k0, k1, n, XS, XA, SS, SA, NZ, R, PA, PS, PV, H, PER, L):")
-        self.emit("    " + ", ".join(name for name, _ in steps) + ", = H")
+        self.emit(f"def chunk(k0, k1, n, XS, XA, SS, SA, NZ, R, PA, PS, PV, H, PER, L{', SV' if variable else ''}):")
+        self.emit("    " + ", ".join(_h_names(self.plan)) + ", = H")
         if self.per_names:
             self.emit("    " + ", ".join(self.per_names) + ", = PER")
         self.unpack("    ")
         self.emit("    for s in range(XS.shape[0]):")
+        svars = solver_vars(len(self.plan.events))
+        if variable:  # a scenario the substeps stopped stays where it stopped
+            self.emit("        if SV[s, 6] != 0.0:")
+            self.emit("            continue")
+            for j, v in enumerate(svars):
+                self.emit(f"        {v} = SV[s, {j:d}]")
         self.load(" " * 8)
         if self.plan.records:  # the next recorded step and its row
             self.emit("        row = (k0 + L - 1) // L")
@@ -337,6 +405,9 @@ class _Writer:
             self.emit(f"{ind}if hit{c}:")
             self.emit(f"{ind}    next{c} += {per}")
         self.store(" " * 8)
+        if variable:
+            for j, v in enumerate(svars):
+                self.emit(f"        SV[s, {j:d}] = {v}")
         self.emit("    return 0")
 
 

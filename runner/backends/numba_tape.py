@@ -63,7 +63,10 @@ def tape_mode() -> str:
 
 
 def tape_eligible(plan: LoopPlan, layout: Layout, params) -> bool:
-    """Whether ``plan`` can run on the tape: scalar slots, float, float-tuple or constant parameters, scalar records."""
+    """Whether ``plan`` can run on the tape: scalar slots, float, float-tuple or constant parameters, scalar records,
+    no substeps (an adaptive solver or events run on the generated loop)."""
+    if plan.variable:
+        return False
     if any(sl.array for sl in layout.states + layout.signals):
         return False
     if any(kind not in ("a", "s", "t") for n in plan.names for kind, _, _ in layout.param_source[n]):
@@ -581,7 +584,8 @@ def compile_tape(
     )
     comp.loop = "tape"
     with light_cache_load(interp, hit):
-        _call(comp, 0, 0, *_fresh(comp), np.zeros((plan.n_noise, 1, comp.B)), _buffers(comp))
+        XS, XA, SS, SA, _ = _fresh(comp)
+        _call(comp, 0, 0, XS, XA, SS, SA, np.zeros((plan.n_noise, 1, comp.B)), _buffers(comp))
     comp.compile_time = time.perf_counter() - t0
     comp.cache_hit = hit
     if not hit:

@@ -45,7 +45,7 @@ from ..solvers import Tableau
 
 __all__ = ["EventSlot", "SOLVER_VARS", "STOP_CODES", "solver_vars", "write_substeps", "SubstepHooks"]
 
-SOLVER_VARS = ("hcur", "errold", "nstep", "nrej", "nfev", "nev", "stop", "sblock", "sevent", "stime")
+SOLVER_VARS = ("hcur", "errold", "nstep", "nrej", "nfev", "nev", "stop", "sblock", "sevent", "stime", "sstep")
 """The persistent locals of the substep loop, in the order a backend stores them."""
 
 STOP_CODES = {1: "chattering", 2: "step size underflow", 3: "terminal event"}
@@ -137,6 +137,9 @@ def write_substeps(
     e(f"{ind}nev_k = 0")
     e(f"{ind}fresh = True")
     e(f"{ind}after = False")
+    for i in states:  # the previous point's state and slope (defined before any substep, for numba)
+        e(f"{ind}xo{i} = x{i}")
+        e(f"{ind}fo{i} = 0.0")
     e(f"{ind}while True:")
     # -- the slope (and event values) at the current point ----------------------------------
     e(f"{I1}if fresh:")
@@ -292,7 +295,7 @@ class SolverStop(Exception):
 
 def initial_solver_values(n_events: int) -> list[float]:
     """The persistent solver values at t = 0 (no step size yet, no previous event values)."""
-    return [0.0, 1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0] + [float("nan")] * n_events
+    return [0.0, 1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0] + [float("nan")] * n_events
 
 
 def stop_of(code: float, block_index: float, event_index: float, time: float, blocks, dt: float) -> SolverStop:
