@@ -29,6 +29,9 @@ class Tableau:
     e: list[float] | None = None  # b - b_hat: the embedded error estimate (None: fixed step)
     fsal: bool = False  # the last stage is the slope at the new state (first same as last)
     error_order: int = 0  # order of the lower-order solution (the step-size control's exponent)
+    # A linearly implicit (Rosenbrock) scheme written by the substeps themselves, by name; its
+    # a, b, c above are then only its nodes (see runner.engine.substeps.ROSENBROCK).
+    implicit: str | None = None
 
     def __post_init__(self):
         s = len(self.b)
@@ -117,5 +120,19 @@ register_solver(
         ],
         fsal=True,
         error_order=4,
+    )
+)
+register_solver(
+    Tableau(
+        "rodas3",
+        a=[[], [0.0], [1.0, 0.0], [1.0, 0.0, 0.0]],
+        b=[0.0, 0.0, 0.0, 1.0],
+        c=[0.0, 0.0, 1.0, 1.0],
+        order=3,
+        description="Rosenbrock Rodas3 (Sandu et al. 1997), L-stable and stiffly accurate, error-controlled; "
+        "for stiff plants (Jacobian by finite differences)",
+        e=[0.0, 0.0, 0.0, 1.0],
+        error_order=2,
+        implicit="rodas3",
     )
 )

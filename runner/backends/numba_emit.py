@@ -139,6 +139,7 @@ class _Writer:
         )
         self.emit("import collections")
         self.emit("import math  # noqa: F401  (the substeps' error norm)")
+        self.emit("import numpy as np  # noqa: F401  (a Rosenbrock substep's linear solves)")
         self.emit("import numba")
         self.emit("import runner.backends.numba_ops  # noqa: F401  (ops under numba)")
         classes: dict[type, str] = {}

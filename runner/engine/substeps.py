@@ -50,8 +50,35 @@ SOLVER_VARS = ("hcur", "errold", "nstep", "nrej", "nfev", "nev", "stop", "sblock
 
 STOP_CODES = {1: "chattering", 2: "step size underflow", 3: "terminal event"}
 
-BETA = 0.04  # Hairer's PI controller (dopri5): beta, and the exponent 0.2 - 0.75 beta
-EXPO = 0.2 - 0.75 * BETA
+BETA = 0.04  # Hairer's PI controller (dopri5): beta, and the exponent 1/(q + 1) - 0.75 beta
+
+
+def _control(tab: Tableau) -> tuple[float, float]:
+    """(exponent, beta) of the step-size controller: Hairer's PI for an explicit pair, the
+    plain controller (beta = 0) for a Rosenbrock scheme."""
+    beta = 0.0 if tab.implicit else BETA
+    return 1.0 / (tab.error_order + 1) - 0.75 * beta, beta
+
+
+ROSENBROCK = {
+    # Rodas3 (Sandu, Verwer, Blom, Spee, Carmichael, Potra 1997), increments form:
+    # W = I / (gamma h) - J;  W k1 = f0 + h d1 ft;  W k2 = f0 + h d2 ft + c21 k1 / h;
+    # W k3 = f(t + h, y0 + a31 k1) + (c31 k1 + c32 k2) / h;
+    # W k4 = f(t + h, y0 + a31 k1 + k3) + (c41 k1 + c42 k2 + c43 k3) / h;
+    # y1 = y0 + a31 k1 + k3 + k4, and k4 is the error estimate (order 3, embedded 2).
+    "rodas3": {
+        "gamma": 0.5,
+        "d1": 0.5,
+        "d2": 1.5,
+        "a31": 2.0,
+        "c21": 4.0,
+        "c31": 1.0,
+        "c32": -1.0,
+        "c41": 1.0,
+        "c42": -1.0,
+        "c43": -8.0 / 3.0,
+    }
+}
 
 
 @dataclass(frozen=True)
@@ -115,6 +142,7 @@ def write_substeps(
     e = w.emit
     tab, S = tableau, tableau.stages
     adaptive = tab.adaptive
+    expo, beta = _control(tab)
     E = len(events)
     n = len(states)
     I1, I2, I3, I4 = (ind + "    " * k for k in (1, 2, 3, 4))
@@ -214,7 +242,9 @@ def write_substeps(
         e(f"{I1}    trunc = True")
     else:
         e(f"{I1}hh = tend - tau")
-    for s in range(1, S):
+    if tab.implicit:
+        _rosenbrock(w, I1, tab, states, bool(E), num)
+    for s in range(1, S if not tab.implicit else 1):
         e(f"{I1}ts = tau + {tab.c[s]!r} * hh")
         for i in states:
             terms = [
@@ -222,8 +252,11 @@ def write_substeps(
             ]
             e(f"{I1}y{i} = x{i} + hh * ({_sum(terms)})")
         w.eval_point(I1, "ts", f"k{s}_", False)
-    e(f"{I1}nfev += {S - 1:d}")
-    if tab.fsal:
+    if not tab.implicit:
+        e(f"{I1}nfev += {S - 1:d}")
+    if tab.implicit:
+        pass  # q<i> and the error increments r<i> are set
+    elif tab.fsal:
         for i in states:
             e(f"{I1}q{i} = y{i}")
     else:
@@ -235,8 +268,12 @@ def write_substeps(
         e(f"{I1}worst = 0.0")
         e(f"{I1}wblock = {float(state_block[0]) if state_block else 0.0!r}")
         for i, blk in zip(states, state_block):
-            terms = [f"{tab.e[j]!r} * {'f' if j == 0 else f'k{j}_'}{i}" for j in range(S) if tab.e[j] != 0.0]
-            e(f"{I1}ee = hh * ({_sum(terms)}) / ({num('ATOL')} + {num('RTOL')} * max(abs(x{i}), abs(q{i})))")
+            if tab.implicit:
+                est = f"r{i}"
+            else:
+                terms = [f"{tab.e[j]!r} * {'f' if j == 0 else f'k{j}_'}{i}" for j in range(S) if tab.e[j] != 0.0]
+                est = f"hh * ({_sum(terms)})"
+            e(f"{I1}ee = {est} / ({num('ATOL')} + {num('RTOL')} * max(abs(x{i}), abs(q{i})))")
             e(f"{I1}ee = ee * ee")
             e(f"{I1}err += ee")
             e(f"{I1}if not (ee <= worst):")
@@ -245,7 +282,7 @@ def write_substeps(
         e(f"{I1}err = math.sqrt(err / {float(n)!r})")
         e(f"{I1}if not (err <= 1.0):")  # rejected (NaN too): a smaller step from the same point
         e(f"{I1}    nrej += 1")
-        e(f"{I1}    fac = err ** {EXPO!r} / 0.9")
+        e(f"{I1}    fac = err ** {expo!r} / 0.9")
         e(f"{I1}    if not (fac < 5.0):")
         e(f"{I1}        fac = 5.0")
         e(f"{I1}    hcur = hh / fac")
@@ -256,7 +293,7 @@ def write_substeps(
         e(f"{I1}        stime = tau")
         e(f"{I1}        break")
         e(f"{I1}    continue")
-        e(f"{I1}fac = err ** {EXPO!r} / errold ** {BETA!r} / 0.9")
+        e(f"{I1}fac = err ** {expo!r} / errold ** {beta!r} / 0.9")
         e(f"{I1}if fac < 0.1:")
         e(f"{I1}    fac = 0.1")
         e(f"{I1}if fac > 5.0:")
@@ -283,6 +320,59 @@ def write_substeps(
             e(f"{I1}f{i} = k{S - 1}_{i}")
     else:
         e(f"{I1}fresh = True")
+
+
+def _rosenbrock(w: SubstepHooks, ind: str, tab: Tableau, states: list[int], events: bool, num) -> None:
+    """The stages of a Rosenbrock substep (:data:`ROSENBROCK`): the Jacobian by forward differences
+    (one evaluation per state, at the substep's start, columns in a loop so the code stays
+    linear in the states), dF/dt likewise, then four linear solves with one matrix. Leaves the
+    new state in ``q<i>`` and the error increments in ``r<i>``."""
+    e = w.emit
+    c = ROSENBROCK[tab.implicit]
+    n = len(states)
+    I1 = ind + "    "
+    e(f"{ind}XV = np.array([{', '.join(f'x{i}' for i in states)}])")
+    e(f"{ind}FV = np.array([{', '.join(f'f{i}' for i in states)}])")
+    e(f"{ind}JAC = np.empty(({n:d}, {n:d}))")
+    e(f"{ind}for jc in range({n:d}):")
+    e(f"{I1}dj = 1.4901161193847656e-08 * max(1.0, abs(XV[jc]))")
+    e(f"{I1}YV = XV.copy()")
+    e(f"{I1}YV[jc] = YV[jc] + dj")
+    for k, i in enumerate(states):
+        e(f"{I1}y{i} = YV[{k:d}]")
+    w.eval_point(I1, "tau", "fj", False)
+    for k, i in enumerate(states):
+        e(f"{I1}JAC[{k:d}, jc] = (fj{i} - f{i}) / dj")
+    e(f"{ind}dtj = 1.4901161193847656e-08 * max(1.0, abs(tau))")
+    for i in states:
+        e(f"{ind}y{i} = x{i}")
+    e(f"{ind}ttj = tau + dtj")
+    w.eval_point(ind, "ttj", "fj", False)
+    e(f"{ind}FT = np.array([{', '.join(f'(fj{i} - f{i}) / dtj' for i in states)}])")
+    e(f"{ind}nfev += {n + 1:d}")
+    e(f"{ind}WM = np.eye({n:d}) / ({c['gamma']!r} * hh) - JAC")
+    e(f"{ind}K1 = np.linalg.solve(WM, FV + ({c['d1']!r} * hh) * FT)")
+    e(f"{ind}K2 = np.linalg.solve(WM, FV + ({c['d2']!r} * hh) * FT + ({c['c21']!r} / hh) * K1)")
+    e(f"{ind}YV = XV + {c['a31']!r} * K1")
+    for k, i in enumerate(states):
+        e(f"{ind}y{i} = YV[{k:d}]")
+    e(f"{ind}ts = tau + hh")
+    w.eval_point(ind, "ts", "fj", False)
+    e(f"{ind}F3 = np.array([{', '.join(f'fj{i}' for i in states)}])")
+    e(f"{ind}K3 = np.linalg.solve(WM, F3 + ({c['c31']!r} / hh) * K1 + ({c['c32']!r} / hh) * K2)")
+    e(f"{ind}YV = YV + K3")
+    for k, i in enumerate(states):
+        e(f"{ind}y{i} = YV[{k:d}]")
+    w.eval_point(ind, "ts", "fj", False)
+    e(f"{ind}F4 = np.array([{', '.join(f'fj{i}' for i in states)}])")
+    e(
+        f"{ind}K4 = np.linalg.solve(WM, F4 + ({c['c41']!r} / hh) * K1 + ({c['c42']!r} / hh) * K2"
+        f" + ({c['c43']!r} / hh) * K3)"
+    )
+    e(f"{ind}nfev += 2")
+    for k, i in enumerate(states):
+        e(f"{ind}q{i} = YV[{k:d}] + K4[{k:d}]")
+        e(f"{ind}r{i} = K4[{k:d}]")
 
 
 class SolverStop(Exception):
