@@ -10,10 +10,17 @@ from runner.block import Block, BlockParams, Port, Signals, param, register
 
 from .quarter_car import (
     MECH_OUTPUTS,
+    ContactEvents,
     QuarterCarParams,
     car_ports,
+    contact_accelerations,
+    contact_outputs,
+    contact_params,
+    contact_rates,
+    contact_structure,
     road_inputs,
     suspension_accelerations,
+    travel_bounds,
     tyre_force,
 )
 
@@ -73,7 +80,7 @@ _HYD_OUTPUTS = MECH_OUTPUTS + (
 
 
 @register("hydraulic_quarter_car")
-class HydraulicQuarterCar(Block):
+class HydraulicQuarterCar(ContactEvents, Block):
     """Quarter car driven by an electro-hydraulic actuator (paper, section 5.1).
 
     The model, with the pressure equation corrected as in paper-notes (hydraulic item)::
@@ -97,8 +104,11 @@ class HydraulicQuarterCar(Block):
 
     Parameters
     ----------
-    ms, mus, Ks, Cs, Kus, Cus, zr_dot_input
-        As ``quarter_car`` (285 kg, 41 kg, 17765 N/m, 535 N s/m, 190125 N/m, 0 N s/m).
+    ms, mus, Ks, Cs, Kus, Cus, zr_dot_input, travel_limit
+        As ``quarter_car`` (285 kg, 41 kg, 17765 N/m, 535 N s/m, 190125 N/m, 0 N s/m, 0.3 m).
+    tyre_contact, bump_stops, k_stop, c_stop
+        As ``quarter_car``: the unilateral tyre and the elastic bump stops (off by default), with
+        the same events, state ``time_airborne``, modes and outputs (after ``force``).
     alpha_h : float, N/m^5
         4 beta_e / V_t (4.515e13).
     beta_h : float, 1/s
@@ -138,7 +148,7 @@ class HydraulicQuarterCar(Block):
     def output_bounds(self, params: BlockParams) -> dict[str, tuple[float, float]]:
         """The suspension travel (+-travel_limit) and the load pressure within the supply (+-Ps)."""
         return {
-            "deflection": (-params.travel_limit, params.travel_limit),
+            "deflection": travel_bounds(params),
             "dP": (-params.Ps, params.Ps),
         }
 
@@ -150,24 +160,32 @@ class HydraulicQuarterCar(Block):
         self.inputs = car_ports(params, (Port("u", unit="V", description="valve voltage"),))
         road = ("zr", "zr_dot") if params.zr_dot_input else ("zr",)
         self.feedthrough = {"zus_ddot": road, "tire_force": road}
+        contact_structure(self, params, 6)
 
     def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         keys = ("ms", "mus", "Ks", "Cs", "Kus", "Cus") + VALVE_KEYS
-        return {k: float(getattr(params, k)) for k in keys}
+        return {**{k: float(getattr(params, k)) for k in keys}, **contact_params(params)}
 
     def derivatives(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         zr, zr_dot = road_inputs(u)
         zs_dot, zus_dot, dP, x_sp = x[1], x[3], x[4], x[5]
-        zs_ddot, zus_ddot = suspension_accelerations(x, zr, zr_dot, p.Ap * dP, p)
         v = valve_root(p.Ps, dP, x_sp)
         dP_dot = -p.beta_h * dP - p.alpha_h * p.Ap * (zs_dot - zus_dot) + p.gamma_h * x_sp * v
         x_sp_dot = (-x_sp + p.Kv * u[1]) / p.tau
+        if len(x) > 6:  # tyre contact or bump stops: (..., time_airborne, modes)
+            zs_ddot, zus_ddot, _, _ = contact_accelerations(x, zr, zr_dot, p.Ap * dP, p)
+            return (zs_dot, zs_ddot, zus_dot, zus_ddot, dP_dot, x_sp_dot) + contact_rates(x)
+        zs_ddot, zus_ddot = suspension_accelerations(x, zr, zr_dot, p.Ap * dP, p)
         return (zs_dot, zs_ddot, zus_dot, zus_ddot, dP_dot, x_sp_dot)
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         zr, zr_dot = road_inputs(u)
-        zs, zs_dot, zus, zus_dot, dP, x_sp = x
+        zs, zs_dot, zus, zus_dot, dP, x_sp = x[0], x[1], x[2], x[3], x[4], x[5]
         force = p.Ap * dP
+        if len(x) > 6:
+            zs_ddot, zus_ddot, tire, f_stop = contact_accelerations(x, zr, zr_dot, force, p)
+            mech = (zs, zs_dot, zus, zus_dot, zs_ddot, zus_ddot, zs - zus, zs_dot - zus_dot, tire)
+            return mech + (dP, x_sp, force) + contact_outputs(x, tire, f_stop, p)
         zs_ddot, zus_ddot = suspension_accelerations(x, zr, zr_dot, force, p)
         tire = tyre_force(x, zr, zr_dot, p)
         return (

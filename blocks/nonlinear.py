@@ -19,7 +19,7 @@ import numpy as np
 from pydantic import model_validator
 
 from runner import ops
-from runner.block import EVERY_STEP, Block, BlockParams, Port, Signals, param, register
+from runner.block import EVERY_STEP, Block, BlockParams, Event, Port, Signals, param, register
 
 __all__ = [
     "RateLimiter",
@@ -223,13 +223,25 @@ class Relay(Block):
     every runner step, s[k] = 1 if u[k] >= switch_on, 0 if u[k] <= switch_off, else s[k-1], and
     y[k] = on_value if s[k] else off_value. ``switch_on`` >= ``switch_off``; with equal values it
     is a threshold (u at the threshold: on). ``initial_state`` is s[-1], so a u[0] beyond either
-    point decides the first output. Switching happens at step boundaries only (no zero-crossing
-    events yet): the input is read at the start of each step and y is held until the next, so a
-    switch lags the crossing by less than dt. A NaN input keeps the state. y reads u directly.
+    point decides the first output. By default switching happens at step boundaries only: the
+    input is read at the start of each step and y is held until the next, so a switch lags the
+    crossing by less than dt. A NaN input keeps the state. y reads u directly.
+
+    ``exact: true`` switches at the crossing itself, located inside the step by the engine's
+    events (to ``sim.event_tol``): event ``on`` is u - switch_on rising through 0, event ``off``
+    u - switch_off falling through 0, and the on/off state is a mode that only they change. Then
+    y reads the mode alone (no direct feedthrough: a loop through the relay is no algebraic loop),
+    the plant sees the switch at its exact time, and two more outputs say when: ``switches`` (the
+    number of switches so far) and ``t_switch`` (the time of the last one, 0 before the first).
+    At t = 0 the state is ``initial_state``; a u(0) already beyond a switching point switches at
+    the first instant after 0 (the event at t = 0+, within event_tol), which is what the default
+    relay does at its first step. An event ``on`` while on (or ``off`` while off) changes nothing
+    and is not counted.
 
     .. code-block:: yaml
 
         thermostat: {type: relay, params: {switch_on: 0.5, switch_off: -0.5, on_value: 3000.0}}
+        exact_thermostat: {type: relay, params: {switch_on: 0.5, switch_off: -0.5, exact: true}}
     """
 
     class Params(BlockParams):
@@ -238,6 +250,9 @@ class Relay(Block):
         on_value: float = param(1.0, "-", "output when on (units of y)")
         off_value: float = param(0.0, "-", "output when off (units of y)")
         initial_state: Literal["off", "on"] = param("off", "-", "the state before the first step")
+        exact: bool = param(
+            False, "-", "switch at the located crossing (events) instead of at step boundaries"
+        )
 
         @model_validator(mode="after")
         def _order(self):
@@ -253,6 +268,20 @@ class Relay(Block):
     discrete_states = ("on",)
     sample_time = EVERY_STEP
 
+    def configure(self, params: BlockParams) -> None:
+        if params.exact:  # a mode changed by events: no sample time, y from the mode alone
+            self.sample_time = None
+            self.discrete_states = ("on", "switches", "t_switch")
+            self.outputs = _Y + (
+                Port("switches", unit="-", description="number of switches so far"),
+                Port("t_switch", unit="s", description="time of the last switch (0 before the first)"),
+            )
+            self.feedthrough = {}
+            self.events = (
+                Event("off", direction=-1, description="u - switch_off falls through 0"),
+                Event("on", direction=1, description="u - switch_on rises through 0"),
+            )
+
     def prepare(self, params: BlockParams, dt: float) -> dict[str, Any]:
         return {
             "switch_on": float(params.switch_on),
@@ -260,17 +289,31 @@ class Relay(Block):
             "on_value": float(params.on_value),
             "off_value": float(params.off_value),
             "s0": 1.0 if params.initial_state == "on" else 0.0,
+            "exact": bool(params.exact),
         }
 
     def initial_discrete_state(self, p: SimpleNamespace) -> Signals:
-        return (p.s0,)
+        return (p.s0, 0.0, 0.0) if p.exact else (p.s0,)
 
     def output(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
+        if len(x) > 1:  # exact: the mode, switched at the located crossings
+            return (ops.where(x[0] > 0.5, p.on_value, p.off_value), x[1], x[2])
         s = _relay_state(u[0], x[0], p)
         return (ops.where(s > 0.5, p.on_value, p.off_value),)
 
     def update(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
         return (_relay_state(u[0], x[0], p),)
+
+    def event(self, t: float, x: Signals, u: Signals, p: SimpleNamespace) -> Signals:
+        # At t = 0 each value is on its "not yet crossed" side: a u(0) beyond a switching point
+        # then crosses in the first substep and is located at t = 0+.
+        started = t > 0.0
+        return (ops.where(started, u[0] - p.switch_off, 1.0), ops.where(started, u[0] - p.switch_on, -1.0))
+
+    def reset(self, t: float, x: Signals, u: Signals, p: SimpleNamespace, i: int) -> Signals:
+        s = 1.0 if i == 1 else 0.0
+        changed = ops.where(x[0] == s, 0.0, 1.0)
+        return (s, x[1] + changed, ops.where(changed > 0.5, t, x[2]))
 
 
 @register("abs")
