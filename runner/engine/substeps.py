@@ -199,6 +199,7 @@ def write_substeps(
         w.eval_point(I4, "tau", None, True)
         e(f"{I4}nfev += 1")
         e(f"{I3}else:")
+        e(f"{I4}pass")  # (no continuous states: events on inputs alone)
         for i in states:
             e(f"{I4}y{i} = x{i}")
         # every event crossed at this point happens, in block order
