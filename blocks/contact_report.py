@@ -13,10 +13,11 @@ and ``time_on_stops`` are continuous states whose derivatives are the modes (1 w
 |stop|), so their increase over a window is the exact time spent so (the engine switches the
 mode at the located event); ``lift_offs`` and ``stop_hits`` count the events. A window
 ``[t0, t1]`` gives the increase from the sample at t0 to the one at t1: the events in (t0, t1].
-The roles (``time_airborne``, ``lift_offs``, ``stop_hits``, ``time_on_stops``) bind to those outputs
-of the study's controlled car (``car:``, else the quarter-car default); there is no passive
-value (the objective takes the value itself). A car without the options has no such outputs:
-the study stops, naming the car and the parameter to set.
+The roles (``time_airborne``, ``lift_offs``, ``stop_hits``, ``time_on_stops``) bind to those
+outputs of the study's controlled car (``car:``, else the quarter-car default, else the
+diagram's only car); there is no passive value (the objective takes the value itself). A car
+without the options has no such outputs: the study stops, naming the car and the parameter to
+set.
 """
 
 from __future__ import annotations
@@ -64,11 +65,14 @@ register_measure(
 
 def contact_roles(system, needed: set, hints: dict) -> Binding:
     """The contact roles of a study: outputs of the controlled car (``car:``, else the first car
-    that is not the passive baseline, as the quarter-car roles pick it)."""
+    that is not the passive baseline, as the quarter-car roles pick it; else the diagram's one
+    car, passive or not)."""
     _spec, base, cars, _alpha = resolve(system)
+    all_cars = [n for n in system.blocks if _is_car(system, n)]
     car = hints.get("car") or next((c for c in cars if c != base), None)
+    if car is None and len(all_cars) == 1:
+        car = all_cars[0]
     if car is None or not _is_car(system, car):
-        all_cars = [n for n in system.blocks if _is_car(system, n)]
         raise BindingError(
             f"the car {car!r} is no quarter car of the diagram",
             "car",
