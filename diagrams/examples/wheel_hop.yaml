@@ -13,13 +13,14 @@
 # lifts off twice, the extension stop engages once as the wheel drops, the compression stop once
 # more on the rebound: 2 lift-offs, 3 stop hits. tests/blocks/test_contact.py checks every
 # lift-off, landing, engagement and release time against an event-driven scipy solve_ivp of the
-# same equations (rtol 1e-12) to 1e-6 s.
+# same equations (rtol 1e-12) to 1e-6 s (rk4 at 1 ms gets within 2e-8 s; --set sim.solver=dopri5
+# within 3e-9 s).
 #
 #   blockrun diagrams/examples/wheel_hop.yaml
 #   blockrun draw diagrams/examples/wheel_hop.yaml -o diagrams/examples/wheel_hop.svg
 name: wheel_hop
 description: a quarter car over a high bump lifts its wheel off the road and hits its bump stops
-sim: {t_end: 2.0, dt: 0.001, solver: dopri5}
+sim: {t_end: 2.0, dt: 0.001, solver: rk4}
 
 blocks:
   road:    {type: bump_road, params: {bumps: [{t1: 0.5, length: 3.0, h: 0.1}], v: 15.0}}
