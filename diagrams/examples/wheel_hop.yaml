@@ -27,7 +27,7 @@ blocks:
   passive: {type: constant, params: {value: 0.0}}
   car:
     type: quarter_car
-    params: {tyre_contact: true, bump_stops: true, travel_limit: 0.05, k_stop: 1.0e5, c_stop: 1.0e3}
+    params: {tyre_contact: true, bump_stops: true, travel_limit: 0.05, k_stop: 100000.0, c_stop: 1000.0}
 
 connections:
   - {from: road.zr, to: car.zr}
