@@ -65,12 +65,16 @@ def _scipy(method: str, mu: float, t_end: float, t_eval, rtol: float, repeat: in
     best, sol = np.inf, None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        sol = solve_ivp(f, (0.0, t_end), [2.0, 0.0], method=method, rtol=rtol, atol=rtol * 1e-3, t_eval=t_eval)
+        sol = solve_ivp(
+            f, (0.0, t_end), [2.0, 0.0], method=method, rtol=rtol, atol=rtol * 1e-3, t_eval=t_eval
+        )
         best = min(best, time.perf_counter() - t0)
     return sol, best
 
 
-def problem(name: str, mu: float, t_end: float, dt: float, ours: str, theirs: list[str], ref: str, rtols, repeat):
+def problem(
+    name: str, mu: float, t_end: float, dt: float, ours: str, theirs: list[str], ref: str, rtols, repeat
+):
     from scipy.integrate import solve_ivp
 
     t_eval = np.arange(0, round(t_end / dt) + 1) * dt
@@ -79,7 +83,9 @@ def problem(name: str, mu: float, t_end: float, dt: float, ours: str, theirs: li
         return [y[1], mu * (1.0 - y[0] * y[0]) * y[1] - y[0]]
 
     x_ref = solve_ivp(f, (0, t_end), [2.0, 0.0], method=ref, rtol=1e-12, atol=1e-12, t_eval=t_eval).y[0]
-    print(f"\n{name}: Van der Pol mu = {mu:g} on [0, {t_end:g}] s, record every {dt:g} s (reference {ref} 1e-12)")
+    print(
+        f"\n{name}: Van der Pol mu = {mu:g} on [0, {t_end:g}] s, record every {dt:g} s (reference {ref} 1e-12)"
+    )
     print(f"  {'solver':16s} {'rtol':>7s} {'max err':>10s} {'f evals':>9s} {'steps':>7s} {'wall ms':>9s}")
     with tempfile.TemporaryDirectory() as tmp:
         for rtol in rtols:
@@ -108,7 +114,10 @@ def fig9(repeat: int) -> None:
 
     path = ROOT / "diagrams" / "fig9.yaml"
     rows = {}
-    for label, sets in (("rk4 dt 0.2 ms", {}), ("dopri5 rtol 1e-6", {"sim.solver": "dopri5", "sim.rtol": "1e-6"})):
+    for label, sets in (
+        ("rk4 dt 0.2 ms", {}),
+        ("dopri5 rtol 1e-6", {"sim.solver": "dopri5", "sim.rtol": "1e-6"}),
+    ):
         simulate(str(path), sets=dict(sets, **{"sim.t_end": "0.01"}), backend="numba")  # compile first
         best = None
         for _ in range(repeat):

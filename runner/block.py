@@ -319,7 +319,9 @@ class Block:
                 f"{type(self).__name__}: discrete states need a sample_time (or events: then they are modes)"
             )
         if self.events and self.sample_time is not None:
-            raise TypeError(f"{type(self).__name__}: a discrete block (sample_time set) cannot declare events")
+            raise TypeError(
+                f"{type(self).__name__}: a discrete block (sample_time set) cannot declare events"
+            )
         if len({e.name for e in self.events}) != len(self.events):
             raise TypeError(f"{type(self).__name__}: two events share a name")
         if self.states and self.sample_time is not None:

@@ -682,6 +682,12 @@ def summary(system, comp, res, npz, extras, table: str) -> str:
             "(a sweep over parameters that set the structure or the code path)"
         )
     lines.extend(_batch_path_lines(res))
+    st = res.meta.get("solver_stats")
+    if st:  # the substeps' work (runner.engine.substeps), summed over the scenarios
+        lines.append(
+            f"  solver: {st['steps']} steps taken, {st['rejected']} rejected, {st['evaluations']} function "
+            f"evaluations, {st['events']} events"
+        )
     if res.status == "ok":
         lines.append(f"  wall {res.wall_time:.3f} s ({us:.2f} us/step), {len(res.signals)} signals recorded")
     else:  # the loop checks by chunks, past the stop: wall / steps would be no time per step

@@ -133,7 +133,9 @@ def plan_loop(system, log: list[str] | None = None) -> LoopPlan:
         log_every=system.sim.log_every,
         events=plan.events,
         event_units=plan.event_units,
-        event_passthrough=dict(sorted((_index(s), _index(x)) for s, x in (plan.event_passthrough or {}).items())),
+        event_passthrough=dict(
+            sorted((_index(s), _index(x)) for s, x in (plan.event_passthrough or {}).items())
+        ),
         solver_numbers=(
             sim.rtol,
             sim.atol,

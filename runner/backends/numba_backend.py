@@ -677,7 +677,9 @@ def run_numba(
         watch.mask(R, 0, T)
     meta = {"backend": "numba", "compile_time": comp.compile_time, "cache_hit": comp.cache_hit}
     if state[4] is not None:
-        meta["solver_stats"] = {k: int(sum(solver_stats(row)[k] for row in state[4])) for k in solver_stats(state[4][0])}
+        meta["solver_stats"] = {
+            k: int(sum(solver_stats(row)[k] for row in state[4])) for k in solver_stats(state[4][0])
+        }
     res = results_of(
         comp, watch, R, wall=time.perf_counter() - t_wall, n_steps=min(at.k, N), scalar=False, meta=meta
     )

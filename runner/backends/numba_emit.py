@@ -371,7 +371,9 @@ class _Writer:
         self.emit("")
         self.emit("")
         self.emit('@numba.njit(cache=True, error_model="numpy", nogil=True)')
-        self.emit(f"def chunk(k0, k1, n, XS, XA, SS, SA, NZ, R, PA, PS, PV, H, PER, L{', SV' if variable else ''}):")
+        self.emit(
+            f"def chunk(k0, k1, n, XS, XA, SS, SA, NZ, R, PA, PS, PV, H, PER, L{', SV' if variable else ''}):"
+        )
         self.emit("    " + ", ".join(_h_names(self.plan)) + ", = H")
         if self.per_names:
             self.emit("    " + ", ".join(self.per_names) + ", = PER")

@@ -29,7 +29,9 @@ class SimConfig(StrictParams, _Model):
     seed: int = Field(0, ge=0, lt=SEED_LIMIT, description="seed of every random block's stream, in [0, 2^63)")
     log_every: int = Field(1, ge=1, description="record every n-th step")
     rtol: float = Field(1e-6, gt=0, lt=1, description="relative tolerance of an adaptive solver (dopri5)")
-    atol: float = Field(1e-9, gt=0, description="absolute tolerance of an adaptive solver, in the states' units")
+    atol: float = Field(
+        1e-9, gt=0, description="absolute tolerance of an adaptive solver, in the states' units"
+    )
     max_step: float | None = Field(
         None, gt=0, description="largest step of an adaptive solver [s] (default: dt; never more than dt)"
     )
@@ -37,7 +39,9 @@ class SimConfig(StrictParams, _Model):
         1e-12, gt=0, description="an event's time is located to this width [s] (bisection in the step)"
     )
     max_events_per_step: int = Field(
-        100, ge=1, description="more events than this inside one dt stop the run (chattering), naming the block"
+        100,
+        ge=1,
+        description="more events than this inside one dt stop the run (chattering), naming the block",
     )
     backend: Literal["python", "numba", "auto"] | None = Field(
         None, description="loop backend (default: $BLOCKRUN_BACKEND, else auto); --backend overrides"

@@ -122,7 +122,10 @@ def _stage_needs(
     needed: set[Unit] = set()
     passthrough: dict[str, str] = {}
     todo = [
-        drivers[(n, q.name)] for n, b in blocks.items() if (b.events if of_events else b.states) for q in b.inputs
+        drivers[(n, q.name)]
+        for n, b in blocks.items()
+        if (b.events if of_events else b.states)
+        for q in b.inputs
     ]
     seen: set[Port] = set()
     while todo:

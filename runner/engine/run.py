@@ -50,7 +50,9 @@ def _where_raised(comp: Compiled, exc: BaseException) -> tuple[str | None, str |
     block, kind, ports = comp.line_origin[line]
     if kind == "F":
         return block, ports[0] if ports else None, f"its output ({', '.join(ports)})"
-    what = {"D": "its derivatives", "G": "its event function", "Z": "its reset"}.get(kind, "its discrete update")
+    what = {"D": "its derivatives", "G": "its event function", "Z": "its reset"}.get(
+        kind, "its discrete update"
+    )
     return block, None, what
 
 
@@ -71,7 +73,14 @@ def _stop_by_exception(comp: Compiled, exc: BaseException, k_stop: int) -> tuple
     t_stop = k_stop * comp.system.sim.dt
     rows = (k_stop - 1) // comp.L + 1 if k_stop > 0 else 0
     if isinstance(exc, SolverStop):  # the substeps' own stop: it says where
-        return exc.status, exc.message + "; results kept up to the previous step", rows, exc.time, exc.block, None
+        return (
+            exc.status,
+            exc.message + "; results kept up to the previous step",
+            rows,
+            exc.time,
+            exc.block,
+            None,
+        )
     if isinstance(exc, KeyboardInterrupt):
         return "interrupted", f"interrupted at t = {t_stop:.6g} s (step {k_stop})", rows, t_stop
     diverged = isinstance(exc, ArithmeticError | ValueError)

@@ -156,7 +156,9 @@ def write_substeps(
             e(f"{i_}y{i} = h00 * xo{i} + h10 * fo{i} + h01 * x{i} + h11 * f{i}")
 
     def any_crossed(new_prefix: str) -> str:
-        return " or ".join(_crossing(ev, f"go{ev_i}", f"{new_prefix}{ev_i}") for ev_i, ev in enumerate(events))
+        return " or ".join(
+            _crossing(ev, f"go{ev_i}", f"{new_prefix}{ev_i}") for ev_i, ev in enumerate(events)
+        )
 
     e(f"{ind}tau = t")
     e(f"{ind}tend = t + {num('DT')}")
@@ -271,7 +273,9 @@ def write_substeps(
             if tab.implicit:
                 est = f"r{i}"
             else:
-                terms = [f"{tab.e[j]!r} * {'f' if j == 0 else f'k{j}_'}{i}" for j in range(S) if tab.e[j] != 0.0]
+                terms = [
+                    f"{tab.e[j]!r} * {'f' if j == 0 else f'k{j}_'}{i}" for j in range(S) if tab.e[j] != 0.0
+                ]
                 est = f"hh * ({_sum(terms)})"
             e(f"{I1}ee = {est} / ({num('ATOL')} + {num('RTOL')} * max(abs(x{i}), abs(q{i})))")
             e(f"{I1}ee = ee * ee")
@@ -358,15 +362,15 @@ def _rosenbrock(w: SubstepHooks, ind: str, tab: Tableau, states: list[int], even
         e(f"{ind}y{i} = YV[{k:d}]")
     e(f"{ind}ts = tau + hh")
     w.eval_point(ind, "ts", "fj", False)
-    e(f"{ind}F3 = np.array([{', '.join(f'fj{i}' for i in states)}])")
-    e(f"{ind}K3 = np.linalg.solve(WM, F3 + ({c['c31']!r} / hh) * K1 + ({c['c32']!r} / hh) * K2)")
+    e(f"{ind}RF3 = np.array([{', '.join(f'fj{i}' for i in states)}])")
+    e(f"{ind}K3 = np.linalg.solve(WM, RF3 + ({c['c31']!r} / hh) * K1 + ({c['c32']!r} / hh) * K2)")
     e(f"{ind}YV = YV + K3")
     for k, i in enumerate(states):
         e(f"{ind}y{i} = YV[{k:d}]")
     w.eval_point(ind, "ts", "fj", False)
-    e(f"{ind}F4 = np.array([{', '.join(f'fj{i}' for i in states)}])")
+    e(f"{ind}RF4 = np.array([{', '.join(f'fj{i}' for i in states)}])")
     e(
-        f"{ind}K4 = np.linalg.solve(WM, F4 + ({c['c41']!r} / hh) * K1 + ({c['c42']!r} / hh) * K2"
+        f"{ind}K4 = np.linalg.solve(WM, RF4 + ({c['c41']!r} / hh) * K1 + ({c['c42']!r} / hh) * K2"
         f" + ({c['c43']!r} / hh) * K3)"
     )
     e(f"{ind}nfev += 2")
@@ -388,7 +392,9 @@ def initial_solver_values(n_events: int) -> list[float]:
     return [0.0, 1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0] + [float("nan")] * n_events
 
 
-def stop_of(code: float, block_index: float, event_index: float, time: float, blocks, dt: float) -> SolverStop:
+def stop_of(
+    code: float, block_index: float, event_index: float, time: float, blocks, dt: float
+) -> SolverStop:
     """The :class:`SolverStop` for the values the loop left in ``stop``, ``sblock``, ``sevent``, ``stime``."""
     name = blocks[int(block_index)][0] if blocks else "?"
     b = blocks[int(block_index)][1] if blocks else None
@@ -410,7 +416,9 @@ def stop_of(code: float, block_index: float, event_index: float, time: float, bl
             name,
             time,
         )
-    return SolverStop("event", f"stopped at t = {time:.9g} s by the terminal event {ev} of block {name}", name, time)
+    return SolverStop(
+        "event", f"stopped at t = {time:.9g} s by the terminal event {ev} of block {name}", name, time
+    )
 
 
 def solver_stats(values) -> dict[str, int]:

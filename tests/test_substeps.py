@@ -1,0 +1,294 @@
+"""Variable steps and events (runner.engine.substeps): dopri5, rodas3, event location and resets.
+
+Every answer here is independent of the code: closed forms (a ball's impact times, x' = x^2's
+blow-up) and scipy's ``solve_ivp`` at tight tolerances. Both backends, batches and threads give
+the same numbers bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import blocks  # noqa: F401
+import tests.event_blocks  # noqa: F401  (test_drop, test_blowup)
+from runner.api import load, simulate
+from runner.cli import main
+
+G, E, H0 = 9.81, 0.8, 1.0
+
+
+def _yaml(tmp_path, name: str, sim: str, blocks_: str, extra: str = "") -> str:
+    p = tmp_path / f"{name}.yaml"
+    p.write_text(f"name: {name}\nsim: {{{sim}}}\nblocks:\n{blocks_}{extra}")
+    return str(p)
+
+
+def impact_times(n: int, g=G, e=E, h0=H0) -> np.ndarray:
+    """Closed form: the first impact at sqrt(2 h0 / g), then flights of 2 e^k v0 / g."""
+    v0 = math.sqrt(2 * g * h0)
+    t = [math.sqrt(2 * h0 / g)]
+    for k in range(1, n):
+        t.append(t[-1] + 2 * e**k * v0 / g)
+    return np.array(t)
+
+
+def _hits(res, prefix="ball") -> np.ndarray:
+    """The impact times the block recorded (its t_hit mode, each new value once)."""
+    th = res.signals[f"{prefix}.t_hit"].ravel()
+    return np.unique(th[th >= 0])
+
+
+@pytest.mark.parametrize("solver", ["rk4", "dopri5", "rodas3"])
+def test_ball_impact_times_against_the_closed_form(tmp_path, solver):
+    """20 bounces (t < 6.6 s), dt 10 ms: every impact time to 1e-9 s, fixed or variable step."""
+    T = impact_times(20)
+    d = _yaml(
+        tmp_path,
+        "ball",
+        f"t_end: {T[-1] + 0.01:.6f}, dt: 0.01, solver: {solver}",
+        "  ball: {type: test_drop}\n",
+    )
+    res = simulate(d, backend="python")
+    assert res.status == "ok", res.message
+    hits = _hits(res)
+    assert len(hits) == 20
+    assert np.max(np.abs(hits - T)) < 1e-9
+    assert res.meta["solver_stats"]["events"] == 20
+    # between impacts the flight is a parabola: h on the record grid against it
+    t = res.t
+    k = np.searchsorted(T, t, side="right")  # impacts before t
+    v0 = math.sqrt(2 * G * H0)
+    h_exact = np.where(
+        k == 0,
+        H0 - 0.5 * G * t**2,
+        E ** np.maximum(k, 1) * v0 * (t - T[np.maximum(k - 1, 0)])
+        - 0.5 * G * (t - T[np.maximum(k - 1, 0)]) ** 2,
+    )
+    assert np.max(np.abs(res.signals["ball.h"].ravel() - h_exact)) < 1e-9
+
+
+def test_an_event_inside_the_first_step(tmp_path):
+    """Dropped from 1 mm the ball lands at 14.3 ms, inside the first 20 ms step."""
+    d = _yaml(
+        tmp_path, "low", "t_end: 0.1, dt: 0.02", "  ball: {type: test_drop, params: {h0: 0.001, e: 0.5}}\n"
+    )
+    res = simulate(d, backend="python")
+    assert abs(_hits(res)[0] - math.sqrt(2 * 0.001 / G)) < 1e-12
+
+
+def test_chattering_stops_clearly_and_keeps_the_records(tmp_path, capsys):
+    """x' = -sign(x) from 1 reaches 0 at t = 1 and then switches at every event (sliding mode):
+    the bound of events per step stops it there, naming the block, with the records before kept."""
+    d = _yaml(
+        tmp_path,
+        "slide",
+        "t_end: 2.0, dt: 0.01, max_events_per_step: 5",
+        "  relay: {type: test_sliding}\n",
+    )
+    res = simulate(d, backend="python")
+    assert res.status == "failed" and "chattering" in res.message and "block relay" in res.message
+    assert res.stop_block == "relay"
+    assert abs(res.stop_time - 1.0) < 1e-9
+    x = res.signals["relay.x"].ravel()
+    kept = np.isfinite(x)
+    assert kept.sum() >= 100  # every record before t = 1 s
+    assert np.max(np.abs(x[:100] - (1.0 - res.t[:100]))) < 1e-12  # and they are the exact solution
+    code = main([d, "--out", str(tmp_path / "out"), "-q", "--no-plots"])
+    err = capsys.readouterr()
+    assert code != 0 and "chattering" in (err.out + err.err)
+
+
+def test_a_flight_shorter_than_a_substep_is_not_seen(tmp_path):
+    """The documented limit: an event is seen by the sign at the substeps' ends, so a return to
+    the same side inside one substep is missed; ``sim.max_step`` bounds that. A ball bouncing at
+    e = 0.5 has flights of 2 e^k v0 / g: with dt = 0.1 s the tenth (0.0018 s) ... are missed,
+    with max_step 1e-4 s more bounces are seen."""
+    coarse = _yaml(
+        tmp_path,
+        "coarse",
+        "t_end: 1.4, dt: 0.1, solver: dopri5",
+        "  ball: {type: test_drop, params: {e: 0.5}}\n",
+    )
+    fine = _yaml(
+        tmp_path,
+        "fine",
+        "t_end: 1.4, dt: 0.1, solver: dopri5, max_step: 1.0e-4",
+        "  ball: {type: test_drop, params: {e: 0.5}}\n",
+    )
+    a, b = simulate(coarse, backend="python"), simulate(fine, backend="python")
+    T = impact_times(40, e=0.5)
+    seen_a, seen_b = _hits(a), _hits(b)
+    assert np.max(np.abs(seen_b[: len(seen_a)] - T[: len(seen_a)])) < 1e-9 or len(seen_a) < len(seen_b)
+    assert len(seen_b) > len(seen_a)
+
+
+def test_dopri5_against_dop853_on_van_der_pol(tmp_path):
+    """mu = 1 on [0, 20] s: rtol 1e-10 gives x within 1e-8 of DOP853 at rtol = atol = 1e-13."""
+    d = _yaml(
+        tmp_path,
+        "vdp",
+        "t_end: 20.0, dt: 0.1, solver: dopri5, rtol: 1.0e-10, atol: 1.0e-13",
+        "  osc: {type: van_der_pol, params: {mu: 1.0, x0: 2.0}}\n",
+    )
+    res = simulate(d, backend="python")
+    ref = solve_ivp(
+        lambda t, y: [y[1], (1 - y[0] ** 2) * y[1] - y[0]],
+        (0, 20),
+        [2.0, 0.0],
+        method="DOP853",
+        rtol=1e-13,
+        atol=1e-13,
+        t_eval=res.t,
+    )
+    assert np.max(np.abs(res.signals["osc.x"].ravel() - ref.y[0])) < 1e-8
+    st = res.meta["solver_stats"]
+    assert st["steps"] > 200 and st["evaluations"] >= 6 * st["steps"]  # substeps inside dt, FSAL
+    # the same run at rtol 1e-6 is an order of magnitude less accurate (error follows the tolerance)
+    loose = simulate(d, sets={"sim.rtol": "1e-6", "sim.atol": "1e-9"}, backend="python")
+    err_loose = np.max(np.abs(loose.signals["osc.x"].ravel() - ref.y[0]))
+    assert 1e-8 < err_loose < 1e-4 and loose.meta["solver_stats"]["steps"] < st["steps"]
+
+
+def test_rodas3_on_stiff_van_der_pol_against_radau(tmp_path):
+    """mu = 1000 on [0, 3000] s (stiff): rodas3 at rtol 1e-8 within 1e-6 of Radau at rtol 1e-11,
+    in a number of steps an explicit method could not take (its stability bound is ~1/mu^... )."""
+    d = _yaml(
+        tmp_path,
+        "stiff",
+        "t_end: 3000.0, dt: 1.0, solver: rodas3, rtol: 1.0e-8, atol: 1.0e-11",
+        "  osc: {type: van_der_pol, params: {mu: 1000.0, x0: 2.0}}\n",
+    )
+    res = simulate(d, backend="python")
+    mu = 1000.0
+    ref = solve_ivp(
+        lambda t, y: [y[1], mu * (1 - y[0] ** 2) * y[1] - y[0]],
+        (0, 3000),
+        [2.0, 0.0],
+        method="Radau",
+        rtol=1e-11,
+        atol=1e-11,
+        t_eval=res.t,
+    )
+    assert np.max(np.abs(res.signals["osc.x"].ravel() - ref.y[0])) < 1e-6
+    # an explicit pair needs |h lambda| < ~3.3 with lambda ~ -2 mu (x = 2): > 1.8e6 steps on [0, 3000]
+    assert res.meta["solver_stats"]["steps"] < 1e5
+
+
+def test_rodas3_is_l_stable_on_a_very_stiff_linear_plant(tmp_path):
+    """x' = -1e6 (x - 1) from 0, exact 1 - exp(-1e6 t): one 1 s step (h lambda = -1e6) leaves
+    the transient times the method's R(h lambda), which an L-stable method makes O(1 / |h lambda|)
+    (the trapezoid rule, A-stable only, would leave it at ~ -1: x ~ 2); the second step squares it."""
+    d = _yaml(
+        tmp_path,
+        "lin",
+        "t_end: 2.0, dt: 1.0, solver: rodas3, rtol: 1.0e-6, atol: 1.0e-9",
+        "  c: {type: constant, params: {value: 1.0}}\n  k: {type: gain, params: {k: 1.0e6}}\n"
+        "  s: {type: sum, params: {signs: '+-'}}\n  x: {type: integrator}\n",
+        "connections:\n  - {from: c.y, to: s.u1}\n  - {from: x.y, to: s.u2}\n  - {from: s.y, to: k.u}\n"
+        "  - {from: k.y, to: x.u}\n",
+    )
+    res = simulate(d, backend="python")
+    x = res.signals["x.y"].ravel()
+    assert abs(x[1] - 1.0) < 10 / 1e6 and abs(x[2] - 1.0) < 1e-9
+    assert res.meta["solver_stats"]["steps"] < 200
+
+
+def test_step_size_underflow_names_the_block(tmp_path):
+    """x' = x^2 from 1 blows up at t = 1: dopri5 shrinks its step to nothing there and says so."""
+    d = _yaml(tmp_path, "blow", "t_end: 2.0, dt: 0.1, solver: dopri5", "  b: {type: test_blowup}\n")
+    res = simulate(d, backend="python")
+    assert res.status in ("failed", "diverged")
+    assert res.stop_block == "b" and "b" in res.message
+    assert abs(res.stop_time - 1.0) < 1e-5  # the blow-up at t = 1 (to the solver's accuracy)
+    t = res.t[np.isfinite(res.signals["b.x"].ravel())]
+    x = res.signals["b.x"].ravel()[: len(t)]
+    assert np.max(np.abs(x - 1 / (1 - t)) / (1 / (1 - t))) < 1e-5  # the kept rows are the exact solution
+
+
+def test_a_scenario_of_a_batch_is_its_single_run_with_its_own_steps(tmp_path):
+    """A sweep over e and mu: each variant equals its own run bit for bit (python: one float loop
+    each), though their step sizes differ (mu = 5 needs more steps than mu = 1)."""
+    d = _yaml(
+        tmp_path,
+        "sweep",
+        "t_end: 3.0, dt: 0.01, solver: dopri5",
+        "  ball: {type: test_drop}\n  osc: {type: van_der_pol}\n",
+        "sweep:\n  mode: zip\n  params:\n    ball.e: [0.5, 0.9]\n    osc.mu: [1.0, 5.0]\n",
+    )
+    res = simulate(d, backend="python")
+    assert res.batch == 2
+    steps = []
+    for j, (e, mu) in enumerate([(0.5, 1.0), (0.9, 5.0)]):
+        one = _yaml(
+            tmp_path,
+            f"one{j}",
+            "t_end: 3.0, dt: 0.01, solver: dopri5",
+            f"  ball: {{type: test_drop, params: {{e: {e}}}}}\n  osc: {{type: van_der_pol, params: {{mu: {mu}}}}}\n",
+        )
+        single = simulate(one, backend="python")
+        steps.append(single.meta["solver_stats"]["steps"])
+        for name in ("ball.h", "osc.x", "ball.t_hit"):
+            assert np.array_equal(res.signals[name][:, j], single.signals[name].ravel())
+    assert steps[1] > steps[0]
+    assert res.meta["solver_stats"]["steps"] == sum(steps)
+
+
+@pytest.mark.slow
+def test_numba_gives_the_python_numbers_bit_for_bit(tmp_path):
+    """dopri5 with events and rodas3, one scenario and a batch on 2 threads: numba equals python."""
+    d = _yaml(
+        tmp_path,
+        "both",
+        "t_end: 4.0, dt: 0.01, solver: dopri5",
+        "  ball: {type: test_drop}\n  osc: {type: van_der_pol, params: {mu: 3.0}}\n",
+        "sweep:\n  params:\n    ball.e: [0.5, 0.7, 0.9]\n",
+    )
+    py = simulate(d, backend="python")
+    nb = simulate(d, backend="numba", threads=2)
+    nb1 = simulate(d, backend="numba", threads=1)
+    assert py.meta["solver_stats"] == nb.meta["solver_stats"] == nb1.meta["solver_stats"]
+    for name in py.signals:
+        assert np.array_equal(py.signals[name], nb.signals[name], equal_nan=True), name
+        assert np.array_equal(nb1.signals[name], nb.signals[name], equal_nan=True), name
+    r = _yaml(
+        tmp_path,
+        "rodas",
+        "t_end: 300.0, dt: 1.0, solver: rodas3",
+        "  osc: {type: van_der_pol, params: {mu: 1000.0}}\n",
+    )
+    a, b = simulate(r, backend="python"), simulate(r, backend="numba")
+    assert (
+        np.array_equal(a.signals["osc.x"], b.signals["osc.x"])
+        and a.meta["solver_stats"] == b.meta["solver_stats"]
+    )
+    z = _yaml(
+        tmp_path, "slide", "t_end: 2.0, dt: 0.01, max_events_per_step: 5", "  relay: {type: test_sliding}\n"
+    )
+    a, b = simulate(z, backend="python"), simulate(z, backend="numba")
+    assert a.status == b.status == "failed" and a.message == b.message and a.stop_time == b.stop_time
+    assert np.array_equal(a.signals["relay.x"], b.signals["relay.x"], equal_nan=True)
+
+
+def test_fixed_step_diagrams_without_events_take_the_plain_step(tmp_path):
+    """No event and rk4: the loop has no substeps (the figures' numbers stay what they were)."""
+    from runner.engine.emit import emit_source
+    from runner.engine.plan import plan_system
+    from runner.solvers import get_solver
+
+    d = _yaml(tmp_path, "plain", "t_end: 1.0, dt: 0.01", "  osc: {type: van_der_pol}\n")
+    s = load(d)
+    text = emit_source(plan_system(s), s, get_solver("rk4")).text
+    assert "while True" not in text and "SV" not in text
+    s2 = load(d, sets={"sim.solver": "dopri5"})
+    assert "while True" in emit_source(plan_system(s2), s2, get_solver("dopri5")).text
+
+
+def test_the_summary_reports_the_solver_work(tmp_path, capsys):
+    d = _yaml(tmp_path, "ball", "t_end: 1.5, dt: 0.01, solver: dopri5", "  ball: {type: test_drop}\n")
+    assert main([d, "--out", str(tmp_path / "o"), "--no-plots"]) == 0
+    out = capsys.readouterr().out
+    assert "steps taken" in out and "rejected" in out and "function evaluations" in out and "2 events" in out
