@@ -5,7 +5,7 @@ from __future__ import annotations
 from runner.block import Block, BlockParams, Event, Port, param, register
 
 
-@register("test_drop")
+@register("_test_drop")
 class Drop(Block):
     """h'' = -g; at h = 0 (falling) v := -e v: a ball, with the impact count and time as modes."""
 
@@ -39,7 +39,7 @@ class Drop(Block):
         return (x[0], -p.e * x[1], x[2] + 1.0, t)
 
 
-@register("test_blowup")
+@register("_test_blowup")
 class Blowup(Block):
     """x' = x^2 from x0: x = x0 / (1 - x0 t), infinite at t = 1 / x0."""
 
@@ -61,7 +61,7 @@ class Blowup(Block):
         return (x[0] * x[0],)
 
 
-@register("test_sliding")
+@register("_test_sliding")
 class Sliding(Block):
     """x' = -m, m = sign of x held as a mode and flipped at x = 0: an ideal relay loop (chatters)."""
 

@@ -87,7 +87,10 @@ def test_floats_and_batches_agree(type_name):
     wb = tuple(rng.normal(size=B) for _ in b.noise)
     yb = call(b.output, b, 0.21, xb, ub, p, wb)
     db = b.derivatives(0.21, xb, tuple(ub), p) if b.states else ()
-    ob = call(b.update, b, 0.21, xb, ub, p, wb) if b.discrete_states else ()
+    updates = b.discrete_states and not b.modes  # a block's modes change at its events only
+    ob = call(b.update, b, 0.21, xb, ub, p, wb) if updates else ()
+    gb = b.event(0.21, xb, tuple(ub), p) if b.events else ()
+    rb = [b.reset(0.21, xb, tuple(ub), p, j) for j in range(len(b.events))]
     for i in range(B):
         xi = tuple(float(v[i]) if np.ndim(v) == 1 and not b.discrete_states else v[i] for v in xb)
         xi = tuple(float(v) if np.ndim(v) == 0 else v for v in xi)
@@ -104,10 +107,23 @@ def test_floats_and_batches_agree(type_name):
             for a, c in zip(db, di):
                 a_i = np.asarray(a)[i] if np.ndim(a) >= 1 else a
                 np.testing.assert_allclose(a_i, c, rtol=1e-12, atol=1e-300)
-        if b.discrete_states:
+        if updates:
             oi = call(b.update, b, 0.21, xi, ui, p, wi)
             for a, c in zip(ob, oi):
                 np.testing.assert_allclose(np.asarray(a)[i], c, rtol=1e-12, atol=1e-300)
+        if b.events:  # event values and resets: the same per scenario
+            gi = b.event(0.21, xi, tuple(ui), p)
+            assert len(gi) == len(b.events), f"{type_name}: one event value per declared event"
+            for a, c in zip(gb, gi):
+                np.testing.assert_allclose(np.asarray(a)[i] if np.ndim(a) else a, c, rtol=1e-12, atol=1e-300)
+            for j in range(len(b.events)):
+                ri = b.reset(0.21, xi, tuple(ui), p, j)
+                assert len(ri) == len(b.states) + len(b.discrete_states), (
+                    f"{type_name}: reset returns the whole state"
+                )
+                for a, c in zip(rb[j], ri):
+                    a_i = np.asarray(a)[i] if np.ndim(a) else a
+                    np.testing.assert_allclose(a_i, c, rtol=1e-12, atol=1e-300)
 
 
 @pytest.mark.parametrize("type_name", PUBLIC)

@@ -14,7 +14,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import blocks  # noqa: F401
-import tests.event_blocks  # noqa: F401  (test_drop, test_blowup)
+import tests.event_blocks  # noqa: F401  (_test_drop, _test_blowup, _test_sliding: private names, outside the contract tests)
 from runner.api import load, simulate
 from runner.cli import main
 
@@ -50,7 +50,7 @@ def test_ball_impact_times_against_the_closed_form(tmp_path, solver):
         tmp_path,
         "ball",
         f"t_end: {T[-1] + 0.01:.6f}, dt: 0.01, solver: {solver}",
-        "  ball: {type: test_drop}\n",
+        "  ball: {type: _test_drop}\n",
     )
     res = simulate(d, backend="python")
     assert res.status == "ok", res.message
@@ -74,7 +74,7 @@ def test_ball_impact_times_against_the_closed_form(tmp_path, solver):
 def test_an_event_inside_the_first_step(tmp_path):
     """Dropped from 1 mm the ball lands at 14.3 ms, inside the first 20 ms step."""
     d = _yaml(
-        tmp_path, "low", "t_end: 0.1, dt: 0.02", "  ball: {type: test_drop, params: {h0: 0.001, e: 0.5}}\n"
+        tmp_path, "low", "t_end: 0.1, dt: 0.02", "  ball: {type: _test_drop, params: {h0: 0.001, e: 0.5}}\n"
     )
     res = simulate(d, backend="python")
     assert abs(_hits(res)[0] - math.sqrt(2 * 0.001 / G)) < 1e-12
@@ -87,7 +87,7 @@ def test_chattering_stops_clearly_and_keeps_the_records(tmp_path, capsys):
         tmp_path,
         "slide",
         "t_end: 2.0, dt: 0.01, max_events_per_step: 5",
-        "  relay: {type: test_sliding}\n",
+        "  relay: {type: _test_sliding}\n",
     )
     res = simulate(d, backend="python")
     assert res.status == "failed" and "chattering" in res.message and "block relay" in res.message
@@ -111,13 +111,13 @@ def test_a_flight_shorter_than_a_substep_is_not_seen(tmp_path):
         tmp_path,
         "coarse",
         "t_end: 1.4, dt: 0.1, solver: dopri5",
-        "  ball: {type: test_drop, params: {e: 0.5}}\n",
+        "  ball: {type: _test_drop, params: {e: 0.5}}\n",
     )
     fine = _yaml(
         tmp_path,
         "fine",
         "t_end: 1.4, dt: 0.1, solver: dopri5, max_step: 1.0e-4",
-        "  ball: {type: test_drop, params: {e: 0.5}}\n",
+        "  ball: {type: _test_drop, params: {e: 0.5}}\n",
     )
     a, b = simulate(coarse, backend="python"), simulate(fine, backend="python")
     T = impact_times(40, e=0.5)
@@ -199,7 +199,7 @@ def test_rodas3_is_l_stable_on_a_very_stiff_linear_plant(tmp_path):
 
 def test_step_size_underflow_names_the_block(tmp_path):
     """x' = x^2 from 1 blows up at t = 1: dopri5 shrinks its step to nothing there and says so."""
-    d = _yaml(tmp_path, "blow", "t_end: 2.0, dt: 0.1, solver: dopri5", "  b: {type: test_blowup}\n")
+    d = _yaml(tmp_path, "blow", "t_end: 2.0, dt: 0.1, solver: dopri5", "  b: {type: _test_blowup}\n")
     res = simulate(d, backend="python")
     assert res.status in ("failed", "diverged")
     assert res.stop_block == "b" and "b" in res.message
@@ -216,7 +216,7 @@ def test_a_scenario_of_a_batch_is_its_single_run_with_its_own_steps(tmp_path):
         tmp_path,
         "sweep",
         "t_end: 3.0, dt: 0.01, solver: dopri5",
-        "  ball: {type: test_drop}\n  osc: {type: van_der_pol}\n",
+        "  ball: {type: _test_drop}\n  osc: {type: van_der_pol}\n",
         "sweep:\n  mode: zip\n  params:\n    ball.e: [0.5, 0.9]\n    osc.mu: [1.0, 5.0]\n",
     )
     res = simulate(d, backend="python")
@@ -227,7 +227,7 @@ def test_a_scenario_of_a_batch_is_its_single_run_with_its_own_steps(tmp_path):
             tmp_path,
             f"one{j}",
             "t_end: 3.0, dt: 0.01, solver: dopri5",
-            f"  ball: {{type: test_drop, params: {{e: {e}}}}}\n  osc: {{type: van_der_pol, params: {{mu: {mu}}}}}\n",
+            f"  ball: {{type: _test_drop, params: {{e: {e}}}}}\n  osc: {{type: van_der_pol, params: {{mu: {mu}}}}}\n",
         )
         single = simulate(one, backend="python")
         steps.append(single.meta["solver_stats"]["steps"])
@@ -244,7 +244,7 @@ def test_numba_gives_the_python_numbers_bit_for_bit(tmp_path):
         tmp_path,
         "both",
         "t_end: 4.0, dt: 0.01, solver: dopri5",
-        "  ball: {type: test_drop}\n  osc: {type: van_der_pol, params: {mu: 3.0}}\n",
+        "  ball: {type: _test_drop}\n  osc: {type: van_der_pol, params: {mu: 3.0}}\n",
         "sweep:\n  params:\n    ball.e: [0.5, 0.7, 0.9]\n",
     )
     py = simulate(d, backend="python")
@@ -266,7 +266,7 @@ def test_numba_gives_the_python_numbers_bit_for_bit(tmp_path):
         and a.meta["solver_stats"] == b.meta["solver_stats"]
     )
     z = _yaml(
-        tmp_path, "slide", "t_end: 2.0, dt: 0.01, max_events_per_step: 5", "  relay: {type: test_sliding}\n"
+        tmp_path, "slide", "t_end: 2.0, dt: 0.01, max_events_per_step: 5", "  relay: {type: _test_sliding}\n"
     )
     a, b = simulate(z, backend="python"), simulate(z, backend="numba")
     assert a.status == b.status == "failed" and a.message == b.message and a.stop_time == b.stop_time
@@ -288,7 +288,7 @@ def test_fixed_step_diagrams_without_events_take_the_plain_step(tmp_path):
 
 
 def test_the_summary_reports_the_solver_work(tmp_path, capsys):
-    d = _yaml(tmp_path, "ball", "t_end: 1.5, dt: 0.01, solver: dopri5", "  ball: {type: test_drop}\n")
+    d = _yaml(tmp_path, "ball", "t_end: 1.5, dt: 0.01, solver: dopri5", "  ball: {type: _test_drop}\n")
     assert main([d, "--out", str(tmp_path / "o"), "--no-plots"]) == 0
     out = capsys.readouterr().out
     assert "steps taken" in out and "rejected" in out and "function evaluations" in out and "2 events" in out
