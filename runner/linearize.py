@@ -318,6 +318,14 @@ def linearize(
             file=system.file or "<diagram>",
             suggestion="replace the delay by a Pade approximation (a transfer_function) to linearise",
         )
+    hybrid = [n for n, b in system.blocks.items() if b.events]
+    if hybrid:
+        raise DiagramError(
+            f"linearize cannot linearise {', '.join(hybrid)} ({system.blocks[hybrid[0]].type_name}): it "
+            "declares events (modes that switch at zero crossings), and a linear model holds no switching",
+            file=system.file or "<diagram>",
+            suggestion="linearise the diagram with the block's events off (e.g. tyre_contact: false)",
+        )
     ev = _Evaluator(system, inputs, outputs)
     u0 = ev.initial_inputs()
     z0, k0 = _settle(ev, u0, at) if at > 0 else (ev.z_init.copy(), 0)

@@ -292,3 +292,35 @@ def test_the_summary_reports_the_solver_work(tmp_path, capsys):
     assert main([d, "--out", str(tmp_path / "o"), "--no-plots"]) == 0
     out = capsys.readouterr().out
     assert "steps taken" in out and "rejected" in out and "function evaluations" in out and "2 events" in out
+
+
+def test_simultaneous_events_all_happen(tmp_path):
+    """Two balls dropped from the same height land at the same instant: both resets happen at it,
+    and each then follows its own closed form (e = 0.8 and e = 0.5)."""
+    d = _yaml(
+        tmp_path,
+        "two",
+        "t_end: 1.5, dt: 0.01, solver: dopri5",
+        "  ball: {type: _test_drop}\n  other: {type: _test_drop, params: {e: 0.5}}\n",
+    )
+    res = simulate(d, backend="python")
+    a, b = _hits(res, "ball"), _hits(res, "other")
+    assert a[0] == b[0] and abs(a[0] - impact_times(1)[0]) < 1e-9
+    assert np.max(np.abs(a - impact_times(len(a))[: len(a)])) < 1e-9
+    assert np.max(np.abs(b - impact_times(len(b), e=0.5)[: len(b)])) < 1e-9
+    assert res.meta["solver_stats"]["events"] == len(a) + len(b)
+
+
+def test_linearize_refuses_a_block_with_events(tmp_path):
+    from runner.errors import DiagramError
+    from runner.linearize import linearize
+
+    d = _yaml(
+        tmp_path,
+        "lin",
+        "t_end: 1.0, dt: 0.01",
+        "  c: {type: constant}\n  g: {type: gain}\n  ball: {type: _test_drop}\n",
+        "connections:\n  - {from: c.y, to: g.u}\n",
+    )
+    with pytest.raises(DiagramError, match="declares events"):
+        linearize(load(d), ["c.y"], ["g.y"])
