@@ -5,6 +5,9 @@
 
 Problems (``blocks/oscillators.py``'s ``van_der_pol``, x(0) = 2, x'(0) = 0):
 
+Both blockrun runs set ``max_step`` to the run's length, so the steps are the error control's
+alone (the record grid is filled from each step's interpolant), as solve_ivp's are.
+
 * stiff: mu = 1000 on [0, 3000] s, recorded every 1 s; blockrun ``rodas3`` (numba, compiled once
   before timing) against ``solve_ivp`` Radau, BDF and LSODA at the same rtol (atol = rtol / 1000);
 * non-stiff: mu = 1 on [0, 20] s, recorded every 0.1 s; blockrun ``dopri5`` against RK45 and DOP853.
@@ -39,7 +42,8 @@ sys.path.insert(0, str(ROOT))
 def _vdp_yaml(folder: Path, mu: float, t_end: float, dt: float, solver: str, rtol: float) -> Path:
     p = folder / f"vdp_{solver}_{mu:g}_{rtol:g}.yaml"
     p.write_text(
-        f"name: vdp\nsim: {{t_end: {t_end}, dt: {dt}, solver: {solver}, rtol: {rtol}, atol: {rtol * 1e-3}}}\n"
+        f"name: vdp\nsim: {{t_end: {t_end}, dt: {dt}, solver: {solver}, rtol: {rtol}, atol: {rtol * 1e-3}, "
+        f"max_step: {t_end}}}\n"
         f"blocks:\n  osc: {{type: van_der_pol, params: {{mu: {mu}, x0: 2.0}}}}\n"
     )
     return p

@@ -32,6 +32,9 @@ class Tableau:
     # A linearly implicit (Rosenbrock) scheme written by the substeps themselves, by name; its
     # a, b, c above are then only its nodes (see runner.engine.substeps.ROSENBROCK).
     implicit: str | None = None
+    # Dense output: y(t + theta h) = y + h sum_j k_j (d_j1 theta + d_j2 theta^2 + d_j3 theta^3 +
+    # d_j4 theta^4), one row of four per stage (None: the cubic Hermite of the step's ends)
+    dense: list[list[float]] | None = None
 
     def __post_init__(self):
         s = len(self.b)
@@ -120,6 +123,16 @@ register_solver(
         ],
         fsal=True,
         error_order=4,
+        # Shampine's quartic continuous extension of Dormand-Prince (as scipy's RK45 uses it)
+        dense=[
+            [1.0, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
+            [0.0, 0.0, 0.0, 0.0],
+            [0.0, 131558114200 / 32700410799, -68118460800 / 10900136933, 87487479700 / 32700410799],
+            [0.0, -1754552775 / 470086768, 14199869525 / 1410260304, -10690763975 / 1880347072],
+            [0.0, 127303824393 / 49829197408, -318862633887 / 49829197408, 701980252875 / 199316789632],
+            [0.0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
+            [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423],
+        ],
     )
 )
 register_solver(

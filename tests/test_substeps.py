@@ -211,11 +211,12 @@ def test_step_size_underflow_names_the_block(tmp_path):
 
 def test_a_scenario_of_a_batch_is_its_single_run_with_its_own_steps(tmp_path):
     """A sweep over e and mu: each variant equals its own run bit for bit (python: one float loop
-    each), though their step sizes differ (mu = 5 needs more steps than mu = 1)."""
+    each), though their step sizes differ (mu = 5 needs more steps than mu = 1: with max_step
+    above dt, the steps are the error control's alone)."""
     d = _yaml(
         tmp_path,
         "sweep",
-        "t_end: 3.0, dt: 0.01, solver: dopri5",
+        "t_end: 3.0, dt: 0.01, solver: dopri5, max_step: 0.5",
         "  ball: {type: _test_drop}\n  osc: {type: van_der_pol}\n",
         "sweep:\n  mode: zip\n  params:\n    ball.e: [0.5, 0.9]\n    osc.mu: [1.0, 5.0]\n",
     )
@@ -226,7 +227,7 @@ def test_a_scenario_of_a_batch_is_its_single_run_with_its_own_steps(tmp_path):
         one = _yaml(
             tmp_path,
             f"one{j}",
-            "t_end: 3.0, dt: 0.01, solver: dopri5",
+            "t_end: 3.0, dt: 0.01, solver: dopri5, max_step: 0.5",
             f"  ball: {{type: _test_drop, params: {{e: {e}}}}}\n  osc: {{type: van_der_pol, params: {{mu: {mu}}}}}\n",
         )
         single = simulate(one, backend="python")
@@ -257,7 +258,7 @@ def test_numba_gives_the_python_numbers_bit_for_bit(tmp_path):
     r = _yaml(
         tmp_path,
         "rodas",
-        "t_end: 300.0, dt: 1.0, solver: rodas3",
+        "t_end: 300.0, dt: 1.0, solver: rodas3, max_step: 50.0",
         "  osc: {type: van_der_pol, params: {mu: 1000.0}}\n",
     )
     a, b = simulate(r, backend="python"), simulate(r, backend="numba")
@@ -324,3 +325,29 @@ def test_linearize_refuses_a_block_with_events(tmp_path):
     )
     with pytest.raises(DiagramError, match="declares events"):
         linearize(load(d), ["c.y"], ["g.y"])
+
+
+@pytest.mark.parametrize(("solver", "rtol", "bound"), [("dopri5", 1e-6, 1e-5), ("rodas3", 1e-8, 2e-6)])
+def test_steps_across_the_record_grid_fill_it_from_the_interpolant(tmp_path, solver, rtol, bound):
+    """mu = 1, records every 0.02 s, max_step 5 s: the steps cross many grid points (fewer steps
+    than records), and the records, filled from the step's interpolant (dopri5: its quartic
+    continuous extension; rodas3: the cubic Hermite), agree with DOP853 at 1e-13."""
+    d = _yaml(
+        tmp_path,
+        "dense",
+        f"t_end: 20.0, dt: 0.02, solver: {solver}, rtol: {rtol}, atol: {rtol * 1e-3}, max_step: 5.0",
+        "  osc: {type: van_der_pol, params: {mu: 1.0, x0: 2.0}}\n",
+    )
+    res = simulate(d, backend="python")
+    ref = solve_ivp(
+        lambda t, y: [y[1], (1 - y[0] ** 2) * y[1] - y[0]],
+        (0, 20),
+        [2.0, 0.0],
+        method="DOP853",
+        rtol=1e-13,
+        atol=1e-13,
+        t_eval=res.t,
+    )
+    assert np.max(np.abs(res.signals["osc.x"].ravel() - ref.y[0])) < bound
+    if solver == "dopri5":
+        assert res.meta["solver_stats"]["steps"] < len(res.t) - 1  # steps longer than dt

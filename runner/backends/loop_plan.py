@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from runner.block import Block
 from runner.engine import plan_system
-from runner.engine.substeps import EventSlot
+from runner.engine.substeps import EventSlot, largest_step
 from runner.graph import Unit
 from runner.solvers import Tableau, get_solver
 
@@ -60,6 +60,7 @@ class LoopPlan:
     # the substeps' numbers (arguments of the compiled loop, never in its source): rtol, atol,
     # largest step, event tolerance, events allowed per step
     solver_numbers: tuple[float, ...] = ()
+    grid: bool = True  # substeps end on the record grid (runner.engine.plan.Plan.grid)
 
     @property
     def variable(self) -> bool:
@@ -139,8 +140,9 @@ def plan_loop(system, log: list[str] | None = None) -> LoopPlan:
         solver_numbers=(
             sim.rtol,
             sim.atol,
-            min(sim.max_step or h, h),
+            largest_step(sim, plan.grid),
             sim.event_tol,
             float(sim.max_events_per_step),
         ),
+        grid=plan.grid,
     )

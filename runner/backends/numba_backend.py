@@ -540,7 +540,7 @@ def _fresh(comp: NumbaCompiled):
     XS, XA, SS, SA = comp.init
     SV = None
     if comp.plan.variable:
-        SV = np.tile(np.array(initial_solver_values(len(comp.plan.events))), (comp.B, 1))
+        SV = np.tile(np.array(initial_solver_values(len(comp.plan.events), comp.plan.n_cont)), (comp.B, 1))
     return XS.copy(), tuple(a.copy() for a in XA), SS.copy(), tuple(a.copy() for a in SA), SV
 
 

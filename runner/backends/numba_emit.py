@@ -290,7 +290,8 @@ class _Writer:
             states=states,
             state_block=owner,
             events=list(p.events),
-            num=lambda name: "HH" if name == "DT" else name,
+            num=lambda name: {"DT": "HH", "TEND": "(n * HH)"}.get(name, name),
+            grid=p.grid,
         )
         self.emit(f"{ind}if stop != 0.0:")
         self.emit(f"{ind}    sstep = k * 1.0")
@@ -379,7 +380,7 @@ class _Writer:
             self.emit("    " + ", ".join(self.per_names) + ", = PER")
         self.unpack("    ")
         self.emit("    for s in range(XS.shape[0]):")
-        svars = solver_vars(len(self.plan.events))
+        svars = solver_vars(len(self.plan.events), [i for m in self.plan.names for i in self.plan.cont[m]])
         if variable:  # a scenario the substeps stopped stays where it stopped
             self.emit("        if SV[s, 6] != 0.0:")
             self.emit("            continue")

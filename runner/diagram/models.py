@@ -33,7 +33,9 @@ class SimConfig(StrictParams, _Model):
         1e-9, gt=0, description="absolute tolerance of an adaptive solver, in the states' units"
     )
     max_step: float | None = Field(
-        None, gt=0, description="largest step of an adaptive solver [s] (default: dt; never more than dt)"
+        None,
+        gt=0,
+        description="largest step of an adaptive solver [s] (default: dt; more than dt only without sample times or noise, the grid then filled from the step's interpolant)",
     )
     event_tol: float = Field(
         1e-12, gt=0, description="an event's time is located to this width [s] (bisection in the step)"

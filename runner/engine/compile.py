@@ -267,7 +267,7 @@ def _bindings(plan: Plan, system: System, values: Values) -> dict[str, Any]:
             out[f"G{i}"], out[f"Z{i}"] = b.event, b.reset
     variable = variable_step(system)
     if variable:
-        out["SV"] = initial_solver_values(len(plan.events))
+        out["SV"] = initial_solver_values(len(plan.events), len(plan.continuous))
         blocks = [(n, system.blocks[n]) for n in plan.blocks]
         dt = system.sim.dt
 

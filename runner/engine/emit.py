@@ -27,7 +27,7 @@ from ..diagram import System
 from ..graph import Unit
 from ..solvers import Tableau
 from .plan import Plan
-from .substeps import EventSlot, solver_vars, write_substeps
+from .substeps import EventSlot, largest_step, solver_vars, write_substeps
 
 __all__ = ["Source", "emit_source", "binding_names", "check_module", "comment_text"]
 
@@ -216,11 +216,13 @@ class _Writer:
     # -- substeps: adaptive solvers and events (runner.engine.substeps) ------------------------
     def substeps(self, with_states: list[str]) -> None:
         sim = self.system.sim
+        N = int(round(sim.t_end / self.h))
         numbers = {
             "DT": self.h,
+            "TEND": N * self.h,
             "RTOL": sim.rtol,
             "ATOL": sim.atol,
-            "HMAX": min(sim.max_step or self.h, self.h),
+            "HMAX": largest_step(sim, self.plan.grid),
             "EVTOL": sim.event_tol,
             "MAXEV": sim.max_events_per_step,
         }
@@ -234,9 +236,13 @@ class _Writer:
             state_block=owner,
             events=list(self.plan.events),
             num=lambda name: repr(float(numbers[name])) if name != "MAXEV" else str(int(numbers[name])),
+            grid=self.plan.grid,
         )
         self.emit(f"{IND}if stop != 0.0:")
         self.emit(f"{IND}    SF(stop, sblock, sevent, stime)")
+
+    def solver_vars(self) -> list[str]:
+        return solver_vars(len(self.plan.events), [int(s.local[1:]) for s in self.plan.continuous])
 
     def eval_point(self, ind: str, tvar: str, derivs: str | None, events: bool) -> None:
         """The substeps' evaluation at (tvar, y-locals); see :class:`runner.engine.substeps.SubstepHooks`."""
@@ -275,7 +281,7 @@ class _Writer:
     def save_state(self, ind: str) -> None:
         self.emit(f"{ind}S[:] = ({self.unpack},)" if self.unpack else f"{ind}pass")
         if self.variable:
-            self.emit(f"{ind}SV[:] = [{', '.join(solver_vars(len(self.plan.events)))}]")
+            self.emit(f"{ind}SV[:] = [{', '.join(self.solver_vars())}]")
 
     def preamble(self, signature: str, bindings: list[str]) -> None:
         """Unpack states, signals, noise and record buffers into locals; bind the functions."""
@@ -289,7 +295,7 @@ class _Writer:
         for key in bindings:
             self.emit(f"    {key} = _G_{key}")
         if self.variable:
-            self.emit(f"    {', '.join(solver_vars(len(self.plan.events)))}, = SV")
+            self.emit(f"    {', '.join(self.solver_vars())}, = SV")
 
     def chunk(self, bindings: list[str]) -> None:
         """``_chunk(k0, k1, S, NZ, R)``: steps k0..k1-1; returns (step reached, exception or None)."""

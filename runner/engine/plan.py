@@ -68,6 +68,9 @@ class Plan:
     events : every event of every block, numbered (:class:`runner.engine.substeps.EventSlot`)
     event_units : units an event function reads (recomputed at each evaluation point)
     event_passthrough : as ``passthrough``, for the event functions' inputs
+    grid : with substeps, whether every step must end on the record grid: a diagram with sample
+        times or noise changes its inputs there; else a step may cross grid points, which are
+        filled from its interpolant
     """
 
     blocks: tuple[str, ...]
@@ -84,6 +87,7 @@ class Plan:
     events: tuple[EventSlot, ...] = ()
     event_units: frozenset[Unit] = frozenset()
     event_passthrough: dict[str, str] | None = None
+    grid: bool = True  # substeps end on the record grid (sample times or noise: inputs jump there)
 
     def state_locals(self, block: str, kind: str = "continuous") -> list[str]:
         """The locals of ``block``'s continuous (or discrete) states, in declaration order."""
@@ -205,4 +209,5 @@ def plan_system(system: System, *, log: list[str] | None = None) -> Plan:
         events=events,
         event_units=frozenset(ev_needed),
         event_passthrough=dict(sorted(ev_pass.items())),
+        grid=any(b.sample_time is not None or b.noise for b in system.blocks.values()),
     )

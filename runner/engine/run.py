@@ -150,7 +150,7 @@ def run(
     R = [np.full((T,) + (() if comp.scalar else (B,)) + r.shape, np.nan) for r in comp.records]
     S = [v.copy() if isinstance(v, np.ndarray) else v for v in comp.state_init]
     if "SV" in comp.bindings:  # the substeps start afresh (no step size, no previous event values)
-        comp.bindings["SV"][:] = initial_solver_values(len(comp.plan.events))
+        comp.bindings["SV"][:] = initial_solver_values(len(comp.plan.events), len(comp.plan.continuous))
     n_noise = sum(nch for _, nch, _ in comp.noise_blocks)
     if chunk is None:
         chunk = 4096 if not n_noise else int(max(64, min(4096, 4e6 // max(1, n_noise * B))))

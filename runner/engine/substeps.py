@@ -92,8 +92,17 @@ class EventSlot:
     terminal: bool
 
 
-def solver_vars(n_events: int) -> list[str]:
-    return list(SOLVER_VARS) + [f"go{e}" for e in range(n_events)]
+POINT_VARS = ("taus", "tprev", "hlast", "fresh", "after", "pend")
+"""The solver's own point and its last segment, kept from step to step (it may be ahead of t)."""
+
+
+def solver_vars(n_events: int, states: list[int] | int = 0) -> list[str]:
+    """Every persistent local, in the order a backend stores them: :data:`SOLVER_VARS`,
+    :data:`POINT_VARS`, ``go<e>`` per event, then per continuous state the solver's point
+    ``xs, fs``, the last segment's start ``xo, fo`` and its interpolant's coefficients ``c1_..c4_``."""
+    ids = list(range(states)) if isinstance(states, int) else list(states)
+    per_state = [f"{v}{i}" for i in ids for v in ("xs", "fs", "xo", "fo", "c1_", "c2_", "c3_", "c4_")]
+    return list(SOLVER_VARS) + list(POINT_VARS) + [f"go{e}" for e in range(n_events)] + per_state
 
 
 class SubstepHooks(Protocol):
@@ -131,13 +140,17 @@ def write_substeps(
     state_block: list[int],
     events: list[EventSlot],
     num: Callable[[str], str],
+    grid: bool,
 ) -> None:
     """Write the continuous part of one step (see the module docstring) at indentation ``ind``.
 
     ``states`` are the continuous state numbers (locals ``x<i>``), ``state_block`` the number of
     the block that owns each, ``num(name)`` how the backend writes the run's numbers (``DT``,
-    ``RTOL``, ...). After it the locals ``x<i>`` and the modes hold the state at ``t + dt``;
-    ``stop`` is nonzero when the run must stop (``sblock``, ``sevent``, ``stime`` say where).
+    ``TEND``, ``RTOL``, ...). ``grid``: every step ends on the record grid (a diagram with sample
+    times or noise, whose inputs jump there); else the solver's point runs ahead and the grid is
+    filled from the last step's cubic Hermite interpolant. After it the locals ``x<i>`` and the
+    modes hold the state at ``t + dt``; ``stop`` is nonzero when the run must stop (``sblock``,
+    ``sevent``, ``stime`` say where).
     """
     e = w.emit
     tab, S = tableau, tableau.stages
@@ -145,126 +158,154 @@ def write_substeps(
     expo, beta = _control(tab)
     E = len(events)
     n = len(states)
-    I1, I2, I3, I4 = (ind + "    " * k for k in (1, 2, 3, 4))
+    I1, I2, I3, I4, I5 = (ind + "    " * k for k in (1, 2, 3, 4, 5))
 
-    def hermite(i_: str, th: str) -> None:
-        e(f"{i_}h00 = (1.0 + 2.0 * {th}) * (1.0 - {th}) * (1.0 - {th})")
-        e(f"{i_}h10 = {th} * (1.0 - {th}) * (1.0 - {th}) * hlast")
-        e(f"{i_}h01 = {th} * {th} * (3.0 - 2.0 * {th})")
-        e(f"{i_}h11 = {th} * {th} * ({th} - 1.0) * hlast")
+    def interp(i_: str, th: str, into: str = "y") -> None:
+        """The last segment's interpolant at ``th`` in [0, 1]: xo + c1 th + ... + c4 th^4."""
         for i in states:
-            e(f"{i_}y{i} = h00 * xo{i} + h10 * fo{i} + h01 * x{i} + h11 * f{i}")
+            e(f"{i_}{into}{i} = xo{i} + {th} * (c1_{i} + {th} * (c2_{i} + {th} * (c3_{i} + {th} * c4_{i})))")
 
-    def any_crossed(new_prefix: str) -> str:
-        return " or ".join(
-            _crossing(ev, f"go{ev_i}", f"{new_prefix}{ev_i}") for ev_i, ev in enumerate(events)
-        )
+    def hermite_coefficients(i_: str) -> None:
+        """The cubic Hermite of the segment's ends (states and slopes) in powers of theta."""
+        for i in states:
+            e(f"{i_}dl = xs{i} - xo{i}")
+            e(f"{i_}c1_{i} = hlast * fo{i}")
+            e(f"{i_}c2_{i} = 3.0 * dl - hlast * (2.0 * fo{i} + fs{i})")
+            e(f"{i_}c3_{i} = hlast * (fo{i} + fs{i}) - 2.0 * dl")
+            e(f"{i_}c4_{i} = 0.0")
 
-    e(f"{ind}tau = t")
+    def any_crossed() -> str:
+        return " or ".join(_crossing(ev, f"go{k}", f"g{k}") for k, ev in enumerate(events))
+
+    def load_point(i_: str) -> None:
+        for i in states:
+            e(f"{i_}y{i} = xs{i}")
+
     e(f"{ind}tend = t + {num('DT')}")
-    e(f"{ind}tprev = t")
-    e(f"{ind}hlast = 0.0")
     e(f"{ind}nev_k = 0")
-    e(f"{ind}fresh = True")
-    e(f"{ind}after = False")
-    for i in states:  # the previous point's state and slope (defined before any substep, for numba)
-        e(f"{ind}xo{i} = x{i}")
-        e(f"{ind}fo{i} = 0.0")
-    e(f"{ind}while True:")
-    # -- the slope (and event values) at the current point ----------------------------------
-    e(f"{I1}if fresh:")
+    e(f"{ind}if taus < 0.0 or {'True' if grid else 'False'}:")  # the first step, or a grid-bound one
+    e(f"{I1}taus = t")
     for i in states:
-        e(f"{I2}y{i} = x{i}")
-    w.eval_point(I2, "tau", "f", bool(E))
-    e(f"{I2}nfev += 1")
-    e(f"{I2}fresh = False")
+        e(f"{I1}xs{i} = x{i}")
+    e(f"{I1}hlast = 0.0")
+    e(f"{I1}fresh = 1.0")
+    e(f"{ind}while True:")
+    # -- an event located at taus: its resets (unless a grid point comes first) ------------------
     if E:
-        e(f"{I2}if not after and ({any_crossed('g')}):")
-        e(f"{I3}if hlast > 0.0:")  # locate the earliest crossing in (tprev, tau]
+        e(f"{I1}if pend != 0.0:")
+        e(f"{I2}if taus > tend:")
+        e(f"{I2}    break")
+        load_point(I2)
+        w.eval_point(I2, "taus", None, True)
+        e(f"{I2}nfev += 1")
+        for k, ev in enumerate(events):  # every event crossed at this point happens, in block order
+            e(f"{I2}if {_crossing(ev, f'go{k}', f'g{k}')}:")
+            e(f"{I3}nev += 1")
+            e(f"{I3}nev_k += 1")
+            if ev.terminal:
+                e(f"{I3}stop = 3.0")
+                e(f"{I3}sblock = {float(ev.bindex)!r}")
+                e(f"{I3}sevent = {float(ev.index)!r}")
+                e(f"{I3}stime = taus")
+            else:
+                w.reset(I3, "taus", ev)
+                e(f"{I3}if nev_k > {num('MAXEV')}:")
+                e(f"{I3}    stop = 1.0")
+                e(f"{I3}    sblock = {float(ev.bindex)!r}")
+                e(f"{I3}    sevent = {float(ev.index)!r}")
+                e(f"{I3}    stime = taus")
+        for i in states:
+            e(f"{I2}xs{i} = y{i}")
+        e(f"{I2}pend = 0.0")
+        e(f"{I2}if stop != 0.0:")
+        e(f"{I2}    break")
+        e(f"{I2}fresh = 1.0")
+        e(f"{I2}after = 1.0")
+        e(f"{I2}hlast = 0.0")
+    # -- the slope (and event values) at the solver's point ---------------------------------------
+    e(f"{I1}if fresh != 0.0:")
+    load_point(I2)
+    w.eval_point(I2, "taus", "fs", bool(E))
+    e(f"{I2}nfev += 1")
+    e(f"{I2}fresh = 0.0")
+    if tab.dense is None:  # the segment just taken ends here: its interpolant, from both slopes
+        e(f"{I2}if hlast > 0.0:")
+        hermite_coefficients(I3)
+    if E:
+        e(f"{I2}if after == 0.0 and ({any_crossed()}):")
+        e(f"{I3}if hlast > 0.0:")  # the earliest crossing in (tprev, taus], by bisection
         e(f"{I4}th_a = 0.0")
         e(f"{I4}th_b = 1.0")
         e(f"{I4}while (th_b - th_a) * hlast > {num('EVTOL')}:")
-        I5 = I4 + "    "
         e(f"{I5}th_m = 0.5 * (th_a + th_b)")
-        hermite(I5, "th_m")
+        interp(I5, "th_m")
         e(f"{I5}tm = tprev + th_m * hlast")
         w.eval_point(I5, "tm", None, True)
         e(f"{I5}nfev += 1")
-        e(f"{I5}if {any_crossed('g')}:")
+        e(f"{I5}if {any_crossed()}:")
         e(f"{I5}    th_b = th_m")
         e(f"{I5}else:")
         e(f"{I5}    th_a = th_m")
-        # the state just past the crossing (th_b = 1: the substep's end, exactly), and what it gives
-        hermite(I4, "th_b")
-        e(f"{I4}if th_b < 1.0:")
-        e(f"{I4}    tau = tprev + th_b * hlast")
-        w.eval_point(I4, "tau", None, True)
-        e(f"{I4}nfev += 1")
-        e(f"{I3}else:")
-        for i in states:
-            e(f"{I4}y{i} = x{i}")
-        # every event crossed at this point happens, in block order
-        for ev_i, ev in enumerate(events):
-            e(f"{I3}if {_crossing(ev, f'go{ev_i}', f'g{ev_i}')}:")
-            e(f"{I4}nev += 1")
-            e(f"{I4}nev_k += 1")
-            if ev.terminal:
-                e(f"{I4}stop = 3.0")
-                e(f"{I4}sblock = {float(ev.bindex)!r}")
-                e(f"{I4}sevent = {float(ev.index)!r}")
-                e(f"{I4}stime = tau")
-            else:
-                w.reset(I4, "tau", ev)
-                e(f"{I4}if nev_k > {num('MAXEV')}:")
-                e(f"{I4}    stop = 1.0")
-                e(f"{I4}    sblock = {float(ev.bindex)!r}")
-                e(f"{I4}    sevent = {float(ev.index)!r}")
-                e(f"{I4}    stime = tau")
-        for i in states:
-            e(f"{I3}x{i} = y{i}")
-        e(f"{I3}if stop != 0.0:")
-        e(f"{I3}    break")
-        e(f"{I3}fresh = True")
-        e(f"{I3}after = True")
-        e(f"{I3}hlast = 0.0")
+        e(f"{I4}if th_b < 1.0:")  # the segment ends just past the crossing (th_b = 1: as it was)
+        interp(I5, "th_b")
+        e(f"{I5}te = tprev + th_b * hlast")
+        w.eval_point(I5, "te", "fs", False)
+        e(f"{I5}nfev += 1")
+        for i in states:  # the same interpolant over the shorter segment
+            e(f"{I5}xs{i} = y{i}")
+            e(f"{I5}c1_{i} = c1_{i} * th_b")
+            e(f"{I5}c2_{i} = c2_{i} * th_b * th_b")
+            e(f"{I5}c3_{i} = c3_{i} * th_b * th_b * th_b")
+            e(f"{I5}c4_{i} = c4_{i} * th_b * th_b * th_b * th_b")
+        e(f"{I5}hlast = te - tprev")
+        e(f"{I5}taus = te")
+        e(f"{I3}pend = 1.0")
         e(f"{I3}continue")
-        for ev_i in range(E):
-            e(f"{I2}go{ev_i} = g{ev_i}")
-        e(f"{I2}after = False")
-    e(f"{I1}if tau >= tend:")
+        for k in range(E):
+            e(f"{I2}go{k} = g{k}")
+        e(f"{I2}after = 0.0")
+    e(f"{I1}if taus >= tend:")
     e(f"{I1}    break")
-    # -- one substep from (tau, x), slope f ---------------------------------------------------
+    # -- one substep from (taus, xs), slope fs ----------------------------------------------------
+    if grid:
+        e(f"{I1}tlim = tend")
+    else:  # the run's end (never short of this step's end by a rounding)
+        e(f"{I1}tlim = {num('TEND')}")
+        e(f"{I1}if tlim < tend:")
+        e(f"{I1}    tlim = tend")
     if adaptive:
         e(f"{I1}if hcur <= 0.0:")
-        e(f"{I1}    hcur = {num('HMAX')}")
+        e(f"{I1}    hcur = {num('HMAX')} if {num('HMAX')} < tend - taus else tend - taus")
         e(f"{I1}hh = hcur")
         e(f"{I1}trunc = False")
-        e(f"{I1}if tau + 1.0001 * hh >= tend:")  # land on the grid, with no sliver of a step left
-        e(f"{I1}    hh = tend - tau")
+        e(f"{I1}if taus + 1.0001 * hh >= tlim:")  # land on the limit, with no sliver of a step left
+        e(f"{I1}    hh = tlim - taus")
         e(f"{I1}    trunc = True")
     else:
-        e(f"{I1}hh = tend - tau")
-    if tab.implicit:
-        _rosenbrock(w, I1, tab, states, bool(E), num)
-    for s in range(1, S if not tab.implicit else 1):
-        e(f"{I1}ts = tau + {tab.c[s]!r} * hh")
+        e(f"{I1}hh = tend - taus")
+    for s_ in range(1, S if not tab.implicit else 1):
+        e(f"{I1}ts = taus + {tab.c[s_]!r} * hh")
         for i in states:
             terms = [
-                f"{tab.a[s][j]!r} * {'f' if j == 0 else f'k{j}_'}{i}" for j in range(s) if tab.a[s][j] != 0.0
+                f"{tab.a[s_][j]!r} * {'fs' if j == 0 else f'k{j}_'}{i}"
+                for j in range(s_)
+                if tab.a[s_][j] != 0.0
             ]
-            e(f"{I1}y{i} = x{i} + hh * ({_sum(terms)})")
-        w.eval_point(I1, "ts", f"k{s}_", False)
-    if not tab.implicit:
-        e(f"{I1}nfev += {S - 1:d}")
+            e(f"{I1}y{i} = xs{i} + hh * ({_sum(terms)})")
+        w.eval_point(I1, "ts", f"k{s_}_", False)
     if tab.implicit:
-        pass  # q<i> and the error increments r<i> are set
-    elif tab.fsal:
-        for i in states:
-            e(f"{I1}q{i} = y{i}")
+        _rosenbrock(w, I1, tab, states, bool(E), num)
     else:
-        for i in states:
-            terms = [f"{tab.b[j]!r} * {'f' if j == 0 else f'k{j}_'}{i}" for j in range(S) if tab.b[j] != 0.0]
-            e(f"{I1}q{i} = x{i} + hh * ({_sum(terms)})")
+        e(f"{I1}nfev += {S - 1:d}")
+        if tab.fsal:
+            for i in states:
+                e(f"{I1}q{i} = y{i}")
+        else:
+            for i in states:
+                terms = [
+                    f"{tab.b[j]!r} * {'fs' if j == 0 else f'k{j}_'}{i}" for j in range(S) if tab.b[j] != 0.0
+                ]
+                e(f"{I1}q{i} = xs{i} + hh * ({_sum(terms)})")
     if adaptive:
         e(f"{I1}err = 0.0")
         e(f"{I1}worst = 0.0")
@@ -274,10 +315,10 @@ def write_substeps(
                 est = f"r{i}"
             else:
                 terms = [
-                    f"{tab.e[j]!r} * {'f' if j == 0 else f'k{j}_'}{i}" for j in range(S) if tab.e[j] != 0.0
+                    f"{tab.e[j]!r} * {'fs' if j == 0 else f'k{j}_'}{i}" for j in range(S) if tab.e[j] != 0.0
                 ]
                 est = f"hh * ({_sum(terms)})"
-            e(f"{I1}ee = {est} / ({num('ATOL')} + {num('RTOL')} * max(abs(x{i}), abs(q{i})))")
+            e(f"{I1}ee = {est} / ({num('ATOL')} + {num('RTOL')} * max(abs(xs{i}), abs(q{i})))")
             e(f"{I1}ee = ee * ee")
             e(f"{I1}err += ee")
             e(f"{I1}if not (ee <= worst):")
@@ -290,11 +331,11 @@ def write_substeps(
         e(f"{I1}    if not (fac < 5.0):")
         e(f"{I1}        fac = 5.0")
         e(f"{I1}    hcur = hh / fac")
-        e(f"{I1}    if hcur < 1e-14 * max(abs(tau), {num('DT')}):")
+        e(f"{I1}    if hcur < 1e-14 * max(abs(taus), {num('DT')}):")
         e(f"{I1}        stop = 2.0")
         e(f"{I1}        sblock = wblock")
         e(f"{I1}        sevent = -1.0")
-        e(f"{I1}        stime = tau")
+        e(f"{I1}        stime = taus")
         e(f"{I1}        break")
         e(f"{I1}    continue")
         e(f"{I1}fac = err ** {expo!r} / errold ** {beta!r} / 0.9")
@@ -306,24 +347,39 @@ def write_substeps(
         e(f"{I1}if hnew > {num('HMAX')}:")
         e(f"{I1}    hnew = {num('HMAX')}")
         e(f"{I1}errold = err if err > 1e-4 else 1e-4")
-        e(f"{I1}if not trunc or hnew < hcur:")  # a step cut short by the grid keeps its size
+        e(f"{I1}if not trunc or hnew < hcur:")  # a step cut short by the limit keeps its size
         e(f"{I1}    hcur = hnew")
     for i in states:
-        e(f"{I1}xo{i} = x{i}")
-        e(f"{I1}fo{i} = f{i}")
-        e(f"{I1}x{i} = q{i}")
+        if tab.dense is not None:  # the method's own continuous extension
+            for m in range(4):
+                terms = [
+                    f"{tab.dense[j][m]!r} * {'fs' if j == 0 else f'k{j}_'}{i}"
+                    for j in range(S)
+                    if tab.dense[j][m] != 0.0
+                ]
+                e(f"{I1}c{m + 1}_{i} = hh * ({_sum(terms)})")
+        e(f"{I1}xo{i} = xs{i}")
+        e(f"{I1}fo{i} = fs{i}")
+        e(f"{I1}xs{i} = q{i}")
     e(f"{I1}hlast = hh")
-    e(f"{I1}tprev = tau")
+    e(f"{I1}tprev = taus")
     if adaptive:
-        e(f"{I1}tau = tend if trunc else tau + hh")
+        e(f"{I1}taus = tlim if trunc else taus + hh")
     else:
-        e(f"{I1}tau = tend")
+        e(f"{I1}taus = tend")
     e(f"{I1}nstep += 1")
     if tab.fsal and not E:
         for i in states:
-            e(f"{I1}f{i} = k{S - 1}_{i}")
+            e(f"{I1}fs{i} = k{S - 1}_{i}")
     else:
-        e(f"{I1}fresh = True")
+        e(f"{I1}fresh = 1.0")
+    # -- the state at the grid point: the solver's point, or its last segment's interpolant ------
+    e(f"{ind}if taus == tend or hlast <= 0.0:")
+    for i in states:
+        e(f"{I1}x{i} = xs{i}")
+    e(f"{ind}else:")
+    e(f"{I1}th_g = (tend - tprev) / hlast")
+    interp(I1, "th_g", into="x")
 
 
 def _rosenbrock(w: SubstepHooks, ind: str, tab: Tableau, states: list[int], events: bool, num) -> None:
@@ -335,8 +391,8 @@ def _rosenbrock(w: SubstepHooks, ind: str, tab: Tableau, states: list[int], even
     c = ROSENBROCK[tab.implicit]
     n = len(states)
     I1 = ind + "    "
-    e(f"{ind}XV = np.array([{', '.join(f'x{i}' for i in states)}])")
-    e(f"{ind}FV = np.array([{', '.join(f'f{i}' for i in states)}])")
+    e(f"{ind}XV = np.array([{', '.join(f'xs{i}' for i in states)}])")
+    e(f"{ind}FV = np.array([{', '.join(f'fs{i}' for i in states)}])")
     e(f"{ind}JAC = np.empty(({n:d}, {n:d}))")
     e(f"{ind}for jc in range({n:d}):")
     e(f"{I1}dj = 1.4901161193847656e-08 * max(1.0, abs(XV[jc]))")
@@ -344,15 +400,15 @@ def _rosenbrock(w: SubstepHooks, ind: str, tab: Tableau, states: list[int], even
     e(f"{I1}YV[jc] = YV[jc] + dj")
     for k, i in enumerate(states):
         e(f"{I1}y{i} = YV[{k:d}]")
-    w.eval_point(I1, "tau", "fj", False)
+    w.eval_point(I1, "taus", "fj", False)
     for k, i in enumerate(states):
-        e(f"{I1}JAC[{k:d}, jc] = (fj{i} - f{i}) / dj")
-    e(f"{ind}dtj = 1.4901161193847656e-08 * max(1.0, abs(tau))")
+        e(f"{I1}JAC[{k:d}, jc] = (fj{i} - fs{i}) / dj")
+    e(f"{ind}dtj = 1.4901161193847656e-08 * max(1.0, abs(taus))")
     for i in states:
-        e(f"{ind}y{i} = x{i}")
-    e(f"{ind}ttj = tau + dtj")
+        e(f"{ind}y{i} = xs{i}")
+    e(f"{ind}ttj = taus + dtj")
     w.eval_point(ind, "ttj", "fj", False)
-    e(f"{ind}FT = np.array([{', '.join(f'(fj{i} - f{i}) / dtj' for i in states)}])")
+    e(f"{ind}FT = np.array([{', '.join(f'(fj{i} - fs{i}) / dtj' for i in states)}])")
     e(f"{ind}nfev += {n + 1:d}")
     e(f"{ind}WM = np.eye({n:d}) / ({c['gamma']!r} * hh) - JAC")
     e(f"{ind}K1 = np.linalg.solve(WM, FV + ({c['d1']!r} * hh) * FT)")
@@ -360,7 +416,7 @@ def _rosenbrock(w: SubstepHooks, ind: str, tab: Tableau, states: list[int], even
     e(f"{ind}YV = XV + {c['a31']!r} * K1")
     for k, i in enumerate(states):
         e(f"{ind}y{i} = YV[{k:d}]")
-    e(f"{ind}ts = tau + hh")
+    e(f"{ind}ts = taus + hh")
     w.eval_point(ind, "ts", "fj", False)
     e(f"{ind}RF3 = np.array([{', '.join(f'fj{i}' for i in states)}])")
     e(f"{ind}K3 = np.linalg.solve(WM, RF3 + ({c['c31']!r} / hh) * K1 + ({c['c32']!r} / hh) * K2)")
@@ -387,9 +443,12 @@ class SolverStop(Exception):
         self.status, self.message, self.block, self.time = status, message, block, time
 
 
-def initial_solver_values(n_events: int) -> list[float]:
-    """The persistent solver values at t = 0 (no step size yet, no previous event values)."""
-    return [0.0, 1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0] + [float("nan")] * n_events
+def initial_solver_values(n_events: int, n_states: int) -> list[float]:
+    """The persistent solver values at t = 0: no step size yet, no solver point (``taus`` < 0),
+    no previous event values (NaN: no crossing can be seen before the first point)."""
+    base = [0.0, 1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    point = [-1.0, 0.0, 0.0, 1.0, 0.0, 0.0]  # taus, tprev, hlast, fresh, after, pend
+    return base + point + [float("nan")] * n_events + [0.0] * (8 * n_states)
 
 
 def stop_of(
@@ -425,3 +484,15 @@ def solver_stats(values) -> dict[str, int]:
     """Steps taken, rejected steps, function evaluations and events, from the persistent values."""
     v = list(values)
     return {"steps": int(v[2]), "rejected": int(v[3]), "evaluations": int(v[4]), "events": int(v[5])}
+
+
+def largest_step(sim, grid: bool) -> float:
+    """``HMAX``: ``sim.max_step``, by default ``dt``; never beyond ``dt`` when steps end on the grid.
+
+    The default keeps an event from being missed by a step that jumps over a crossing and its
+    return (events are seen by the sign at the steps' ends); a larger ``max_step`` lets a smooth
+    plant take steps across several grid points (filled from the interpolant).
+    """
+    if sim.max_step is None:
+        return sim.dt
+    return min(sim.max_step, sim.dt) if grid else min(sim.max_step, sim.t_end)
