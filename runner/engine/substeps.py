@@ -1,4 +1,4 @@
-"""The continuous part of a step taken in substeps: error control, event location, resets.
+"""The continuous part of a step taken in substeps: error control, dense output, events, resets.
 
 One copy of this logic serves every backend: :func:`write_substeps` writes it as Python source
 lines that both the Python loop (:mod:`runner.engine.emit`) and the numba loop
@@ -6,34 +6,43 @@ lines that both the Python loop (:mod:`runner.engine.emit`) and the numba loop
 backend only says how to write a block call (its ``hooks``). Diagrams without events on a
 fixed-step solver never come here: their loop is the plain fixed step, bit for bit as before.
 
-What a step from ``t`` to ``t + dt`` does here:
+The solver keeps its own point ``(taus, xs)``, which may lie ahead of the loop's time ``t``, and
+its last step (the segment from ``tprev``) with an interpolant ``xo + c1 th + ... + c4 th^4``:
+dopri5's own quartic continuous extension (Shampine's, as scipy's RK45), otherwise the cubic
+Hermite of the segment's ends. What the step from ``t`` to ``t + dt`` does:
 
-* **Substeps.** The explicit Runge-Kutta tableau is applied from ``(tau, x)`` with step ``hh``.
-  A fixed-step solver takes one substep to the end of the step (or, after an event, to the end of
-  what remains). An adaptive one (a tableau with an embedded estimate ``e``, e.g. ``dopri5``)
-  estimates the error ``err = rms_i(hh sum_s e_s k_s,i / (atol + rtol max(|x_i|, |x_new,i|)))``,
-  rejects the substep when ``err > 1`` and chooses the next one with Hairer's PI controller
-  (``fac = err^(0.2 - 0.75 beta) / err_old^beta``, beta = 0.04, safety 0.9, factors clamped to
-  [0.2, 10]); substeps never cross ``t + dt``, the record and sample grid, so discrete blocks'
-  sample hits are substep boundaries and every record is a computed point (no interpolation).
-  The step size carries over from step to step, per scenario.
-* **Events.** After each substep the blocks' event functions are evaluated at the new point
-  (with the derivatives there). A value that crossed zero in its declared direction since the
-  previous point brackets an event; the earliest crossing of any event is found by bisection on
-  the substep's cubic Hermite interpolant (the states and slopes at both ends: exact for a
-  quadratic, fourth-order otherwise), to ``event_tol`` in time. Bisection rather than a secant
-  method because it needs nothing of the event function but its sign, finds the earliest of
-  several crossings in one pass and takes the same number of evaluations in every backend. The
-  state at the right end of the bracket (just past the crossing) is taken, every event crossed
-  there is reset (in block order, so simultaneous events all happen), and the substep goes on
-  from the event time. A crossing from the end of the previous step to the start of this one (an
-  input that jumped at a sample hit) happens at the start of the step. More than
-  ``max_events_per_step`` events in one step stop the run (chattering), naming the block.
+* **Substeps.** An explicit Runge-Kutta tableau is applied from ``(taus, xs)`` with step ``hh``.
+  A fixed-step solver takes one substep to the end of the step (or, after an event, to the end
+  of what remains). An adaptive one (a tableau with an embedded estimate ``e``: ``dopri5``; or
+  the Rosenbrock scheme ``rodas3``) estimates the error ``err = rms_i(est_i / (atol + rtol
+  max(|x_i|, |x_new,i|)))``, rejects the substep when ``err > 1`` and chooses the next one with
+  Hairer's PI controller (``fac = err^(1/(q+1) - 0.75 beta) / err_old^beta``, beta = 0.04 for
+  dopri5, 0 for rodas3, safety 0.9, factors clamped to [0.2, 10]), never above ``HMAX``
+  (``sim.max_step``, default ``dt``). The step size carries over from step to step, per
+  scenario.
+* **The record grid.** When the diagram has sample times or noise (its inputs jump on the
+  grid) every substep ends on the grid, so sample hits are substep boundaries and every record
+  is a computed point. Otherwise, with ``sim.max_step`` above ``dt``, a step may cross grid
+  points, and the states there come from the step's interpolant (the outputs are then computed
+  from them, as at any step).
+* **Events.** At each new point the blocks' event functions are evaluated (with the
+  derivatives there). A value that crossed zero in its declared direction since the previous
+  point brackets an event; the earliest crossing of any event is found by bisection on the
+  segment's interpolant, to ``event_tol`` in time. Bisection rather than a secant method
+  because it needs nothing of the event function but its sign, finds the earliest of several
+  crossings in one pass and takes the same number of evaluations in every backend. The segment
+  is cut just past the crossing; every event crossed there is reset (in block order, so
+  simultaneous events all happen) once the grid points before it are filled, and the solver
+  goes on from the event time. A crossing from the end of one grid-bound step to the start of
+  the next (an input that jumped at a sample hit) happens at the start of the step. More than
+  ``max_events_per_step`` events in one step stop the run (chattering), naming the block. A
+  crossing and its return inside one substep are not seen (the sign at the ends is all the
+  check has): ``sim.max_step`` bounds that, and its default ``dt`` keeps it to the record step.
 
 The numbers the generated code reads are named, never written as user text: ``DT`` (the step),
-``RTOL``, ``ATOL``, ``HMAX``, ``EVTOL``, ``MAXEV``; the tableau's coefficients are literals (the
-solver is structure). Persistent solver values live in locals that the backend loads and
-stores with the states: :data:`SOLVER_VARS` then one ``go<e>`` per event.
+``TEND`` (the run's end), ``RTOL``, ``ATOL``, ``HMAX``, ``EVTOL``, ``MAXEV``; the tableau's
+coefficients are literals (the solver is structure). Persistent solver values live in locals
+that the backend loads and stores with the states: :func:`solver_vars`.
 """
 
 from __future__ import annotations
