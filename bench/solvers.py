@@ -5,6 +5,9 @@
 
 Problems (``blocks/oscillators.py``'s ``van_der_pol``, x(0) = 2, x'(0) = 0):
 
+Both blockrun runs set ``max_step`` to the run's length, so the steps are the error control's
+alone (the record grid is filled from each step's interpolant), as solve_ivp's are.
+
 * stiff: mu = 1000 on [0, 3000] s, recorded every 1 s; blockrun ``rodas3`` (numba, compiled once
   before timing) against ``solve_ivp`` Radau, BDF and LSODA at the same rtol (atol = rtol / 1000);
 * non-stiff: mu = 1 on [0, 20] s, recorded every 0.1 s; blockrun ``dopri5`` against RK45 and DOP853.
@@ -39,7 +42,8 @@ sys.path.insert(0, str(ROOT))
 def _vdp_yaml(folder: Path, mu: float, t_end: float, dt: float, solver: str, rtol: float) -> Path:
     p = folder / f"vdp_{solver}_{mu:g}_{rtol:g}.yaml"
     p.write_text(
-        f"name: vdp\nsim: {{t_end: {t_end}, dt: {dt}, solver: {solver}, rtol: {rtol}, atol: {rtol * 1e-3}}}\n"
+        f"name: vdp\nsim: {{t_end: {t_end}, dt: {dt}, solver: {solver}, rtol: {rtol}, atol: {rtol * 1e-3}, "
+        f"max_step: {t_end}}}\n"
         f"blocks:\n  osc: {{type: van_der_pol, params: {{mu: {mu}, x0: 2.0}}}}\n"
     )
     return p
@@ -65,12 +69,16 @@ def _scipy(method: str, mu: float, t_end: float, t_eval, rtol: float, repeat: in
     best, sol = np.inf, None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        sol = solve_ivp(f, (0.0, t_end), [2.0, 0.0], method=method, rtol=rtol, atol=rtol * 1e-3, t_eval=t_eval)
+        sol = solve_ivp(
+            f, (0.0, t_end), [2.0, 0.0], method=method, rtol=rtol, atol=rtol * 1e-3, t_eval=t_eval
+        )
         best = min(best, time.perf_counter() - t0)
     return sol, best
 
 
-def problem(name: str, mu: float, t_end: float, dt: float, ours: str, theirs: list[str], ref: str, rtols, repeat):
+def problem(
+    name: str, mu: float, t_end: float, dt: float, ours: str, theirs: list[str], ref: str, rtols, repeat
+):
     from scipy.integrate import solve_ivp
 
     t_eval = np.arange(0, round(t_end / dt) + 1) * dt
@@ -79,7 +87,9 @@ def problem(name: str, mu: float, t_end: float, dt: float, ours: str, theirs: li
         return [y[1], mu * (1.0 - y[0] * y[0]) * y[1] - y[0]]
 
     x_ref = solve_ivp(f, (0, t_end), [2.0, 0.0], method=ref, rtol=1e-12, atol=1e-12, t_eval=t_eval).y[0]
-    print(f"\n{name}: Van der Pol mu = {mu:g} on [0, {t_end:g}] s, record every {dt:g} s (reference {ref} 1e-12)")
+    print(
+        f"\n{name}: Van der Pol mu = {mu:g} on [0, {t_end:g}] s, record every {dt:g} s (reference {ref} 1e-12)"
+    )
     print(f"  {'solver':16s} {'rtol':>7s} {'max err':>10s} {'f evals':>9s} {'steps':>7s} {'wall ms':>9s}")
     with tempfile.TemporaryDirectory() as tmp:
         for rtol in rtols:
@@ -108,7 +118,10 @@ def fig9(repeat: int) -> None:
 
     path = ROOT / "diagrams" / "fig9.yaml"
     rows = {}
-    for label, sets in (("rk4 dt 0.2 ms", {}), ("dopri5 rtol 1e-6", {"sim.solver": "dopri5", "sim.rtol": "1e-6"})):
+    for label, sets in (
+        ("rk4 dt 0.2 ms", {}),
+        ("dopri5 rtol 1e-6", {"sim.solver": "dopri5", "sim.rtol": "1e-6"}),
+    ):
         simulate(str(path), sets=dict(sets, **{"sim.t_end": "0.01"}), backend="numba")  # compile first
         best = None
         for _ in range(repeat):

@@ -540,7 +540,7 @@ def _fresh(comp: NumbaCompiled):
     XS, XA, SS, SA = comp.init
     SV = None
     if comp.plan.variable:
-        SV = np.tile(np.array(initial_solver_values(len(comp.plan.events))), (comp.B, 1))
+        SV = np.tile(np.array(initial_solver_values(len(comp.plan.events), comp.plan.n_cont)), (comp.B, 1))
     return XS.copy(), tuple(a.copy() for a in XA), SS.copy(), tuple(a.copy() for a in SA), SV
 
 
@@ -677,7 +677,9 @@ def run_numba(
         watch.mask(R, 0, T)
     meta = {"backend": "numba", "compile_time": comp.compile_time, "cache_hit": comp.cache_hit}
     if state[4] is not None:
-        meta["solver_stats"] = {k: int(sum(solver_stats(row)[k] for row in state[4])) for k in solver_stats(state[4][0])}
+        meta["solver_stats"] = {
+            k: int(sum(solver_stats(row)[k] for row in state[4])) for k in solver_stats(state[4][0])
+        }
     res = results_of(
         comp, watch, R, wall=time.perf_counter() - t_wall, n_steps=min(at.k, N), scalar=False, meta=meta
     )
