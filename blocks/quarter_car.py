@@ -98,7 +98,7 @@ def tyre_force(x, zr, zr_dot, p):
 
 
 def contact_accelerations(x, zr, zr_dot, f, p):
-    """(zs_ddot, zus_ddot, f_t, f_stop) with the modes at the end of ``x`` (``contact_modes``).
+    """(zs_ddot, zus_ddot, f_t, f_stop) with the modes at the end of ``x`` (``CONTACT_MODES``).
 
     As :func:`suspension_accelerations`, plus the bump stops' force ``f_stop`` (between body and
     wheel, like the spring: + pushes the wheel up and the body down) while a stop is engaged, and
