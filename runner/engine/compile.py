@@ -166,9 +166,7 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
     group) as one float loop per scenario and a larger one on arrays; ``True`` runs every
     scenario on floats, ``False`` every batch on arrays (a single scenario on arrays of shape (1,)).
     """
-    if variable_step(system) and system.batch > 1:  # each scenario its own step sizes and events
-        if scalar is False:
-            raise ValueError("an adaptive solver or events run each scenario as its own float loop")
+    if variable_step(system):  # each scenario its own step sizes and events: one float loop each
         scalar = True
     if system.n_groups == 1 and not _as_scalar_loops(system.batch, scalar):
         return _compile_group(system, scalar=scalar, log=log)

@@ -176,6 +176,8 @@ def write_substeps(
 
     def hermite_coefficients(i_: str) -> None:
         """The cubic Hermite of the segment's ends (states and slopes) in powers of theta."""
+        if not states:
+            e(f"{i_}pass")  # (no continuous states: events on inputs alone)
         for i in states:
             e(f"{i_}dl = xs{i} - xo{i}")
             e(f"{i_}c1_{i} = hlast * fo{i}")
@@ -333,7 +335,7 @@ def write_substeps(
             e(f"{I1}if not (ee <= worst):")
             e(f"{I1}    worst = ee")
             e(f"{I1}    wblock = {float(blk)!r}")
-        e(f"{I1}err = math.sqrt(err / {float(n)!r})")
+        e(f"{I1}err = math.sqrt(err / {float(max(n, 1))!r})")
         e(f"{I1}if not (err <= 1.0):")  # rejected (NaN too): a smaller step from the same point
         e(f"{I1}    nrej += 1")
         e(f"{I1}    fac = err ** {expo!r} / 0.9")
@@ -384,6 +386,7 @@ def write_substeps(
         e(f"{I1}fresh = 1.0")
     # -- the state at the grid point: the solver's point, or its last segment's interpolant ------
     e(f"{ind}if taus == tend or hlast <= 0.0:")
+    e(f"{I1}pass")
     for i in states:
         e(f"{I1}x{i} = xs{i}")
     e(f"{ind}else:")
