@@ -351,3 +351,23 @@ def test_steps_across_the_record_grid_fill_it_from_the_interpolant(tmp_path, sol
     assert np.max(np.abs(res.signals["osc.x"].ravel() - ref.y[0])) < bound
     if solver == "dopri5":
         assert res.meta["solver_stats"]["steps"] < len(res.t) - 1  # steps longer than dt
+
+
+def test_a_sample_hit_is_a_step_boundary(tmp_path):
+    """sin t through a zero-order hold (Ts = 0.1 s) into an integrator, dopri5 with max_step 10 s:
+    the held input jumps at each hit, so every step ends on the grid and the integral is exact,
+    x(t_k) = 0.1 * sum_j sin(0.1 j) at the hits (the integrand is constant between them)."""
+    d = _yaml(
+        tmp_path,
+        "zoh",
+        "t_end: 2.0, dt: 0.01, solver: dopri5, max_step: 10.0",
+        "  src: {type: sine, params: {amplitude: 1.0, frequency_hz: 0.15915494309189535}}\n"
+        "  hold: {type: zero_order_hold, params: {sample_time: 0.1}}\n  x: {type: integrator}\n",
+        "connections:\n  - {from: src.y, to: hold.u}\n  - {from: hold.y, to: x.u}\n",
+    )
+    res = simulate(d, backend="python")
+    x = res.signals["x.y"].ravel()
+    hits = np.arange(0, 21) * 10  # rows of t = 0, 0.1, ..., 2.0
+    exact = np.concatenate([[0.0], np.cumsum(0.1 * np.sin(0.1 * np.arange(20)))])
+    assert np.max(np.abs(x[hits] - exact)) < 1e-12
+    assert res.meta["solver_stats"]["steps"] >= 200  # no step crossed a grid point
