@@ -383,7 +383,7 @@ def _helpers(fn, seen: set) -> None:
 def _register_helpers(plan: LoopPlan) -> None:
     seen: set = set()
     for b in plan.blocks.values():
-        for what in ("output", "derivatives", "update"):
+        for what in ("output", "derivatives", "update") + (("event", "reset") if b.events else ()):
             _helpers(getattr(type(b), what), seen)
 
 
