@@ -42,7 +42,7 @@ from runner.posix import make_private_dirs, owner_problem
 from runner.results import Results
 from runner.watch import ScenarioStop, results_of, watch_for
 
-from .loop_plan import LoopPlan, plan_loop
+from runner.engine.loop_plan import LoopPlan, plan_loop
 from .numba_cache import light_cache_load
 from .numba_emit import Layout, Slot, emit_module, importable_name, periods, step_constants
 from .numba_params import BlockParamsData, NotCompilable, block_params_data

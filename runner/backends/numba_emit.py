@@ -31,9 +31,17 @@ from dataclasses import dataclass
 
 from runner.block import EVERY_STEP
 from runner.engine.emit import comment_text
+from runner.engine.step import (
+    write_commits,
+    write_continuous,
+    write_eval_point,
+    write_outputs,
+    write_reset,
+    write_updates,
+)
 from runner.engine.substeps import EventSlot, solver_vars, write_substeps
 
-from .loop_plan import LoopPlan
+from runner.engine.loop_plan import LoopPlan
 
 __all__ = ["Slot", "Layout", "emit_module", "step_constants", "sample_classes", "periods", "importable_name"]
 
@@ -193,7 +201,15 @@ class _Writer:
         return "(" + "".join(f"s{v}, " for v in self.plan.inputs_of(n)) + ")"
 
     def call(
-        self, kind: str, n: str, stage: int, tvar: str, targets: list[str], ind: str, extra: str = ""
+        self,
+        kind: str,
+        n: str,
+        stage: int,
+        tvar: str,
+        targets: list[str],
+        ind: str,
+        note: str = "",
+        extra: str = "",
     ) -> None:
         b, i = self.plan.blocks[n], self.index[n]
         me = "None, " if self.self_arg[n] else ""
@@ -209,17 +225,13 @@ class _Writer:
         tgt = [f"{'s' if o in u.outputs else '_'}{sig[(u.block, o)]}" for o in b.output_names()]
         self.call("F", u.block, stage, tvar, tgt, ind)
 
-    def stage0(self, ind: str) -> None:
-        p = self.plan
-        for n, chans in p.noise.items():
+    def noise(self, ind: str) -> None:
+        for n, chans in self.plan.noise.items():
             self.emit(f"{ind}w{self.index[n]} = (" + "".join(f"NZ[{c}, i, s], " for c in chans) + ")")
-        for u in p.units:
-            hit = self.hit(u.block)
-            if hit is not None:
-                self.emit(f"{ind}if {hit}:")
-                self.call_unit(u, 0, "t", ind + "    ")
-            else:
-                self.call_unit(u, 0, "t", ind)
+
+    def const(self, kind: str, s: int, j: int = 0) -> str:
+        """The step constants are arguments (``H``): the source is the structure alone."""
+        return {"c": f"HC{s}", "a": f"HA{s}_{j}", "b": f"HB{s}"}[kind]
 
     def record(self, ind: str) -> None:
         p = self.plan
@@ -230,53 +242,6 @@ class _Writer:
             self.emit(f"{ind}    R{j}[s, row] = s{r.signal}")
         self.emit(f"{ind}    row += 1")
         self.emit(f"{ind}    knext += L")
-
-    def discrete_updates(self, ind: str) -> None:
-        p = self.plan
-        for n in p.names:
-            if not p.disc[n] or n not in p.period:  # modes change at events only
-                continue
-            hit = self.hit(n)
-            tmp = [f"e{j}" for j in p.disc[n]]
-            if hit is None:
-                self.call("U", n, 0, "t", tmp, ind)
-            else:
-                self.emit(f"{ind}if {hit}:")
-                self.call("U", n, 0, "t", tmp, ind + "    ")
-
-    def continuous(self, ind: str) -> None:
-        p, tab = self.plan, self.plan.tableau
-        cb = p.cont_blocks
-        if p.variable:
-            self.substeps(ind)
-            return
-        if not cb:
-            return
-        for n in cb:
-            self.call("D", n, 0, "t", [f"k0_{v}" for v in p.cont[n]], ind)
-        last_c = {u: 0.0 for u in p.units}
-        for s in range(1, tab.stages):
-            cs = tab.c[s]
-            self.emit(f"{ind}t{s} = t + HC{s}")
-            for n in cb:
-                for v in p.cont[n]:
-                    terms = [f"HA{s}_{j} * k{j}_{v}" for j in range(s) if tab.a[s][j] != 0.0]
-                    self.emit(f"{ind}y{v} = x{v}" + "".join(f" + {tm}" for tm in terms))
-            for sv, xv in p.passthrough.items():
-                self.emit(f"{ind}s{sv} = y{xv}")
-            for u in p.units:
-                if u not in p.later_stage_units or u.block in p.period:
-                    continue
-                if p.blocks[u.block].time_only and last_c[u] == cs:
-                    continue
-                last_c[u] = cs
-                self.call_unit(u, s, f"t{s}", ind)
-            for n in cb:
-                self.call("D", n, s, f"t{s}", [f"k{s}_{v}" for v in p.cont[n]], ind)
-        for n in cb:
-            for v in p.cont[n]:
-                terms = [f"HB{j} * k{j}_{v}" for j in range(tab.stages) if tab.b[j] != 0.0]
-                self.emit(f"{ind}x{v} = x{v}" + "".join(f" + {tm}" for tm in terms))
 
     # -- substeps: adaptive solvers and events (runner.engine.substeps) -----------------------
     def substeps(self, ind: str) -> None:
@@ -298,42 +263,10 @@ class _Writer:
         self.emit(f"{ind}    break")
 
     def eval_point(self, ind: str, tvar: str, derivs: str | None, events: bool) -> None:
-        p = self.plan
-        copies = dict(p.passthrough)
-        if events:
-            copies.update(p.event_passthrough or {})
-        for sv, xv in sorted(copies.items()):
-            self.emit(f"{ind}s{sv} = y{xv}")
-        want = p.later_stage_units | (p.event_units if events else frozenset())
-        for u in p.units:
-            if u in want and u.block not in p.period:
-                self.call_unit(u, 1, tvar, ind)
-        if derivs is not None:
-            for n in p.cont_blocks:
-                self.call("D", n, 1, tvar, [f"{derivs}{v}" for v in p.cont[n]], ind)
-        if events:
-            for n in p.names:
-                evs = [f"g{e}" for e, ev in enumerate(p.events) if ev.block == n]
-                if evs:
-                    self.call("G", n, 1, tvar, evs, ind)
+        write_eval_point(self, self.plan, ind, tvar, derivs, events)
 
     def reset(self, ind: str, tvar: str, ev: EventSlot) -> None:
-        n = ev.block
-        targets = [f"y{v}" for v in self.plan.cont[n]] + [f"d{j}" for j in self.plan.disc[n]]
-        self.call("Z", n, 1, tvar, targets, ind, extra=f", {ev.index:d}")
-
-    def commit(self, ind: str) -> None:
-        p = self.plan
-        for n in p.names:
-            if not p.disc[n] or n not in p.period:
-                continue
-            text = "; ".join(f"d{j} = e{j}" for j in p.disc[n])
-            hit = self.hit(n)
-            if hit is None:
-                self.emit(f"{ind}{text}")
-            else:
-                self.emit(f"{ind}if {hit}:")
-                self.emit(f"{ind}    {text}")
+        write_reset(self, self.plan, ind, tvar, ev)
 
     # -- the chunk function ---------------------------------------------------------------
     def unpack(self, ind: str) -> None:
@@ -398,13 +331,13 @@ class _Writer:
         self.emit(f"{ind}i = k - k0")
         for c in range(len(self.per_names)):
             self.emit(f"{ind}hit{c} = k == next{c}")
-        self.stage0(ind)
+        write_outputs(self, self.plan, ind)
         self.record(ind)
         self.emit(f"{ind}if k == n:")
         self.emit(f"{ind}    break")
-        self.discrete_updates(ind)
-        self.continuous(ind)
-        self.commit(ind)
+        write_updates(self, self.plan, ind)
+        write_continuous(self, self.plan, ind)
+        write_commits(self, self.plan, ind)
         for c, per in enumerate(self.per_names):
             self.emit(f"{ind}if hit{c}:")
             self.emit(f"{ind}    next{c} += {per}")

@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from .loop_plan import LoopPlan
+from runner.engine.loop_plan import LoopPlan
 from .numba_emit import Layout, _takes_self
 
 __all__ = ["TAPE_ABOVE", "Tape", "build_tape", "tape_eligible", "tape_mode"]

@@ -27,6 +27,8 @@ from ..diagram import System
 from ..graph import Unit
 from ..solvers import Tableau
 from .plan import Plan
+from .loop_plan import indexed
+from .step import write_commits, write_continuous, write_eval_point, write_outputs, write_reset, write_updates
 from .substeps import EventSlot, largest_step, solver_vars, write_substeps
 
 __all__ = ["Source", "emit_source", "binding_names", "check_module", "comment_text"]
@@ -65,6 +67,7 @@ class _Writer:
         self.origin: dict[int, tuple[str, str, tuple[str, ...]]] = {}
         self.unit_number = {u: k for k, u in enumerate(plan.units)}
         self.variable = tableau.adaptive or bool(plan.events)
+        self.lp = indexed(plan, system)  # the step's description, as every loop writer reads it
         locals_ = [s.local for s in plan.continuous + plan.discrete] + list(plan.signals.values())
         self.unpack = ", ".join(locals_)
 
@@ -94,35 +97,42 @@ class _Writer:
         ind: str,
         ports: tuple[str, ...] = (),
         note: str = "",
+        extra: str = "",
     ) -> None:
-        """``targets = <block n's output|derivatives|update>(...)  # number path (type)``."""
+        """``targets = <block n's output|derivatives|update|...>(...)  # number path (type)``."""
         b, i = self.system.blocks[n], self.plan.index(n)
-        extra = f", w{i}" if (b.noise and kind in ("F", "U")) else ""
+        noise = f", w{i}" if (b.noise and kind in ("F", "U")) else ""
         self.origin[len(self.lines) + 1] = (n, kind, ports)
         self.emit(
-            f"{ind}{', '.join(targets)}, = {kind}{i}({tvar}, {self._x(n, stage)}, {self._u(n)}, P{i}{extra})"
+            f"{ind}{', '.join(targets)}, = {kind}{i}({tvar}, {self._x(n, stage)}, {self._u(n)}, P{i}{noise}{extra})"
             f"  # {note}{comment_text(n)} ({comment_text(b.type_name)})"
+        )
+
+    # -- the hooks of runner.engine.step ---------------------------------------------------------
+    def call_unit(self, u: Unit, stage: int, tvar: str, ind: str) -> None:
+        self.unit(u, stage, tvar, ind)
+
+    def hit(self, n: str) -> str | None:
+        period = self.plan.periods.get(n)
+        return None if period is None or period == 1 else f"not k % {period}"
+
+    def noise(self, ind: str) -> None:
+        for n in self.plan.blocks:
+            if self.system.blocks[n].noise:
+                i = self.plan.index(n)
+                self.emit(f"{ind}w{i} = (" + "".join(f"{v}[i], " for v in self.plan.noise_locals(n)) + ")")
+
+    def const(self, kind: str, s: int, j: int = 0) -> str:
+        """The step constants as literals: the products the compiled loop receives as ``H``."""
+        tab, h = self.tableau, self.h
+        return repr(
+            {"c": lambda: tab.c[s] * h, "a": lambda: tab.a[s][j] * h, "b": lambda: tab.b[s] * h}[kind]()
         )
 
     def unit(self, u: Unit, stage: int, tvar: str, ind: str) -> None:
         names = self.system.blocks[u.block].output_names()
         tgt = [self.plan.signals[(u.block, o)] if o in u.outputs else "_" for o in names]
         self.call("F", u.block, stage, tvar, tgt, ind, u.outputs, f"{self.unit_number[u]:d}  ")
-
-    # -- the parts of a step ---------------------------------------------------------------------
-    def outputs(self, ind: str, tvar: str) -> None:
-        """Every unit's outputs at the start of the step (held ones at their sample hits)."""
-        for n in self.plan.blocks:
-            if self.system.blocks[n].noise:
-                i = self.plan.index(n)
-                self.emit(f"{ind}w{i} = (" + "".join(f"{v}[i], " for v in self.plan.noise_locals(n)) + ")")
-        for u in self.plan.units:
-            period = self.plan.periods.get(u.block)
-            if period is not None and period > 1:
-                self.emit(f"{ind}if not k % {period}:")
-                self.unit(u, 0, tvar, ind + "    ")
-            else:
-                self.unit(u, 0, tvar, ind)
 
     def log_rows(self, ind: str, row: str) -> None:
         for r_i, r in enumerate(self.plan.records):
@@ -138,83 +148,8 @@ class _Writer:
         self.emit(f"{IND}    j = k // {self.L}")
         self.log_rows(IND + "    ", "j")
 
-    def updates(self) -> None:
-        """Discrete updates from the stage-0 inputs, into temporaries committed after the step."""
-        for n in self.plan.blocks:
-            d = self.plan.state_locals(n, "discrete")
-            if not d or n not in self.plan.periods:  # modes change at events only
-                continue
-            tmp = ["e" + v[1:] for v in d]
-            if self.plan.periods[n] == 1:
-                self.call("U", n, 0, "t", tmp, IND, note="update of ")
-            else:
-                self.emit(f"{IND}if not k % {self.plan.periods[n]}:")
-                self.call("U", n, 0, "t", tmp, IND + "    ", note="update of ")
-
-    def commits(self) -> None:
-        for n in self.plan.blocks:
-            d = self.plan.state_locals(n, "discrete")
-            if not d or n not in self.plan.periods:
-                continue
-            commit = "; ".join(f"{v} = e{v[1:]}" for v in d)
-            if self.plan.periods[n] == 1:
-                self.emit(f"{IND}{commit}")
-            else:
-                self.emit(f"{IND}if not k % {self.plan.periods[n]}:")
-                self.emit(f"{IND}    {commit}")
-
-    def stages(self) -> None:
-        """The Runge-Kutta stages of the continuous states, then the step itself.
-
-        Stage ``s`` evaluates at ``t_s = t + c_s h`` from ``y = x + h sum_j a_sj k_j``; the step is
-        ``x = x + h sum_j b_j k_j``. ``k<s>_<i>`` holds the slope of state ``x<i>`` at stage ``s``.
-        """
-        with_states = [n for n in self.plan.blocks if self.system.blocks[n].states]
-        if self.variable:
-            self.substeps(with_states)
-            return
-        if not with_states:
-            return
-        tableau, h = self.tableau, self.h
-
-        def slope(stage: int, state_local: str) -> str:
-            return f"k{stage}_{state_local[1:]}"
-
-        def derivatives(stage: int, time_local: str) -> None:
-            for n in with_states:
-                slopes = [slope(stage, v) for v in self.plan.state_locals(n)]
-                self.call("D", n, stage, time_local, slopes, IND, note="derivatives of ")
-
-        derivatives(0, "t")
-        last_time: dict[Unit, float] = {u: 0.0 for u in self.plan.units}
-        for stage in range(1, tableau.stages):
-            c_stage = tableau.c[stage]
-            self.emit(f"{IND}t{stage} = t + {c_stage * h!r}")
-            for n in with_states:
-                for v in self.plan.state_locals(n):
-                    row = tableau.a[stage]
-                    terms = [f"{row[j] * h!r} * {slope(j, v)}" for j in range(stage) if row[j] != 0.0]
-                    self.emit(f"{IND}y{v[1:]} = {v}" + "".join(f" + {term}" for term in terms))
-            for signal_local, state_local in self.plan.passthrough.items():
-                self.emit(f"{IND}{signal_local} = y{state_local[1:]}")
-            for u in self.plan.units:
-                if u not in self.plan.stage_units or u.block in self.plan.periods:
-                    continue
-                if self.system.blocks[u.block].time_only and last_time[u] == c_stage:
-                    continue  # a function of t alone, already evaluated at this t
-                last_time[u] = c_stage
-                self.unit(u, stage, f"t{stage}", IND)
-            derivatives(stage, f"t{stage}")
-        for n in with_states:
-            for v in self.plan.state_locals(n):
-                weights = tableau.b
-                terms = [
-                    f"{weights[j] * h!r} * {slope(j, v)}" for j in range(tableau.stages) if weights[j] != 0.0
-                ]
-                self.emit(f"{IND}{v} = {v}" + "".join(f" + {term}" for term in terms))
-
     # -- substeps: adaptive solvers and events (runner.engine.substeps) ------------------------
-    def substeps(self, with_states: list[str]) -> None:
+    def substeps(self, ind: str) -> None:
         sim = self.system.sim
         N = int(round(sim.t_end / self.h))
         numbers = {
@@ -230,7 +165,7 @@ class _Writer:
         owner = [self.plan.index(s.block) for s in self.plan.continuous]
         write_substeps(
             self,
-            IND,
+            ind,
             tableau=self.tableau,
             states=states,
             state_block=owner,
@@ -238,44 +173,17 @@ class _Writer:
             num=lambda name: repr(float(numbers[name])) if name != "MAXEV" else str(int(numbers[name])),
             grid=self.plan.grid,
         )
-        self.emit(f"{IND}if stop != 0.0:")
-        self.emit(f"{IND}    SF(stop, sblock, sevent, stime)")
+        self.emit(f"{ind}if stop != 0.0:")
+        self.emit(f"{ind}    SF(stop, sblock, sevent, stime)")
 
     def solver_vars(self) -> list[str]:
         return solver_vars(len(self.plan.events), [int(s.local[1:]) for s in self.plan.continuous])
 
     def eval_point(self, ind: str, tvar: str, derivs: str | None, events: bool) -> None:
-        """The substeps' evaluation at (tvar, y-locals); see :class:`runner.engine.substeps.SubstepHooks`."""
-        plan, blocks = self.plan, self.system.blocks
-        copies = dict(plan.passthrough)
-        if events:
-            copies.update(plan.event_passthrough or {})
-        for signal_local, state_local in sorted(copies.items()):
-            self.emit(f"{ind}{signal_local} = y{state_local[1:]}")
-        want = plan.stage_units | (plan.event_units if events else frozenset())
-        for u in plan.units:
-            if u in want and u.block not in plan.periods:
-                self.unit(u, 1, tvar, ind)
-        if derivs is not None:
-            for n in plan.blocks:
-                if blocks[n].states:
-                    slopes = [f"{derivs}{v[1:]}" for v in plan.state_locals(n)]
-                    self.call("D", n, 1, tvar, slopes, ind, note="derivatives of ")
-        if events:
-            for n in plan.blocks:
-                evs = [f"g{e}" for e, ev in enumerate(plan.events) if ev.block == n]
-                if evs:
-                    self.call("G", n, 1, tvar, evs, ind, note="events of ")
+        write_eval_point(self, self.lp, ind, tvar, derivs, events)
 
     def reset(self, ind: str, tvar: str, ev: EventSlot) -> None:
-        n = ev.block
-        b, i = self.system.blocks[n], self.plan.index(n)
-        targets = ["y" + v[1:] for v in self.plan.state_locals(n)] + self.plan.state_locals(n, "discrete")
-        self.origin[len(self.lines) + 1] = (n, "Z", ())
-        self.emit(
-            f"{ind}{', '.join(targets)}, = Z{i}({tvar}, {self._x(n, 1)}, {self._u(n)}, P{i}, {ev.index:d})"
-            f"  # reset of {comment_text(n)} ({comment_text(b.type_name)})"
-        )
+        write_reset(self, self.lp, ind, tvar, ev)
 
     # -- the two functions -------------------------------------------------------------------------
     def save_state(self, ind: str) -> None:
@@ -306,11 +214,11 @@ class _Writer:
         self.emit(f"{IND}t = k * {self.h!r}")
         if self.plan.noise:
             self.emit(f"{IND}i = k - k0")
-        self.outputs(IND, "t")
+        write_outputs(self, self.lp, IND)
         self.logging()
-        self.updates()
-        self.stages()
-        self.commits()
+        write_updates(self, self.lp, IND)
+        write_continuous(self, self.lp, IND)
+        write_commits(self, self.lp, IND)
         self.emit("        k = k1")
         self.emit("    except BaseException as exc:")
         self.save_state("        ")
@@ -325,7 +233,7 @@ class _Writer:
         self.preamble("_final(k, S, NZ, R)", bindings)
         self.emit(f"    t = k * {self.h!r}")
         self.emit("    i = 0")
-        self.outputs("    ", "t")
+        write_outputs(self, self.lp, "    ")
         if self.plan.records:
             self.emit(f"    if not k % {self.L}:")
             self.log_rows("        ", f"k // {self.L}")

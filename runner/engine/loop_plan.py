@@ -1,21 +1,22 @@
-"""The engine's :class:`~runner.engine.plan.Plan` in the indexed form the numba emitter uses.
+"""The engine's :class:`~runner.engine.plan.Plan` in indexed form: the one description of a step.
 
 :func:`runner.engine.plan_system` decides the evaluation order, the state layout and the stage
-plan once, for every backend; :func:`plan_loop` only renumbers it (locals ``x3``, ``s7`` become
-indices into the state and signal arrays) and adds the solver and the step counts.
+plan once, for every backend; :func:`indexed` only renumbers it (locals ``x3``, ``s7`` become
+indices into the state and signal arrays) and adds the solver and the step counts. Every loop
+writer walks this form: the step itself is written once (:mod:`runner.engine.step`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from runner.block import Block
-from runner.engine import plan_system
-from runner.engine.substeps import EventSlot, largest_step
-from runner.graph import Unit
-from runner.solvers import Tableau, get_solver
+from ..block import Block
+from ..graph import Unit
+from ..solvers import Tableau, get_solver
+from .plan import Plan, plan_system
+from .substeps import EventSlot, largest_step
 
-__all__ = ["LoopPlan", "Record", "plan_loop"]
+__all__ = ["LoopPlan", "Record", "plan_loop", "indexed"]
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,11 @@ def _slots(slots, blocks) -> dict[str, tuple[int, ...]]:
 
 def plan_loop(system, log: list[str] | None = None) -> LoopPlan:
     """The :class:`LoopPlan` of a system of one structural group (the engine's plan, renumbered)."""
-    plan = plan_system(system, log=log)
+    return indexed(plan_system(system, log=log), system)
+
+
+def indexed(plan: Plan, system) -> LoopPlan:
+    """``plan`` renumbered: integer slots for states, signals and noise channels."""
     blocks = dict(system.blocks)
     signal = {port: _index(local) for port, local in plan.signals.items()}
     shapes = [()] * len(signal)
