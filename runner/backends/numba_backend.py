@@ -35,6 +35,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from runner.engine.loop_plan import LoopPlan, plan_loop
 from runner.engine.substeps import initial_solver_values, solver_stats, stop_of
 from runner.engine.values import initial_states
 from runner.errors import DiagramError
@@ -42,7 +43,6 @@ from runner.posix import make_private_dirs, owner_problem
 from runner.results import Results
 from runner.watch import ScenarioStop, results_of, watch_for
 
-from runner.engine.loop_plan import LoopPlan, plan_loop
 from .numba_cache import light_cache_load
 from .numba_emit import Layout, Slot, emit_module, importable_name, periods, step_constants
 from .numba_params import BlockParamsData, NotCompilable, block_params_data

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 from runner.block import EVERY_STEP
 from runner.engine.emit import comment_text
+from runner.engine.loop_plan import LoopPlan
 from runner.engine.step import (
     write_commits,
     write_continuous,
@@ -40,8 +41,6 @@ from runner.engine.step import (
     write_updates,
 )
 from runner.engine.substeps import EventSlot, solver_vars, write_substeps
-
-from runner.engine.loop_plan import LoopPlan
 
 __all__ = ["Slot", "Layout", "emit_module", "step_constants", "sample_classes", "periods", "importable_name"]
 

@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from runner.engine.loop_plan import LoopPlan
+
 from .numba_emit import Layout, _takes_self
 
 __all__ = ["TAPE_ABOVE", "Tape", "build_tape", "tape_eligible", "tape_mode"]

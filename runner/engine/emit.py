@@ -26,8 +26,8 @@ import numpy as np
 from ..diagram import System
 from ..graph import Unit
 from ..solvers import Tableau
-from .plan import Plan
 from .loop_plan import indexed
+from .plan import Plan
 from .step import write_commits, write_continuous, write_eval_point, write_outputs, write_reset, write_updates
 from .substeps import EventSlot, largest_step, solver_vars, write_substeps
 
