@@ -91,3 +91,29 @@ class Sliding(Block):
 
     def reset(self, t, x, u, p, i):
         return (x[0], -x[1])
+
+
+@register("_test_fall")
+class Fall(Block):
+    """h'' = -g from h0, stopping the run when h reaches 0 (a terminal event)."""
+
+    class Params(BlockParams):
+        g: float = param(9.81, "m/s^2", "gravity", gt=0)
+        h0: float = param(1.0, "m", "drop height", gt=0)
+
+    outputs = (Port("h", unit="m"),)
+    states = ("h", "v")
+    feedthrough = {}
+    events = (Event("ground", direction=-1, terminal=True),)
+
+    def initial_state(self, p):
+        return (p.h0, 0.0)
+
+    def output(self, t, x, u, p):
+        return (x[0],)
+
+    def derivatives(self, t, x, u, p):
+        return (x[1], -p.g)
+
+    def event(self, t, x, u, p):
+        return (x[0],)

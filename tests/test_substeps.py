@@ -371,3 +371,18 @@ def test_a_sample_hit_is_a_step_boundary(tmp_path):
     exact = np.concatenate([[0.0], np.cumsum(0.1 * np.sin(0.1 * np.arange(20)))])
     assert np.max(np.abs(x[hits] - exact)) < 1e-12
     assert res.meta["solver_stats"]["steps"] >= 200  # no step crossed a grid point
+
+
+@pytest.mark.parametrize("backend", ["python", "numba"])
+def test_a_terminal_event_stops_the_run_there(tmp_path, backend):
+    """A body falling from 1 m stops the run at t = sqrt(2 / g), status "event", naming the
+    block; the records before it are kept and are the free fall."""
+    d = _yaml(tmp_path, "fall", "t_end: 2.0, dt: 0.01, solver: dopri5", "  body: {type: _test_fall}\n")
+    res = simulate(d, backend=backend)
+    t_hit = math.sqrt(2 * H0 / G)
+    assert res.status == "event" and "terminal event ground of block body" in res.message
+    assert res.stop_block == "body" and abs(res.stop_time - t_hit) < 1e-9
+    h = res.signals["body.h"].ravel()
+    kept = np.isfinite(h)
+    assert kept.sum() == int(t_hit / 0.01)  # the rows before the step in which it fell (as any stop)
+    assert np.max(np.abs(h[kept] - (H0 - 0.5 * G * res.t[kept] ** 2))) < 1e-12
