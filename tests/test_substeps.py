@@ -36,6 +36,19 @@ def impact_times(n: int, g=G, e=E, h0=H0) -> np.ndarray:
     return np.array(t)
 
 
+def vdp_reference(mu: float, t: np.ndarray, method: str, tol: float):
+    """scipy's solution of x'' = mu (1 - x^2) x' - x from (2, 0), on the record grid ``t``."""
+    return solve_ivp(
+        lambda _, y: [y[1], mu * (1 - y[0] ** 2) * y[1] - y[0]],
+        (0.0, float(t[-1])),
+        [2.0, 0.0],
+        method=method,
+        rtol=tol,
+        atol=tol,
+        t_eval=t,
+    )
+
+
 def _hits(res, prefix="ball") -> np.ndarray:
     """The impact times the block recorded (its t_hit mode, each new value once)."""
     th = res.signals[f"{prefix}.t_hit"].ravel()
@@ -135,15 +148,7 @@ def test_dopri5_against_dop853_on_van_der_pol(tmp_path):
         "  osc: {type: van_der_pol, params: {mu: 1.0, x0: 2.0}}\n",
     )
     res = simulate(d, backend="python")
-    ref = solve_ivp(
-        lambda t, y: [y[1], (1 - y[0] ** 2) * y[1] - y[0]],
-        (0, 20),
-        [2.0, 0.0],
-        method="DOP853",
-        rtol=1e-13,
-        atol=1e-13,
-        t_eval=res.t,
-    )
+    ref = vdp_reference(1.0, res.t, "DOP853", 1e-13)
     assert np.max(np.abs(res.signals["osc.x"].ravel() - ref.y[0])) < 1e-8
     st = res.meta["solver_stats"]
     assert st["steps"] > 200 and st["evaluations"] >= 6 * st["steps"]  # substeps inside dt, FSAL
@@ -163,16 +168,7 @@ def test_rodas3_on_stiff_van_der_pol_against_radau(tmp_path):
         "  osc: {type: van_der_pol, params: {mu: 1000.0, x0: 2.0}}\n",
     )
     res = simulate(d, backend="python")
-    mu = 1000.0
-    ref = solve_ivp(
-        lambda t, y: [y[1], mu * (1 - y[0] ** 2) * y[1] - y[0]],
-        (0, 3000),
-        [2.0, 0.0],
-        method="Radau",
-        rtol=1e-11,
-        atol=1e-11,
-        t_eval=res.t,
-    )
+    ref = vdp_reference(1000.0, res.t, "Radau", 1e-11)
     assert np.max(np.abs(res.signals["osc.x"].ravel() - ref.y[0])) < 1e-6
     # an explicit pair needs |h lambda| < ~3.3 with lambda ~ -2 mu (x = 2): > 1.8e6 steps on [0, 3000]
     assert res.meta["solver_stats"]["steps"] < 1e5
@@ -339,15 +335,7 @@ def test_steps_across_the_record_grid_fill_it_from_the_interpolant(tmp_path, sol
         "  osc: {type: van_der_pol, params: {mu: 1.0, x0: 2.0}}\n",
     )
     res = simulate(d, backend="python")
-    ref = solve_ivp(
-        lambda t, y: [y[1], (1 - y[0] ** 2) * y[1] - y[0]],
-        (0, 20),
-        [2.0, 0.0],
-        method="DOP853",
-        rtol=1e-13,
-        atol=1e-13,
-        t_eval=res.t,
-    )
+    ref = vdp_reference(1.0, res.t, "DOP853", 1e-13)
     assert np.max(np.abs(res.signals["osc.x"].ravel() - ref.y[0])) < bound
     if solver == "dopri5":
         assert res.meta["solver_stats"]["steps"] < len(res.t) - 1  # steps longer than dt
