@@ -7,10 +7,10 @@ An input names either an output port (``road.y``: the signal is replaced everywh
 or an input port (``car.zr``: only that port reads the input; the rest of the diagram keeps its
 own signal). An output names any signal (a subsystem's public name, ``ctrl.u``, works).
 
-How. The diagram is evaluated through its blocks' own ``output``/``derivatives``/``update``
-functions in the order of the engine's :class:`~runner.engine.plan.Plan` (noise draws at zero),
-and the Jacobians come from central finite differences (no block gives an analytic Jacobian
-today):
+How. The diagram is evaluated by the engine's own step: :mod:`runner.engine.step` writes it
+here as for a run (the same units in the same order, the same Runge-Kutta stages, noise draws at
+zero), with the inputs written in place of the signals they replace. The Jacobians come from
+central finite differences (no block gives an analytic Jacobian today):
 
 * a diagram with continuous states only gives a continuous ``StateSpace``: A = df/dx,
   B = df/du, C = dg/dx, D = dg/du of x' = f(x, u), y = g(x, u);
@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from .engine.emit import _Writer as _EmitWriter
 from .errors import DiagramError
 
 __all__ = ["Linearization", "linearize", "add_subcommand", "run_subcommand"]
@@ -89,9 +90,18 @@ class _Layout:
 
 
 class _Evaluator:
-    """The diagram's functions at a given state and input, in the plan's order (noise = 0)."""
+    """The diagram's step and its derivatives at a given state and input (noise = 0).
+
+    The step is the engine's own: :mod:`runner.engine.step` writes it here as it writes the
+    loop of a run (outputs, discrete updates, the fixed Runge-Kutta stages, commits), into two
+    Python functions of the state, the held signals and the inputs (:class:`_Writer`): ``_step``
+    (one runner step from step k, returning the recorded outputs of the step) and ``_fg`` (every
+    unit's outputs at t, then the derivatives). The inputs replace signals in that source: an
+    output port's signal wherever it is read, or what one input port reads.
+    """
 
     def __init__(self, system, inputs: list[str], outputs: list[str]):
+        from .engine.compile import _bindings
         from .engine.plan import plan_system
         from .engine.values import bind_values
         from .solvers import get_solver
@@ -99,18 +109,36 @@ class _Evaluator:
         self.system = system
         self.plan = plan_system(system, log=[])
         values = bind_values(system, self.plan, scalar=True)
-        self.p = values.namespaces
         self.layout = _Layout(self.plan, values.state_init)
         self.z_init = self.layout.flat(values.state_init)
         self.tableau = get_solver(system.sim.solver)
         self.h = system.sim.dt
-        self.slot_of = {}  # block -> (continuous indices, discrete indices) into the slot list
-        for i, s in enumerate(self.layout.slots):
-            c, d = self.slot_of.setdefault(s.block, ([], []))
-            (c if i < self.layout.n_cont else d).append(i)
         self.in_signal, self.in_port = self._resolve_inputs(inputs)
         self.out_ports = [self._output_port(o, "--outputs") for o in outputs]
         self.periods = dict(self.plan.periods)
+        if self.periods and self.tableau.adaptive:
+            raise DiagramError(
+                f"linearize takes a sampled diagram's step at the fixed dt: solver {self.tableau.name} is adaptive",
+                file=system.file or "<diagram>",
+                suggestion="--set sim.solver=rk4",
+            )
+        self.signal_init = list(values.signal_init)
+        self.bindings = _bindings(self.plan, system, values)
+        self._step_fn, self._fg_fn = self._compiled()
+
+    def _compiled(self):
+        """``_step`` and ``_fg`` of :meth:`_source`, bound to the diagram's functions and numbers."""
+        glb = {"math": math, "np": np, "_E": ()}
+        glb.update({f"_G_{k}": v for k, v in self.bindings.items()})
+        exec(compile(self._source(), "<blockrun:linearize>", "exec"), glb)  # noqa: S102 - our own source
+        return glb["_step"], glb["_fg"]
+
+    def _source(self) -> str:
+        from .engine.emit import binding_names
+
+        w = _Writer(self.plan, self.system, self.tableau, self.in_signal, self.in_port, self.out_ports)
+        w.functions(binding_names(self.plan, self.system))
+        return "\n".join(w.lines) + "\n"
 
     # -- names ------------------------------------------------------------------------------
     def _output_port(self, name: str, flag: str) -> tuple[str, str]:
@@ -137,82 +165,23 @@ class _Evaluator:
                 sig[self._output_port(name, "--inputs")] = j
         return sig, port
 
-    # -- one pass ---------------------------------------------------------------------------
-    def _x(self, block: str, states: list[Any]) -> tuple:
-        c, d = self.slot_of.get(block, ([], []))
-        return tuple(states[i] for i in c + d)
-
-    def _u(self, block: str, sig: dict, u: np.ndarray) -> tuple:
-        b = self.system.blocks[block]
-        out = []
-        for q in b.inputs:
-            j = self.in_port.get((block, q.name))
-            # a port its block does not read yet holds the value of the last pass (0 at the start),
-            # as the loop's local does
-            out.append(float(u[j]) if j is not None else sig.get(self.plan.drivers[(block, q.name)], 0.0))
-        return tuple(out)
-
-    def _call(self, kind: str, block: str, t: float, states, sig, u):
-        b = self.system.blocks[block]
-        args = (t, self._x(block, states), self._u(block, sig, u), self.p[block])
-        if kind == "D":
-            return b.derivatives(*args)
-        noise = (0.0,) * len(b.noise)
-        fn = b.output if kind == "F" else b.update
-        return fn(*args, noise) if b.noise else fn(*args)
-
-    def outputs(self, t: float, states, u, sig: dict, k: int | None, stage_only: bool = False) -> None:
-        """Every unit's outputs into ``sig``; discrete ones only at their hits (k None: always)."""
-        for unit in self.plan.units:
-            per = self.periods.get(unit.block)
-            if per is not None and (stage_only or (k is not None and k % per)):
-                continue
-            vals = self._call("F", unit.block, t, states, sig, u)
-            names = self.system.blocks[unit.block].output_names()
-            for o in unit.outputs:
-                port = (unit.block, o)
-                j = self.in_signal.get(port)
-                sig[port] = float(u[j]) if j is not None else vals[names.index(o)]
-
-    def derivatives(self, t: float, states, u, sig) -> list[float]:
-        out = [0.0] * self.layout.n_cont
-        for block, (c, _) in self.slot_of.items():
-            if c:
-                for i, v in zip(c, self._call("D", block, t, states, sig, u)):
-                    out[i] = float(v)
-        return out
-
     # -- the two maps -------------------------------------------------------------------------
+    def _S(self, states: list[Any], held: list[Any] | None) -> list[Any]:
+        return list(states) + list(held if held is not None else self.signal_init)
+
     def f_and_g(self, z: np.ndarray, u: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
-        states = self.layout.unflat(z)
-        sig: dict = {}
-        self.outputs(t, states, u, sig, None)
-        f = np.array(self.derivatives(t, states, u, sig), float)
-        return f, self._read(sig)
+        S = self._S(self.layout.unflat(z), None)
+        f, y = self._fg_fn(t, S, tuple(float(v) for v in u))
+        return np.array(f, float), np.array([float(np.asarray(v)) for v in y], float)
 
-    def _read(self, sig) -> np.ndarray:
-        return np.array([float(np.asarray(sig[p])) for p in self.out_ports], float)
-
-    def step(self, states: list[Any], u, k: int, sig: dict) -> list[Any]:
-        """One runner step from step k, as the generated loop does it (outputs, updates, stages)."""
-        t, h, tab, nc = k * self.h, self.h, self.tableau, self.layout.n_cont
-        self.outputs(t, states, u, sig, k)
-        self.y_stage0 = self._read(sig)  # the outputs of the step, as the loop records them
-        new = list(states)
-        for block, (_, d) in self.slot_of.items():
-            if d and not k % self.periods[block]:
-                for i, v in zip(d, self._call("U", block, t, states, sig, u)):
-                    new[i] = v
-        x = np.array(states[:nc], float)
-        slopes = [np.array(self.derivatives(t, states, u, sig), float)]
-        for s in range(1, tab.stages):
-            y = x + h * sum(tab.a[s][j] * slopes[j] for j in range(s))
-            st = [float(v) for v in y] + list(states[nc:])
-            self.outputs(t + tab.c[s] * h, st, u, sig, None, stage_only=True)
-            slopes.append(np.array(self.derivatives(t + tab.c[s] * h, st, u, sig), float))
-        x = x + h * sum(tab.b[j] * slopes[j] for j in range(tab.stages))
-        new[:nc] = [float(v) for v in x]
-        return new
+    def step(
+        self, states: list[Any], u, k: int, held: list[Any] | None
+    ) -> tuple[list[Any], list[Any], np.ndarray]:
+        """One runner step from step k: (states after it, the held signals, the step's outputs)."""
+        S = self._S(states, held)
+        y = self._step_fn(k, S, tuple(float(v) for v in u))
+        n = len(states)
+        return S[:n], S[n:], np.array([float(np.asarray(v)) for v in y], float)
 
     def period_steps(self) -> int:
         n = 1
@@ -222,29 +191,94 @@ class _Evaluator:
 
     def hybrid_map(self, z: np.ndarray, u: np.ndarray, k0: int) -> tuple[np.ndarray, np.ndarray]:
         """(state after one period from step k0, outputs at the hit k0)."""
-        states = self.layout.unflat(z)
-        y = None
-        sig: dict = {}  # held outputs of discrete blocks persist between steps
-        for k in range(k0, k0 + self.period_steps()):
-            states = self.step(states, u, k, sig)
-            if y is None:
-                y = self.y_stage0
+        states, held, y = self.layout.unflat(z), None, None
+        for k in range(k0, k0 + self.period_steps()):  # held outputs of discrete blocks persist
+            states, held, yk = self.step(states, u, k, held)
+            y = yk if y is None else y
         return self.layout.flat(states), y
 
     def initial_inputs(self) -> np.ndarray:
         """The inputs' values at t = 0 without any override (the operating point's inputs)."""
-        n = len(self.in_signal) + len(self.in_port)
-        saved = (self.in_signal, self.in_port)
-        self.in_signal, self.in_port = {}, {}
-        sig: dict = {}
-        self.outputs(0.0, self.layout.unflat(self.z_init), np.zeros(0), sig, 0)
-        self.in_signal, self.in_port = saved
-        u0 = np.zeros(n)
+        plain = _Evaluator.__new__(_Evaluator)
+        plain.__dict__.update(self.__dict__)
+        ports = list(self.in_signal) + [self.plan.drivers[p] for p in self.in_port]
+        plain.in_signal, plain.in_port, plain.out_ports = {}, {}, ports
+        _, fg = plain._compiled()
+        _, y = fg(0.0, self._S(self.layout.unflat(self.z_init), None), ())
+        u0 = np.zeros(len(self.in_signal) + len(self.in_port))
         for p, j in self.in_signal.items():
-            u0[j] = float(sig[p])
-        for (blk, q), j in self.in_port.items():
-            u0[j] = float(sig[self.plan.drivers[(blk, q)]])
+            u0[j] = float(y[ports.index(p)])
+        for q, j in self.in_port.items():
+            u0[j] = float(y[ports.index(self.plan.drivers[q])])
         return u0
+
+
+class _Writer(_EmitWriter):
+    """The engine's loop writer, with the inputs of a linearisation written into the step."""
+
+    def __init__(self, plan, system, tableau, in_signal, in_port, out_ports):
+        super().__init__(plan, system, tableau)
+        self.in_signal, self.in_port, self.out_ports = in_signal, in_port, out_ports
+        self.always = False  # every unit's outputs, at every step (the derivatives' pass)
+
+    def _u(self, n: str) -> str:
+        b = self.system.blocks[n]
+        items = []
+        for q in b.inputs:
+            j = self.in_port.get((n, q.name))
+            items.append(f"U[{j:d}]" if j is not None else self.plan.signals[self.plan.drivers[(n, q.name)]])
+        return self._tuple(items)
+
+    def unit(self, u, stage: int, tvar: str, ind: str) -> None:
+        super().unit(u, stage, tvar, ind)
+        for o in u.outputs:
+            j = self.in_signal.get((u.block, o))
+            if j is not None:  # the input replaces this signal wherever it is read
+                self.emit(f"{ind}{self.plan.signals[(u.block, o)]} = U[{j:d}]")
+
+    def noise(self, ind: str) -> None:
+        for n in self.plan.blocks:
+            b = self.system.blocks[n]
+            if b.noise:
+                self.emit(f"{ind}w{self.plan.index(n)} = (" + "0.0, " * len(b.noise) + ")")
+
+    def hit(self, n: str) -> str | None:
+        return None if self.always else super().hit(n)
+
+    def _outputs_tuple(self) -> str:
+        return self._tuple([self.plan.signals[p] for p in self.out_ports])
+
+    def functions(self, bindings: list[str]) -> None:
+        """``_step(k, S, U)`` and ``_fg(t, S, U)``; S holds the states, then the signals."""
+        from .engine.step import write_commits, write_continuous, write_outputs, write_updates
+
+        for signature in ("_step(k, S, U)", "_fg(t, S, U)"):
+            self.emit(f"def {signature}:")
+            if self.unpack:
+                self.emit(f"    {self.unpack}, = S")
+            for key in bindings:
+                self.emit(f"    {key} = _G_{key}")
+            if signature.startswith("_step"):
+                self.emit(f"    t = k * {self.h!r}")
+                write_outputs(self, self.lp, "    ")
+                self.emit(f"    Y = {self._outputs_tuple()}")
+                write_updates(self, self.lp, "    ")
+                write_continuous(self, self.lp, "    ")
+                write_commits(self, self.lp, "    ")
+                self.save_state("    ")
+                self.emit("    return Y")
+            else:
+                self.always = True
+                write_outputs(self, self.lp, "    ")
+                self.always = False
+                slopes = []
+                for n in self.lp.cont_blocks:
+                    names = [f"k0_{v}" for v in self.lp.cont[n]]
+                    self.call("D", n, 0, "t", names, "    ", note="derivatives of ")
+                    slopes += names
+                self.save_state("    ")
+                self.emit(f"    return {self._tuple(slopes)}, {self._outputs_tuple()}")
+            self.emit("")
 
 
 def _jacobians(fun, z0, u0, step):
@@ -291,10 +325,9 @@ def _settle(ev: _Evaluator, u0: np.ndarray, at: float) -> tuple[np.ndarray, int]
     """The state at ``at`` (rounded to a period) with the inputs held at ``u0``, no noise."""
     n_per = ev.period_steps() if ev.periods else 1
     k_end = int(round(at / ev.h / n_per)) * n_per
-    states = ev.layout.unflat(ev.z_init)
-    sig: dict = {}
+    states, held = ev.layout.unflat(ev.z_init), None
     for k in range(k_end):
-        states = ev.step(states, u0, k, sig)
+        states, held, _ = ev.step(states, u0, k, held)
     return ev.layout.flat(states), k_end
 
 
