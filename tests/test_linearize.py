@@ -189,3 +189,26 @@ def test_a_ring_buffer_delay_is_refused_by_name_not_linearised_wrong():
     with pytest.raises(DiagramError) as e:
         linearize(load(ex), ["ref.y"], ["plant.y"])
     assert "dead_time" in str(e.value) and "transport_delay" in str(e.value) and "Pade" in e.value.suggestion
+
+
+def test_the_linearisers_step_is_the_runs_step_bit_for_bit():
+    """The linearizer steps the diagram with the engine's own step (runner.engine.step): fig9_linear
+    (a Kalman filter sampled every 5 steps, the ADRC, the car) on a bump at 10 ms with no
+    roughness, stepped 400 times by the linearizer (its input, the passive car's actuator u0,
+    held at its value 0), equals a run of the same diagram without noise, deflection and force to
+    the last bit."""
+    from runner.linearize import _Evaluator
+
+    quiet = {"iso.intensity": 0.0, "bumps.bumps": [0.01], "ctrl.acc_s.std": 0.0, "ctrl.acc_us.std": 0.0}
+    s = load(ROOT / "diagrams" / "fig9_linear.yaml", sets=quiet | {"ctrl.pot.std": 0.0})  # no noise: the
+    # linearizer draws none
+    ev = _Evaluator(s, ["u0.y"], ["car.deflection", "ctrl.u"])
+    states, held = ev.layout.unflat(ev.z_init), None
+    ys = []
+    for k in range(400):
+        states, held, y = ev.step(states, np.array([0.0]), k, held)
+        ys.append(y)
+    res = simulate(s, t_end=400 * s.sim.dt, backend="python")
+    assert np.count_nonzero(np.array(ys)[:, 1]) > 300  # the controller acts on the bump
+    for j, name in enumerate(("car.deflection", "ctrl.u")):
+        assert np.array_equal(np.array(ys)[:, j], res.signals[name].ravel()[:400]), name
