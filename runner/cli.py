@@ -250,6 +250,9 @@ def main(argv: list[str] | None = None) -> int:
 _gc_paused = False
 """True while :func:`entry` holds the cyclic garbage collector (the start-up of one command)."""
 
+_console = False
+"""True in the console script (:func:`entry`): only it pauses the collector."""
+
 
 def pause_gc() -> None:
     """Hold the cyclic garbage collector during the start-up (imports, loading, compiling).
@@ -263,6 +266,21 @@ def pause_gc() -> None:
     if gc.isenabled():
         gc.disable()
         _gc_paused = True
+
+
+def pause_gc_after_loop() -> None:
+    """In the console script, hold the collector again once the loop is over, to the exit.
+
+    What a run does after its loop is bounded (the recording's last rows, ``results.npz``, the
+    PNGs, the output folder's commit) and imports much (rerun, pyarrow, matplotlib: several
+    hundred thousand objects that live to the end), which the collector would walk several
+    times over (0.1-0.3 s of CPU on a cached fig9 run); the few cycles it would free (a closed
+    figure) go with the process. :func:`resume_gc` at the end of :func:`main` then freezes
+    everything, so that the interpreter's own collections at its exit do not walk it either.
+    A no-op outside :func:`entry`.
+    """
+    if _console:
+        pause_gc()
 
 
 def resume_gc() -> None:
@@ -604,6 +622,7 @@ def _run_into(args, system, comp, out, staging: Path):
     )
     resume_gc()  # the start-up is over
     res = run(comp, recorder=recorder, progress=prog, limits=not args.no_limits)
+    pause_gc_after_loop()  # bounded work from here to the exit
     prog.done()
     res.meta["diagram_file"] = args.diagram
     res.meta["overrides"] = dict(system.sets)
@@ -793,6 +812,8 @@ def entry() -> None:
     """The console script: :func:`main`, quiet when stdout's reader goes away (``| head``)."""
     from .pipes import guarded
 
+    global _console
+    _console = True
     pause_gc()
     sys.exit(guarded(main))
 
