@@ -19,7 +19,9 @@ sets and the connections): a structure met before is loaded, checked to be a val
 units (every unit after the units it reads, each unit once: linear in the diagram), and used
 without importing networkx; a structure met for the first time, or a cache entry that does not
 check, is ordered by networkx and stored. A cached order also says that the structure has no
-algebraic loop: it could not have been ordered otherwise.
+algebraic loop: it could not have been ordered otherwise. The same cache keeps the layers of the
+diagram's picture (:func:`generations` of its boxes, ``gen-*.json``), which every rerun
+recording draws: a recorded run of a diagram met before imports no networkx either.
 """
 
 from __future__ import annotations
@@ -82,10 +84,20 @@ def generations(nodes: Iterable[Hashable], edges: Iterable[tuple[Hashable, Hasha
 
     Generation 0 holds the nodes without a predecessor, generation k those whose longest path
     from one has k edges; within a generation the nodes keep the order of ``nodes``.
+
+    A graph of string nodes (the boxes of a picture: :func:`runner.draw.picture`, which every
+    recording draws) met before takes its generations from the order cache (``gen-*.json``
+    beside the orders, keyed by the nodes and edges), checked to be this graph's generations
+    (:func:`_are_generations`, linear), without importing networkx.
     """
+    nodes, edges = list(nodes), list(edges)
+    named = all(type(n) is str for n in nodes) and all(type(a) is str and type(b) is str for a, b in edges)
+    if named:
+        got = _load_generations(nodes, edges)
+        if got is not None:
+            return got
     import networkx as nx  # noqa: PLC0415
 
-    nodes = list(nodes)
     g = nx.DiGraph()
     g.add_nodes_from(nodes)
     g.add_edges_from(edges)
@@ -94,7 +106,75 @@ def generations(nodes: Iterable[Hashable], edges: Iterable[tuple[Hashable, Hasha
         gens = list(nx.topological_generations(g))
     except nx.NetworkXUnfeasible:
         return None
-    return [sorted(gen, key=order.__getitem__) for gen in gens]
+    out = [sorted(gen, key=order.__getitem__) for gen in gens]
+    if named:
+        _store_generations(nodes, edges, out)
+    return out
+
+
+def _are_generations(nodes: list, edges: list, gens: list[list]) -> bool:
+    """Whether ``gens`` are the graph's topological generations, each in the order of ``nodes``.
+
+    Every node (and every end of an edge) in exactly one generation; every edge from an earlier
+    generation to a later one; every node past generation 0 with a predecessor in the
+    generation just before (so its generation is the length of its longest path from a node
+    without predecessors, which is what defines it: nothing else passes).
+    """
+    at: dict = {}
+    for k, gen in enumerate(gens):
+        if not gen:
+            return False
+        for n in gen:
+            if n in at:
+                return False
+            at[n] = k
+    if set(at) != set(nodes) | {n for e in edges for n in e}:
+        return False
+    position = {n: i for i, n in enumerate(dict.fromkeys(list(nodes) + [n for e in edges for n in e]))}
+    if any([position[n] for n in gen] != sorted(position[n] for n in gen) for gen in gens):
+        return False
+    fed: set = set()
+    for a, b in edges:
+        if at[a] >= at[b]:
+            return False
+        if at[a] == at[b] - 1:
+            fed.add(b)
+    return all(n in fed for n, k in at.items() if k > 0)
+
+
+def _generations_path(nodes: list, edges: list) -> tuple[Path, list] | None:
+    folder = order_cache_dir()
+    if not _private(folder):
+        return None
+    graph = [ORDER_FORMAT, nodes, [list(e) for e in edges]]
+    return folder / f"gen-{_key(graph)}.json", graph
+
+
+def _load_generations(nodes: list, edges: list) -> list[list] | None:
+    try:
+        where = _generations_path(nodes, edges)
+        if where is None:
+            return None
+        path, graph = where
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if data.get("graph") != graph:
+            return None
+        gens = [[str(n) for n in gen] for gen in data["generations"]]
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        return None
+    return gens if _are_generations(nodes, edges, gens) else None
+
+
+def _store_generations(nodes: list, edges: list, gens: list[list]) -> None:
+    """Best effort, as :func:`_store_order`."""
+    try:
+        where = _generations_path(nodes, edges)
+    except OSError:
+        return
+    if where is None:
+        return
+    path, graph = where
+    _write_private(path, {"graph": graph, "generations": gens})
 
 
 def describe_cycle(cycle) -> str:
@@ -312,9 +392,14 @@ def _store_order(system, order: list[Unit]) -> None:
         "structure": structure,
         "order": [[u.block, list(u.outputs), sorted(u.feedthrough)] for u in order],
     }
+    _write_private(path, data)
+
+
+def _write_private(path: Path, data) -> None:
+    """``data`` as JSON in ``path`` (its folder made private), whole or not at all; errors ignored."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        make_private_dirs(folder)
+        make_private_dirs(path.parent)
         tmp.write_text(json.dumps(data, separators=(",", ":")), encoding="utf-8")
         os.replace(tmp, path)
     except OSError:
