@@ -260,17 +260,20 @@ def decimate(t: np.ndarray, y: np.ndarray, n_bins: int = PLOT_BINS) -> tuple[np.
         return t, y
     size = -(-n // n_bins)  # samples per run: ceil, so at most n_bins runs
     runs = -(-n // size)
-    pad = runs * size - n  # the last run padded with the last sample: never picked before it
-    idx = np.arange(runs)[:, None] * size
+    full = (runs - 1) * size  # the runs of ``size`` samples; the last one holds the rest
     nan = np.isnan(y)
-    lo = np.pad(np.where(nan, np.inf, y), (0, pad), mode="edge").reshape(runs, size)
-    hi = np.pad(np.where(nan, -np.inf, y), (0, pad), mode="edge").reshape(runs, size)
-    picks = [idx[:, 0], idx[:, 0] + np.argmin(lo, axis=1), idx[:, 0] + np.argmax(hi, axis=1)]
-    picks.append(np.minimum(idx[:, 0] + size - 1, n - 1))
-    if nan.any():
-        picks.append(np.flatnonzero(nan))  # every NaN index, then keep the first per run below
-        first = np.unique(picks[-1] // size, return_index=True)[1]
-        picks[-1] = picks[-1][first]
+    has_nan = bool(nan.any())
+    lo = np.where(nan, np.inf, y) if has_nan else y  # (no copies of a line without NaN)
+    hi = np.where(nan, -np.inf, y) if has_nan else y
+    start = np.arange(runs) * size
+    low, high = np.empty(runs, dtype=np.intp), np.empty(runs, dtype=np.intp)
+    low[:-1] = lo[:full].reshape(runs - 1, size).argmin(axis=1)
+    high[:-1] = hi[:full].reshape(runs - 1, size).argmax(axis=1)
+    low[-1], high[-1] = lo[full:].argmin(), hi[full:].argmax()
+    picks = [start, start + low, start + high, np.minimum(start + size - 1, n - 1)]
+    if has_nan:  # every NaN index, then the first per run
+        at = np.flatnonzero(nan)
+        picks.append(at[np.unique(at // size, return_index=True)[1]])
     keep = np.unique(np.concatenate(picks))
     return t[keep], y[keep]
 
