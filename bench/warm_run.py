@@ -4,6 +4,7 @@
     python bench/warm_run.py --repeats 7 --diagram diagrams/fig7.yaml
     python bench/warm_run.py --python /work/main/.venv/bin/python --python .venv/bin/python
                                                               # two checkouts, alternated
+    python bench/warm_run.py --checkout /tmp/base --checkout .  # two checkouts, one venv
 
 Every run is a fresh interpreter (``python bench/warm_run.py --child ...``), the same as the
 ``blockrun`` console script: the child imports :mod:`runner.cli` and calls ``entry()`` with
@@ -13,7 +14,9 @@ counted (it fills the numba cache if it is cold, and the OS's file cache); the f
 medians over ``--repeats``. With several ``--python`` the interpreters take turns, one run each
 per repeat, so a change of the machine's load hits all of them; each child runs in the checkout
 its interpreter imports ``runner`` from (an editable install), so ``--python`` of another
-checkout's venv measures that checkout.
+checkout's venv measures that checkout. ``--checkout DIR`` measures the checkout in ``DIR`` with
+this interpreter instead (``PYTHONPATH=DIR``, run in ``DIR``: a ``git worktree`` of another
+commit, without a venv of its own); ``--python`` and ``--checkout`` mix, in turns.
 
 As in ``bench/startup.py`` nothing in blockrun is edited for this: the child wraps a few
 functions as their modules are imported (a ``sys.meta_path`` finder that patches the module
@@ -198,10 +201,12 @@ def _checkout(python: str) -> Path:
     return Path(out.stdout.strip())
 
 
-def one_run(args, python: str, cwd: Path, out_dir: str) -> dict:
+def one_run(args, python: str, cwd: Path, out_dir: str, path: str | None = None) -> dict:
     cmd = [python, str(Path(__file__).resolve()), "--child", args.diagram, "--out", out_dir, "--quiet"]
     cmd += args.extra
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    if path is not None:  # --checkout: this interpreter, that checkout's runner and blocks first
+        env["PYTHONPATH"] = path
     env.pop("PYTHONDONTWRITEBYTECODE", None)  # an installed blockrun reads its .pyc files
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     spawn = time.time()
@@ -284,24 +289,36 @@ def main() -> int:
         action="append",
         help="an interpreter to measure (repeat to compare checkouts; default: this one)",
     )
+    ap.add_argument(
+        "--checkout",
+        action="append",
+        metavar="DIR",
+        help="a checkout to measure with this interpreter (PYTHONPATH=DIR; repeat to compare)",
+    )
     ap.add_argument("--extra", nargs=argparse.REMAINDER, default=[], help="more blockrun arguments")
     args = ap.parse_args()
-    pythons = [os.path.abspath(p) if os.sep in p else p for p in args.python or [sys.executable]]
-    roots = {py: _checkout(py) for py in pythons}
+    cases = []  # (label, interpreter, checkout, PYTHONPATH or None), measured in turns
+    for p in args.python or ([] if args.checkout else [sys.executable]):
+        py = os.path.abspath(p) if os.sep in p else p
+        root = _checkout(py)
+        cases.append((f"{root} ({py})", py, root, None))
+    for d in args.checkout or []:
+        root = Path(d).resolve()
+        cases.append((f"{root} (PYTHONPATH, {sys.executable})", sys.executable, root, str(root)))
     print(
         f"load average {_load()} on {os.cpu_count()} cores; {args.diagram} {' '.join(args.extra)}, "
         f"{args.repeats} repeats, fresh interpreter each"
     )
-    every: dict[str, list[dict]] = {py: [] for py in pythons}
+    every: dict[str, list[dict]] = {c[0]: [] for c in cases}
     with tempfile.TemporaryDirectory(prefix="blockrun-warm-") as tmp:
-        outs = {py: str(Path(tmp) / f"run{i}") for i, py in enumerate(pythons)}
-        for py in pythons:  # warm-up: numba's cache, the OS's file cache
-            one_run(args, py, roots[py], outs[py])
+        outs = {c[0]: str(Path(tmp) / f"run{i}") for i, c in enumerate(cases)}
+        for label, py, root, path in cases:  # warm-up: numba's cache, the OS's file cache
+            one_run(args, py, root, outs[label], path)
         for _ in range(args.repeats):  # round robin
-            for py in pythons:
-                every[py].append(one_run(args, py, roots[py], outs[py]))
-    for py in pythons:
-        report(f"{roots[py]} ({py})", every[py])
+            for label, py, root, path in cases:
+                every[label].append(one_run(args, py, root, outs[label], path))
+    for label, *_ in cases:
+        report(label, every[label])
     print(f"\nload average {_load()} at the end")
     return 0
 
