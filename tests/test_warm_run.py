@@ -2,7 +2,7 @@
 
 Behaviour, not timing (``bench/warm_run.py`` measures the time): each check looks at what a run
 imports, at what the garbage collector does, or at what a shortcut returns, against an answer
-computed apart (networkx itself, pyarrow with pandas imported, the run's own ``results.npz``).
+computed apart (networkx itself, the run's own ``results.npz``).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MSD = str(ROOT / "diagrams" / "examples" / "msd.yaml")
 
 
-# -- a recorded run imports neither pandas nor networkx -------------------------------------------
+# -- a recorded run met before imports no networkx ------------------------------------------------
 
 
 def _cli_run(out: Path, *extra: str) -> str:
@@ -36,7 +36,7 @@ def _cli_run(out: Path, *extra: str) -> str:
         """
 
 
-def test_a_recorded_run_met_before_imports_no_pandas_and_no_networkx(tmp_path):
+def test_a_recorded_run_met_before_imports_no_networkx(tmp_path):
     env = {"BLOCKRUN_CACHE_DIR": str(tmp_path / "cache")}
     first = modules_after(_cli_run(tmp_path / "a", "--no-plots"), env)
     assert first["code"] == 0 and "networkx" in first["mods"]  # a structure met the first time
@@ -44,7 +44,7 @@ def test_a_recorded_run_met_before_imports_no_pandas_and_no_networkx(tmp_path):
     out = modules_after(_cli_run(tmp_path / "b", "--no-plots"), env)
     assert out["code"] == 0
     assert "rerun" in out["mods"] and "pyarrow" in out["mods"]  # it did record
-    assert [m for m in out["mods"] if m.split(".")[0] in ("pandas", "networkx")] == []
+    assert [m for m in out["mods"] if m.split(".")[0] == "networkx"] == []
     # the recording holds the run's samples bit for bit (read with rerun's own reader)
     rec = read_recording(tmp_path / "b" / "msd.rrd")
     with np.load(tmp_path / "b" / "results.npz") as z:
@@ -56,35 +56,6 @@ def test_a_recorded_run_met_before_imports_no_pandas_and_no_networkx(tmp_path):
         np.testing.assert_array_equal(rec_x, x[::stride])
     # the diagram's graph is in the recording as in a run that ordered it with networkx
     assert rec.meta["signals"].keys() == read_recording(tmp_path / "a" / "msd.rrd").meta["signals"].keys()
-
-
-def test_pyarrow_settled_without_pandas_converts_as_with_it():
-    """The same arrays from lists as in a process that imported pandas first; pandas itself is
-    still there for whoever asks pyarrow for it; with pandas imported already, nothing is done."""
-    values = "[['a', 'bc', ''], [1.5, -0.0, 1e300], [[1.0, 2.0], [3.0]], [None, 2], [True, False]]"
-    convert = (
-        "import pyarrow as pa\n"
-        f"arrays = [pa.array(v) for v in {values}]\n"
-        "typed = pa.array(['x', 'y'], type=pa.utf8())\n"
-        "got = [[str(a.type), a.to_pylist()] for a in arrays] + [[str(typed.type), typed.to_pylist()]]\n"
-    )
-    plain = modules_after("import pandas\n" + convert + "print(json.dumps({'mods': [], 'got': got}))")
-    settled = modules_after(
-        "from runner.recording.nopandas import settle_without_pandas\n"
-        "ok = settle_without_pandas()\n" + convert + "before = 'pandas' in sys.modules\n"
-        "df = pa.table({'a': [1, 2]}).to_pandas()\n"  # asked for explicitly: pandas comes
-        "print(json.dumps({'mods': [], 'ok': ok, 'got': got, 'before': before,"
-        " 'df': [type(df).__module__.split('.')[0], df['a'].tolist()]}))\n"
-    )
-    assert settled["ok"] is True and settled["before"] is False
-    assert settled["got"] == plain["got"]
-    assert settled["df"] == ["pandas", [1, 2]]
-    already = modules_after("""
-        import pandas
-        from runner.recording.nopandas import settle_without_pandas
-        print(json.dumps({"mods": [], "ok": settle_without_pandas()}))
-        """)
-    assert already["ok"] is False
 
 
 # -- the picture's layers from the cache ----------------------------------------------------------

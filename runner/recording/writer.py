@@ -371,10 +371,6 @@ class RerunRecorder:
         return reason
 
     def _begin(self, comp, R) -> None:
-        if self.background:  # the command line's run: a process that ends with the run
-            from .nopandas import settle_without_pandas  # noqa: PLC0415
-
-            settle_without_pandas()  # rerun's lists through pyarrow import no pandas (0.25-0.45 s)
         import rerun as rr  # noqa: PLC0415
 
         system, cfg = self.system, self.config
