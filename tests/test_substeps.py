@@ -55,9 +55,13 @@ def _hits(res, prefix="ball") -> np.ndarray:
     return np.unique(th[th >= 0])
 
 
-@pytest.mark.parametrize("solver", ["rk4", "dopri5", "rodas3"])
-def test_ball_impact_times_against_the_closed_form(tmp_path, solver):
-    """20 bounces (t < 6.6 s), dt 10 ms: every impact time to 1e-9 s, fixed or variable step."""
+@pytest.mark.parametrize(
+    ("solver", "backend"),
+    [("rk4", "python"), ("dopri5", "python"), ("rodas3", "python"), ("rk4", "numba"), ("dopri5", "numba")],
+)
+def test_ball_impact_times_against_the_closed_form(tmp_path, solver, backend):
+    """20 bounces (t < 6.6 s), dt 10 ms: every impact time to 1e-9 s, fixed or variable step,
+    under both backends."""
     T = impact_times(20)
     d = _yaml(
         tmp_path,
@@ -65,8 +69,9 @@ def test_ball_impact_times_against_the_closed_form(tmp_path, solver):
         f"t_end: {T[-1] + 0.01:.6f}, dt: 0.01, solver: {solver}",
         "  ball: {type: _test_drop}\n",
     )
-    res = simulate(d, backend="python")
+    res = simulate(d, backend=backend)
     assert res.status == "ok", res.message
+    assert res.meta.get("backend", "python") == backend
     hits = _hits(res)
     assert len(hits) == 20
     assert np.max(np.abs(hits - T)) < 1e-9
