@@ -379,3 +379,27 @@ def test_a_terminal_event_stops_the_run_there(tmp_path, backend):
     kept = np.isfinite(h)
     assert kept.sum() == int(t_hit / 0.01)  # the rows before the step in which it fell (as any stop)
     assert np.max(np.abs(h[kept] - (H0 - 0.5 * G * res.t[kept] ** 2))) < 1e-12
+
+
+def test_an_input_that_jumps_at_a_sample_hit_switches_at_the_hit(tmp_path):
+    """A ramp 0 -> 1 over 1 s through a zero-order hold (Ts = 0.1 s) into a relay that switches on
+    at 0.25: the held input jumps from 0.2 to 0.3 at the hit t = 0.3 s, so the event happens at
+    the start of that step, exactly at t = 0.3 (the raw ramp would cross at 0.25)."""
+    d = _yaml(
+        tmp_path,
+        "jump",
+        "t_end: 1.0, dt: 0.01, solver: dopri5",
+        "  r: {type: ramp, params: {slope: 1.0}}\n"
+        "  hold: {type: zero_order_hold, params: {sample_time: 0.1}}\n"
+        "  relay: {type: relay, params: {switch_on: 0.25, switch_off: -1.0, exact: true}}\n",
+        "connections:\n  - {from: r.y, to: hold.u}\n  - {from: hold.y, to: relay.u}\n",
+    )
+    res = simulate(d, backend="python")
+    assert res.meta["solver_stats"]["events"] == 1
+    t_switch = res.signals["relay.t_switch"].ravel()
+    assert t_switch[-1] == pytest.approx(0.3, abs=1e-12)  # the event's time: the hit itself
+    y = res.signals["relay.y"].ravel()
+    on = np.flatnonzero(y > 0.5)
+    # a row holds the outputs at the start of its step, before that step's events: on from 0.31
+    assert res.t[on[0]] == pytest.approx(0.31, abs=1e-12)
+    assert np.all(y[on[0] :] == 1.0) and np.all(y[: on[0]] == 0.0)
