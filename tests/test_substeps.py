@@ -123,8 +123,9 @@ def test_chattering_stops_clearly_and_keeps_the_records(tmp_path, capsys):
 def test_a_flight_shorter_than_a_substep_is_not_seen(tmp_path):
     """The documented limit: an event is seen by the sign at the substeps' ends, so a return to
     the same side inside one substep is missed; ``sim.max_step`` bounds that. A ball bouncing at
-    e = 0.5 has flights of 2 e^k v0 / g: with dt = 0.1 s the tenth (0.0018 s) ... are missed,
-    with max_step 1e-4 s more bounces are seen."""
+    e = 0.5 has flights of 2 e^k v0 / g, shorter and shorter: with steps of up to dt = 0.1 s the
+    ball misses an impact early (and then falls through the floor), with max_step 1e-4 s it sees
+    more of them; every impact either sees is a true one, at its true time."""
     coarse = _yaml(
         tmp_path,
         "coarse",
@@ -138,10 +139,14 @@ def test_a_flight_shorter_than_a_substep_is_not_seen(tmp_path):
         "  ball: {type: _test_drop, params: {e: 0.5}}\n",
     )
     a, b = simulate(coarse, backend="python"), simulate(fine, backend="python")
-    T = impact_times(40, e=0.5)
-    seen_a, seen_b = _hits(a), _hits(b)
-    assert np.max(np.abs(seen_b[: len(seen_a)] - T[: len(seen_a)])) < 1e-9 or len(seen_a) < len(seen_b)
-    assert len(seen_b) > len(seen_a)
+    T = impact_times(40, e=0.5)  # all before the Zeno time 1.3546 s
+    counts = []
+    for res in (a, b):
+        counts.append(res.signals["ball.n"].ravel()[-1])
+        assert counts[-1] == res.meta["solver_stats"]["events"]
+        for hit in _hits(res):  # every impact it saw is a true one, at its true time
+            assert np.min(np.abs(T - hit)) < 1e-9
+    assert 0 < counts[0] < counts[1] < len(T)  # the coarse run misses more of the short flights
 
 
 def test_dopri5_against_dop853_on_van_der_pol(tmp_path):

@@ -36,7 +36,7 @@ from typing import Any, Callable
 import numpy as np
 
 from runner.engine.loop_plan import LoopPlan, plan_loop
-from runner.engine.substeps import initial_solver_values, solver_stats, stop_of
+from runner.engine.substeps import SLOT, initial_solver_values, solver_stats, stop_of
 from runner.engine.values import initial_states
 from runner.errors import DiagramError
 from runner.posix import make_private_dirs, owner_problem
@@ -632,9 +632,10 @@ def _solver_stops(comp: NumbaCompiled, SV: np.ndarray, watch) -> None:
     """Scenarios the substeps stopped (chattering, step size underflow, a terminal event): stopped
     in the watch with the message the Python loop gives, at the same row."""
     blocks = [(n, comp.plan.blocks[n]) for n in comp.plan.names]
-    for b in np.flatnonzero((SV[:, 6] != 0.0) & watch.live):
-        stop = stop_of(SV[b, 6], SV[b, 7], SV[b, 8], SV[b, 9], blocks, comp.plan.dt)
-        k_stop = int(SV[b, 10])
+    at = SLOT
+    for b in np.flatnonzero((SV[:, at["stop"]] != 0.0) & watch.live):
+        stop = stop_of(*(SV[b, at[v]] for v in ("stop", "sblock", "sevent", "stime")), blocks)
+        k_stop = int(SV[b, at["sstep"]])
         rows = (k_stop - 1) // comp.L + 1 if k_stop > 0 else 0
         msg = stop.message + watch._var()(b) + "; results kept up to the previous step"
         watch.stops[b] = ScenarioStop(stop.status, msg, rows, stop.time, stop.block, None)

@@ -32,15 +32,8 @@ from dataclasses import dataclass
 from runner.block import EVERY_STEP
 from runner.engine.emit import comment_text
 from runner.engine.loop_plan import LoopPlan
-from runner.engine.step import (
-    write_commits,
-    write_continuous,
-    write_eval_point,
-    write_outputs,
-    write_reset,
-    write_updates,
-)
-from runner.engine.substeps import EventSlot, solver_vars, write_substeps
+from runner.engine.step import solver_locals, write_commits, write_continuous, write_outputs, write_updates
+from runner.engine.substeps import SLOT
 
 __all__ = ["Slot", "Layout", "emit_module", "step_constants", "sample_classes", "periods", "importable_name"]
 
@@ -243,29 +236,14 @@ class _Writer:
         self.emit(f"{ind}    knext += L")
 
     # -- substeps: adaptive solvers and events (runner.engine.substeps) -----------------------
-    def substeps(self, ind: str) -> None:
-        p = self.plan
-        states = [i for n in p.names for i in p.cont[n]]
-        owner = [self.index[n] for n in p.names for _ in p.cont[n]]
-        write_substeps(
-            self,
-            ind,
-            tableau=p.tableau,
-            states=states,
-            state_block=owner,
-            events=list(p.events),
-            num=lambda name: {"DT": "HH", "TEND": "(n * HH)"}.get(name, name),
-            grid=p.grid,
-        )
+    def num(self, name: str) -> str:
+        """The substeps' numbers are arguments too (``H``, then ``n`` steps)."""
+        return {"DT": "HH", "TEND": "(n * HH)"}.get(name, name)
+
+    def solver_stop(self, ind: str) -> None:  # the scenario stops here; Python reads SV after the chunk
         self.emit(f"{ind}if stop != 0.0:")
         self.emit(f"{ind}    sstep = k * 1.0")
         self.emit(f"{ind}    break")
-
-    def eval_point(self, ind: str, tvar: str, derivs: str | None, events: bool) -> None:
-        write_eval_point(self, self.plan, ind, tvar, derivs, events)
-
-    def reset(self, ind: str, tvar: str, ev: EventSlot) -> None:
-        write_reset(self, self.plan, ind, tvar, ev)
 
     # -- the chunk function ---------------------------------------------------------------
     def unpack(self, ind: str) -> None:
@@ -312,9 +290,9 @@ class _Writer:
             self.emit("    " + ", ".join(self.per_names) + ", = PER")
         self.unpack("    ")
         self.emit("    for s in range(XS.shape[0]):")
-        svars = solver_vars(len(self.plan.events), [i for m in self.plan.names for i in self.plan.cont[m]])
+        svars = solver_locals(self.plan)
         if variable:  # a scenario the substeps stopped stays where it stopped
-            self.emit("        if SV[s, 6] != 0.0:")
+            self.emit(f"        if SV[s, {SLOT['stop']:d}] != 0.0:")
             self.emit("            continue")
             for j, v in enumerate(svars):
                 self.emit(f"        {v} = SV[s, {j:d}]")

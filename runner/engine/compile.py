@@ -165,6 +165,8 @@ def compile_system(system: System, *, scalar: bool | None = None, log: list[str]
     ``scalar``: ``None`` runs a batch of at most ``SCALAR_LOOPS_UP_TO`` scenarios (per structural
     group) as one float loop per scenario and a larger one on arrays; ``True`` runs every
     scenario on floats, ``False`` every batch on arrays (a single scenario on arrays of shape (1,)).
+    A diagram with an adaptive solver or events always runs float loops, one per scenario: each
+    scenario keeps its own step sizes and events.
     """
     if variable_step(system):  # each scenario its own step sizes and events: one float loop each
         scalar = True
@@ -267,10 +269,9 @@ def _bindings(plan: Plan, system: System, values: Values) -> dict[str, Any]:
     if variable:
         out["SV"] = initial_solver_values(len(plan.events), len(plan.continuous))
         blocks = [(n, system.blocks[n]) for n in plan.blocks]
-        dt = system.sim.dt
 
         def stop(code, block_index, event_index, time):
-            raise stop_of(code, block_index, event_index, time, blocks, dt)
+            raise stop_of(code, block_index, event_index, time, blocks)
 
         out["SF"] = stop
     assert sorted(out) == binding_names(plan, system, variable)

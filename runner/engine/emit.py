@@ -28,8 +28,7 @@ from ..graph import Unit
 from ..solvers import Tableau
 from .loop_plan import indexed
 from .plan import Plan
-from .step import write_commits, write_continuous, write_eval_point, write_outputs, write_reset, write_updates
-from .substeps import EventSlot, largest_step, solver_vars, write_substeps
+from .step import solver_locals, write_commits, write_continuous, write_outputs, write_updates
 
 __all__ = ["Source", "emit_source", "binding_names", "check_module", "comment_text"]
 
@@ -66,8 +65,8 @@ class _Writer:
         self.lines: list[str] = []
         self.origin: dict[int, tuple[str, str, tuple[str, ...]]] = {}
         self.unit_number = {u: k for k, u in enumerate(plan.units)}
-        self.variable = tableau.adaptive or bool(plan.events)
         self.lp = indexed(plan, system)  # the step's description, as every loop writer reads it
+        self.variable = self.lp.variable
         locals_ = [s.local for s in plan.continuous + plan.discrete] + list(plan.signals.values())
         self.unpack = ", ".join(locals_)
 
@@ -149,47 +148,25 @@ class _Writer:
         self.log_rows(IND + "    ", "j")
 
     # -- substeps: adaptive solvers and events (runner.engine.substeps) ------------------------
-    def substeps(self, ind: str) -> None:
-        sim = self.system.sim
-        N = int(round(sim.t_end / self.h))
-        numbers = {
-            "DT": self.h,
-            "TEND": N * self.h,
-            "RTOL": sim.rtol,
-            "ATOL": sim.atol,
-            "HMAX": largest_step(sim, self.plan.grid),
-            "EVTOL": sim.event_tol,
-            "MAXEV": sim.max_events_per_step,
-        }
-        states = [int(s.local[1:]) for s in self.plan.continuous]
-        owner = [self.plan.index(s.block) for s in self.plan.continuous]
-        write_substeps(
-            self,
-            ind,
-            tableau=self.tableau,
-            states=states,
-            state_block=owner,
-            events=list(self.plan.events),
-            num=lambda name: repr(float(numbers[name])) if name != "MAXEV" else str(int(numbers[name])),
-            grid=self.plan.grid,
-        )
+    def num(self, name: str) -> str:
+        """The substeps' numbers, as literals (like the step constants)."""
+        lp = self.lp
+        if name == "DT":
+            return repr(float(self.h))
+        if name == "TEND":
+            return repr(float(lp.n_steps * self.h))
+        value = dict(zip(("RTOL", "ATOL", "HMAX", "EVTOL", "MAXEV"), lp.solver_numbers))[name]
+        return str(int(value)) if name == "MAXEV" else repr(float(value))
+
+    def solver_stop(self, ind: str) -> None:
         self.emit(f"{ind}if stop != 0.0:")
         self.emit(f"{ind}    SF(stop, sblock, sevent, stime)")
-
-    def solver_vars(self) -> list[str]:
-        return solver_vars(len(self.plan.events), [int(s.local[1:]) for s in self.plan.continuous])
-
-    def eval_point(self, ind: str, tvar: str, derivs: str | None, events: bool) -> None:
-        write_eval_point(self, self.lp, ind, tvar, derivs, events)
-
-    def reset(self, ind: str, tvar: str, ev: EventSlot) -> None:
-        write_reset(self, self.lp, ind, tvar, ev)
 
     # -- the two functions -------------------------------------------------------------------------
     def save_state(self, ind: str) -> None:
         self.emit(f"{ind}S[:] = ({self.unpack},)" if self.unpack else f"{ind}pass")
         if self.variable:
-            self.emit(f"{ind}SV[:] = [{', '.join(self.solver_vars())}]")
+            self.emit(f"{ind}SV[:] = [{', '.join(solver_locals(self.lp))}]")
 
     def preamble(self, signature: str, bindings: list[str]) -> None:
         """Unpack states, signals, noise and record buffers into locals; bind the functions."""
@@ -203,7 +180,7 @@ class _Writer:
         for key in bindings:
             self.emit(f"    {key} = _G_{key}")
         if self.variable:
-            self.emit(f"    {', '.join(self.solver_vars())}, = SV")
+            self.emit(f"    {', '.join(solver_locals(self.lp))}, = SV")
 
     def chunk(self, bindings: list[str]) -> None:
         """``_chunk(k0, k1, S, NZ, R)``: steps k0..k1-1; returns (step reached, exception or None)."""

@@ -27,7 +27,7 @@ from typing import Protocol
 
 from ..graph import Unit
 from .loop_plan import LoopPlan
-from .substeps import EventSlot
+from .substeps import EventSlot, solver_vars, write_substeps
 
 __all__ = [
     "StepHooks",
@@ -37,6 +37,8 @@ __all__ = [
     "write_commits",
     "write_eval_point",
     "write_reset",
+    "write_variable",
+    "solver_locals",
 ]
 
 
@@ -70,8 +72,11 @@ class StepHooks(Protocol):
     def const(self, kind: str, s: int, j: int = 0) -> str:
         """A step constant: ``c`` (c_s dt), ``a`` (a_sj dt), ``b`` (b_j dt)."""
 
-    def substeps(self, ind: str) -> None:
-        """The continuous part in substeps (:func:`runner.engine.substeps.write_substeps`)."""
+    def num(self, name: str) -> str:
+        """A number of the substeps: ``DT``, ``TEND``, ``RTOL``, ``ATOL``, ``HMAX``, ``EVTOL``, ``MAXEV``."""
+
+    def solver_stop(self, ind: str) -> None:
+        """What the loop does when the substeps set ``stop`` (raise, or leave the scenario)."""
 
 
 def _under(w: StepHooks, cond: str | None, ind: str) -> str:
@@ -112,7 +117,7 @@ def write_continuous(w: StepHooks, p: LoopPlan, ind: str) -> None:
     from ``y``), then the derivatives into ``k<s>_<i>``; the step is ``x = x + h sum_j b_j k_j``.
     """
     if p.variable:
-        w.substeps(ind)
+        write_variable(w, p, ind)
         return
     tab, cb = p.tableau, p.cont_blocks
     if not cb:
@@ -142,6 +147,46 @@ def write_continuous(w: StepHooks, p: LoopPlan, ind: str) -> None:
         for v in p.cont[n]:
             terms = [f"{w.const('b', j)} * k{j}_{v}" for j in range(tab.stages) if tab.b[j] != 0.0]
             w.emit(f"{ind}x{v} = x{v}" + "".join(f" + {tm}" for tm in terms))
+
+
+def state_ids(p: LoopPlan) -> list[int]:
+    """The continuous states' numbers in the loop's order (locals ``x<i>``)."""
+    return [i for n in p.names for i in p.cont[n]]
+
+
+def solver_locals(p: LoopPlan) -> list[str]:
+    """The substeps' persistent locals of ``p``, in the order a backend stores them."""
+    return solver_vars(len(p.events), state_ids(p))
+
+
+class _AtPoints:
+    """The hooks of :func:`runner.engine.substeps.write_substeps` for one writer and plan."""
+
+    def __init__(self, w: StepHooks, p: LoopPlan):
+        self.w, self.p, self.emit = w, p, w.emit
+
+    def eval_point(self, ind: str, tvar: str, derivs: str | None, events: bool) -> None:
+        write_eval_point(self.w, self.p, ind, tvar, derivs, events)
+
+    def reset(self, ind: str, tvar: str, ev: EventSlot) -> None:
+        write_reset(self.w, self.p, ind, tvar, ev)
+
+
+def write_variable(w: StepHooks, p: LoopPlan, ind: str) -> None:
+    """The continuous part in substeps (:func:`runner.engine.substeps.write_substeps`), then the
+    backend's reaction to a stop."""
+    index = {n: k for k, n in enumerate(p.names)}
+    write_substeps(
+        _AtPoints(w, p),
+        ind,
+        tableau=p.tableau,
+        states=state_ids(p),
+        state_block=[index[n] for n in p.names for _ in p.cont[n]],
+        events=list(p.events),
+        num=w.num,
+        grid=p.grid,
+    )
+    w.solver_stop(ind)
 
 
 def write_eval_point(

@@ -50,14 +50,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable, Protocol
 
+import numpy as np
+
 from ..solvers import Tableau
 
-__all__ = ["EventSlot", "SOLVER_VARS", "STOP_CODES", "solver_vars", "write_substeps", "SubstepHooks"]
+__all__ = ["EventSlot", "SOLVER_VARS", "SLOT", "solver_vars", "write_substeps", "SubstepHooks"]
 
 SOLVER_VARS = ("hcur", "errold", "nstep", "nrej", "nfev", "nev", "stop", "sblock", "sevent", "stime", "sstep")
 """The persistent locals of the substep loop, in the order a backend stores them."""
 
-STOP_CODES = {1: "chattering", 2: "step size underflow", 3: "terminal event"}
+SLOT = {name: j for j, name in enumerate(SOLVER_VARS)}
+"""Where each of :data:`SOLVER_VARS` is stored (``SV[SLOT["stop"]]``): read back after a chunk."""
 
 BETA = 0.04  # Hairer's PI controller (dopri5): beta, and the exponent 1/(q + 1) - 0.75 beta
 
@@ -422,7 +425,9 @@ def _rosenbrock(w: SubstepHooks, ind: str, tab: Tableau, states: list[int], even
     w.eval_point(ind, "ttj", "fj", False)
     e(f"{ind}FT = np.array([{', '.join(f'(fj{i} - fs{i}) / dtj' for i in states)}])")
     e(f"{ind}nfev += {n + 1:d}")
-    e(f"{ind}WM = np.eye({n:d}) / ({c['gamma']!r} * hh) - JAC")
+    e(f"{ind}WM = -JAC")
+    e(f"{ind}for jc in range({n:d}):")
+    e(f"{I1}WM[jc, jc] = WM[jc, jc] + 1.0 / ({c['gamma']!r} * hh)")
     e(f"{ind}K1 = np.linalg.solve(WM, FV + ({c['d1']!r} * hh) * FT)")
     e(f"{ind}K2 = np.linalg.solve(WM, FV + ({c['d2']!r} * hh) * FT + ({c['c21']!r} / hh) * K1)")
     e(f"{ind}YV = XV + {c['a31']!r} * K1")
@@ -448,7 +453,8 @@ def _rosenbrock(w: SubstepHooks, ind: str, tab: Tableau, states: list[int], even
 
 
 class SolverStop(Exception):
-    """Raised by the loop when the substeps ask to stop (:data:`STOP_CODES`); says where and why."""
+    """Raised by the loop when the substeps ask to stop (``stop``: 1 chattering, 2 step size
+    underflow, 3 a terminal event; :func:`stop_of`); says where and why."""
 
     def __init__(self, status: str, message: str, block: str | None, time: float):
         super().__init__(message)
@@ -463,9 +469,7 @@ def initial_solver_values(n_events: int, n_states: int) -> list[float]:
     return base + point + [float("nan")] * n_events + [0.0] * (8 * n_states)
 
 
-def stop_of(
-    code: float, block_index: float, event_index: float, time: float, blocks, dt: float
-) -> SolverStop:
+def stop_of(code: float, block_index: float, event_index: float, time: float, blocks) -> SolverStop:
     """The :class:`SolverStop` for the values the loop left in ``stop``, ``sblock``, ``sevent``, ``stime``."""
     name = blocks[int(block_index)][0] if blocks else "?"
     b = blocks[int(block_index)][1] if blocks else None
@@ -493,9 +497,11 @@ def stop_of(
 
 
 def solver_stats(values) -> dict[str, int]:
-    """Steps taken, rejected steps, function evaluations and events, from the persistent values."""
-    v = list(values)
-    return {"steps": int(v[2]), "rejected": int(v[3]), "evaluations": int(v[4]), "events": int(v[5])}
+    """Steps taken, rejected steps, function evaluations and events, from the persistent values
+    (one scenario's list, or a ``(B, m)`` array: summed over the scenarios)."""
+    v = np.atleast_2d(np.asarray(values, dtype=float))
+    names = {"steps": "nstep", "rejected": "nrej", "evaluations": "nfev", "events": "nev"}
+    return {k: int(v[:, SLOT[var]].sum()) for k, var in names.items()}
 
 
 def largest_step(sim, grid: bool) -> float:
