@@ -170,7 +170,7 @@ def test_dopri5_against_dop853_on_van_der_pol(tmp_path):
 
 def test_rodas3_on_stiff_van_der_pol_against_radau(tmp_path):
     """mu = 1000 on [0, 3000] s (stiff): rodas3 at rtol 1e-8 within 1e-6 of Radau at rtol 1e-11,
-    in a number of steps an explicit method could not take (its stability bound is ~1/mu^... )."""
+    in far fewer steps than an explicit method's stability bound allows."""
     d = _yaml(
         tmp_path,
         "stiff",
